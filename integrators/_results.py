@@ -1,0 +1,14 @@
+"""Outcome of an integration, carried out of ``jit`` as data (never as NaN)."""
+
+import equinox as eqx
+
+
+class RESULTS(eqx.Enumeration):
+    """Why an integration stopped being trustworthy (``successful`` if it did not)."""
+
+    successful = ""
+    newton_not_converged = (
+        "The Newton-Raphson iteration of an implicit step did not meet its "
+        "tolerance within max_newton_iterations."
+    )
+    nonfinite_state = "The state became NaN or infinite."

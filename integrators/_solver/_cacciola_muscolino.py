@@ -1,0 +1,100 @@
+"""The papers' scheme: Cacciola-Muscolino transition-matrix step with Newton-Raphson.
+
+Seed eq. 25 with the state-dependent force evaluated at both ends of the step
+(trapezoid-like weights Gamma0, Gamma1 that are exact for linear-in-time loads):
+
+    z1 = Theta0 z0 + Gamma0 e2 (p0 + f(q0)) + Gamma1 e2 (p1 + f(q1)).
+
+f enters through e2 only, so the implicit unknown is q1 (l unknowns):
+R(q1) = q1 - b_q - g1_q * f(q1) = 0, solved by Newton (eqs. 31-36) with the
+update-norm criterion of eq. 37; v1 then follows explicitly.  Exact for f = 0;
+second order otherwise.
+"""
+
+from __future__ import annotations
+
+from typing import ClassVar
+
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+from jax.ad_checkpoint import checkpoint_name
+
+from .._transition import forcing_columns, transition_matrix
+from ._base import AbstractModalSolver, StepStats
+
+
+class CacciolaMuscolino(AbstractModalSolver):
+    """Transition-matrix step (seed eqs. 25-37); Newton on the implicit part.
+
+    Newton stops when ||dq||_2 <= atol + rtol ||q||_2 (eq. 37 on the update) or
+    after ``max_iterations``.  The returned q1 is differentiated implicitly
+    (one Newton correction with the converged Jacobian), never through the
+    iterations, so reverse mode stores nothing per iteration.
+    """
+
+    rtol: float = 1e-12
+    atol: float = 1e-14
+    max_iterations: int = 20
+
+    order: ClassVar[int] = 2
+    name: ClassVar[str] = "cacciola-muscolino"
+
+    def __check_init__(self):
+        if not (self.max_iterations >= 1):
+            raise ValueError(f"max_iterations must be >= 1, got {self.max_iterations}")
+        if not (self.rtol >= 0 and self.atol >= 0):
+            raise ValueError("rtol and atol must be non-negative")
+
+    def init(self, term, dt):
+        theta = transition_matrix(term.omega, term.zeta, dt)
+        cols = forcing_columns(term.omega, term.zeta, dt, 2)
+        g1 = cols[..., 1]  # Gamma1 e2, (l, 2)
+        g0 = cols[..., 0] - g1  # Gamma0 e2
+        return theta, g0, g1
+
+    def step(self, term, coeffs, t0, dt, q0, v0, p0, p1, args):
+        theta, g0, g1 = coeffs
+        t1 = t0 + dt
+        n0 = p0 + term.force(t0, q0, args)
+        base_q = theta[:, 0, 0] * q0 + theta[:, 0, 1] * v0 + g0[:, 0] * n0 + g1[:, 0] * p1
+        base_v = theta[:, 1, 0] * q0 + theta[:, 1, 1] * v0 + g0[:, 1] * n0 + g1[:, 1] * p1
+        if term.is_linear:
+            stats = StepStats(jnp.array(0, jnp.int32), jnp.array(True), jnp.zeros((), q0.dtype))
+            return base_q, base_v, stats
+
+        def residual(q, bq, gq, trm):
+            return q - bq - gq * trm.force(t1, q, args)
+
+        def jac(q, gq, trm):
+            return jnp.eye(q.shape[0], dtype=q.dtype) - gq[:, None] * trm.jacobian(t1, q, args)
+
+        # Newton on frozen inputs: no derivative flows through the iterations.
+        s_bq, s_gq, s_term = jax.lax.stop_gradient((base_q, g1[:, 0], term))
+        guess = s_bq + s_gq * jax.lax.stop_gradient(n0 - p0)
+
+        def cond(carry):
+            _, it, done = carry
+            return (it < self.max_iterations) & ~done
+
+        def body(carry):
+            q, it, _ = carry
+            r = residual(q, s_bq, s_gq, s_term)
+            dq = jnp.linalg.solve(jac(q, s_gq, s_term), r)
+            q = q - dq
+            done = jnp.linalg.norm(dq) <= self.atol + self.rtol * jnp.linalg.norm(q)
+            return q, it + 1, done
+
+        q_star, iterations, converged = jax.lax.while_loop(
+            cond, body, (guess, jnp.array(0, jnp.int32), jnp.array(False))
+        )
+        q_star = checkpoint_name(q_star, "newton_solution")
+        # Implicit function theorem: one Newton correction whose derivative is
+        # -J^-1 dR/dparams; at the solution it leaves the value unchanged.
+        j_star = jax.lax.stop_gradient(jac(q_star, s_gq, s_term))
+        r_star = residual(q_star, base_q, g1[:, 0], term)
+        q1 = q_star - jnp.linalg.solve(j_star, r_star)
+        res_norm = jnp.linalg.norm(jax.lax.stop_gradient(r_star))
+        converged = converged & jnp.all(jnp.isfinite(q1))
+        v1 = base_v + g1[:, 1] * term.force(t1, q1, args)
+        return q1, v1, StepStats(iterations, converged, res_norm)

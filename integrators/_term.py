@@ -1,0 +1,66 @@
+"""What is being integrated: q'' + 2 zeta omega q' + omega^2 q = p(t) + force(t, q, args).
+
+The linear part (omega, zeta) is propagated exactly by the solvers; ``force`` is
+everything else that depends on the state (for a modal ROM: minus the
+polynomial restoring force gamma(q)).  ``p(t)`` is a known load given as samples
+(piecewise linear in time), passed separately to :func:`integrators.integrate`.
+"""
+
+from __future__ import annotations
+
+import abc
+from collections.abc import Callable
+from typing import Any
+
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+from jaxtyping import Array, Float
+
+
+class AbstractModalTerm(eqx.Module):
+    """Diagonal second-order system with a state-dependent modal force.
+
+    Subclasses provide ``omega`` (rad/s) and ``zeta`` (each shape (l,)) as fields
+    or properties, and ``force``.
+    """
+
+    @abc.abstractmethod
+    def force(self, t, q: Float[Array, " l"], args: Any) -> Float[Array, " l"]:
+        """State-dependent modal force (added to the right-hand side)."""
+
+    def jacobian(self, t, q, args) -> Float[Array, "l l"]:
+        """d force / d q; autodiff by default, override with a closed form."""
+        return jax.jacfwd(lambda x: self.force(t, x, args))(q)
+
+    @property
+    def is_linear(self) -> bool:
+        return False
+
+
+class LinearModalTerm(AbstractModalTerm):
+    """No state-dependent force: the transition-matrix step is then exact."""
+
+    omega: Float[Array, " l"]
+    zeta: Float[Array, " l"]
+
+    def force(self, t, q, args):
+        return jnp.zeros_like(q)
+
+    def jacobian(self, t, q, args):
+        return jnp.zeros(q.shape + q.shape, q.dtype)
+
+    @property
+    def is_linear(self) -> bool:
+        return True
+
+
+class ModalTerm(AbstractModalTerm):
+    """A term from a plain function ``force_fn(t, q, args)``."""
+
+    omega: Float[Array, " l"]
+    zeta: Float[Array, " l"]
+    force_fn: Callable = eqx.field(static=True)
+
+    def force(self, t, q, args):
+        return self.force_fn(t, q, args)

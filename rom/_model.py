@@ -1,0 +1,200 @@
+"""The nonlinear modal reduced-order model (seed eqs. 5, 15, 22).
+
+    q'' + 2 zeta omega q' + omega^2 q + gamma(q) = phi^T f,    y = phi q
+
+q: modal coordinates (mass-normalised, kg^0.5 m), f: physical forces (N) at the
+named DOFs, y: physical displacements (m).  ``phi`` holds mass-normalised mode
+shapes (1/sqrt(kg)) at those DOFs only; the ROM never needs the full mesh.
+"""
+
+from __future__ import annotations
+
+import json
+from typing import Any, Optional
+
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+import numpy as np
+from jaxtyping import Array, Float
+
+from . import _polynomial as poly
+
+
+def _concrete(x) -> bool:
+    return x is not None and not isinstance(x, jax.core.Tracer)
+
+
+def _check_finite(name, x):
+    if _concrete(x) and not bool(np.all(np.isfinite(np.asarray(x)))):
+        raise ValueError(f"{name} contains NaN or inf")
+
+
+class ModalROM(eqx.Module):
+    """Nonlinear modal ROM with general (papers') quadratic/cubic modal stiffness.
+
+    Attributes:
+        omega: natural frequencies, rad/s, shape (l,), > 0.
+        zeta: damping ratios, shape (l,), 0 <= zeta < 1.
+        phi: mass-normalised mode shapes at ``dofs``, shape (n_dof, l).
+        dofs: names of the physical DOFs (rows of phi).
+        quadratic: a^r_jk, shape (l, l(l+1)/2), or None.
+        cubic: b^r_jkm, shape (l, l(l+1)(l+2)/6), or None.
+        meta_json: free metadata as a JSON string (see :attr:`meta`).
+    """
+
+    omega: Float[Array, " l"]
+    zeta: Float[Array, " l"]
+    phi: Float[Array, "n l"]
+    dofs: tuple[str, ...] = eqx.field(static=True)
+    quadratic: Optional[Float[Array, "l nq"]] = None
+    cubic: Optional[Float[Array, "l nc"]] = None
+    meta_json: str = eqx.field(static=True, default="{}")
+
+    def __init__(self, omega, zeta, phi, dofs, quadratic=None, cubic=None, meta=None, dtype=None):
+        dtype = jnp.float64 if dtype is None else dtype
+        self.omega = jnp.asarray(omega, dtype).reshape(-1) if np.ndim(omega) <= 1 else jnp.asarray(omega, dtype)
+        self.zeta = jnp.asarray(zeta, dtype)
+        self.phi = jnp.asarray(phi, dtype)
+        if isinstance(dofs, str) or not all(isinstance(d, str) for d in dofs):
+            raise TypeError(f"dofs must be a sequence of DOF-name strings, got {dofs!r}")
+        self.dofs = tuple(dofs)
+        self.quadratic = None if quadratic is None else jnp.asarray(quadratic, dtype)
+        self.cubic = None if cubic is None else jnp.asarray(cubic, dtype)
+        if isinstance(meta, str):
+            meta = json.loads(meta)
+        self.meta_json = json.dumps(meta or {}, sort_keys=True)
+
+    def __check_init__(self):
+        l = self.omega.shape[0] if self.omega.ndim == 1 else None
+        if self.omega.ndim != 1 or l == 0:
+            raise ValueError(f"omega must be a 1-D array of natural frequencies (rad/s), got shape {self.omega.shape}")
+        if self.zeta.shape != (l,):
+            raise ValueError(f"zeta must have shape ({l},) like omega, got {self.zeta.shape}")
+        if self.phi.ndim != 2 or self.phi.shape[1] != l:
+            raise ValueError(f"phi must have shape (n_dof, {l}) (one column per mode), got {self.phi.shape}")
+        if len(self.dofs) != self.phi.shape[0]:
+            raise ValueError(f"dofs names {len(self.dofs)} DOFs but phi has {self.phi.shape[0]} rows")
+        if len(set(self.dofs)) != len(self.dofs):
+            raise ValueError(f"dofs must be unique, got {self.dofs}")
+        for name, x in (("omega", self.omega), ("zeta", self.zeta), ("phi", self.phi),
+                        ("quadratic", self.quadratic), ("cubic", self.cubic)):
+            _check_finite(name, x)
+        if _concrete(self.omega) and not bool(np.all(np.asarray(self.omega) > 0)):
+            raise ValueError(f"omega must be > 0 rad/s for every mode, got {np.asarray(self.omega)}")
+        if _concrete(self.zeta):
+            z = np.asarray(self.zeta)
+            if np.any(z < 0):
+                raise ValueError(f"zeta must be >= 0, got {z}")
+            if np.any(z >= 1):
+                raise ValueError(
+                    f"zeta must be < 1 (underdamped modes; the closed-form transition matrix of "
+                    f"seed eq. 28 needs omega_D > 0), got {z}"
+                )
+        if self.quadratic is not None and self.quadratic.shape != (l, poly.n_quadratic(l)):
+            raise ValueError(
+                f"quadratic must have shape ({l}, {poly.n_quadratic(l)}) = (modes, l(l+1)/2 monomials "
+                f"q_j q_k, j<=k), got {self.quadratic.shape}"
+            )
+        if self.cubic is not None and self.cubic.shape != (l, poly.n_cubic(l)):
+            raise ValueError(
+                f"cubic must have shape ({l}, {poly.n_cubic(l)}) = (modes, l(l+1)(l+2)/6 monomials "
+                f"q_j q_k q_m, j<=k<=m), got {self.cubic.shape}"
+            )
+
+    # -- construction -------------------------------------------------------
+    @classmethod
+    def from_potential(cls, omega, zeta, phi, dofs, cubic_potential=None, quartic_potential=None,
+                       meta=None, dtype=None):
+        """Conservative ROM: gamma = grad U with U cubic + quartic in q.
+
+        ``cubic_potential`` has l(l+1)(l+2)/6 coefficients c_jkm (j<=k<=m),
+        ``quartic_potential`` l(l+1)(l+2)(l+3)/24 coefficients d_jkmn.  Use this
+        form when the ROM must not create energy (long free vibration, energy
+        balances, extrapolation beyond the static test); the general form has
+        more freedom and is what the papers fit.
+        """
+        l = int(np.size(omega))
+        c = None if cubic_potential is None else jnp.asarray(cubic_potential)
+        d = None if quartic_potential is None else jnp.asarray(quartic_potential)
+        if c is not None and c.shape != (poly.n_cubic(l),):
+            raise ValueError(f"cubic_potential must have shape ({poly.n_cubic(l)},), got {c.shape}")
+        if d is not None and d.shape != (poly.n_quartic(l),):
+            raise ValueError(f"quartic_potential must have shape ({poly.n_quartic(l)},), got {d.shape}")
+        a, b = poly.potential_coefficients_to_general(c, d, l)
+        meta = dict(meta or {})
+        meta["parameterisation"] = "potential"
+        return cls(omega, zeta, phi, dofs, a, b, meta=meta, dtype=dtype)
+
+    # -- properties ---------------------------------------------------------
+    @property
+    def n_modes(self) -> int:
+        return self.omega.shape[0]
+
+    @property
+    def n_dofs(self) -> int:
+        return len(self.dofs)
+
+    @property
+    def meta(self) -> dict[str, Any]:
+        return json.loads(self.meta_json)
+
+    @property
+    def is_linear(self) -> bool:
+        return self.quadratic is None and self.cubic is None
+
+    @property
+    def frequencies_hz(self):
+        return self.omega / (2 * jnp.pi)
+
+    def dof_index(self, dof: str) -> int:
+        try:
+            return self.dofs.index(dof)
+        except ValueError:
+            raise ValueError(f"unknown DOF {dof!r}; the model has {list(self.dofs)}") from None
+
+    # -- physics ------------------------------------------------------------
+    def gamma(self, q: Float[Array, " l"]) -> Float[Array, " l"]:
+        """Nonlinear modal restoring force gamma(q) (seed eq. 15)."""
+        out = jnp.zeros_like(q)
+        if self.quadratic is not None:
+            out = out + self.quadratic @ poly.monomials(q, 2)
+        if self.cubic is not None:
+            out = out + self.cubic @ poly.monomials(q, 3)
+        return out
+
+    def gamma_jacobian(self, q: Float[Array, " l"]) -> Float[Array, "l l"]:
+        """d gamma / d q in closed form."""
+        jac = jnp.zeros((q.shape[0], q.shape[0]), q.dtype)
+        if self.quadratic is not None:
+            jac = jac + self.quadratic @ poly.monomial_jacobian(q, 2)
+        if self.cubic is not None:
+            jac = jac + self.cubic @ poly.monomial_jacobian(q, 3)
+        return jac
+
+    def static_force(self, q):
+        """Modal force needed to hold q statically: omega^2 q + gamma(q)."""
+        return self.omega**2 * q + self.gamma(q)
+
+    def modal_load(self, f: Float[Array, "... n"]) -> Float[Array, "... l"]:
+        """phi^T f for physical forces f at the DOFs (last axis)."""
+        return f @ self.phi
+
+    def displacement(self, q: Float[Array, "... l"]) -> Float[Array, "... n"]:
+        """y = phi q at the DOFs."""
+        return q @ self.phi.T
+
+    # -- variants -----------------------------------------------------------
+    def linear(self) -> "ModalROM":
+        """The same model with gamma = 0."""
+        return ModalROM(self.omega, self.zeta, self.phi, self.dofs, None, None, self.meta, self.omega.dtype)
+
+    def astype(self, dtype) -> "ModalROM":
+        """A copy in another floating dtype (float32 is an explicit choice)."""
+        return jax.tree.map(lambda x: x.astype(dtype) if eqx.is_inexact_array(x) else x, self)
+
+    def with_meta(self, **updates) -> "ModalROM":
+        meta = self.meta
+        meta.update(updates)
+        return ModalROM(self.omega, self.zeta, self.phi, self.dofs, self.quadratic, self.cubic, meta,
+                        self.omega.dtype)

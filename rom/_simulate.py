@@ -1,0 +1,113 @@
+"""Simulation of a ModalROM under physical loads: the bridge to ``integrators``."""
+
+from __future__ import annotations
+
+from typing import Any
+
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+from jaxtyping import Array, Float
+
+import integrators as itg
+
+from ._model import ModalROM
+
+
+class ROMTerm(itg.AbstractModalTerm):
+    """The ROM as an integrator term: force(q) = -gamma(q) (closed-form Jacobian)."""
+
+    model: ModalROM
+
+    @property
+    def omega(self):
+        return self.model.omega
+
+    @property
+    def zeta(self):
+        return self.model.zeta
+
+    def force(self, t, q, args):
+        return -self.model.gamma(q)
+
+    def jacobian(self, t, q, args):
+        return -self.model.gamma_jacobian(q)
+
+    @property
+    def is_linear(self) -> bool:
+        return self.model.is_linear
+
+
+class Response(eqx.Module):
+    """Physical and modal response at the sample times."""
+
+    t: Float[Array, " T"]
+    y: Float[Array, "T n"]
+    q: Float[Array, "T l"]
+    v: Float[Array, "T l"]
+    solution: itg.Solution
+
+    @property
+    def result(self):
+        return self.solution.result
+
+
+def get_solver(method) -> itg.AbstractModalSolver:
+    """A solver from a name (``cacciola-muscolino``, ``etdrk4``) or an instance."""
+    if isinstance(method, itg.AbstractModalSolver):
+        return method
+    try:
+        return itg.SOLVERS[method]()
+    except KeyError:
+        raise ValueError(f"unknown method {method!r}; choose one of {sorted(itg.SOLVERS)}") from None
+
+
+def simulate(
+    model: ModalROM,
+    forces: Float[Array, "T n"],
+    dt: float,
+    *,
+    substeps: int = 1,
+    method="cacciola-muscolino",
+    q0=None,
+    v0=None,
+    throw: bool = True,
+    checkpoint: bool = True,
+    progress: bool = False,
+    args: Any = None,
+) -> Response:
+    """Simulate from (q0, v0) (rest by default) under physical forces.
+
+    ``forces[k, i]`` is the force in N at DOF ``model.dofs[i]`` at time k*dt,
+    linear between samples; each interval is split into ``substeps`` steps.
+    """
+    forces = jnp.asarray(forces)
+    if forces.ndim != 2 or forces.shape[1] != model.n_dofs:
+        raise ValueError(
+            f"forces must have shape (n_samples, {model.n_dofs}) with columns {list(model.dofs)}, got {forces.shape}"
+        )
+    loads = model.modal_load(forces.astype(model.omega.dtype))
+    sol = itg.integrate(
+        ROMTerm(model),
+        get_solver(method),
+        loads=loads,
+        dt_save=dt,
+        q0=q0,
+        v0=v0,
+        substeps=substeps,
+        args=args,
+        throw=throw,
+        checkpoint=checkpoint,
+        progress=progress,
+    )
+    return Response(sol.ts, model.displacement(sol.q), sol.q, sol.v, sol)
+
+
+def simulate_many(model: ModalROM, forces: Float[Array, "B T n"], dt: float, **kwargs) -> Response:
+    """Batch of load cases on one model, split over all local devices."""
+    kwargs.setdefault("throw", False)
+
+    def one(f, m):
+        return simulate(m, f, dt, **kwargs)
+
+    return itg.sharded_vmap(one)(jnp.asarray(forces), model)
