@@ -80,11 +80,11 @@ def integrate(
 
     def substep(carry, i, p_start, p_end, t_start):
         q, v = carry
-        frac0 = i / substeps
-        frac1 = (i + 1) / substeps
+        frac0 = (i / substeps).astype(dtype)
+        frac1 = ((i + 1) / substeps).astype(dtype)
         pa = p_start + frac0 * (p_end - p_start)
         pb = p_start + frac1 * (p_end - p_start)
-        q1, v1, stats = solver.step(term, coeffs, t_start + i * dt, dt, q, v, pa, pb, args)
+        q1, v1, stats = solver.step(term, coeffs, t_start + i.astype(dtype) * dt, dt, q, v, pa, pb, args)
         return (q1, v1), stats
 
     if checkpoint:
@@ -93,7 +93,7 @@ def integrate(
 
     def interval(carry, xs):
         k, p_start, p_end = xs
-        t_start = t0 + k * dt_save_arr
+        t_start = t0 + k.astype(dtype) * dt_save_arr
         carry, stats = jax.lax.scan(
             lambda c, i: substep(c, i, p_start, p_end, t_start), carry, jnp.arange(substeps)
         )

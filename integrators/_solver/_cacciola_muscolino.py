@@ -73,6 +73,9 @@ class CacciolaMuscolino(AbstractModalSolver):
         s_bq, s_gq, s_term = jax.lax.stop_gradient((base_q, g1[:, 0], term))
         guess = s_bq + s_gq * jax.lax.stop_gradient(n0 - p0)
 
+        # A tolerance below the working precision could never be met (float32 runs).
+        rtol = max(self.rtol, 8 * float(jnp.finfo(q0.dtype).eps))
+
         def cond(carry):
             _, it, done = carry
             return (it < self.max_iterations) & ~done
@@ -82,7 +85,7 @@ class CacciolaMuscolino(AbstractModalSolver):
             r = residual(q, s_bq, s_gq, s_term)
             dq = jnp.linalg.solve(jac(q, s_gq, s_term), r)
             q = q - dq
-            done = jnp.linalg.norm(dq) <= self.atol + self.rtol * jnp.linalg.norm(q)
+            done = jnp.linalg.norm(dq) <= self.atol + rtol * jnp.linalg.norm(q)
             return q, it + 1, done
 
         q_star, iterations, converged = jax.lax.while_loop(

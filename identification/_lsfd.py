@@ -1,0 +1,122 @@
+"""Least-squares frequency-domain (LSFD) residues and mode shapes for known poles.
+
+With the poles fixed, every FRF H_oi is linear in its residues (complex, one per
+pole), a real lower residual LR (the inertia of modes below the band; receptance
+term LR / (i w)^2) and a real upper residual UR (flexibility of modes above the
+band; receptance term UR), see :mod:`identification._modal_tools`.  All FRFs share
+one design matrix, so one real least-squares solve gives every residue.
+
+Mode shapes: the scaled residue ``A_r = 2 i w_dr R_r`` equals ``phi_r phi_r^T``
+(outputs x references) for a mass-normalised real mode, because the receptance
+of the real-mode model is
+
+    H_oi(w) = sum_r phi_or phi_ir / (w_r^2 - w^2 + 2 i zeta_r w_r w)
+
+and 1 / (w_r^2 - w^2 + 2 i zeta_r w_r w) = [1/(i w - lam) - 1/(i w - conj(lam))] / (2 i w_dr).
+A_r is reduced to rank one, ``A_r ~ psi_r l_r^T`` (SVD), and where a reference is
+also measured as a response (a driving point, same DOF name) reciprocity
+``l_r = c_r psi_r[driving rows]`` fixes the scale: the mass-normalised complex
+shape is ``sqrt(c_r) psi_r`` (c_r by least squares over all driving points).
+Without a driving point the shapes are only unit-normalised (largest entry 1).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from rom import FRFData
+
+from ._modal_tools import kind_power, synthesize_frf
+
+
+@dataclass(frozen=True)
+class LSFDResult:
+    residues: np.ndarray  # (l, n_out, n_in) complex, receptance convention
+    lower: np.ndarray | None  # (n_out, n_in) real, receptance LR
+    upper: np.ndarray | None  # (n_out, n_in) real, receptance UR
+    shapes: np.ndarray  # (n_out, l) complex; mass-normalised if mass_normalised
+    participation: np.ndarray  # (l, n_in) complex, l_r of A_r ~ psi_r l_r^T
+    mass_normalised: bool
+    driving_points: tuple[tuple[int, int], ...]  # (output index, input index)
+    rank_one_error: np.ndarray  # (l,) ||A_r - psi l^T|| / ||A_r||: how well one shape explains A_r
+
+
+def lsfd(frf: FRFData, poles, fmin=None, fmax=None, lower_residual=True, upper_residual=True) -> LSFDResult:
+    """Residues, residuals and mode shapes for the upper-half-plane ``poles`` (rad/s) in [fmin, fmax]."""
+    poles = np.atleast_1d(np.asarray(poles, dtype=complex))
+    if poles.ndim != 1 or poles.size == 0:
+        raise ValueError("poles must be a non-empty 1-D array of continuous-time poles (rad/s)")
+    if np.any(poles.imag <= 0) or not np.all(np.isfinite(poles)):
+        raise ValueError("poles must be finite with positive imaginary part (one per mode)")
+    band = frf.band(fmin, fmax)
+    iw = 2j * np.pi * band.freq
+    k = kind_power(band.kind)
+    n_o, n_i, n_f = band.frf.shape
+    b = 1 / (iw[:, None] - poles[None, :])
+    c = 1 / (iw[:, None] - poles.conj()[None, :])
+    cols = [b + c, 1j * (b - c)]  # coefficients of Re R and Im R
+    if lower_residual:
+        cols.append((1 / iw**2)[:, None])
+    if upper_residual:
+        cols.append(np.ones((n_f, 1)))
+    a = np.concatenate(cols, axis=1) * (iw**k)[:, None]
+    n_par = a.shape[1]
+    if 2 * n_f < n_par:
+        raise ValueError(f"{n_f} frequency lines are too few for {poles.size} poles and the residual terms")
+    ar = np.concatenate([a.real, a.imag])
+    scale = np.linalg.norm(ar, axis=0)
+    rhs = band.frf.reshape(n_o * n_i, n_f).T
+    rhs = np.concatenate([rhs.real, rhs.imag])
+    x = np.linalg.lstsq(ar / scale, rhs, rcond=None)[0] / scale[:, None]
+    l = poles.size
+    residues = (x[:l] + 1j * x[l : 2 * l]).reshape(l, n_o, n_i)
+    pos = 2 * l
+    lower = upper = None
+    if lower_residual:
+        lower = x[pos].reshape(n_o, n_i)
+        pos += 1
+    if upper_residual:
+        upper = x[pos].reshape(n_o, n_i)
+    shapes, part, massn, drive, r1 = shapes_from_residues(residues, poles, band.outputs, band.inputs)
+    return LSFDResult(residues, lower, upper, shapes, part, massn, drive, r1)
+
+
+def shapes_from_residues(residues, poles, outputs, inputs):
+    """Rank-one split of the scaled residues and driving-point mass normalisation (module doc)."""
+    residues = np.asarray(residues, dtype=complex)
+    l, n_o, n_i = residues.shape
+    scaled = 2j * np.asarray(poles).imag[:, None, None] * residues  # A_r = phi phi_ref^T for real modes
+    u, s, vh = np.linalg.svd(scaled)
+    psi = u[:, :, 0]  # (l, n_o)
+    part = s[:, :1] * vh[:, 0, :]  # (l, n_i): A_r ~ psi_r part_r^T
+    approx = psi[:, :, None] * part[:, None, :]
+    r1 = np.linalg.norm(scaled - approx, axis=(1, 2)) / np.linalg.norm(scaled, axis=(1, 2))
+    drive = tuple((outputs.index(name), j) for j, name in enumerate(inputs) if name in outputs)
+    if drive:
+        o_idx = np.array([d[0] for d in drive])
+        i_idx = np.array([d[1] for d in drive])
+        num = np.sum(part[:, i_idx] * psi[:, o_idx].conj(), axis=1)
+        den = np.sum(np.abs(psi[:, o_idx]) ** 2, axis=1)
+        if np.any(den <= 1e-12 * np.max(np.abs(psi) ** 2, axis=1)):
+            bad = np.flatnonzero(den <= 1e-12 * np.max(np.abs(psi) ** 2, axis=1)).tolist()
+            raise ValueError(f"mode(s) {bad} have a node at every driving point; cannot mass-normalise")
+        shapes = psi * np.sqrt(num / den)[:, None]
+    else:
+        k = np.argmax(np.abs(psi), axis=1)
+        shapes = psi / psi[np.arange(l), k][:, None]
+    return shapes.T, part, bool(drive), drive, r1
+
+
+def modal_residues(shapes, poles, inputs_idx):
+    """Residues (l, n_out, n_in) of complex mass-normalised shapes: R = psi psi_ref^T / (2 i w_d)."""
+    shapes = np.asarray(shapes, dtype=complex)
+    ref = shapes[list(inputs_idx), :]
+    return np.einsum("or,ir->roi", shapes, ref) / (2j * np.asarray(poles).imag)[:, None, None]
+
+
+def synthesize(frf: FRFData, poles, result: LSFDResult) -> FRFData:
+    """The LSFD model evaluated on ``frf``'s axis (same kind)."""
+    h = synthesize_frf(frf.freq, poles, result.residues, frf.kind, result.lower, result.upper)
+    return FRFData(frf.freq, h, frf.outputs, frf.inputs, frf.kind)

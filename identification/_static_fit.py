@@ -1,0 +1,664 @@
+"""Quadratic and cubic modal stiffness from a static test (seed 000 eqs. 13-19, seed 001 eqs. 8-11).
+
+Static equilibrium of the ROM, per load step i:
+
+    omega^2 q_i + gamma(q_i; a, b) = phi^T F_i,      y_i = phi q_i.
+
+Two estimators, both with omega and phi fixed from the modal test:
+
+* :func:`fit_static_direct` -- the papers' form: q_i = phi_m^+ x_i from the
+  measured displacements, then gamma(q_i) = phi^T F_i - omega^2 q_i is *linear*
+  in (a, b): one (regularised) linear least-squares solve.
+* :func:`fit_static_output_error` -- predict the displacements by solving the
+  equilibrium (Newton, differentiated by the implicit function theorem, never
+  by unrolling) and minimise the weighted displacement misfit with
+  optimistix Levenberg-Marquardt.
+
+Coefficients are fitted in scaled form theta~ so that theta~ = 1 means "this
+term alone gives a modal force as large as the linear one at the test's
+amplitude" (q_scale_r = max_i |phi_r^T F_i| / omega_r^2).  The regularisation
+lambda * ||theta~||^2 is a zero-mean prior in those units.  The optional
+conservative parameterisation fits the cubic/quartic potential of
+:meth:`rom.ModalROM.from_potential` instead of the general (a, b).
+"""
+
+from __future__ import annotations
+
+import warnings
+from dataclasses import dataclass, field
+from typing import Any, Optional, Sequence
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import optimistix as optx
+
+import rom
+from rom import _polynomial as poly
+
+from ._static_test import StaticTest
+
+_TERMS = ("quadratic", "cubic")
+
+
+# ----------------------------------------------------------------------------- equilibrium solve
+def _residual(q, omega, a, b, p):
+    r = omega**2 * q - p
+    if a is not None:
+        r = r + a @ poly.monomials(q, 2)
+    if b is not None:
+        r = r + b @ poly.monomials(q, 3)
+    return r
+
+
+def _tangent(q, omega, a, b):
+    jac = jnp.diag(omega**2)
+    if a is not None:
+        jac = jac + a @ poly.monomial_jacobian(q, 2)
+    if b is not None:
+        jac = jac + b @ poly.monomial_jacobian(q, 3)
+    return jac
+
+
+_HALVINGS = 2.0 ** -jnp.arange(12)
+
+
+def _newton_one(omega, a, b, p, q0, tol, max_iterations):
+    """Damped Newton for one load: backtracking over step lengths 1, 1/2, ... so ||R|| never grows."""
+    scale = jnp.max(jnp.abs(p)) + jnp.max(omega**2 * jnp.abs(q0)) + 1e-300
+
+    def norm(q):
+        return jnp.max(jnp.abs(_residual(q, omega, a, b, p)))
+
+    def cond(state):
+        q, it, res, step = state
+        return (it < max_iterations) & (res > tol * scale) & (step > 0)
+
+    def body(state):
+        q, it, res, _ = state
+        dq = -jnp.linalg.solve(_tangent(q, omega, a, b), _residual(q, omega, a, b, p))
+        trial = jax.vmap(lambda s: norm(q + s * dq))(_HALVINGS)
+        trial = jnp.where(jnp.isfinite(trial), trial, jnp.inf)
+        ok = trial < res
+        k = jnp.argmax(ok)
+        accept = jnp.any(ok)
+        step = jnp.where(accept, _HALVINGS[k], 0.0)
+        q_new = jnp.where(accept, q + step * dq, q)
+        return q_new, it + 1, jnp.where(accept, trial[k], res), step
+
+    q, it, res, _ = jax.lax.while_loop(cond, body, (q0, 0, norm(q0), jnp.asarray(1.0, q0.dtype)))
+    return q, it
+
+
+def _continuation(omega, a, b, p, tol, max_iterations, steps):
+    """Newton along the load path p * k / steps (k = 1..steps), each step warm-started."""
+
+    def step(carry, frac):
+        q, its = carry
+        pk = frac * p
+        q0 = jnp.where(frac == 1.0 / steps, pk / omega**2, q * frac / (frac - 1.0 / steps))
+        q_new, it = _newton_one(omega, a, b, pk, q0, tol, max_iterations)
+        return (q_new, its + it.astype(p.dtype)), None
+
+    fracs = jnp.arange(1, steps + 1, dtype=p.dtype) / steps
+    (q, its), _ = jax.lax.scan(step, (jnp.zeros_like(p), jnp.zeros((), p.dtype)), fracs)
+    return q, its
+
+
+def _make_implicit_solve(tol, max_iterations, steps):
+    """q*(omega, a, b, p) with the derivative of the implicit function theorem:
+    R(q*, theta) = 0  =>  dq* = -(dR/dq)^{-1} (dR/dtheta . dtheta)."""
+
+    @jax.custom_jvp
+    def solve(omega, a, b, p):
+        return _continuation(omega, a, b, p, tol, max_iterations, steps)
+
+    @solve.defjvp
+    def solve_jvp(primals, tangents):
+        q, its = solve(*primals)
+        omega, a, b, p = primals
+        _, dr = jax.jvp(lambda *args: _residual(q, *args), primals, tangents)
+        dq = -jnp.linalg.solve(_tangent(q, omega, a, b), dr)
+        return (q, its), (dq, jnp.zeros_like(its))
+
+    return solve
+
+
+def _unrolled_solve(omega, a, b, p, iterations):
+    """Plain Newton with a fixed iteration count from q = p / omega^2, differentiated by unrolling
+    (only to verify the implicit derivative on small cases)."""
+
+    def body(_, q):
+        return q - jnp.linalg.solve(_tangent(q, omega, a, b), _residual(q, omega, a, b, p))
+
+    return jax.lax.fori_loop(0, iterations, body, p / omega**2)
+
+
+_SOLVERS: dict = {}
+
+
+def _solver(tol=1e-12, max_iterations=60, steps=4):
+    key = (tol, max_iterations, steps)
+    if key not in _SOLVERS:
+        _SOLVERS[key] = _make_implicit_solve(tol, max_iterations, steps)
+    return _SOLVERS[key]
+
+
+def _equilibria(model: rom.ModalROM, modal_loads, implicit=True, unrolled_iterations=30):
+    p = jnp.atleast_2d(modal_loads)
+    if implicit:
+        q, its = jax.vmap(_solver(), in_axes=(None, None, None, 0))(model.omega, model.quadratic, model.cubic, p)
+    else:
+        q = jax.vmap(lambda pi: _unrolled_solve(model.omega, model.quadratic, model.cubic, pi, unrolled_iterations))(p)
+        its = jnp.full(p.shape[0], unrolled_iterations)
+    return q, its
+
+
+def solve_static(model: rom.ModalROM, forces, *, implicit: bool = True, unrolled_iterations: int = 30,
+                 throw: bool = True, return_info: bool = False, rtol: float = 1e-8):
+    """Static equilibria omega^2 q + gamma(q) = phi^T f of ``model`` for forces (n_steps, n_dof) or (n_dof,), N.
+
+    Returns q (n_steps, l) (or (l,) for one load).  The solve is Newton with load
+    continuation; its derivative (jax.jvp / jax.grad through ``model`` and
+    ``forces``) comes from the implicit function theorem.  ``implicit=False``
+    differentiates a fixed number of plain Newton iterations instead (for
+    checks only).  With ``throw`` (default), unconverged loads raise
+    ``RuntimeError`` naming the step, the iterations and the residual (only
+    when called outside jit).  ``return_info`` adds a dict with ``converged``,
+    ``residual`` (relative) and ``iterations`` per load.
+    """
+    forces = jnp.asarray(forces, model.omega.dtype)
+    if forces.ndim not in (1, 2) or forces.shape[-1] != model.n_dofs:
+        raise ValueError(f"forces must have shape (n_steps, {model.n_dofs}) or ({model.n_dofs},) "
+                         f"(one column per model DOF {list(model.dofs)}), got {forces.shape}")
+    single = forces.ndim == 1
+    p = model.modal_load(jnp.atleast_2d(forces))
+    q, its = _equilibria(model, p, implicit, unrolled_iterations)
+    rel = _relative_residual(model, q, p)
+    converged = rel <= rtol
+    if throw and not isinstance(rel, jax.core.Tracer):
+        bad = np.flatnonzero(~np.asarray(converged))
+        if bad.size:
+            i = int(bad[0])
+            raise RuntimeError(
+                f"static equilibrium did not converge for {bad.size} of {p.shape[0]} load(s); first: step {i}, "
+                f"{int(its[i])} Newton iterations, relative residual {float(rel[i]):.3g} (> {rtol:g}); the load may "
+                "exceed a limit point of the polynomial ROM"
+            )
+    out = q[0] if single else q
+    if return_info:
+        info = {"converged": converged, "residual": rel, "iterations": its}
+        return out, info
+    return out
+
+
+def _relative_residual(model, q, p):
+    r = jax.vmap(lambda qi, pi: _residual(qi, model.omega, model.quadratic, model.cubic, pi))(q, p)
+    scale = jnp.max(jnp.abs(p), axis=-1) + jnp.max(model.omega**2 * jnp.abs(q), axis=-1) + 1e-300
+    return jnp.max(jnp.abs(r), axis=-1) / scale
+
+
+def static_misfit(model: rom.ModalROM, test: StaticTest, sigma=None):
+    """0.5 * sum(((y_model - y_test) / sigma)^2) over the measured DOFs and load steps.
+
+    Differentiable in every array of ``model`` (implicitly through the
+    equilibrium solve), e.g. ``jax.grad(static_misfit)(model, test)``.
+    ``sigma``: measurement standard deviation (m), scalar or per measured DOF
+    (default 1 m, i.e. the plain squared error in m^2).
+    """
+    test.check_dofs(model.dofs)
+    forces = jnp.asarray(test.force_matrix(model.dofs))
+    q, _ = _equilibria(model, model.modal_load(forces))
+    rows = np.array([model.dof_index(d) for d in test.measured_dofs])
+    y = q @ model.phi[rows].T
+    sig = 1.0 if sigma is None else jnp.asarray(sigma)
+    return 0.5 * jnp.sum(((y - jnp.asarray(test.displacement_matrix())) / sig) ** 2)
+
+
+# ----------------------------------------------------------------------------- parameterisation
+@dataclass(frozen=True)
+class _Parameterisation:
+    """theta~ (scaled, fitted) -> (a, b) of the general form, a linear map: [a.ravel(); b.ravel()] = M theta~."""
+
+    l: int
+    terms: tuple[str, ...]
+    conservative: bool
+    map_a: Optional[np.ndarray]  # (l * nq, n_theta)
+    map_b: Optional[np.ndarray]  # (l * nc, n_theta)
+    names: tuple[str, ...]
+    physical_scale: np.ndarray  # theta_physical = physical_scale * theta~
+
+    @property
+    def size(self) -> int:
+        return len(self.names)
+
+    def coefficients(self, theta):
+        a = None if self.map_a is None else (jnp.asarray(self.map_a) @ theta).reshape(self.l, poly.n_quadratic(self.l))
+        b = None if self.map_b is None else (jnp.asarray(self.map_b) @ theta).reshape(self.l, poly.n_cubic(self.l))
+        return a, b
+
+
+def _mono_name(idx) -> str:
+    return "*".join(f"q{int(j) + 1}" for j in idx)
+
+
+def _parameterisation(omega, q_scale, terms, conservative) -> _Parameterisation:
+    l = omega.size
+    f_scale = omega**2 * q_scale  # modal force of the linear term at the test amplitude
+    blocks_a, blocks_b, names, phys = [], [], [], []
+    n_total = 0
+    specs = []
+    for term in terms:
+        deg = 2 if term == "quadratic" else 3
+        if conservative:
+            pot = poly.monomial_indices(l, deg + 1)
+            energy = np.array([np.max(f_scale[list(s)] * q_scale[list(s)]) for s in pot])
+            scale = energy / np.array([np.prod(q_scale[list(s)]) for s in pot])
+            force_map = poly.potential_to_force_map(l, deg + 1).reshape(l * poly.monomial_indices(l, deg).shape[0], -1)
+            block = force_map * scale[None, :]
+            letter = "c" if deg == 2 else "d"
+            nm = [f"{letter}({_mono_name(s)})" for s in pot]
+        else:
+            mono = poly.monomial_indices(l, deg)
+            mono_scale = np.array([np.prod(q_scale[list(s)]) for s in mono])
+            scale = (f_scale[:, None] / mono_scale[None, :]).ravel()
+            block = np.diag(scale)
+            letter = "a" if deg == 2 else "b"
+            nm = [f"{letter}[{r + 1}]({_mono_name(s)})" for r in range(l) for s in mono]
+        specs.append((deg, block))
+        names += nm
+        phys.append(scale)
+        n_total += block.shape[1]
+    offset = 0
+    map_a = map_b = None
+    for deg, block in specs:
+        full = np.zeros((block.shape[0], n_total))
+        full[:, offset:offset + block.shape[1]] = block
+        offset += block.shape[1]
+        if deg == 2:
+            map_a = full
+        else:
+            map_b = full
+    return _Parameterisation(l, tuple(terms), bool(conservative), map_a, map_b, tuple(names),
+                             np.concatenate(phys) if phys else np.zeros(0))
+
+
+# ----------------------------------------------------------------------------- result
+@dataclass
+class StaticFit:
+    """Result of a static identification.
+
+    Attributes:
+        model: the identified nonlinear ROM (meta records the fit and ``meta["validity"]``).
+        method: "direct" or "output-error".
+        rms: RMS displacement error over all measured DOFs and load steps (m), re-predicted by
+            solving the identified ROM's equilibrium (for both methods).
+        rms_per_dof: dof -> RMS error (m).  ``rms_linear``: the same for ``model.linear()``.
+        predicted: (n_steps, n_measured) displacements of the identified ROM (m).
+        q: (n_steps, l) its modal coordinates.
+        names, theta: fitted coefficients (physical units) and their names.
+        standard_errors: 1-sigma of ``theta`` from the Gauss-Newton covariance (NaN where undefined).
+        identifiability: dict (n_data, n_params, rank, singular_values, condition_number,
+            determined: per-coefficient bool, n_load_directions, n_measured, regularisation, ...).
+        warnings: identifiability and solver warnings (also emitted with ``warnings.warn``).
+        solver: dict (result, steps) of the optimiser (output error) or the LS solve (direct).
+    """
+
+    model: rom.ModalROM
+    method: str
+    rms: float
+    rms_per_dof: dict
+    rms_linear: float
+    predicted: np.ndarray
+    q: np.ndarray
+    names: tuple
+    theta: np.ndarray
+    standard_errors: np.ndarray
+    covariance: np.ndarray
+    identifiability: dict
+    test: StaticTest
+    warnings: list = field(default_factory=list)
+    solver: dict = field(default_factory=dict)
+
+    @property
+    def report(self) -> str:
+        idf = self.identifiability
+        lines = [
+            f"static identification ({self.method}{', conservative' if idf.get('conservative') else ''}): "
+            f"{self.model.n_modes} mode(s), terms {', '.join(idf['terms']) or 'none'}",
+            f"  test: {idf['n_steps']} load step(s), {idf['n_measured']} measured DOF(s), "
+            f"{idf['n_load_directions']} independent load direction(s){' -- ' + self.test.label if self.test.label else ''}",
+            f"  RMS displacement error {self.rms * 1e3:.4g} mm (linear ROM {self.rms_linear * 1e3:.4g} mm)",
+            f"  data {idf['n_data']}, coefficients {idf['n_params']}, rank {idf['rank']}, "
+            f"condition number {idf['condition_number']:.3g}, regularisation {idf['regularisation']:g}",
+            f"  determined coefficients: {int(np.sum(idf['determined']))} of {idf['n_params']}",
+        ]
+        order = np.argsort(-np.abs(self.theta / np.where(self.standard_errors > 0, self.standard_errors, np.inf)))
+        shown = [i for i in order if idf["determined"][i]][:8]
+        for i in shown:
+            se = self.standard_errors[i]
+            lines.append(f"    {self.names[i]:>22s} = {self.theta[i]: .6g}  +- {se:.3g}")
+        for w in self.warnings:
+            lines.append(f"  WARNING: {w}")
+        return "\n".join(lines)
+
+    def __str__(self) -> str:  # pragma: no cover - convenience
+        return self.report
+
+
+# ----------------------------------------------------------------------------- shared set-up
+def _prepare(model, test, modes, terms, conservative):
+    if not isinstance(model, rom.ModalROM):
+        raise TypeError(f"model must be a rom.ModalROM (linear part from the modal test), got {type(model).__name__}")
+    if not isinstance(test, StaticTest):
+        raise TypeError(f"test must be an identification.StaticTest, got {type(test).__name__}")
+    if isinstance(terms, str):
+        terms = (terms,)
+    terms = tuple(terms)
+    bad = [t for t in terms if t not in _TERMS]
+    if bad or len(set(terms)) != len(terms):
+        raise ValueError(f"terms must be a subset of {_TERMS} without repeats, got {terms}")
+    terms = tuple(t for t in _TERMS if t in terms)
+    test.check_dofs(model.dofs)
+    lin = model.linear()
+    if modes is not None:
+        modes = [int(m) for m in modes]
+        if not modes or len(set(modes)) != len(modes) or min(modes) < 0 or max(modes) >= model.n_modes:
+            raise ValueError(f"modes must be distinct 0-based mode indices in 0..{model.n_modes - 1}, got {modes}")
+        lin = rom.ModalROM(lin.omega[np.array(modes)], lin.zeta[np.array(modes)], lin.phi[:, np.array(modes)],
+                           lin.dofs, meta=lin.meta)
+    forces = test.force_matrix(lin.dofs)
+    omega = np.asarray(lin.omega)
+    p = forces @ np.asarray(lin.phi)
+    q_scale = np.max(np.abs(p), axis=0) / omega**2
+    top = np.max(q_scale) if q_scale.size else 0.0
+    if top <= 0:
+        raise ValueError("the static test loads excite none of the model's modes (phi^T F = 0 for every step)")
+    # A mode the loads do not reach directly moves only through couplings: give it a small scale.
+    q_scale = np.where(q_scale > 1e-6 * top, q_scale, 1e-2 * top)
+    par = _parameterisation(omega, q_scale, terms, conservative)
+    rows = np.array([lin.dof_index(d) for d in test.measured_dofs])
+    return lin, forces, p, q_scale, par, rows
+
+
+def _regularisation_vector(regularisation, n):
+    lam = np.asarray(regularisation, dtype=float)
+    if lam.ndim == 0:
+        lam = np.full(n, float(lam))
+    if lam.shape != (n,) or not np.all(np.isfinite(lam)) or np.any(lam < 0):
+        raise ValueError(f"regularisation must be a scalar >= 0 or an array of {n} values >= 0 (one per coefficient)")
+    return lam
+
+
+def _sigma_matrix(sigma, test):
+    n_m = len(test.measured_dofs)
+    y = test.displacement_matrix()
+    if sigma is None:
+        # relative misfit: each DOF normalised by its largest measured displacement
+        s = np.max(np.abs(y), axis=0)
+        s = np.where(s > 0, s, 1.0)
+        return np.broadcast_to(s, y.shape).copy(), False
+    s = np.asarray(sigma, dtype=float)
+    if s.ndim == 0:
+        s = np.full(n_m, float(s))
+    if isinstance(sigma, dict):
+        s = np.array([float(sigma[d]) for d in test.measured_dofs])
+    try:
+        s = np.broadcast_to(s, y.shape).copy()
+    except ValueError:
+        raise ValueError(f"sigma must be a scalar, one value per measured DOF ({n_m}) or shape {y.shape}, "
+                         f"got shape {np.shape(sigma)}") from None
+    if not np.all(np.isfinite(s)) or np.any(s <= 0):
+        raise ValueError("sigma (measurement standard deviation, m) must be finite and > 0")
+    return s, True
+
+
+def _check_counts(n_data, n_params, lam, method):
+    if n_params == 0:
+        raise ValueError("nothing to fit: terms is empty")
+    if n_data < n_params and not np.all(lam > 0):
+        raise ValueError(
+            f"the static test has {n_data} data (load steps x measured DOFs) but {n_params} unknown "
+            f"coefficients ({method}); the fit is underdetermined and would be arbitrary. Pass "
+            "regularisation=... (> 0, a prior toward zero), fewer modes (modes=...), fewer terms, "
+            "conservative=True, or a test with more load steps / load directions / measured DOFs"
+        )
+
+
+def _identifiability(jac, lam, par, test, n_data, method, extra=None):
+    """Singular values of the scaled data Jacobian, null-space participation of each coefficient."""
+    jac = np.asarray(jac)
+    s, v = (np.linalg.svd(jac, full_matrices=True)[1:]) if jac.size else (np.zeros(0), np.eye(par.size))
+    smax = s[0] if s.size else 0.0
+    tol = max(jac.shape) * np.finfo(float).eps * smax * 1e3
+    rank = int(np.sum(s > tol))
+    null = v[rank:].T  # (n_params, n_null)
+    participation = np.linalg.norm(null, axis=1) if null.size else np.zeros(par.size)
+    determined = participation < 0.1
+    cond = float(smax / s[rank - 1]) if rank else float("inf")
+    info = {
+        "method": method,
+        "terms": list(par.terms),
+        "conservative": par.conservative,
+        "n_steps": test.n_steps,
+        "n_measured": len(test.measured_dofs),
+        "n_load_directions": test.n_load_directions(),
+        "n_data": int(n_data),
+        "n_params": par.size,
+        "rank": rank,
+        "singular_values": s.tolist(),
+        "condition_number": cond,
+        "determined": determined.tolist(),
+        "null_space_participation": participation.tolist(),
+        "regularisation": float(np.max(lam)) if lam.size else 0.0,
+    }
+    if extra:
+        info.update(extra)
+    msgs = []
+    if rank < par.size:
+        fixed = "set by the regularisation toward zero" if np.all(lam > 0) else "arbitrary (minimum-norm choice)"
+        msgs.append(
+            f"the static test determines only {rank} of {par.size} coefficient combinations "
+            f"({info['n_measured']} measured DOF(s), {info['n_load_directions']} independent load direction(s), "
+            f"{info['n_steps']} load steps); {int(np.sum(~determined))} coefficient(s) are not determined by the data "
+            f"and are {fixed}. Use a test with more load directions / measured DOFs, or fewer modes/terms"
+        )
+    elif cond > 1e8:
+        msgs.append(f"the coefficients are poorly conditioned (condition number {cond:.3g}); standard errors are large")
+    return info, determined, msgs
+
+
+def _covariance(jac, lam, rss, n_data, absolute_sigma):
+    jac = np.asarray(jac)
+    h = jac.T @ jac + np.diag(lam)
+    h_inv = np.linalg.pinv(h, rcond=1e-14, hermitian=True)
+    if absolute_sigma:
+        s2 = 1.0
+    else:
+        dof_eff = n_data - float(np.trace(jac @ h_inv @ jac.T))
+        s2 = rss / dof_eff if dof_eff > 0.5 else np.nan
+    return s2 * h_inv
+
+
+def _finish(method, lin, par, theta_s, cov_s, test, forces, rows, lam, ident, msgs, solver, extra_meta):
+    a, b = par.coefficients(jnp.asarray(theta_s))
+    meta = lin.meta
+    model = rom.ModalROM(lin.omega, lin.zeta, lin.phi, lin.dofs, a, b, meta=meta)
+    q, info = solve_static(model, forces, throw=False, return_info=True)
+    conv = np.asarray(info["converged"])
+    if not np.all(conv):
+        bad = np.flatnonzero(~conv)
+        msgs.append(f"the identified ROM has no converged static equilibrium at load step(s) {bad.tolist()} "
+                    f"(relative residual up to {float(np.max(np.asarray(info['residual'])[bad])):.3g})")
+    q = np.asarray(q)
+    y_all = q @ np.asarray(lin.phi).T
+    pred = y_all[:, rows]
+    meas = test.displacement_matrix()
+    err = pred - meas
+    y_lin = (forces @ np.asarray(lin.phi) / np.asarray(lin.omega) ** 2) @ np.asarray(lin.phi)[rows].T
+    rms = float(np.sqrt(np.mean(err**2)))
+    rms_lin = float(np.sqrt(np.mean((y_lin - meas) ** 2)))
+    per_dof = {d: float(np.sqrt(np.mean(err[:, j] ** 2))) for j, d in enumerate(test.measured_dofs)}
+    theta = np.asarray(theta_s) * par.physical_scale
+    se = np.sqrt(np.clip(np.diag(cov_s), 0, None)) * par.physical_scale
+    se = np.where(np.isfinite(np.diag(cov_s)), se, np.nan)
+    cov = cov_s * np.outer(par.physical_scale, par.physical_scale)
+    validity = rom.validity_range(model, q=q, forces=forces, label=test.label or "static test")
+    record = {
+        "method": method,
+        "terms": list(par.terms),
+        "parameterisation": "potential" if par.conservative else "general",
+        "rms_m": rms,
+        "rms_linear_m": rms_lin,
+        "n_steps": test.n_steps,
+        "measured_dofs": list(test.measured_dofs),
+        "load_dofs": list(test.load_dofs),
+        "regularisation": ident["regularisation"],
+        "rank": ident["rank"],
+        "n_params": ident["n_params"],
+        "source": test.label or "static test",
+    }
+    record.update(extra_meta)
+    ident_meta = dict(meta.get("identification") or {})
+    ident_meta["static"] = record
+    model = model.with_meta(identification=ident_meta, validity=validity,
+                            **({"parameterisation": "potential"} if par.conservative else {}))
+    for m in msgs:
+        warnings.warn(m, UserWarning, stacklevel=3)
+    return StaticFit(model, method, rms, per_dof, rms_lin, pred, q, par.names, theta, se, cov, ident, test,
+                     msgs, solver)
+
+
+# ----------------------------------------------------------------------------- estimators
+def fit_static_direct(model: rom.ModalROM, test: StaticTest, *, terms: Sequence[str] = _TERMS,
+                      modes: Optional[Sequence[int]] = None, regularisation=0.0,
+                      conservative: bool = False) -> StaticFit:
+    """The papers' direct estimator (seed 000 eqs. 13-15).
+
+    q_i = phi_m^+ x_i (pseudo-inverse over the measured DOFs), then
+    gamma(q_i) = phi^T F_i - omega^2 q_i is solved for the coefficients by
+    linear least squares (rows scaled by the linear modal force at the test
+    amplitude, ridge ``regularisation`` on the scaled coefficients).  With fewer
+    measured DOFs than modes, q_i is only the minimum-norm guess and a warning
+    says so -- prefer :func:`fit_static_output_error` then.
+    ``modes``: 0-based indices of the modes of ``model`` to keep (default all).
+    """
+    lin, forces, p, q_scale, par, rows = _prepare(model, test, modes, terms, conservative)
+    lam = _regularisation_vector(regularisation, par.size)
+    n_data = test.n_steps * len(rows)
+    _check_counts(n_data, par.size, lam, "direct form")
+    msgs = []
+    phi = np.asarray(lin.phi)
+    phi_m = phi[rows]
+    if np.linalg.matrix_rank(phi_m) < lin.n_modes:
+        msgs.append(
+            f"q = phi^+ x is not unique: the {len(rows)} measured DOF(s) cannot separate {lin.n_modes} modes "
+            "(rank of phi at the measured DOFs is "
+            f"{np.linalg.matrix_rank(phi_m)}); the direct form uses the minimum-norm modal coordinates. "
+            "Prefer method='output-error'"
+        )
+    x = test.displacement_matrix()
+    q = x @ np.linalg.pinv(phi_m).T
+    omega = np.asarray(lin.omega)
+    g = p - omega**2 * q
+    f_scale = omega**2 * q_scale
+
+    def gamma_of_theta(theta, qi):
+        a, b = par.coefficients(theta)
+        return _residual(jnp.asarray(qi), jnp.zeros(lin.n_modes), a, b, jnp.zeros(lin.n_modes))
+
+    # gamma is linear in theta: its Jacobian is the design matrix (exact)
+    design = jax.vmap(lambda qi: jax.jacfwd(gamma_of_theta)(jnp.zeros(par.size), qi))(jnp.asarray(q))
+    design = np.asarray(design) / f_scale[None, :, None]
+    design = design.reshape(-1, par.size)
+    rhs = (g / f_scale[None, :]).ravel()
+    aug = np.vstack([design, np.diag(np.sqrt(lam))])
+    u, s, vt = np.linalg.svd(aug, full_matrices=False)
+    rhs_aug = np.concatenate([rhs, np.zeros(par.size)])
+    tol = max(aug.shape) * np.finfo(float).eps * (s[0] if s.size else 0.0) * 1e3
+    inv = np.where(s > tol, 1.0 / np.where(s > tol, s, 1.0), 0.0)
+    theta_s = vt.T @ (inv * (u.T @ rhs_aug))
+    ident, determined, more = _identifiability(design, lam, par, test, n_data, "direct")
+    msgs += more
+    rss = float(np.sum((design @ theta_s - rhs) ** 2))
+    cov_s = _covariance(design, lam, rss, design.shape[0], absolute_sigma=False)
+    return _finish("direct", lin, par, theta_s, cov_s, test, forces, rows, lam, ident, msgs,
+                   {"result": "successful", "steps": 1, "force_residual_rms": float(np.sqrt(rss / rhs.size))},
+                   {"q_scale": q_scale.tolist()})
+
+
+def fit_static_output_error(model: rom.ModalROM, test: StaticTest, *, terms: Sequence[str] = _TERMS,
+                            modes: Optional[Sequence[int]] = None, regularisation=0.0, sigma=None,
+                            conservative: bool = False, initial=None, rtol: float = 1e-10,
+                            atol: float = 1e-12, max_steps: int = 200) -> StaticFit:
+    """Output-error estimator: minimise sum(((y_ROM(F_i) - x_i) / sigma)^2) + sum(lambda * theta~^2).
+
+    y_ROM is the equilibrium of the ROM under the test loads (Newton with load
+    continuation, implicit-function-theorem derivative); the minimiser is
+    optimistix Levenberg-Marquardt.  ``sigma``: measurement standard deviation
+    (m; scalar, per measured DOF, a dict or per step).  Without it the misfit is
+    relative to each DOF's largest measured displacement and the covariance is
+    scaled by the residual variance (like ``scipy.optimize.curve_fit``).
+    ``regularisation``: weight of the zero-mean prior on the scaled
+    coefficients (scalar or one per coefficient).  ``initial``: scaled start
+    (array), "direct" (the direct estimate) or None (zeros = the linear ROM).
+    """
+    lin, forces, p, q_scale, par, rows = _prepare(model, test, modes, terms, conservative)
+    lam = _regularisation_vector(regularisation, par.size)
+    n_data = test.n_steps * len(rows)
+    _check_counts(n_data, par.size, lam, "output error")
+    sig, absolute = _sigma_matrix(sigma, test)
+    meas = jnp.asarray(test.displacement_matrix())
+    w = jnp.asarray(1.0 / sig)
+    p_j = jnp.asarray(p)
+    phi_m = lin.phi[rows]
+    sqrt_lam = jnp.asarray(np.sqrt(lam))
+    solve = _solver()
+
+    def data_residual(theta):
+        a, b = par.coefficients(theta)
+        q, _ = jax.vmap(solve, in_axes=(None, None, None, 0))(lin.omega, a, b, p_j)
+        return ((q @ phi_m.T - meas) * w).ravel()
+
+    def residual(theta, args):
+        return jnp.concatenate([data_residual(theta), sqrt_lam * theta])
+
+    if initial is None:
+        theta0 = np.zeros(par.size)
+    elif isinstance(initial, str) and initial == "direct":
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            d = fit_static_direct(model, test, terms=terms, modes=modes, regularisation=np.maximum(lam, 1e-12),
+                                  conservative=conservative)
+        theta0 = d.theta / par.physical_scale
+    else:
+        theta0 = np.asarray(initial, dtype=float)
+        if theta0.shape != (par.size,):
+            raise ValueError(f"initial must be 'direct', None or an array of {par.size} scaled coefficients")
+    solver = optx.LevenbergMarquardt(rtol=rtol, atol=atol)
+    sol = optx.least_squares(residual, solver, jnp.asarray(theta0), max_steps=max_steps, throw=False)
+    theta_s = np.asarray(sol.value)
+    msgs = []
+    result = "successful" if sol.result == optx.RESULTS.successful else str(sol.result)
+    if sol.result != optx.RESULTS.successful:
+        msgs.append(f"Levenberg-Marquardt stopped with {result} after {int(sol.stats['num_steps'])} steps "
+                    f"(max_steps={max_steps}); the coefficients are the last iterate")
+    jac = np.asarray(jax.jacfwd(data_residual)(jnp.asarray(theta_s)))
+    ident, determined, more = _identifiability(jac, lam, par, test, n_data, "output-error")
+    msgs += more
+    rss = float(np.sum(np.asarray(data_residual(jnp.asarray(theta_s))) ** 2))
+    cov_s = _covariance(jac, lam, rss, n_data, absolute)
+    return _finish("output-error", lin, par, theta_s, cov_s, test, forces, rows, lam, ident, msgs,
+                   {"result": result, "steps": int(sol.stats["num_steps"]), "weighted_rss": rss},
+                   {"q_scale": q_scale.tolist(), "sigma_given": bool(absolute)})
+
+
+def fit_static(model, test, method: str = "output-error", **kwargs) -> StaticFit:
+    """Dispatch to :func:`fit_static_direct` or :func:`fit_static_output_error`."""
+    if method == "direct":
+        kwargs.pop("sigma", None)
+        kwargs.pop("initial", None)
+        return fit_static_direct(model, test, **kwargs)
+    if method in ("output-error", "output_error"):
+        return fit_static_output_error(model, test, **kwargs)
+    raise ValueError(f"method must be 'direct' or 'output-error', got {method!r}")

@@ -1,0 +1,148 @@
+"""N-dimensional multilinear interpolation on a rectilinear grid (jit / vmap / grad-safe).
+
+The published aero look-up tables of seed 001 are "multi-dimensional look-up
+tables ... computed with a multi-linear interpolation" (section 4.1.2); this is
+that interpolation.  Outside the grid there is no silent extrapolation: every
+axis has an explicit edge policy,
+
+* ``"clamp"``: the query is held at the nearest edge value (the table's last
+  column is used; the derivative along that axis is zero out there);
+* ``"error"``: a query outside ``[axis[0], axis[-1]]`` raises -- a ``ValueError``
+  for concrete (non-traced) inputs, an ``eqx.error_if`` runtime error under jit.
+
+Exact on the grid points (the weight of the lower node is exactly 1 there) and
+linear along every axis between them.
+"""
+
+from __future__ import annotations
+
+from typing import Sequence
+
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+import numpy as np
+from jaxtyping import Array, Float
+
+EDGE_POLICIES = ("clamp", "error")
+
+
+def _is_concrete(x) -> bool:
+    return not isinstance(x, jax.core.Tracer)
+
+
+class Table(eqx.Module):
+    """Values on a rectilinear grid: ``values[i1, ..., id, *channels]`` at ``axes[k][ik]``.
+
+    Attributes:
+        axes: one strictly increasing 1-D array per dimension (at least 2 points).
+        values: shape ``(len(axes[0]), ..., len(axes[d-1]), *channels)``.
+        names: a name per axis (used in error messages), e.g. ``("q_psf", "alpha_deg")``.
+        edge: one policy for all axes or one per axis (``"clamp"`` / ``"error"``).
+    """
+
+    axes: tuple
+    values: Float[Array, "..."]
+    names: tuple[str, ...] = eqx.field(static=True)
+    edge: tuple[str, ...] = eqx.field(static=True)
+
+    def __init__(self, axes: Sequence, values, names: Sequence[str] | None = None, edge="clamp"):
+        axes = tuple(jnp.asarray(a, jnp.result_type(float)) for a in axes)
+        self.axes = axes
+        self.values = jnp.asarray(values, jnp.result_type(float))
+        self.names = tuple(names) if names is not None else tuple(f"x{k}" for k in range(len(axes)))
+        self.edge = (edge,) * len(axes) if isinstance(edge, str) else tuple(edge)
+
+    def __check_init__(self):
+        d = len(self.axes)
+        if d == 0:
+            raise ValueError("a Table needs at least one axis")
+        if len(self.names) != d or len(self.edge) != d:
+            raise ValueError(f"names and edge must give one entry per axis ({d}), got {self.names}, {self.edge}")
+        for pol in self.edge:
+            if pol not in EDGE_POLICIES:
+                raise ValueError(f"edge policy must be one of {EDGE_POLICIES}, got {pol!r}")
+        if self.values.ndim < d:
+            raise ValueError(f"values must have at least {d} dimensions (one per axis), got {self.values.shape}")
+        for k, a in enumerate(self.axes):
+            if a.ndim != 1 or a.shape[0] < 2:
+                raise ValueError(f"axis {self.names[k]!r} must be 1-D with at least 2 points, got shape {a.shape}")
+            if self.values.shape[k] != a.shape[0]:
+                raise ValueError(
+                    f"values dimension {k} has {self.values.shape[k]} entries but axis {self.names[k]!r} "
+                    f"has {a.shape[0]} points"
+                )
+            if _is_concrete(a) and not bool(np.all(np.diff(np.asarray(a)) > 0)):
+                raise ValueError(f"axis {self.names[k]!r} must be strictly increasing")
+
+    @property
+    def ndim(self) -> int:
+        return len(self.axes)
+
+    def with_edge(self, edge) -> "Table":
+        return Table(self.axes, self.values, self.names, edge)
+
+    def __call__(self, *coords):
+        return interpolate(self, *coords)
+
+
+def _check_range(table: Table, k: int, x):
+    lo, hi = table.axes[k][0], table.axes[k][-1]
+    bad = (x < lo) | (x > hi) | ~jnp.isfinite(x)
+    msg = (
+        f"{table.names[k]} outside the table range [{float(lo) if _is_concrete(lo) else lo}, "
+        f"{float(hi) if _is_concrete(hi) else hi}] (edge policy 'error')"
+    )
+    if _is_concrete(x) and _is_concrete(lo):
+        if bool(np.any(np.asarray(bad))):
+            raise ValueError(f"{msg}: got {np.asarray(x)}")
+        return x
+    return eqx.error_if(x, bad, msg)
+
+
+def interpolate(table: Table, *coords) -> Float[Array, "..."]:
+    """Multilinear value at one point (one scalar coordinate per axis).
+
+    Returns an array of the channel shape ``values.shape[d:]``.  Use ``jax.vmap``
+    for many points; gradients flow through the coordinates and the values.
+    """
+    d = table.ndim
+    if len(coords) != d:
+        raise ValueError(f"interpolate needs {d} coordinates {table.names}, got {len(coords)}")
+    idx, wts = [], []
+    for k, x in enumerate(coords):
+        axis = table.axes[k]
+        x = jnp.asarray(x, axis.dtype)
+        if x.ndim != 0:
+            raise ValueError(f"coordinate {table.names[k]!r} must be a scalar (vmap for many points), got {x.shape}")
+        if table.edge[k] == "error":
+            x = _check_range(table, k, x)
+        n = axis.shape[0]
+        i = jnp.clip(jnp.searchsorted(axis, x, side="right") - 1, 0, n - 2)
+        lo, hi = axis[i], axis[i + 1]
+        w = (x - lo) / (hi - lo)
+        w = jnp.clip(w, 0.0, 1.0)  # clamp (for "error" the range was checked: no-op)
+        idx.append(i)
+        wts.append(w)
+    out = jnp.zeros(table.values.shape[d:], table.values.dtype)
+    for corner in range(2**d):
+        weight = jnp.ones((), table.values.dtype)
+        index = []
+        for k in range(d):
+            upper = (corner >> k) & 1
+            index.append(idx[k] + upper)
+            weight = weight * (wts[k] if upper else 1.0 - wts[k])
+        out = out + weight * table.values[tuple(index)]
+    return out
+
+
+def interpolate_many(table: Table, points: Float[Array, "n d"]) -> Float[Array, "n ..."]:
+    """:func:`interpolate` at many points (rows of ``points``)."""
+    points = jnp.asarray(points)
+    if points.ndim != 2 or points.shape[1] != table.ndim:
+        raise ValueError(f"points must have shape (n, {table.ndim}) for axes {table.names}, got {points.shape}")
+    if table.edge.count("error") and _is_concrete(points):
+        for k in range(table.ndim):
+            if table.edge[k] == "error":
+                _check_range(table, k, points[:, k])
+    return jax.vmap(lambda p: interpolate(table, *[p[k] for k in range(table.ndim)]))(points)

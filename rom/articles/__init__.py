@@ -1,0 +1,1 @@
+"""rom.articles: virtual test articles (synthetic stand-ins for the papers' parts)."""

@@ -1,0 +1,103 @@
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+import rom
+
+
+def _model(l=3, n=2, seed=0):
+    rng = np.random.default_rng(seed)
+    return rom.ModalROM(
+        2 * np.pi * np.arange(1, l + 1) * 30.0,
+        np.full(l, 0.02),
+        rng.standard_normal((n, l)),
+        [f"d{i}:z" for i in range(n)],
+        rng.standard_normal((l, rom.n_quadratic(l))),
+        rng.standard_normal((l, rom.n_cubic(l))),
+    )
+
+
+def test_monomials_are_lexicographic():
+    assert rom.monomial_indices(3, 2).tolist() == [[0, 0], [0, 1], [0, 2], [1, 1], [1, 2], [2, 2]]
+    assert rom.monomial_indices(2, 3).tolist() == [[0, 0, 0], [0, 0, 1], [0, 1, 1], [1, 1, 1]]
+
+
+def test_gamma_matches_the_double_and_triple_sums_of_eq15():
+    m = _model()
+    q = jnp.array([0.3, -0.7, 1.1])
+    a, b = np.asarray(m.quadratic), np.asarray(m.cubic)
+    ref = np.zeros(3)
+    for r in range(3):
+        n = 0
+        for j in range(3):
+            for k in range(j, 3):
+                ref[r] += a[r, n] * q[j] * q[k]
+                n += 1
+        n = 0
+        for j in range(3):
+            for k in range(j, 3):
+                for mm in range(k, 3):
+                    ref[r] += b[r, n] * q[j] * q[k] * q[mm]
+                    n += 1
+    np.testing.assert_allclose(np.asarray(m.gamma(q)), ref, rtol=1e-13)
+
+
+def test_closed_form_jacobian_equals_autodiff():
+    m = _model(l=4, seed=2)
+    q = jnp.array([0.1, -0.4, 0.8, 0.3])
+    np.testing.assert_allclose(np.asarray(m.gamma_jacobian(q)), np.asarray(jax.jacfwd(m.gamma)(q)), rtol=1e-12, atol=1e-14)
+
+
+def test_potential_form_is_gradient_of_potential():
+    l = 3
+    rng = np.random.default_rng(5)
+    c = rng.standard_normal(rom.n_cubic(l))
+    d = rng.standard_normal(rom.n_quartic(l))
+    m = rom.ModalROM.from_potential(np.ones(l) * 100, np.zeros(l), np.eye(l), ["a", "b", "c"], c, d)
+    q = jnp.array([0.2, -0.5, 0.9])
+    grad_u = jax.grad(lambda x: rom.polynomial_potential(x, jnp.asarray(c), jnp.asarray(d)))(q)
+    np.testing.assert_allclose(np.asarray(m.gamma(q)), np.asarray(grad_u), rtol=1e-12)
+    assert rom.is_conservative(m.quadratic, m.cubic, l)
+    assert not rom.is_conservative(_model().quadratic, _model().cubic, 3)
+    assert m.meta["parameterisation"] == "potential"
+
+
+@pytest.mark.parametrize(
+    "change,match",
+    [
+        (dict(omega=[100.0, -1.0]), "omega"),
+        (dict(omega=[100.0, np.nan]), "omega"),
+        (dict(zeta=[0.02, -0.1]), "zeta"),
+        (dict(zeta=[0.02, 1.0]), "zeta"),
+        (dict(zeta=[0.02]), "zeta"),
+        (dict(phi=np.ones((2, 3))), "phi"),
+        (dict(dofs=["a"]), "dofs"),
+        (dict(dofs=["a", "a"]), "unique"),
+        (dict(quadratic=np.ones((2, 2))), "quadratic"),
+        (dict(cubic=np.ones((2, 5))), "cubic"),
+    ],
+)
+def test_bad_models_raise_value_error_naming_the_argument(change, match):
+    kw = dict(omega=[100.0, 200.0], zeta=[0.02, 0.02], phi=np.ones((2, 2)), dofs=["a", "b"])
+    kw.update(change)
+    with pytest.raises(ValueError, match=match):
+        rom.ModalROM(**kw)
+
+
+def test_dofs_must_be_strings_and_unknown_dof_is_named():
+    with pytest.raises(TypeError, match="dofs"):
+        rom.ModalROM([1.0], [0.0], [[1.0]], "a")
+    with pytest.raises(ValueError, match="unknown DOF 'x'"):
+        _model().dof_index("x")
+
+
+def test_float32_is_explicit_and_kept():
+    m64 = _model()
+    assert m64.omega.dtype == jnp.float64
+    m32 = m64.astype(jnp.float32)
+    assert m32.cubic.dtype == jnp.float32
+    r = rom.simulate(m32, jnp.zeros((20, 2), jnp.float32), 1e-4, q0=jnp.ones(3, jnp.float32) * 1e-4)
+    assert r.y.dtype == jnp.float32
+    r64 = rom.simulate(m64, jnp.zeros((20, 2)), 1e-4, q0=jnp.ones(3) * 1e-4)
+    np.testing.assert_allclose(np.asarray(r.y), np.asarray(r64.y), rtol=2e-4, atol=1e-9)
