@@ -1,3 +1,13 @@
 """identification: how models come from data (modal tests, static tests, recordings)."""
 
 import rom as _rom  # noqa: F401  (x64 and host devices first)
+from ._static_test import StaticTest, read_static_test, write_static_test  # noqa: E402
+from ._static_fit import StaticFit, fit_static, fit_static_direct, fit_static_output_error, solve_static, static_misfit  # noqa: E402
+from ._frf_estimation import FRFEstimate, estimate_frf, merge_frf  # noqa: E402
+from ._modal_tools import frf_correlation, frf_error, mac, modal_phase_collinearity, real_modes, synthesize_frf  # noqa: E402
+from ._plscf import NoStablePoleError, StabilisationDiagram, select_poles, select_poles_near, stabilisation_diagram  # noqa: E402
+from ._lsfd import LSFDResult, lsfd  # noqa: E402
+from ._modal_identification import ModalResult, identify_modal  # noqa: E402
+from ._uff import read_uff_frf, write_uff_frf, write_uff_modes  # noqa: E402
+from ._modal_plots import plot_frf_fit, plot_mac, plot_stabilisation  # noqa: E402
+from ._static_plots import plot_static_fit  # noqa: E402

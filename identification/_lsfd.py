@@ -43,42 +43,78 @@ class LSFDResult:
     rank_one_error: np.ndarray  # (l,) ||A_r - psi l^T|| / ||A_r||: how well one shape explains A_r
 
 
-def lsfd(frf: FRFData, poles, fmin=None, fmax=None, lower_residual=True, upper_residual=True) -> LSFDResult:
-    """Residues, residuals and mode shapes for the upper-half-plane ``poles`` (rad/s) in [fmin, fmax]."""
+def _design(freq_hz, poles, kind, lower_residual, upper_residual):
+    """Complex basis columns (F, l) for the residues of ``poles`` and the residual columns (F, n_res)."""
+    iw = 2j * np.pi * np.asarray(freq_hz)
+    k = kind_power(kind)
+    b = 1 / (iw[:, None] - poles[None, :])
+    c = 1 / (iw[:, None] - poles.conj()[None, :])
+    res_cols = []
+    if lower_residual:
+        res_cols.append(1 / iw**2)
+    if upper_residual:
+        res_cols.append(np.ones_like(iw))
+    res = (np.stack(res_cols, axis=1) if res_cols else np.zeros((iw.size, 0))) * (iw**k)[:, None]
+    return b * (iw**k)[:, None], c * (iw**k)[:, None], res
+
+
+def _solve_real(a, rhs):
+    """Real least squares for complex equations a x = rhs, x real (column-scaled for conditioning)."""
+    ar = np.concatenate([a.real, a.imag])
+    scale = np.linalg.norm(ar, axis=0)
+    scale = np.where(scale > 0, scale, 1.0)
+    rr = np.concatenate([rhs.real, rhs.imag])
+    return np.linalg.lstsq(ar / scale, rr, rcond=None)[0] / scale[:, None]
+
+
+def lsfd(frf: FRFData, poles, fmin=None, fmax=None, lower_residual=True, upper_residual=True,
+         participation=None) -> LSFDResult:
+    """Residues, residuals and mode shapes for the upper-half-plane ``poles`` (rad/s) in [fmin, fmax].
+
+    With ``participation`` (l, n_in) (the pLSCF participation vectors) the
+    residues are constrained to ``R_r = psi_r l_r^T`` (poly-reference LSFD: only
+    the shapes are unknown, which keeps closely spaced modes apart); without it
+    every FRF gets free complex residues that are split by SVD afterwards.
+    """
     poles = np.atleast_1d(np.asarray(poles, dtype=complex))
     if poles.ndim != 1 or poles.size == 0:
         raise ValueError("poles must be a non-empty 1-D array of continuous-time poles (rad/s)")
     if np.any(poles.imag <= 0) or not np.all(np.isfinite(poles)):
         raise ValueError("poles must be finite with positive imaginary part (one per mode)")
     band = frf.band(fmin, fmax)
-    iw = 2j * np.pi * band.freq
-    k = kind_power(band.kind)
     n_o, n_i, n_f = band.frf.shape
-    b = 1 / (iw[:, None] - poles[None, :])
-    c = 1 / (iw[:, None] - poles.conj()[None, :])
-    cols = [b + c, 1j * (b - c)]  # coefficients of Re R and Im R
-    if lower_residual:
-        cols.append((1 / iw**2)[:, None])
-    if upper_residual:
-        cols.append(np.ones((n_f, 1)))
-    a = np.concatenate(cols, axis=1) * (iw**k)[:, None]
-    n_par = a.shape[1]
-    if 2 * n_f < n_par:
-        raise ValueError(f"{n_f} frequency lines are too few for {poles.size} poles and the residual terms")
-    ar = np.concatenate([a.real, a.imag])
-    scale = np.linalg.norm(ar, axis=0)
-    rhs = band.frf.reshape(n_o * n_i, n_f).T
-    rhs = np.concatenate([rhs.real, rhs.imag])
-    x = np.linalg.lstsq(ar / scale, rhs, rcond=None)[0] / scale[:, None]
     l = poles.size
-    residues = (x[:l] + 1j * x[l : 2 * l]).reshape(l, n_o, n_i)
-    pos = 2 * l
+    b, c, res = _design(band.freq, poles, band.kind, lower_residual, upper_residual)
+    n_res = res.shape[1]
+    if participation is None:
+        a = np.concatenate([b + c, 1j * (b - c), res], axis=1)  # Re R, Im R, residuals
+        if 2 * n_f < a.shape[1]:
+            raise ValueError(f"{n_f} frequency lines are too few for {l} poles and the residual terms")
+        x = _solve_real(a, band.frf.reshape(n_o * n_i, n_f).T)
+        residues = (x[:l] + 1j * x[l : 2 * l]).reshape(l, n_o, n_i)
+        resid = x[2 * l :].reshape(n_res, n_o, n_i)
+    else:
+        lp = np.asarray(participation, dtype=complex)
+        if lp.shape != (l, n_i):
+            raise ValueError(f"participation must have shape (n_modes={l}, n_in={n_i}), got {lp.shape}")
+        # rows: (input i, line f); unknowns: Re psi_r, Im psi_r, then residuals per input
+        bl = b[None, :, :] * lp.T[:, None, :]  # (n_i, F, l)
+        cl = c[None, :, :] * lp.conj().T[:, None, :]
+        blocks = [bl + cl, 1j * (bl - cl)]
+        eye = np.eye(n_i)[:, None, :, None] * res[None, :, None, :]  # (n_i, F, n_i, n_res)
+        a = np.concatenate(blocks + [eye.reshape(n_i, n_f, n_i * n_res)], axis=2).reshape(n_i * n_f, -1)
+        rhs = np.transpose(band.frf, (1, 2, 0)).reshape(n_i * n_f, n_o)
+        x = _solve_real(a, rhs)
+        psi = (x[:l] + 1j * x[l : 2 * l]).T  # (n_o, l)
+        residues = np.einsum("or,ri->roi", psi, lp)
+        resid = x[2 * l :].reshape(n_i, n_res, n_o).transpose(1, 2, 0)
+    pos = 0
     lower = upper = None
     if lower_residual:
-        lower = x[pos].reshape(n_o, n_i)
+        lower = resid[pos]
         pos += 1
     if upper_residual:
-        upper = x[pos].reshape(n_o, n_i)
+        upper = resid[pos]
     shapes, part, massn, drive, r1 = shapes_from_residues(residues, poles, band.outputs, band.inputs)
     return LSFDResult(residues, lower, upper, shapes, part, massn, drive, r1)
 

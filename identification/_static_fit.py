@@ -28,6 +28,7 @@ import warnings
 from dataclasses import dataclass, field
 from typing import Any, Optional, Sequence
 
+import equinox as eqx
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -35,6 +36,7 @@ import optimistix as optx
 
 import rom
 from rom import _polynomial as poly
+from rom._validity import validity_range
 
 from ._static_test import StaticTest
 
@@ -144,6 +146,7 @@ def _solver(tol=1e-12, max_iterations=60, steps=4):
     return _SOLVERS[key]
 
 
+@eqx.filter_jit
 def _equilibria(model: rom.ModalROM, modal_loads, implicit=True, unrolled_iterations=30):
     p = jnp.atleast_2d(modal_loads)
     if implicit:
@@ -174,7 +177,7 @@ def solve_static(model: rom.ModalROM, forces, *, implicit: bool = True, unrolled
     single = forces.ndim == 1
     p = model.modal_load(jnp.atleast_2d(forces))
     q, its = _equilibria(model, p, implicit, unrolled_iterations)
-    rel = _relative_residual(model, q, p)
+    rel = _relative_residual_jit(model, q, p)
     converged = rel <= rtol
     if throw and not isinstance(rel, jax.core.Tracer):
         bad = np.flatnonzero(~np.asarray(converged))
@@ -196,6 +199,9 @@ def _relative_residual(model, q, p):
     r = jax.vmap(lambda qi, pi: _residual(qi, model.omega, model.quadratic, model.cubic, pi))(q, p)
     scale = jnp.max(jnp.abs(p), axis=-1) + jnp.max(model.omega**2 * jnp.abs(q), axis=-1) + 1e-300
     return jnp.max(jnp.abs(r), axis=-1) / scale
+
+
+_relative_residual_jit = eqx.filter_jit(_relative_residual)
 
 
 def static_misfit(model: rom.ModalROM, test: StaticTest, sigma=None):
@@ -503,7 +509,7 @@ def _finish(method, lin, par, theta_s, cov_s, test, forces, rows, lam, ident, ms
     se = np.sqrt(np.clip(np.diag(cov_s), 0, None)) * par.physical_scale
     se = np.where(np.isfinite(np.diag(cov_s)), se, np.nan)
     cov = cov_s * np.outer(par.physical_scale, par.physical_scale)
-    validity = rom.validity_range(model, q=q, forces=forces, label=test.label or "static test")
+    validity = validity_range(model, q=q, forces=forces, label=test.label or "static test")
     record = {
         "method": method,
         "terms": list(par.terms),
@@ -643,10 +649,11 @@ def fit_static_output_error(model: rom.ModalROM, test: StaticTest, *, terms: Seq
     if sol.result != optx.RESULTS.successful:
         msgs.append(f"Levenberg-Marquardt stopped with {result} after {int(sol.stats['num_steps'])} steps "
                     f"(max_steps={max_steps}); the coefficients are the last iterate")
-    jac = np.asarray(jax.jacfwd(data_residual)(jnp.asarray(theta_s)))
+    res_final, jac = jax.jit(lambda th: (data_residual(th), jax.jacfwd(data_residual)(th)))(jnp.asarray(theta_s))
+    jac = np.asarray(jac)
     ident, determined, more = _identifiability(jac, lam, par, test, n_data, "output-error")
     msgs += more
-    rss = float(np.sum(np.asarray(data_residual(jnp.asarray(theta_s))) ** 2))
+    rss = float(np.sum(np.asarray(res_final) ** 2))
     cov_s = _covariance(jac, lam, rss, n_data, absolute)
     return _finish("output-error", lin, par, theta_s, cov_s, test, forces, rows, lam, ident, msgs,
                    {"result": result, "steps": int(sol.stats["num_steps"]), "weighted_rss": rss},

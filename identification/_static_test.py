@@ -74,16 +74,31 @@ class StaticTest:
         self._warn_non_monotonic()
 
     def _warn_non_monotonic(self):
-        x = self.load_axis()
-        steps = np.diff(x)
-        if steps.size and not (np.all(steps > 0) or np.all(steps < 0)):
-            warnings.warn(
-                "static test loads are not monotonic (load steps "
-                f"{np.round(x, 6).tolist()}); this is allowed (e.g. loading and unloading), but hysteresis "
-                "or a different equilibrium branch cannot be represented by the ROM",
-                UserWarning,
-                stacklevel=3,
-            )
+        """Within each load direction (steps with parallel force vectors) the amplitude should not reverse."""
+        f = np.stack(list(self.loads.values()), axis=1)
+        norms = np.linalg.norm(f, axis=1)
+        groups: list[tuple[np.ndarray, list[float]]] = []
+        for fi, ni in zip(f, norms):
+            if ni == 0:
+                continue
+            u = fi / ni
+            for ref, amps in groups:
+                c = float(u @ ref)
+                if abs(abs(c) - 1.0) < 1e-9:
+                    amps.append(np.sign(c) * ni)
+                    break
+            else:
+                groups.append((u, [ni]))
+        for ref, amps in groups:
+            steps = np.diff(amps)
+            if steps.size and not (np.all(steps > 0) or np.all(steps < 0)):
+                warnings.warn(
+                    f"static test loads are not monotonic along one load direction (amplitudes "
+                    f"{np.round(amps, 6).tolist()} N); this is allowed (e.g. loading and unloading), but "
+                    "hysteresis or a different equilibrium branch cannot be represented by the ROM",
+                    UserWarning,
+                    stacklevel=3,
+                )
 
     # -- construction ---------------------------------------------------------
     @classmethod

@@ -43,8 +43,10 @@ def integrate(
     term: AbstractModalTerm,
     solver: AbstractModalSolver | None = None,
     *,
-    loads,
+    loads=None,
     dt_save,
+    load_fn=None,
+    n_save: int | None = None,
     q0=None,
     v0=None,
     substeps: int = 1,
@@ -56,46 +58,67 @@ def integrate(
 ) -> Solution:
     """Integrate q'' + 2 zeta omega q' + omega^2 q = p(t) + term.force(t, q, args).
 
-    ``loads`` holds the modal load p at the save times t0 + k dt_save
-    (k = 0..T-1), linear in between; each save interval is split into
-    ``substeps`` steps of dt = dt_save / substeps.  Returns q, v at the save
-    times and per-interval solver diagnostics.  With ``throw=True`` a failed
-    solve raises (also under jit); with ``throw=False`` it is reported in
-    ``Solution.result`` / ``first_failure`` and the state is left as computed.
-    ``checkpoint`` rematerialises each step in reverse mode (saving only the
-    Newton solutions) so memory does not grow with the Newton iterations.
+    The known modal load p is either ``loads``, samples at the save times
+    t0 + k dt_save (k = 0..T-1) taken as linear in between (the papers'
+    assumption, for which the linear step is exact), or ``load_fn(t, args)``, a
+    function evaluated wherever the solver needs it (with ``n_save`` = T; use
+    it for smooth loads with the fourth-order solver).  Each save interval is
+    split into ``substeps`` steps of dt = dt_save / substeps.
+
+    Returns q, v at the save times and per-interval solver diagnostics.  With
+    ``throw=True`` a failed solve raises (also under jit); with ``throw=False``
+    it is reported in ``Solution.result`` / ``first_failure``.  ``checkpoint``
+    rematerialises each step in reverse mode, saving only the Newton
+    solutions, so memory does not grow with the Newton iterations.
     """
     solver = CacciolaMuscolino() if solver is None else solver
-    loads = jnp.asarray(loads)
-    dtype = jnp.result_type(term.omega.dtype, loads.dtype)
     n_modes = term.omega.shape[-1]
+    if (loads is None) == (load_fn is None):
+        raise ValueError("give exactly one of loads (samples, shape (T, l)) or load_fn (callable t, args -> (l,))")
+    if load_fn is not None:
+        if n_save is None or int(n_save) < 2:
+            raise ValueError(f"n_save must be an integer >= 2 with load_fn, got {n_save!r}")
+        dtype = jnp.result_type(term.omega.dtype)
+        n_total = int(n_save)
+        sample_loads = jnp.zeros((2, n_modes), dtype)  # for the shape checks only
+    else:
+        loads = jnp.asarray(loads)
+        dtype = jnp.result_type(term.omega.dtype, loads.dtype)
+        loads = loads.astype(dtype)
+        n_total = loads.shape[0]
+        sample_loads = loads
     q0 = jnp.zeros(n_modes, dtype) if q0 is None else jnp.asarray(q0, dtype)
     v0 = jnp.zeros(n_modes, dtype) if v0 is None else jnp.asarray(v0, dtype)
-    loads = loads.astype(dtype)
-    _check_inputs(term, q0, v0, loads, dt_save, substeps)
-    dt = jnp.asarray(dt_save, dtype) / substeps
+    _check_inputs(term, q0, v0, sample_loads, dt_save, substeps)
+    dt_save_arr = jnp.asarray(dt_save, dtype)
+    dt = dt_save_arr / substeps
     t0 = jnp.asarray(t0, dtype)
     coeffs = solver.init(term, dt)
-    n_intervals = loads.shape[0] - 1
+    n_intervals = n_total - 1
 
-    def substep(carry, i, p_start, p_end, t_start):
+    def substep(carry, i, t_start, p_start, p_end):
         q, v = carry
-        frac0 = (i / substeps).astype(dtype)
-        frac1 = ((i + 1) / substeps).astype(dtype)
-        pa = p_start + frac0 * (p_end - p_start)
-        pb = p_start + frac1 * (p_end - p_start)
-        q1, v1, stats = solver.step(term, coeffs, t_start + i.astype(dtype) * dt, dt, q, v, pa, pb, args)
+        if load_fn is None:
+            def p_of_t(t):
+                frac = (t - t_start) / dt_save_arr
+                return p_start + frac * (p_end - p_start)
+        else:
+            def p_of_t(t):
+                return jnp.asarray(load_fn(t, args), dtype)
+        q1, v1, stats = solver.step_with_load(
+            term, coeffs, t_start + i.astype(dtype) * dt, dt, q, v, p_of_t, args
+        )
         return (q1, v1), stats
 
     if checkpoint:
         policy = jax.checkpoint_policies.save_only_these_names("newton_solution")
-        substep = jax.checkpoint(substep, policy=policy, static_argnums=())
+        substep = jax.checkpoint(substep, policy=policy)
 
     def interval(carry, xs):
         k, p_start, p_end = xs
         t_start = t0 + k.astype(dtype) * dt_save_arr
         carry, stats = jax.lax.scan(
-            lambda c, i: substep(c, i, p_start, p_end, t_start), carry, jnp.arange(substeps)
+            lambda c, i: substep(c, i, t_start, p_start, p_end), carry, jnp.arange(substeps)
         )
         if progress:
             progress_callback(k, n_intervals)
@@ -105,11 +128,13 @@ def integrate(
         out = (q, v, jnp.max(stats.iterations), ok, jnp.max(stats.residual), finite)
         return carry, out
 
-    dt_save_arr = jnp.asarray(dt_save, dtype)
     ks = jnp.arange(n_intervals)
-    _, (qs, vs, its, conv, res, finite) = jax.lax.scan(
-        interval, (q0, v0), (ks, loads[:-1], loads[1:])
-    )
+    if load_fn is None:
+        xs = (ks, loads[:-1], loads[1:])
+    else:
+        empty = jnp.zeros((n_intervals, 0), dtype)
+        xs = (ks, empty, empty)
+    _, (qs, vs, its, conv, res, finite) = jax.lax.scan(interval, (q0, v0), xs)
     qs = jnp.concatenate([q0[None], qs])
     vs = jnp.concatenate([v0[None], vs])
     its = jnp.concatenate([jnp.zeros(1, its.dtype), its])
@@ -126,7 +151,7 @@ def integrate(
         RESULTS.where(first_nonfinite, RESULTS.nonfinite_state, RESULTS.newton_not_converged),
         RESULTS.successful,
     )
-    ts = t0 + jnp.arange(loads.shape[0], dtype=dtype) * dt_save_arr
+    ts = t0 + jnp.arange(n_total, dtype=dtype) * dt_save_arr
     sol = Solution(ts, qs, vs, its, conv, res, result, first.astype(jnp.int32))
     if throw:
         sol = result.error_if(sol, result != RESULTS.successful)

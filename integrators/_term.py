@@ -37,6 +37,15 @@ class AbstractModalTerm(eqx.Module):
     def is_linear(self) -> bool:
         return False
 
+    @property
+    def nonlinear_modes(self) -> tuple[int, ...] | None:
+        """Modes the force acts on and depends on (None: all).
+
+        A term whose force is zero outside these modes and depends only on their
+        q may say so: the implicit solve then has len(nonlinear_modes) unknowns.
+        """
+        return None
+
 
 class LinearModalTerm(AbstractModalTerm):
     """No state-dependent force: the transition-matrix step is then exact."""
@@ -56,11 +65,22 @@ class LinearModalTerm(AbstractModalTerm):
 
 
 class ModalTerm(AbstractModalTerm):
-    """A term from a plain function ``force_fn(t, q, args)``."""
+    """A term from a plain function ``force_fn(t, q, args)`` (optionally its Jacobian)."""
 
     omega: Float[Array, " l"]
     zeta: Float[Array, " l"]
     force_fn: Callable = eqx.field(static=True)
+    jacobian_fn: Callable | None = eqx.field(static=True, default=None)
+    acts_on: tuple[int, ...] | None = eqx.field(static=True, default=None)
 
     def force(self, t, q, args):
         return self.force_fn(t, q, args)
+
+    def jacobian(self, t, q, args):
+        if self.jacobian_fn is None:
+            return super().jacobian(t, q, args)
+        return self.jacobian_fn(t, q, args)
+
+    @property
+    def nonlinear_modes(self):
+        return self.acts_on

@@ -16,6 +16,7 @@ from ._io import FORMAT, Recording, load_model, model_from_dict, model_to_dict, 
 from ._model import ModalROM
 from ._polynomial import is_conservative, monomial_indices, n_cubic, n_quadratic, n_quartic, polynomial_potential
 from ._simulate import Response, ROMTerm, get_solver, simulate, simulate_many
+from ._validity import check_validity
 
 __all__ = [
     "AugmentedROM",
@@ -37,6 +38,7 @@ __all__ = [
     "Response",
     "ROMTerm",
     "atomic_write_bytes",
+    "check_validity",
     "seed_data",
     "atomic_write_text",
     "get_solver",
@@ -55,4 +57,42 @@ __all__ = [
     "simulate",
     "simulate_many",
     "write_recording",
+]
+
+# Landing-gear drop impact (issue 6).
+from ._tire import Tire, smooth_ramp
+from ._drop import (
+    PAPER_DROP_CASES,
+    DropCase,
+    DropResult,
+    DropRig,
+    DropSettings,
+    check_drop_validity,
+    default_drop_params,
+    drop_peak_outputs,
+    drop_test,
+    participation_from_article,
+    read_cases,
+    smooth_max,
+    stack_cases,
+    synthetic_gear_rom,
+)
+
+__all__ += [
+    "PAPER_DROP_CASES",
+    "DropCase",
+    "DropResult",
+    "DropRig",
+    "DropSettings",
+    "Tire",
+    "check_drop_validity",
+    "default_drop_params",
+    "drop_peak_outputs",
+    "drop_test",
+    "participation_from_article",
+    "read_cases",
+    "smooth_max",
+    "smooth_ramp",
+    "stack_cases",
+    "synthetic_gear_rom",
 ]

@@ -60,8 +60,9 @@ def _outside(name, values, lo, hi, margin, unit):
     if worst <= margin * size:
         return None
     side, value, bound = ("above", v_max, hi) if over >= under else ("below", v_min, lo)
-    return (f"{name} reaches {value:.4g} {unit}, {worst:.3g} {unit} {side} the identified range "
-            f"[{lo:.4g}, {hi:.4g}] {unit} ({100 * worst / size:.0f} % of its size)")
+    u = f" {unit}" if unit else ""
+    return (f"{name} reaches {value:.4g}{u}, {worst:.3g}{u} {side} the identified range "
+            f"[{lo:.4g}, {hi:.4g}]{u} ({100 * worst / size:.0f} % of its size)")
 
 
 def check_validity(model: ModalROM, history, kind: str = "auto", margin: float = 0.05,
@@ -115,7 +116,7 @@ def check_validity(model: ModalROM, history, kind: str = "auto", margin: float =
                 m = _outside(f"modal coordinate q{r + 1}", finite[:, r], validity["q_min"][r], validity["q_max"][r],
                              margin, "")
                 if m:
-                    msgs.append(m.replace("  ", " "))
+                    msgs.append(m)
             y = finite @ np.asarray(model.phi, dtype=float).T
         else:
             y = finite

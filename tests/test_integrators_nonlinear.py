@@ -171,3 +171,43 @@ def test_integrate_rejects_bad_input(kwargs, match):
     base.update(kwargs)
     with pytest.raises(ValueError, match=match):
         itg.integrate(rom.ROMTerm(_strong_rom()), **base)
+
+
+def test_reduced_newton_on_nonlinear_modes_equals_full_solve():
+    """A force on the first modes only: the l-unknown and the reduced Newton agree."""
+    model = _strong_rom()
+    w_all = jnp.concatenate([model.omega, 2 * jnp.pi * jnp.array([433.49, 1303.38])])
+    z_all = jnp.full(6, 0.02)
+
+    def force(t, q, args):
+        return jnp.concatenate([-model.gamma(q[:L]), jnp.zeros(2)])
+
+    loads = jnp.zeros((100, 6)).at[:, 0].set(60.0).at[:, 5].set(1e3)
+    full = itg.integrate(itg.ModalTerm(w_all, z_all, force), loads=loads, dt_save=2e-4)
+    reduced = itg.integrate(itg.ModalTerm(w_all, z_all, force, acts_on=tuple(range(L))), loads=loads, dt_save=2e-4)
+    np.testing.assert_allclose(np.asarray(reduced.q), np.asarray(full.q), rtol=1e-10, atol=1e-15)
+
+
+def test_load_function_keeps_fourth_order_for_smooth_loads():
+    model = _strong_rom()
+    w = 2 * jnp.pi * 40.0
+
+    def load(t, args):
+        return jnp.array([200.0, 0.0, 0.0, 0.0]) * jnp.sin(w * t)
+
+    def rhs(t, z, args):
+        q, v = z[:L], z[L:]
+        return jnp.concatenate([v, load(t, None) - 2 * model.zeta * model.omega * v - model.omega**2 * q - model.gamma(q)])
+
+    n_save, dt_save = 11, 2e-3
+    ts = jnp.linspace(0, (n_save - 1) * dt_save, n_save)
+    ref = diffrax.diffeqsolve(
+        diffrax.ODETerm(rhs), diffrax.Dopri8(), 0.0, ts[-1], 1e-5, jnp.zeros(2 * L), saveat=diffrax.SaveAt(ts=ts),
+        stepsize_controller=diffrax.PIDController(rtol=1e-12, atol=1e-16), max_steps=100000,
+    ).ys[:, :L]
+    errs = []
+    for s in (4, 8, 16):
+        sol = itg.integrate(rom.ROMTerm(model), itg.ETDRK4(), load_fn=load, n_save=n_save, dt_save=dt_save, substeps=s)
+        errs.append(float(jnp.max(jnp.abs(sol.q - ref)) / jnp.max(jnp.abs(ref))))
+    order = np.log2(errs[-2] / errs[-1])
+    assert order > 3.5, errs

@@ -21,8 +21,9 @@ class AbstractModalSolver(eqx.Module):
     """One step of a modal system whose linear part is propagated exactly.
 
     ``init`` builds the per-mode step coefficients once for a step size (they
-    depend on omega, zeta and dt only); ``step`` advances (q, v) from t0 to
-    t0 + dt under a load p that is linear between p0 and p1.
+    depend on omega, zeta and dt only).  ``step_with_load`` advances (q, v) from
+    t0 to t0 + dt under a known modal load ``load_fn(t)``; ``step`` is the same
+    for a load linear between p0 (at t0) and p1 (at t0 + dt).
     """
 
     order: ClassVar[int]
@@ -33,5 +34,14 @@ class AbstractModalSolver(eqx.Module):
         """Per-mode coefficients for step size dt."""
 
     @abc.abstractmethod
-    def step(self, term: AbstractModalTerm, coeffs, t0, dt, q0, v0, p0, p1, args):
+    def step_with_load(self, term: AbstractModalTerm, coeffs, t0, dt, q0, v0, load_fn, args):
         """Return (q1, v1, StepStats)."""
+
+    def step(self, term, coeffs, t0, dt, q0, v0, p0, p1, args):
+        """One step under a load linear between p0 and p1."""
+
+        def load_fn(t):
+            frac = (t - t0) / dt
+            return p0 + frac * (p1 - p0)
+
+        return self.step_with_load(term, coeffs, t0, dt, q0, v0, load_fn, args)

@@ -18,8 +18,10 @@ from typing import ClassVar
 import equinox as eqx
 import jax
 import jax.numpy as jnp
+import numpy as np
 from jax.ad_checkpoint import checkpoint_name
 
+from .._linalg import solve_small
 from .._transition import forcing_columns, transition_matrix
 from ._base import AbstractModalSolver, StepStats
 
@@ -53,9 +55,10 @@ class CacciolaMuscolino(AbstractModalSolver):
         g0 = cols[..., 0] - g1  # Gamma0 e2
         return theta, g0, g1
 
-    def step(self, term, coeffs, t0, dt, q0, v0, p0, p1, args):
+    def step_with_load(self, term, coeffs, t0, dt, q0, v0, load_fn, args):
         theta, g0, g1 = coeffs
         t1 = t0 + dt
+        p0, p1 = load_fn(t0), load_fn(t1)
         n0 = p0 + term.force(t0, q0, args)
         base_q = theta[:, 0, 0] * q0 + theta[:, 0, 1] * v0 + g0[:, 0] * n0 + g1[:, 0] * p1
         base_v = theta[:, 1, 0] * q0 + theta[:, 1, 1] * v0 + g0[:, 1] * n0 + g1[:, 1] * p1
@@ -69,10 +72,24 @@ class CacciolaMuscolino(AbstractModalSolver):
         def jac(q, gq, trm):
             return jnp.eye(q.shape[0], dtype=q.dtype) - gq[:, None] * trm.jacobian(t1, q, args)
 
+        # Only the modes the force acts on are implicit unknowns; the others are
+        # already final in base_q (their force is zero by the term's contract).
+        sub = term.nonlinear_modes
+        idx = np.arange(q0.shape[0]) if sub is None else np.asarray(sub)
+
+        def full_q(q_sub, bq):
+            return q_sub if sub is None else bq.at[idx].set(q_sub)
+
+        def residual(q_sub, bq, gq, trm):
+            return q_sub - bq[idx] - gq[idx] * trm.force(t1, full_q(q_sub, bq), args)[idx]
+
+        def jac(q_sub, bq, gq, trm):
+            j = trm.jacobian(t1, full_q(q_sub, bq), args)[np.ix_(idx, idx)]
+            return jnp.eye(idx.size, dtype=q_sub.dtype) - gq[idx][:, None] * j
+
         # Newton on frozen inputs: no derivative flows through the iterations.
         s_bq, s_gq, s_term = jax.lax.stop_gradient((base_q, g1[:, 0], term))
-        guess = s_bq + s_gq * jax.lax.stop_gradient(n0 - p0)
-
+        guess = (s_bq + s_gq * jax.lax.stop_gradient(n0 - p0))[idx]
         # A tolerance below the working precision could never be met (float32 runs).
         rtol = max(self.rtol, 8 * float(jnp.finfo(q0.dtype).eps))
 
@@ -82,8 +99,7 @@ class CacciolaMuscolino(AbstractModalSolver):
 
         def body(carry):
             q, it, _ = carry
-            r = residual(q, s_bq, s_gq, s_term)
-            dq = jnp.linalg.solve(jac(q, s_gq, s_term), r)
+            dq = solve_small(jac(q, s_bq, s_gq, s_term), residual(q, s_bq, s_gq, s_term))
             q = q - dq
             done = jnp.linalg.norm(dq) <= self.atol + rtol * jnp.linalg.norm(q)
             return q, it + 1, done
@@ -94,9 +110,9 @@ class CacciolaMuscolino(AbstractModalSolver):
         q_star = checkpoint_name(q_star, "newton_solution")
         # Implicit function theorem: one Newton correction whose derivative is
         # -J^-1 dR/dparams; at the solution it leaves the value unchanged.
-        j_star = jax.lax.stop_gradient(jac(q_star, s_gq, s_term))
+        j_star = jax.lax.stop_gradient(jac(q_star, s_bq, s_gq, s_term))
         r_star = residual(q_star, base_q, g1[:, 0], term)
-        q1 = q_star - jnp.linalg.solve(j_star, r_star)
+        q1 = full_q(q_star - solve_small(j_star, r_star), base_q)
         res_norm = jnp.linalg.norm(jax.lax.stop_gradient(r_star))
         converged = converged & jnp.all(jnp.isfinite(q1))
         v1 = base_v + g1[:, 1] * term.force(t1, q1, args)

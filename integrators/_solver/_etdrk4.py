@@ -33,10 +33,10 @@ class ETDRK4(AbstractModalSolver):
         b4 = 4.0 * phi3 - phi2
         return full, half, c_half, b1, b2, b4
 
-    def step(self, term, coeffs, t0, dt, q0, v0, p0, p1, args):
+    def step_with_load(self, term, coeffs, t0, dt, q0, v0, load_fn, args):
         full, half, c_half, b1, b2, b4 = coeffs
-        p_mid = 0.5 * (p0 + p1)
         t_mid = t0 + 0.5 * dt
+        p0, p_mid, p1 = load_fn(t0), load_fn(t_mid), load_fn(t0 + dt)
 
         def prop(mat, q, v):
             return mat[:, 0, 0] * q + mat[:, 0, 1] * v, mat[:, 1, 0] * q + mat[:, 1, 1] * v

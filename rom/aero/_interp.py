@@ -109,7 +109,7 @@ def interpolate(table: Table, *coords) -> Float[Array, "..."]:
     d = table.ndim
     if len(coords) != d:
         raise ValueError(f"interpolate needs {d} coordinates {table.names}, got {len(coords)}")
-    idx, wts = [], []
+    out = table.values
     for k, x in enumerate(coords):
         axis = table.axes[k]
         x = jnp.asarray(x, axis.dtype)
@@ -117,23 +117,24 @@ def interpolate(table: Table, *coords) -> Float[Array, "..."]:
             raise ValueError(f"coordinate {table.names[k]!r} must be a scalar (vmap for many points), got {x.shape}")
         if table.edge[k] == "error":
             x = _check_range(table, k, x)
-        n = axis.shape[0]
-        i = jnp.clip(jnp.searchsorted(axis, x, side="right") - 1, 0, n - 2)
-        lo, hi = axis[i], axis[i + 1]
-        w = (x - lo) / (hi - lo)
-        w = jnp.clip(w, 0.0, 1.0)  # clamp (for "error" the range was checked: no-op)
-        idx.append(i)
-        wts.append(w)
-    out = jnp.zeros(table.values.shape[d:], table.values.dtype)
-    for corner in range(2**d):
-        weight = jnp.ones((), table.values.dtype)
-        index = []
-        for k in range(d):
-            upper = (corner >> k) & 1
-            index.append(idx[k] + upper)
-            weight = weight * (wts[k] if upper else 1.0 - wts[k])
-        out = out + weight * table.values[tuple(index)]
+        out = jnp.tensordot(hat_weights(axis, x), out, axes=(0, 0))
     return out
+
+
+def hat_weights(axis, x):
+    """Weights of the piecewise-linear "hat" basis of ``axis`` at x (x clamped to the axis range).
+
+    At most two neighbouring weights are non-zero and they sum to 1; on a grid
+    point the weight of that point is exactly 1.  A dense contraction with
+    these weights is the multilinear interpolation, with no gathers (cheap to
+    compile, vmap- and grad-friendly).
+    """
+    x = jnp.clip(x, axis[0], axis[-1])
+    left = jnp.concatenate([axis[:1] - 1.0, axis[:-1]])
+    right = jnp.concatenate([axis[1:], axis[-1:] + 1.0])
+    rising = (x - left) / (axis - left)
+    falling = (right - x) / (right - axis)
+    return jnp.clip(jnp.minimum(rising, falling), 0.0, 1.0)
 
 
 def interpolate_many(table: Table, points: Float[Array, "n d"]) -> Float[Array, "n ..."]:

@@ -240,19 +240,16 @@ def _newton(model, f, u0, max_iter, rtol):
     scale = jnp.maximum(jnp.linalg.norm(f), 1e-6)
 
     def cond(state):
-        u, it, res, du = state
-        return (it < max_iter) & ((res > rtol * scale) | (du > 1e-10))
+        _, it, res = state
+        return (it < max_iter) & (res > rtol * scale)
 
     def body(state):
-        u, it, _, _ = state
-        r = model.internal_force(u) - f
-        step = jnp.linalg.solve(model.tangent_stiffness(u), -r)
-        u = u + step
-        res = jnp.linalg.norm(model.internal_force(u) - f)
-        return u, it + 1, res, jnp.linalg.norm(step) / jnp.maximum(jnp.linalg.norm(u), 1e-9)
+        u, it, _ = state
+        u = u - jnp.linalg.solve(model.tangent_stiffness(u), model.internal_force(u) - f)
+        return u, it + 1, jnp.linalg.norm(model.internal_force(u) - f)
 
     res0 = jnp.linalg.norm(model.internal_force(u0) - f)
-    u, it, res, _ = jax.lax.while_loop(cond, body, (u0, 0, res0, jnp.inf))
+    u, it, res = jax.lax.while_loop(cond, body, (u0, 0, res0))
     return u, it, res, res <= rtol * scale * 10
 
 

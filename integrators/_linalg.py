@@ -1,0 +1,36 @@
+"""Small dense solves written as straight-line array code.
+
+Under ``vmap`` over thousands of cases, ``jnp.linalg.solve`` on tiny (l <= 8)
+systems becomes one LAPACK call per case; unrolled Gaussian elimination is plain
+elementwise work that XLA vectorises across the batch.  The Newton matrices
+I - Gamma1 J are close to the identity for any sensible step, so elimination
+without pivoting is safe there; larger systems fall back to LAPACK.
+"""
+
+from __future__ import annotations
+
+import jax.numpy as jnp
+
+UNROLL_MAX = 8
+
+
+def solve_small(a, b):
+    """Solve a x = b for a (n, n), b (n,); unrolled for n <= UNROLL_MAX."""
+    n = a.shape[-1]
+    if n > UNROLL_MAX:
+        return jnp.linalg.solve(a, b)
+    rows = [a[i] for i in range(n)]
+    rhs = [b[i] for i in range(n)]
+    for k in range(n):
+        inv = 1.0 / rows[k][k]
+        for i in range(k + 1, n):
+            f = rows[i][k] * inv
+            rows[i] = rows[i] - f * rows[k]
+            rhs[i] = rhs[i] - f * rhs[k]
+    x = [None] * n
+    for i in reversed(range(n)):
+        acc = rhs[i]
+        for j in range(i + 1, n):
+            acc = acc - rows[i][j] * x[j]
+        x[i] = acc / rows[i][i]
+    return jnp.stack(x)

@@ -1,0 +1,697 @@
+"""Longitudinal flight of the UAV with the flexible composite wing (seed 001, section 4).
+
+Rigid body (earth frame X forward, H up; body axes x forward, z up; pitch
+theta and pitch rate q nose-up positive), state ``[X, H, u, w, theta, q]``:
+
+    u' = Fx/m - g sin(theta) + w q        X' = u cos(theta) - w sin(theta)
+    w' = Fz/m - g cos(theta) - u q        H' = u sin(theta) + w cos(theta)
+    theta' = q                            q' = M / Iyy
+
+integrated by classical RK4 (as in the paper).  Forces: both half-wings by
+strips (:mod:`rom.aero._strip`) from the (stand-in) tables, a horizontal tail
+with elevator and downwash, fuselage drag, thrust along the body axis.  The
+UAV data (160 kg, Iyy, tail, thrust) are stand-in values for a 160 kg UAV --
+the seed publishes only the mass and the maximum speed.
+
+Fluid-structure coupling per time step t_k -> t_k+1 (the paper's steps 1-6,
+Fig. 14): the unknown is the wing state s = (q, q') at t_k+1.  For a guess s,
+(1) the rigid body is advanced by RK4 with the wing state linear in time
+between s_k and s; (2) the aerodynamic loads at t_k+1 are computed from the
+new flight state and the wing deformation s (twist, bending slope, plunge
+rate); (3) the nonlinear wing ROM is advanced by the transition-matrix
+(Cacciola-Muscolino) step under loads linear between p_k and p_k+1 (its own
+Newton on the cubic stiffness); (4-5) the new wing deflections go back to the
+fluid.  The loop is a (chord-)Newton iteration on s - G(s) = 0 with the
+Jacobian of G taken once per step (forward mode), inside ``lax.while_loop``,
+until ||dq|| <= atol + rtol ||q|| (the paper's CRIT, eq. 21); the number of
+iterations and the convergence flag are reported every step.  (6) The
+converged loads are the loads at t_k+1 for the next step.  Without this
+implicit treatment the strong aerodynamic damping of the light wing (modal
+damping ~ rho V S CL_alpha / m_modal) makes a plain fixed-point iteration
+diverge at flight step sizes.  Derivatives (``differentiable=True``) use the
+implicit-function theorem on the converged state, never the iterations.
+"""
+
+from __future__ import annotations
+
+from typing import Any, Optional
+
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+import numpy as np
+from jaxtyping import Array, Float
+
+import integrators as itg
+
+from ._model import ModalROM
+from ._simulate import ROMTerm
+from .aero import AeroTables, StripModel, WingPlanform, naca4415_standin_tables, strip_loads, strip_model
+from .aero._strip import dof_forces
+
+G0 = 9.80665
+
+
+def isa_density(h):
+    """ISA troposphere density (kg/m^3) at geometric altitude h (m)."""
+    return 1.225 * (1.0 - 2.25577e-5 * h) ** 4.2559
+
+
+class Aircraft(eqx.Module):
+    """Stand-in 160 kg UAV (seed 001: max weight 160 kg, max speed 370 km/h)."""
+
+    mass_kg: float = 160.0
+    iyy_kg_m2: float = 60.0
+    x_wing_m: float = -0.03  # wing quarter chord relative to the cg (forward +)
+    x_tail_m: float = -2.0
+    tail_area_m2: float = 0.30
+    tail_lift_slope: float = 3.8  # per rad
+    tail_efficiency: float = 0.9
+    tail_incidence_deg: float = -1.0
+    downwash_slope: float = 0.35
+    elevator_effectiveness: float = 0.45
+    elevator_limit_deg: float = 25.0
+    body_cd0: float = 0.022  # fuselage + interference, on the wing area
+    tail_cd0: float = 0.010
+    thrust_max_n: float = 1800.0
+
+    def __check_init__(self):
+        for name in ("mass_kg", "iyy_kg_m2", "tail_area_m2", "thrust_max_n"):
+            if not float(getattr(self, name)) > 0:
+                raise ValueError(f"Aircraft.{name} must be > 0, got {getattr(self, name)}")
+
+
+class Loads(eqx.Module):
+    """Aerodynamic/propulsive loads and flow quantities at one instant."""
+
+    fx: Any
+    fz: Any
+    moment: Any
+    airspeed: Any
+    alpha: Any  # rad, rigid-body angle of attack at the wing
+    qbar: Any
+    load_factor: Any
+    wing_lift: Any  # N, one half-wing (the tested composite wing)
+    wing_drag: Any
+    wing_moment: Any  # N m, one half-wing, section moments about c/4
+    strip_fz: Any  # N, vertical strip loads on the ROM (aero + inertia relief)
+    dof_force: Any  # N / N m at the ROM DOFs
+    modal_load: Any
+
+
+class FlightSystem(eqx.Module):
+    """Aircraft + wing ROM (or rigid wing) + aero tables + coupling settings.
+
+    ``wing=None`` flies the rigid wing.  ``gust`` is any module with
+    ``vertical_velocity(x_earth)`` (m/s, up positive) or None.
+    """
+
+    aircraft: Aircraft
+    tables: AeroTables
+    strip: StripModel
+    wing: Optional[ModalROM]
+    strip_mass: Float[Array, " s"]
+    gust: Any = None
+    solver: itg.CacciolaMuscolino = itg.CacciolaMuscolino(rtol=1e-11, atol=1e-14, max_iterations=30)
+    rtol: float = 1e-9
+    atol: float = 1e-13
+    max_coupling_iterations: int = eqx.field(static=True, default=30)
+
+    @property
+    def rigid(self) -> bool:
+        return self.wing is None
+
+    @property
+    def n_modes(self) -> int:
+        return 0 if self.wing is None else self.wing.n_modes
+
+    # -- loads ----------------------------------------------------------------
+    def _gust(self, x):
+        if self.gust is None:
+            return jnp.zeros_like(x)
+        return self.gust.vertical_velocity(x)
+
+    def loads(self, rb, qw, vw, elevator, thrust) -> Loads:
+        ac = self.aircraft
+        X, H, u, w, th, qp = (rb[i] for i in range(6))
+        rho = isa_density(H)
+        c, s = jnp.cos(th), jnp.sin(th)
+        wg = self._gust(X + ac.x_wing_m * c)
+        ur, wr = u - wg * s, w - wg * c + qp * ac.x_wing_m
+        vel = jnp.sqrt(ur**2 + wr**2)
+        alpha = jnp.arctan2(-wr, ur)
+        qbar = 0.5 * rho * vel**2
+        if self.wing is None:
+            y_el = jnp.zeros(self.strip.twist_rows.shape[1], rb.dtype)
+            yd_el = y_el
+        else:
+            y_el = self.wing.displacement(qw)
+            yd_el = self.wing.displacement(vw)
+        sl = strip_loads(self.strip, self.tables, alpha, qbar, vel, y_el, yd_el)
+        ca, sa = jnp.cos(alpha), jnp.sin(alpha)
+        lift_v = sl.lift * jnp.cos(sl.slope)
+        fz_aero = lift_v * ca + sl.drag * sa
+        fx_w = 2.0 * (jnp.sum(lift_v) * sa - jnp.sum(sl.drag) * ca)
+        fz_w = 2.0 * jnp.sum(fz_aero)
+        m_w = 2.0 * jnp.sum(sl.pitch_moment) + ac.x_wing_m * fz_w
+        # horizontal tail: downwash from the wing angle, pitch-rate and gust at the tail
+        wgt = self._gust(X + ac.x_tail_m * c)
+        ut, wt = u - wgt * s, w - wgt * c + qp * ac.x_tail_m
+        flow_t = jnp.arctan2(-wt, ut)
+        eps = ac.downwash_slope * (alpha - jnp.radians(-4.0))
+        alpha_t = flow_t - eps + jnp.radians(ac.tail_incidence_deg)
+        cl_t = ac.tail_lift_slope * (alpha_t + ac.elevator_effectiveness * elevator)
+        qbar_t = 0.5 * rho * (ut**2 + wt**2) * ac.tail_efficiency
+        l_t = qbar_t * ac.tail_area_m2 * cl_t
+        d_t = qbar_t * ac.tail_area_m2 * (ac.tail_cd0 + cl_t**2 / (np.pi * 4.0 * 0.8))
+        fx_t = l_t * jnp.sin(flow_t) - d_t * jnp.cos(flow_t)
+        fz_t = l_t * jnp.cos(flow_t) + d_t * jnp.sin(flow_t)
+        s_ref = 2.0 * self.strip.half_area
+        d_b = qbar * s_ref * ac.body_cd0
+        fx = fx_w + fx_t - d_b * ca + thrust
+        fz = fz_w + fz_t + d_b * sa
+        moment = m_w + ac.x_tail_m * fz_t
+        n_z = fz / (ac.mass_kg * G0)
+        strip_fz = fz_aero - self.strip_mass * n_z * G0
+        f_dof = dof_forces(self.strip, strip_fz, sl.torsion)
+        p = jnp.zeros((0,), rb.dtype) if self.wing is None else self.wing.modal_load(f_dof)
+        return Loads(fx, fz, moment, vel, alpha, qbar, n_z, jnp.sum(lift_v), jnp.sum(sl.drag),
+                     jnp.sum(sl.pitch_moment), strip_fz, f_dof, p)
+
+    def rigid_body_rhs(self, rb, qw, vw, elevator, thrust):
+        ac = self.aircraft
+        ld = self.loads(rb, qw, vw, elevator, thrust)
+        X, H, u, w, th, qp = (rb[i] for i in range(6))
+        c, s = jnp.cos(th), jnp.sin(th)
+        du = ld.fx / ac.mass_kg - G0 * s + w * qp
+        dw = ld.fz / ac.mass_kg - G0 * c - u * qp
+        return jnp.stack([u * c - w * s, u * s + w * c, du, dw, qp, ld.moment / ac.iyy_kg_m2])
+
+    def wing_acceleration(self, qw, vw, p):
+        """q'' of the wing ROM under modal load p."""
+        m = self.wing
+        return p - 2 * m.zeta * m.omega * vw - m.static_force(qw)
+
+    def root_bending_moment(self, ld: Loads, qw, vw):
+        """Wing-root bending moment (N m) by force summation: aero + inertia (rigid and elastic)."""
+        y = self.strip.y
+        if self.wing is None:
+            return jnp.sum(y * ld.strip_fz)
+        acc = self.wing.displacement(self.wing_acceleration(qw, vw, ld.modal_load))
+        return jnp.sum(y * (ld.strip_fz - self.strip_mass * (self.strip.plunge_rows @ acc)))
+
+    def tip_deflection(self, qw):
+        if self.wing is None:
+            return jnp.zeros(())
+        return self.strip.tip_z_row @ self.wing.displacement(qw)
+
+
+def flight_system(
+    wing: Optional[ModalROM] = None,
+    *,
+    rigid: bool = False,
+    aircraft: Aircraft | None = None,
+    tables: AeroTables | None = None,
+    planform: WingPlanform | None = None,
+    wing_mass_kg: float | None = None,
+    gust=None,
+    rtol: float = 1e-9,
+    max_coupling_iterations: int = 30,
+) -> FlightSystem:
+    """Assemble a :class:`FlightSystem`; ``wing=None`` uses the stand-in wing ROM.
+
+    ``rigid=True`` flies the jig-shape (rigid) wing.  The wing mass for the
+    inertia relief comes from ``wing_mass_kg``, else ``wing.meta["wing_mass_kg"]``,
+    else 0.4 kg (the stand-in's), spread in proportion to strip area.
+    """
+    from .aero import standin_wing_rom
+
+    planform = WingPlanform() if planform is None else planform
+    wing = standin_wing_rom(planform) if wing is None else wing
+    if not isinstance(wing, ModalROM):
+        raise TypeError(f"wing must be a rom.ModalROM, got {type(wing).__name__}")
+    strip = strip_model(wing, planform)
+    if tables is None:
+        tables = naca4415_standin_tables(
+            span_m=2 * planform.semi_span_m, area_m2=2 * planform.half_area_m2, mean_chord_m=planform.mean_chord_m
+        )
+    if wing_mass_kg is None:
+        wing_mass_kg = float(wing.meta.get("wing_mass_kg", 0.4))
+    area = np.asarray(strip.area)
+    strip_mass = jnp.asarray(wing_mass_kg * area / area.sum())
+    return FlightSystem(
+        aircraft=Aircraft() if aircraft is None else aircraft,
+        tables=tables,
+        strip=strip,
+        wing=None if rigid else wing,
+        strip_mass=strip_mass,
+        gust=gust,
+        rtol=rtol,
+        max_coupling_iterations=max_coupling_iterations,
+    )
+
+
+# -- one coupled step --------------------------------------------------------
+
+
+class StepState(eqx.Module):
+    rb: Float[Array, " 6"]
+    qw: Float[Array, " l"]
+    vw: Float[Array, " l"]
+    p: Float[Array, " l"]
+
+
+class StepInfo(eqx.Module):
+    loads: Loads
+    iterations: Any
+    converged: Any
+    structure_iterations: Any
+
+
+def _rk4(sys: FlightSystem, rb0, dt, wing_at, elevator, thrust):
+    def f(tau, x):
+        qw, vw = wing_at(tau)
+        return sys.rigid_body_rhs(x, qw, vw, elevator, thrust)
+
+    k1 = f(0.0, rb0)
+    k2 = f(0.5, rb0 + 0.5 * dt * k1)
+    k3 = f(0.5, rb0 + 0.5 * dt * k2)
+    k4 = f(1.0, rb0 + dt * k3)
+    return rb0 + dt / 6.0 * (k1 + 2 * k2 + 2 * k3 + k4)
+
+
+def _coupling_map(sys: FlightSystem, state: StepState, s, dt, coeffs, t, elevator, thrust, freeze_body):
+    """G(s): the wing state at t+dt that results from assuming s (steps 1-5)."""
+    l = sys.n_modes
+    q1, v1 = s[:l], s[l:]
+
+    def wing_at(tau):
+        return (1 - tau) * state.qw + tau * q1, (1 - tau) * state.vw + tau * v1
+
+    rb1 = state.rb if freeze_body else _rk4(sys, state.rb, dt, wing_at, elevator, thrust)
+    ld = sys.loads(rb1, q1, v1, elevator, thrust)
+    term = ROMTerm(sys.wing)
+    qn, vn, stats = sys.solver.step(term, coeffs, t, dt, state.qw, state.vw, state.p, ld.modal_load, None)
+    return jnp.concatenate([qn, vn]), (rb1, ld, stats)
+
+
+def coupled_step(sys: FlightSystem, state: StepState, t, dt, coeffs, elevator, thrust,
+                 freeze_body: bool = False, differentiable: bool = False):
+    """Advance flight and wing by one step (module docstring).  Returns (state, StepInfo)."""
+    if sys.rigid:
+        rb1 = state.rb if freeze_body else _rk4(sys, state.rb, dt, lambda tau: (state.qw, state.vw), elevator, thrust)
+        ld = sys.loads(rb1, state.qw, state.vw, elevator, thrust)
+        zero = jnp.array(0, jnp.int32)
+        return StepState(rb1, state.qw, state.vw, state.p), StepInfo(ld, zero, jnp.array(True), zero)
+    l = sys.n_modes
+    args = (dt, coeffs, t, elevator, thrust, freeze_body)
+    frozen = jax.lax.stop_gradient((sys, state, args[:5]))
+    f_sys, f_state, f_args = frozen
+
+    def g_frozen(s):
+        return _coupling_map(f_sys, f_state, s, *f_args, freeze_body)
+
+    s0 = jnp.concatenate([state.qw + dt * state.vw, state.vw])
+    s0 = jax.lax.stop_gradient(s0)
+    jac = jax.jacfwd(lambda s: g_frozen(s)[0])(s0)
+    lhs = jnp.eye(2 * l, dtype=s0.dtype) - jac
+    scale = jnp.concatenate([jnp.ones(l, s0.dtype), jnp.full(l, dt, s0.dtype)])
+
+    def cond(c):
+        _, it, done, _ = c
+        return (it < sys.max_coupling_iterations) & ~done
+
+    def body(c):
+        s, it, _, _ = c
+        gs, (_, _, stats) = g_frozen(s)
+        ds = jnp.linalg.solve(lhs, s - gs)
+        s_new = s - ds
+        done = jnp.linalg.norm(ds * scale) <= sys.atol + sys.rtol * jnp.linalg.norm(s_new * scale)
+        return s_new, it + 1, done, stats.iterations
+
+    s_star, iters, conv, s_it = jax.lax.while_loop(
+        cond, body, (s0, jnp.array(0, jnp.int32), jnp.array(False), jnp.array(0, jnp.int32))
+    )
+    if differentiable:
+        # implicit-function theorem: one live Newton correction at the converged point
+        gs, _ = _coupling_map(sys, state, s_star, *args)
+        s_fin = s_star - jnp.linalg.solve(jax.lax.stop_gradient(lhs), s_star - gs)
+    else:
+        s_fin = s_star
+    _, (rb1, ld, _) = _coupling_map(sys, state, s_fin, *args)
+    conv = conv & jnp.all(jnp.isfinite(s_fin))
+    return StepState(rb1, s_fin[:l], s_fin[l:], ld.modal_load), StepInfo(ld, iters, conv, s_it)
+
+
+def solver_coefficients(sys: FlightSystem, dt):
+    if sys.rigid:
+        return None
+    return sys.solver.init(ROMTerm(sys.wing), jnp.asarray(dt, sys.wing.omega.dtype))
+
+
+def initial_state(sys: FlightSystem, rb, qw=None, vw=None, elevator=0.0, thrust=0.0) -> StepState:
+    rb = jnp.asarray(rb, jnp.float64)
+    l = sys.n_modes
+    qw = jnp.zeros(l, rb.dtype) if qw is None else jnp.asarray(qw, rb.dtype)
+    vw = jnp.zeros(l, rb.dtype) if vw is None else jnp.asarray(vw, rb.dtype)
+    ld = sys.loads(rb, qw, vw, elevator, thrust)
+    return StepState(rb, qw, vw, ld.modal_load)
+
+
+# -- static solutions ----------------------------------------------------------
+
+
+def static_deflection(model: ModalROM, forces, iterations: int = 50):
+    """Static ROM solution: q with omega^2 q + gamma(q) = phi^T f (Newton from rest). Returns (q, residual)."""
+    p = model.modal_load(jnp.asarray(forces, model.omega.dtype))
+
+    def body(_, q):
+        r = model.static_force(q) - p
+        jac = jnp.diag(model.omega**2) + model.gamma_jacobian(q)
+        return q - jnp.linalg.solve(jac, r)
+
+    q = jax.lax.fori_loop(0, iterations, body, jnp.zeros_like(p))
+    return q, jnp.linalg.norm(model.static_force(q) - p)
+
+
+class TrimResult(eqx.Module):
+    """Steady level flight: state, controls, wing deflection and residual accelerations."""
+
+    rb: Float[Array, " 6"]
+    alpha: Any
+    elevator: Any
+    thrust: Any
+    qw: Any
+    residual_accel_g: Any  # max |u'|, |w'|, |q'| * 1 m, |tip z''| over g
+    converged: Any
+    loads: Loads
+
+
+def _level_rb(alpha, speed, altitude):
+    return jnp.stack([jnp.zeros_like(alpha), altitude + 0 * alpha, speed * jnp.cos(alpha), -speed * jnp.sin(alpha), alpha, 0 * alpha])
+
+
+def trim(sys: FlightSystem, speed, altitude, iterations: int = 40) -> TrimResult:
+    """Trim for steady level flight at ``speed`` (m/s, airspeed) and ``altitude`` (m).
+
+    Unknowns: angle of attack, elevator, thrust and (flexible wing) the static
+    aeroelastic wing deflection q: omega^2 q + gamma(q) = phi^T f(q).  Newton
+    with a fixed number of iterations, then one implicit-function correction so
+    that derivatives w.r.t. the system (e.g. the cubic stiffness) are exact.
+    """
+    speed = jnp.asarray(speed, jnp.float64)
+    altitude = jnp.asarray(altitude, jnp.float64)
+    if not isinstance(speed, jax.core.Tracer) and not bool(jnp.all(speed > 0)):
+        raise ValueError(f"speed must be a positive airspeed in m/s, got {speed}")
+    l = sys.n_modes
+
+    def residual(x, sys_):
+        alpha, elev, thr = x[0], x[1], x[2] * 1000.0
+        qw = x[3:]
+        rb = _level_rb(alpha, speed, altitude)
+        zero = jnp.zeros(l, x.dtype)
+        d = sys_.rigid_body_rhs(rb, qw, zero, elev, thr)
+        r = [d[2] / G0, d[3] / G0, d[5] / G0]
+        if l:
+            ld = sys_.loads(rb, qw, zero, elev, thr)
+            r.append((sys_.wing.static_force(qw) - ld.modal_load) / sys_.wing.omega**2)
+        return jnp.concatenate([jnp.stack(r[:3])] + r[3:])
+
+    x0 = jnp.concatenate([jnp.array([0.0, 0.0, 0.3]), jnp.zeros(l)])
+    frozen = jax.lax.stop_gradient(sys)
+
+    def body(_, x):
+        r = residual(x, frozen)
+        jac = jax.jacfwd(residual)(x, frozen)
+        return x - jnp.linalg.solve(jac, r)
+
+    x = jax.lax.fori_loop(0, iterations, body, x0)
+    x = jax.lax.stop_gradient(x)
+    jac = jax.lax.stop_gradient(jax.jacfwd(residual)(x, frozen))
+    x = x - jnp.linalg.solve(jac, residual(x, sys))
+    alpha, elev, thr, qw = x[0], x[1], x[2] * 1000.0, x[3:]
+    rb = _level_rb(alpha, speed, altitude)
+    zero = jnp.zeros(l, x.dtype)
+    d = sys.rigid_body_rhs(rb, qw, zero, elev, thr)
+    ld = sys.loads(rb, qw, zero, elev, thr)
+    acc = [jnp.abs(d[2]), jnp.abs(d[3]), jnp.abs(d[5]) * 1.0]
+    if l:
+        acc.append(jnp.abs(sys.tip_deflection(sys.wing_acceleration(qw, zero, ld.modal_load))))
+    res = jnp.max(jnp.stack(acc)) / G0
+    ok = (res < 1e-6) & jnp.all(jnp.isfinite(x)) & (jnp.abs(elev) < jnp.radians(sys.aircraft.elevator_limit_deg)) & (thr >= 0)
+    return TrimResult(rb, alpha, elev, thr, qw, res, ok, ld)
+
+
+# -- the 9-step mission (seed 001, Fig. 15) -------------------------------------
+
+PHASES = (
+    "catapult take-off (pitch 7 deg)",
+    "climb (pitch 11 deg) to 1000 m",
+    "hold 1000 m at 100 m/s",
+    "descend (pitch -6 deg) to 500 m",
+    "hold 500 m at 150 m/s",
+    "climb (pitch 11 deg) to 750 m",
+    "hold 750 m at 100 m/s",
+    "descend (pitch -6 deg) to the approach",
+    "landing (flare)",
+)
+
+
+class Mission(eqx.Module):
+    """Targets and leg lengths of the seed's mission; hold legs last ``hold_s`` seconds.
+
+    ``settle_s``: the hold errors are measured from this long after a hold leg
+    starts to its end (the capture transient is not part of the hold).
+    """
+
+    hold_s: float = 60.0
+    settle_s: float = 20.0
+    takeoff_pitch_deg: float = 7.0
+    climb_pitch_deg: float = 11.0
+    descent_pitch_deg: float = -6.0
+    altitudes_m: tuple = (1000.0, 500.0, 750.0)
+    speeds_m_s: tuple = (100.0, 150.0, 100.0)
+    climb_speed_m_s: float = 100.0
+    approach_speed_m_s: float = 60.0
+    catapult_speed_m_s: float = 50.0
+    catapult_height_m: float = 2.0
+    capture_m: float = 60.0
+    approach_height_m: float = 60.0
+
+    def __check_init__(self):
+        if not (self.hold_s > 0 and self.settle_s >= 0 and self.settle_s < self.hold_s):
+            raise ValueError(f"need hold_s > settle_s >= 0, got hold_s={self.hold_s}, settle_s={self.settle_s}")
+        if min(self.speeds_m_s) <= 0 or self.catapult_speed_m_s <= 0 or self.approach_speed_m_s <= 0:
+            raise ValueError(f"mission speeds must be positive (m/s), got {self.speeds_m_s}, "
+                             f"catapult {self.catapult_speed_m_s}, approach {self.approach_speed_m_s}")
+        if min(self.altitudes_m) <= self.approach_height_m:
+            raise ValueError(f"hold altitudes must lie above the approach height, got {self.altitudes_m}")
+
+    def duration_estimate(self) -> float:
+        h1, h2, h3 = self.altitudes_m
+        climb = (h1 + (h3 - h2)) / 15.0 + 20.0
+        descent = (h1 - h2) / 10.0 + h3 / 8.0 + 60.0
+        return 3 * self.hold_s + climb + descent + 60.0
+
+
+class Autopilot(eqx.Module):
+    """Pitch-attitude hold (PI + pitch damper) under altitude / vertical-speed hold, speed hold by thrust.
+
+    Gains are scaled with qbar_ref / qbar (elevator) and V_ref / V (altitude) so
+    one set works from the catapult (50 m/s) to 150 m/s.
+    """
+
+    k_theta: float = 1.2  # rad elevator per rad pitch error
+    ki_theta: float = 0.8  # per s
+    k_q: float = 0.35  # rad per rad/s
+    k_h: float = 0.25  # (m/s) climb-rate command per m altitude error
+    hdot_max: float = 15.0
+    k_hdot: float = 0.012  # rad pitch per m/s climb-rate error
+    ki_hdot: float = 0.004  # rad/s pitch bias per m/s climb-rate error
+    k_v: float = 0.6  # 1/s: thrust = m * k_v * speed error (+ feed-forward + integral)
+    ki_v: float = 0.08
+    pitch_rate_limit_deg_s: float = 3.0
+    qbar_ref: float = 5560.0
+    v_ref: float = 100.0
+
+
+class APState(eqx.Module):
+    phase: Any
+    timer: Any
+    int_theta: Any
+    theta_bias: Any
+    int_speed: Any
+    theta_cmd: Any
+    landed: Any
+    touchdown: Any  # (time, sink rate, airspeed, pitch)
+
+
+def _autopilot(sys: FlightSystem, mission: Mission, ap: Autopilot, st: APState, rb, t, dt):
+    """Controls for the coming step (zero-order hold) and the updated autopilot state."""
+    ac = sys.aircraft
+    X, H, u, w, th, qp = (rb[i] for i in range(6))
+    vel = jnp.sqrt(u**2 + w**2)
+    alpha = jnp.arctan2(-w, u)
+    hdot = u * jnp.sin(th) + w * jnp.cos(th)
+    rho = isa_density(H)
+    qbar = 0.5 * rho * vel**2
+    ph = st.phase
+    alts = jnp.array(mission.altitudes_m)
+    spds = jnp.array(mission.speeds_m_s)
+    hold_idx = jnp.clip((ph - 2) // 2, 0, 2)
+    is_hold = (ph == 2) | (ph == 4) | (ph == 6)
+    h_ref = alts[hold_idx]
+    hdot_hold = jnp.clip(ap.k_h * (h_ref - H), -ap.hdot_max, ap.hdot_max)
+    hdot_land = -jnp.clip(0.4 + 0.1 * H, 0.4, 6.0)
+    use_hdot = is_hold | (ph == 8)
+    hdot_cmd = jnp.where(ph == 8, hdot_land, hdot_hold)
+    hdot_err = hdot_cmd - hdot
+    vscale = ap.v_ref / jnp.maximum(vel, 30.0)
+    theta_hold = st.theta_bias + ap.k_hdot * vscale * hdot_err
+    pitch_table = jnp.radians(jnp.array([
+        mission.takeoff_pitch_deg, mission.climb_pitch_deg, 0.0, mission.descent_pitch_deg, 0.0,
+        mission.climb_pitch_deg, 0.0, mission.descent_pitch_deg, 0.0]))
+    theta_cmd = jnp.where(use_hdot, theta_hold, pitch_table[ph])
+    theta_cmd = jnp.clip(theta_cmd, jnp.radians(-12.0), jnp.radians(15.0))
+    # rate limit of the attitude command (gentle pull-ups: ~0.5-0.8 g increments)
+    step_max = jnp.radians(ap.pitch_rate_limit_deg_s) * dt
+    theta_cmd = st.theta_cmd + jnp.clip(theta_cmd - st.theta_cmd, -step_max, step_max)
+    e_th = theta_cmd - th
+    gain = jnp.clip(ap.qbar_ref / jnp.maximum(qbar, 1.0), 0.25, 8.0)
+    lim = jnp.radians(ac.elevator_limit_deg)
+    elev_raw = gain * (-ap.k_theta * e_th - ap.ki_theta * st.int_theta + ap.k_q * qp)
+    elevator = jnp.clip(elev_raw, -lim, lim)
+    # speed hold by thrust (feed-forward: weight component along the path + drag estimate)
+    v_table = jnp.array([mission.climb_speed_m_s, mission.climb_speed_m_s, spds[0], spds[0], spds[1],
+                         spds[2], spds[2], mission.approach_speed_m_s, mission.approach_speed_m_s - 5.0])
+    v_cmd = v_table[ph]
+    gamma = th - alpha
+    w_n = ac.mass_kg * G0
+    s_ref = 2.0 * sys.strip.half_area
+    cl_est = w_n * jnp.cos(gamma) / jnp.maximum(qbar * s_ref, 1.0)
+    drag_est = qbar * s_ref * (0.04 + cl_est**2 / (np.pi * 6.9 * 0.8))
+    thrust_raw = w_n * jnp.sin(gamma) + drag_est + ac.mass_kg * (ap.k_v * (v_cmd - vel) + st.int_speed)
+    thrust_raw = jnp.where(ph == 0, ac.thrust_max_n, thrust_raw)
+    thrust = jnp.clip(thrust_raw, 0.0, ac.thrust_max_n)
+    # integrators with anti-windup
+    int_theta = jnp.where(jnp.abs(elev_raw) < lim, st.int_theta + dt * e_th, st.int_theta)
+    int_speed = jnp.where((thrust_raw > 0) & (thrust_raw < ac.thrust_max_n),
+                          st.int_speed + dt * ap.ki_v * (v_cmd - vel), st.int_speed)
+    theta_bias = jnp.where(use_hdot, st.theta_bias + dt * ap.ki_hdot * vscale * hdot_err, alpha)
+    # phase logic
+    timer = st.timer + dt
+    nxt = jnp.select(
+        [ph == 0, ph == 1, ph == 2, ph == 3, ph == 4, ph == 5, ph == 6, ph == 7],
+        [(vel >= mission.catapult_speed_m_s + 15.0) & (H > 30.0),
+         H >= alts[0] - mission.capture_m,
+         timer >= mission.hold_s,
+         H <= alts[1] + mission.capture_m,
+         timer >= mission.hold_s,
+         H >= alts[2] - mission.capture_m,
+         timer >= mission.hold_s,
+         H <= mission.approach_height_m],
+        False,
+    )
+    phase = jnp.where(nxt & ~st.landed, ph + 1, ph)
+    timer = jnp.where(nxt, 0.0, timer)
+    # the hold loop starts from the current angle of attack (level flight) -- bumpless
+    theta_bias = jnp.where(nxt, alpha, theta_bias)
+    new = APState(phase, timer, int_theta, theta_bias, jnp.where(nxt, 0.0, int_speed), theta_cmd, st.landed, st.touchdown)
+    return elevator, thrust, new, theta_cmd, v_cmd
+
+
+class MissionResult(eqx.Module):
+    """Time histories (one row per step) and per-leg hold errors of a mission."""
+
+    t: Any
+    rb: Any  # (T, 6) X, H, u, w, theta, q
+    airspeed: Any
+    alpha: Any
+    load_factor: Any
+    wing_lift: Any
+    wing_drag: Any
+    wing_moment: Any
+    tip_z: Any
+    tip_twist: Any
+    root_moment: Any
+    elevator: Any
+    thrust: Any
+    phase: Any
+    timer: Any
+    iterations: Any
+    converged: Any
+    landed: Any
+    touchdown: Any
+    crashed: Any
+
+
+def fly_mission(sys: FlightSystem, mission: Mission | None = None, autopilot: Autopilot | None = None,
+                dt: float = 0.01, duration: float | None = None) -> MissionResult:
+    """Fly the 9-step mission with the coupled aircraft (jit + lax.scan)."""
+    mission = Mission() if mission is None else mission
+    autopilot = Autopilot() if autopilot is None else autopilot
+    if not dt > 0:
+        raise ValueError(f"dt must be > 0 s, got {dt}")
+    duration = mission.duration_estimate() if duration is None else duration
+    n_steps = int(np.ceil(duration / dt))
+    return _fly(sys, mission, autopilot, jnp.asarray(dt), n_steps)
+
+
+@eqx.filter_jit
+def _fly(sys, mission, ap, dt, n_steps):
+    th0 = jnp.radians(mission.takeoff_pitch_deg)
+    v0 = mission.catapult_speed_m_s
+    # catapult release at the rail height, pitch 7 deg, 4 deg angle of attack (rail set-up)
+    a0 = jnp.radians(4.0)
+    rb0 = jnp.stack([0.0, mission.catapult_height_m, v0 * jnp.cos(a0), -v0 * jnp.sin(a0), th0, 0.0])
+    state = initial_state(sys, rb0)
+    coeffs = solver_coefficients(sys, dt)
+    z = jnp.zeros(())
+    ap0 = APState(jnp.array(0, jnp.int32), z, z, z, z, th0, jnp.array(False), jnp.zeros(4))
+
+    def step(carry, k):
+        state, st, crashed = carry
+        t = k * dt
+        elev, thr, st_new, _, _ = _autopilot(sys, mission, ap, st, state.rb, t, dt)
+        new, info = coupled_step(sys, state, t, dt, coeffs, elev, thr)
+        H = new.rb[1]
+        touch = (H <= 0.0) & ~st.landed
+        hdot = new.rb[2] * jnp.sin(new.rb[4]) + new.rb[3] * jnp.cos(new.rb[4])
+        landed = st.landed | (touch & (st.phase == 8))
+        crashed = crashed | (touch & (st.phase != 8))
+        td = jnp.where(touch, jnp.stack([t + dt, hdot, info.loads.airspeed, new.rb[4]]), st.touchdown)
+        frozen = st.landed | crashed
+        new = jax.tree.map(lambda a, b: jnp.where(frozen, a, b), state, new)
+        st_new = APState(st_new.phase, st_new.timer, st_new.int_theta, st_new.theta_bias, st_new.int_speed, st_new.theta_cmd, landed, td)
+        st_new = jax.tree.map(lambda a, b: jnp.where(frozen, a, b), st, st_new)
+        ld = info.loads
+        tip = sys.tip_deflection(new.qw)
+        twist = (jnp.zeros(()) if sys.rigid else sys.strip.twist_rows[-1] @ sys.wing.displacement(new.qw))
+        rec = dict(t=t + dt, rb=new.rb, airspeed=ld.airspeed, alpha=ld.alpha, load_factor=ld.load_factor,
+                   wing_lift=ld.wing_lift, wing_drag=ld.wing_drag, wing_moment=ld.wing_moment, tip_z=tip,
+                   tip_twist=twist, root_moment=sys.root_bending_moment(ld, new.qw, new.vw), elevator=elev,
+                   thrust=thr, phase=st.phase, timer=st.timer, iterations=info.iterations,
+                   converged=info.converged | frozen)
+        return (new, st_new, crashed), rec
+
+    (state, st, crashed), rec = jax.lax.scan(step, (state, ap0, jnp.array(False)), jnp.arange(n_steps))
+    return MissionResult(landed=st.landed, touchdown=st.touchdown, crashed=crashed, **rec)
+
+
+def hold_errors(res: MissionResult, mission: Mission) -> dict:
+    """Max |altitude - target| and |speed - target| over each hold leg after ``settle_s``."""
+    phase = np.asarray(res.phase)
+    timer = np.asarray(res.timer)
+    H = np.asarray(res.rb)[:, 1]
+    V = np.asarray(res.airspeed)
+    out = {}
+    for leg, (ph, h_ref, v_ref) in enumerate(zip((2, 4, 6), mission.altitudes_m, mission.speeds_m_s)):
+        m = (phase == ph) & (timer >= mission.settle_s)
+        if not m.any():
+            out[f"leg{leg + 1}"] = {"altitude_m": h_ref, "speed_m_s": v_ref, "reached": False,
+                                    "altitude_error_m": float("inf"), "speed_error_m_s": float("inf")}
+            continue
+        out[f"leg{leg + 1}"] = {"altitude_m": h_ref, "speed_m_s": v_ref, "reached": True,
+                                "altitude_error_m": float(np.max(np.abs(H[m] - h_ref))),
+                                "speed_error_m_s": float(np.max(np.abs(V[m] - v_ref)))}
+    return out

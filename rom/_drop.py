@@ -1,0 +1,1021 @@
+"""Landing-gear drop impact with a nonlinear modal ROM (seed 000 section 4, Tables 3-4).
+
+Assembly
+--------
+The rig lets the equivalent mass M move vertically only (global Z up, Z = 0 and
+time 0 at touchdown).  The gear ROM was identified clamped at the fuselage
+junction, so it is carried by the moving mass: its physical displacement is
+u = r_Z Z + Phi q with r_Z the rigid translation of the whole gear along the
+global vertical.  With the gear mass matrix M_g, the wheel (mass m_w, inertias
+I_xx = I_yy, I_zz) at the wheel junction and the tire force at the wheel,
+Lagrange's equations in x = [Z, q] are
+
+    M_tot Z'' + L . q''                           = -M_tot g + F_n (+ lift)
+    L Z''     + A q'' + 2 zeta omega q' + omega^2 q + gamma(q)
+                                                  = -g L + w_Z F_n + w_Y F_lat
+
+    M_tot = M + m_g + m_w,   L = Gamma_Z + m_w w_Z,   Gamma_Z = Phi^T M_g r_Z,
+    A = I + m_w (phi_x phi_x^T + phi_y phi_y^T + phi_z phi_z^T)
+          + I_xx (phi_rx phi_rx^T + phi_ry phi_ry^T) + I_zz phi_rz phi_rz^T.
+
+This is the base-excitation form q'' + 2 zeta w q' + w^2 q + gamma = phi^T f -
+Gamma Z'' (divide out the rigid motion) with the wheel's inertia and the
+reaction on the mass written out.  The modal participation factors Gamma =
+Phi_full^T M_g r and the gear mass m_g = r^T M_g r need the full mode shapes,
+which a test-based ROM does not have at the named DOFs only: they travel in
+``model.meta["participation_z"]`` (and optional ``participation_x``) and
+``model.meta["gear_mass_kg"]`` (from a virtual article: :func:`participation_from_article`).
+Without them the gear's inertia relative to the base is neglected (Gamma = 0,
+m_g = 0; warned): the mass and the wheel still carry the load.
+
+Attitude (case C, "AOA" of Table 4) pitches the gear about the lateral axis by
+theta: the global vertical in gear axes is cos(theta) e_z + sin(theta) e_x, so
+w_Z = cos(theta) phi_z + sin(theta) phi_x (vertical wheel motion relative to
+the mass), w_X = cos(theta) phi_x - sin(theta) phi_z, w_Y = phi_y, Gamma_Z =
+cos(theta) Gamma_z + sin(theta) Gamma_x.  A model without ``wheel:x`` has
+phi_x = 0: the longitudinal component of the ground load then does no work on
+the ROM (recorded in the result's notes).
+
+Tire: penetration tau = -(Z + w_Z . q) (the wheel touches at Z = 0, q = 0: the
+gear is undeformed in free fall), F_n, F_lat from :class:`rom.Tire` with the
+lateral sliding velocity w_Y . q' and longitudinal velocity V + w_X . q'.
+
+Optional CS-23 rules (off by default, like the paper): ``DropCase.lift_factor``
+L applies a wing-lift force L M g on the mass from touchdown (CS-23.473
+allows L <= 2/3); ``DropSettings.effective_mass_rule`` instead runs the drop
+with the effective mass W_e = M (h + (1 - L) d) / (h + d) of CS-23.725(b)
+(d = total deflection from a first run) and no lift force, and reports the
+limit load factor n = n_j W_e / M + L.
+
+Time stepping
+-------------
+Fixed step dt from touchdown (contact onset exact: the integration starts at
+tau = 0 with the contact velocity sqrt(2 g h)).  The ROM part uses the
+transition-matrix step of :class:`integrators.CacciolaMuscolino` on
+q'' + 2 zeta w q' + w^2 q = N(t) where N collects everything else (gamma, the
+inertial coupling, gravity, tire): q1, q1' = Theta0 [q0, q0'] + Gamma0 e2 N0 +
+Gamma1 e2 N1 (exact linear part, trapezoid-exact for N linear in time).  The
+mass uses the trapezoidal (average-acceleration Newmark) rule Z1 = Z0 + dt Z0'
++ dt^2/4 (Z0'' + Z1''), Z1' = Z0' + dt/2 (Z0'' + Z1'').  Both treat the
+coupling forces at the two ends of the step, so the coupled scheme is implicit
+and second order; the unknowns y = (Z1'', N1) (1 + l of them) solve the
+equations of motion at t1 by Newton (Jacobian by forward-mode AD; convergence
+||dy|| <= rtol (||y|| + g)).  Derivatives go through the converged solution by
+the implicit function theorem (one Newton correction with a frozen Jacobian),
+steps are rematerialised in reverse mode (``jax.checkpoint``).  A non-converged
+or non-finite step is flagged (``result``, iterations, residual, first failing
+step); the run and batched sweeps carry on.
+
+Outputs: histories at every ``save_every`` steps, exact and smooth peaks over
+all steps (:func:`smooth_max`), energies (trapezoidal work integrals of the
+nonconservative and nonlinear forces) and the energy balance.
+"""
+
+from __future__ import annotations
+
+import math
+import warnings
+from typing import Any, Mapping, Optional, Sequence
+
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+import numpy as np
+from jaxtyping import Array, Float
+
+import integrators as itg
+
+from . import _polynomial as poly
+from ._data import seed_data
+from ._model import ModalROM
+from ._tire import Tire
+
+G_STANDARD = 9.80665
+MAX_ATTITUDE_DEG = 45.0
+WHEEL_DOFS = ("wheel:x", "wheel:y", "wheel:z")
+WHEEL_ROTATION_DOFS = ("wheel:rx", "wheel:ry", "wheel:rz")
+
+
+# ----------------------------------------------------------------------------- smooth max
+def smooth_max(x, temperature, axis=-1):
+    """Log-sum-exp maximum T log sum exp(x / T) along ``axis``.
+
+    Differentiable everywhere; max(x) <= smooth_max <= max(x) + T log(n) for n
+    samples (the bias is about T log(number of samples within a few T of the
+    peak)).  ``temperature`` T is in the units of x.
+    """
+    x = jnp.asarray(x)
+    t = jnp.asarray(temperature, x.dtype)
+    return t * jax.nn.logsumexp(x / t, axis=axis)
+
+
+def _lse_update(state, x, temperature):
+    """Online log-sum-exp: state (m, s) with smooth_max = m + T log s."""
+    m, s = state
+    m_new = jnp.maximum(m, x)
+    s_new = s * jnp.exp((m - m_new) / temperature) + jnp.exp((x - m_new) / temperature)
+    return m_new, s_new
+
+
+def _lse_value(state, temperature):
+    m, s = state
+    return m + temperature * jnp.log(s)
+
+
+# ----------------------------------------------------------------------------- cases
+def _is_number(x) -> bool:
+    return isinstance(x, (int, float, np.integer, np.floating)) or (
+        isinstance(x, (np.ndarray, jax.Array)) and not isinstance(x, jax.core.Tracer)
+    )
+
+
+class DropCase(eqx.Module):
+    """One drop: equivalent mass (kg), release height above touchdown (m), attitude (deg).
+
+    ``forward_speed`` (m/s, 0 on the rig) enters the tire slip angle;
+    ``lift_factor`` L is the optional CS-23.473 wing lift L M g (0 = the paper).
+    Leaves may be arrays with a leading batch axis (see :func:`stack_cases`).
+    """
+
+    mass: Float[Array, "*b"]
+    height: Float[Array, "*b"]
+    attitude_deg: Float[Array, "*b"]
+    forward_speed: Float[Array, "*b"]
+    lift_factor: Float[Array, "*b"]
+    name: str = eqx.field(static=True, default="case")
+
+    def __init__(self, mass, height, attitude_deg=0.0, forward_speed=0.0, lift_factor=0.0, name="case"):
+        checks = (
+            ("mass", mass, lambda v: np.all(v > 0), "> 0 kg"),
+            ("height", height, lambda v: np.all(v >= 0), ">= 0 m (release height above touchdown)"),
+            ("attitude_deg", attitude_deg, lambda v: np.all(np.abs(v) <= MAX_ATTITUDE_DEG),
+             f"within +-{MAX_ATTITUDE_DEG:g} degrees"),
+            ("lift_factor", lift_factor, lambda v: np.all((v >= 0) & (v < 1)),
+             "in [0, 1) (CS-23.473 allows at most 2/3)"),
+        )
+        for arg, value, ok, expected in checks:
+            if _is_number(value):
+                v = np.asarray(value, float)
+                if not np.all(np.isfinite(v)) or not ok(v):
+                    raise ValueError(f"DropCase {arg} must be {expected}, got {value!r}")
+        if _is_number(forward_speed) and not np.all(np.isfinite(np.asarray(forward_speed, float))):
+            raise ValueError(f"DropCase forward_speed must be finite (m/s), got {forward_speed!r}")
+        values = (mass, height, attitude_deg, forward_speed, lift_factor)
+        if all(_is_number(v) for v in values):
+            # One batch shape for all leaves, so a batch of cases vmaps as a whole.
+            shape = np.broadcast_shapes(*(np.shape(v) for v in values))
+            mass, height, attitude_deg, forward_speed, lift_factor = (
+                jnp.broadcast_to(jnp.asarray(v, jnp.float64), shape) for v in values)
+        cast = lambda v: jnp.asarray(v, jnp.float64) if _is_number(v) else v  # noqa: E731
+        self.mass = cast(mass)
+        self.height = cast(height)
+        self.attitude_deg = cast(attitude_deg)
+        self.forward_speed = cast(forward_speed)
+        self.lift_factor = cast(lift_factor)
+        self.name = str(name)
+
+    @property
+    def contact_velocity(self):
+        """sqrt(2 g h), m/s (free fall from release to touchdown)."""
+        return jnp.sqrt(2.0 * G_STANDARD * self.height)
+
+    def to_dict(self) -> dict:
+        return {"name": self.name, "mass_kg": float(self.mass), "height_m": float(self.height),
+                "attitude_deg": float(self.attitude_deg), "forward_speed_m_s": float(self.forward_speed),
+                "lift_factor": float(self.lift_factor)}
+
+
+def _paper_cases() -> dict[str, DropCase]:
+    d = seed_data("landing_gear")["drop_cases"]
+    return {n: DropCase(m, h, a, name=n) for n, m, h, a in
+            zip(d["name"], d["equivalent_mass_kg"], d["height_m"], d["aoa_deg"])}
+
+
+PAPER_DROP_CASES: dict[str, DropCase] = _paper_cases()
+"""Table 4 of seed 000: A 120 kg / 0.136 m / 0 deg, B 131 kg / 0.46 m / 0 deg, C 136 kg / 0.46 m / 12 deg."""
+
+PAPER_ERRORS_PCT = {"A": 4.33, "B": 5.36, "C": 4.55}
+"""Maximum simulation-vs-test error the paper reports per case (its recordings are not published)."""
+
+
+def stack_cases(cases: Sequence[DropCase]) -> DropCase:
+    """Stack cases into one DropCase with a leading batch axis (for vmap)."""
+    cases = list(cases)
+    if not cases:
+        raise ValueError("stack_cases needs at least one DropCase")
+    leaves = [jnp.stack([jnp.asarray(getattr(c, f)) for c in cases]) for f in
+              ("mass", "height", "attitude_deg", "forward_speed", "lift_factor")]
+    return DropCase(*leaves, name="+".join(c.name for c in cases))
+
+
+CASE_COLUMNS = {
+    "name": "case name",
+    "mass_kg": "equivalent mass, kg",
+    "height_m": "release height, m",
+    "attitude_deg": "attitude (pitch / AOA), deg",
+    "forward_speed_m_s": "forward speed, m/s (optional, default 0)",
+    "lift_factor": "CS-23.473 lift factor (optional, default 0)",
+}
+
+
+def read_cases(path) -> list[DropCase]:
+    """Drop cases from a CSV with columns name, mass_kg, height_m, attitude_deg[, forward_speed_m_s, lift_factor]."""
+    import csv
+
+    with open(path, newline="") as fh:
+        rows = [r for r in csv.reader(fh) if r and not r[0].lstrip().startswith("#")]
+    if not rows:
+        raise ValueError(f"{path}: empty case file; expected a header {list(CASE_COLUMNS)}")
+    header = [h.strip() for h in rows[0]]
+    unknown = [h for h in header if h not in CASE_COLUMNS]
+    if unknown:
+        raise ValueError(f"{path}: unknown column(s) {unknown}; allowed columns: "
+                         + ", ".join(f"{k} ({v})" for k, v in CASE_COLUMNS.items()))
+    missing = [h for h in ("mass_kg", "height_m") if h not in header]
+    if missing:
+        raise ValueError(f"{path}: missing required column(s) {missing}")
+    cases = []
+    for i, row in enumerate(rows[1:], 1):
+        if len(row) != len(header):
+            raise ValueError(f"{path}: row {i} has {len(row)} fields, the header has {len(header)}")
+        rec = dict(zip(header, (c.strip() for c in row)))
+        try:
+            num = {k: float(v) for k, v in rec.items() if k != "name"}
+        except ValueError as exc:
+            raise ValueError(f"{path}: row {i}: {exc}") from None
+        cases.append(DropCase(num["mass_kg"], num["height_m"], num.get("attitude_deg", 0.0),
+                              num.get("forward_speed_m_s", 0.0), num.get("lift_factor", 0.0),
+                              name=rec.get("name", f"case{i}")))
+    return cases
+
+
+# ----------------------------------------------------------------------------- the rig
+class DropRig(eqx.Module):
+    """Everything of the drop assembly except the case: gear ROM at the wheel, participation, tire.
+
+    A pytree of arrays (vmap over samples; ``jax.grad`` w.r.t. any leaf).
+
+    Attributes:
+        omega, zeta: the ROM's natural frequencies (rad/s) and damping ratios (l,).
+        quadratic, cubic: the ROM's a^r_jk, b^r_jkm (or None = linear).
+        wheel_shapes: phi at wheel:x, wheel:y, wheel:z (3, l) (zero rows for DOFs the ROM lacks).
+        rotation_shapes: phi at wheel:rx, wheel:ry, wheel:rz (3, l) (zero rows if absent).
+        participation: Gamma_x, Gamma_y, Gamma_z = Phi_full^T M_g r (3, l), kg^0.5.
+        gear_mass: m_g, kg (moves with the mass as a rigid body besides the modal part).
+        tire: the :class:`rom.Tire` (also the wheel's mass and inertia).
+    """
+
+    omega: Float[Array, " l"]
+    zeta: Float[Array, " l"]
+    quadratic: Optional[Float[Array, "l nq"]]
+    cubic: Optional[Float[Array, "l nc"]]
+    wheel_shapes: Float[Array, "3 l"]
+    rotation_shapes: Float[Array, "3 l"]
+    participation: Float[Array, "3 l"]
+    gear_mass: Float[Array, ""]
+    tire: Tire
+
+    @classmethod
+    def from_model(cls, model: ModalROM, tire: Optional[Tire] = None, *, participation=None,
+                   gear_mass=None, warn: bool = True) -> "DropRig":
+        """The rig for a gear ROM with (at least) the wheel-junction DOF ``wheel:z``.
+
+        ``participation``: mapping axis -> (l,) Gamma (keys "x", "y", "z") or a
+        (3, l) array; default ``model.meta["participation_<axis>"]``.  ``gear_mass``
+        (kg) default ``model.meta["gear_mass_kg"]``.
+        """
+        if not isinstance(model, ModalROM):
+            raise TypeError(f"model must be a rom.ModalROM, got {type(model).__name__}")
+        if "wheel:z" not in model.dofs:
+            raise ValueError(
+                f"the drop model needs the wheel-junction DOF 'wheel:z' (vertical, where the tire acts); "
+                f"the model has DOFs {list(model.dofs)}"
+            )
+        l = model.n_modes
+        dtype = model.omega.dtype
+        zero = jnp.zeros(l, dtype)
+        rows = [model.phi[model.dof_index(d)] if d in model.dofs else zero for d in WHEEL_DOFS]
+        rot = [model.phi[model.dof_index(d)] if d in model.dofs else zero for d in WHEEL_ROTATION_DOFS]
+        meta = model.meta
+        if participation is None:
+            if any(f"participation_{a}" in meta for a in "xyz"):
+                participation = {a: meta[f"participation_{a}"] for a in "xyz" if f"participation_{a}" in meta}
+            else:
+                if warn:
+                    warnings.warn(
+                        "model.meta has no participation factors (participation_z) nor gear_mass_kg: the "
+                        "gear's own inertia relative to the base is neglected (massless-gear approximation; "
+                        "pass participation=/gear_mass= or use rom.participation_from_article)",
+                        UserWarning, stacklevel=2)
+                participation = {}
+                gear_mass = 0.0 if gear_mass is None else gear_mass
+        if isinstance(participation, Mapping):
+            bad = [k for k in participation if k not in ("x", "y", "z")]
+            if bad:
+                raise ValueError(f"participation keys must be 'x', 'y', 'z', got {bad}")
+            part = jnp.stack([jnp.asarray(participation.get(a, zero), dtype).reshape(-1) for a in "xyz"])
+        else:
+            part = jnp.asarray(participation, dtype)
+        if part.shape != (3, l):
+            raise ValueError(f"participation must have shape (3, {l}) (axes x, y, z by mode), got {part.shape}")
+        if gear_mass is None:
+            if "gear_mass_kg" in meta:
+                gear_mass = meta["gear_mass_kg"]
+            else:
+                # The retained modes' effective mass is a lower bound of the gear mass.
+                gear_mass = float(np.sum(np.asarray(part[2]) ** 2))
+        if _is_number(gear_mass) and not float(gear_mass) >= 0:
+            raise ValueError(f"gear_mass must be >= 0 kg, got {gear_mass!r}")
+        return cls(model.omega, model.zeta, model.quadratic, model.cubic, jnp.stack(rows), jnp.stack(rot),
+                   part, jnp.asarray(gear_mass, dtype), Tire.paper() if tire is None else tire)
+
+    @property
+    def n_modes(self) -> int:
+        return self.omega.shape[-1]
+
+    def gamma(self, q):
+        out = jnp.zeros_like(q)
+        if self.quadratic is not None:
+            out = out + self.quadratic @ poly.monomials(q, 2)
+        if self.cubic is not None:
+            out = out + self.cubic @ poly.monomials(q, 3)
+        return out
+
+    def gamma_jacobian(self, q):
+        jac = jnp.zeros((q.shape[0], q.shape[0]), q.dtype)
+        if self.quadratic is not None:
+            jac = jac + self.quadratic @ poly.monomial_jacobian(q, 2)
+        if self.cubic is not None:
+            jac = jac + self.cubic @ poly.monomial_jacobian(q, 3)
+        return jac
+
+    def linear(self) -> "DropRig":
+        """The same rig with gamma = 0."""
+        return DropRig(self.omega, self.zeta, None, None, self.wheel_shapes, self.rotation_shapes,
+                       self.participation, self.gear_mass, self.tire)
+
+    def global_vectors(self, attitude_deg):
+        """w_X, w_Y, w_Z (wheel motion per modal coordinate, global axes) and Gamma_Z for a pitch attitude."""
+        th = jnp.deg2rad(attitude_deg)
+        c, s = jnp.cos(th), jnp.sin(th)
+        px, py, pz = self.wheel_shapes
+        w_z = c * pz + s * px
+        w_x = c * px - s * pz
+        gamma_z = c * self.participation[2] + s * self.participation[0]
+        return w_x, py, w_z, gamma_z
+
+    def mass_matrix(self):
+        """A = I + wheel mass and inertia contributions (l, l)."""
+        ws, rs, t = self.wheel_shapes, self.rotation_shapes, self.tire
+        a = jnp.eye(self.n_modes, dtype=self.omega.dtype) + t.mass * ws.T @ ws
+        inertia = jnp.stack([t.inertia_xx, t.inertia_xx, t.inertia_zz])
+        return a + (rs.T * inertia) @ rs
+
+
+class DropSettings(eqx.Module):
+    """Numerical settings (static: changing them recompiles).
+
+    duration (s) from touchdown; dt (s) step; save_every: history stride in
+    steps; rtol, max_iterations: the coupled Newton; temperature: relative
+    smooth-max temperature (times M g for forces, g for accelerations, 0.01 m
+    for displacements); g: gravity (m/s^2); effective_mass_rule: CS-23.725(b).
+    """
+
+    duration: float = eqx.field(static=True, default=0.5)
+    dt: float = eqx.field(static=True, default=5e-5)
+    save_every: int = eqx.field(static=True, default=10)
+    rtol: float = eqx.field(static=True, default=1e-11)
+    max_iterations: int = eqx.field(static=True, default=20)
+    temperature: float = eqx.field(static=True, default=1e-3)
+    g: float = eqx.field(static=True, default=G_STANDARD)
+    effective_mass_rule: bool = eqx.field(static=True, default=False)
+
+    def __check_init__(self):
+        if not (self.dt > 0 and self.duration > 0 and self.duration >= self.dt):
+            raise ValueError(f"DropSettings needs duration >= dt > 0, got duration={self.duration}, dt={self.dt}")
+        if not (isinstance(self.save_every, int) and self.save_every >= 1):
+            raise ValueError(f"save_every must be a positive int, got {self.save_every!r}")
+
+    @property
+    def n_saves(self) -> int:
+        return max(1, int(round(self.duration / self.dt)) // self.save_every)
+
+    @property
+    def n_steps(self) -> int:
+        return self.n_saves * self.save_every
+
+
+# ----------------------------------------------------------------------------- results
+class DropResult(eqx.Module):
+    """Histories (at the save times) and scalars of drop(s); leading batch axes if batched.
+
+    Sign conventions: global Z up; mass displacement 0 at touchdown (negative
+    while compressing); ``gear_deflection`` = w_Z . q, the upward motion of the
+    wheel relative to the mass (positive when the gear compresses);
+    ``stroke`` = -min Z; accelerations are kinematic (free fall = -1 g);
+    ``peak_load_factor`` = max (Z'' + g) / g (what an accelerometer on the mass
+    reads; 1 at rest on the ground).
+    """
+
+    t: Float[Array, "*b T"]
+    mass_displacement: Float[Array, "*b T"]
+    mass_velocity: Float[Array, "*b T"]
+    mass_acceleration: Float[Array, "*b T"]
+    tire_normal_force: Float[Array, "*b T"]
+    tire_lateral_force: Float[Array, "*b T"]
+    gear_deflection: Float[Array, "*b T"]
+    wheel_vertical_position: Float[Array, "*b T"]
+    wheel_lateral_position: Float[Array, "*b T"]
+    q: Float[Array, "*b T l"]
+    energy: dict
+    peaks: dict
+    contact_velocity: Float[Array, "*b"]
+    result: itg.RESULTS
+    newton_iterations: Any
+    residual: Any
+    first_failure: Any
+    g: float = eqx.field(static=True, default=G_STANDARD)
+
+    @property
+    def peak_acceleration_g(self):
+        return self.peaks["acceleration"] / self.g
+
+    @property
+    def peak_tire_force(self):
+        return self.peaks["tire_force"]
+
+    @property
+    def max_deflection(self):
+        return self.peaks["deflection"]
+
+    @property
+    def succeeded(self):
+        return self.result == itg.RESULTS.successful
+
+
+def _system(rig: DropRig, case: DropCase, settings: DropSettings, lift_force: bool = True):
+    """Constants P, the step equations (predict, contact, residual, jacobian) and the touchdown state."""
+    dtype = rig.omega.dtype
+    g = jnp.asarray(settings.g, dtype)
+    dt = jnp.asarray(settings.dt, dtype)
+    l = rig.n_modes
+    w_x, w_y, w_z, gamma_z = rig.global_vectors(case.attitude_deg)
+    a_mat = rig.mass_matrix()
+    omega, zeta = rig.omega, rig.zeta
+    theta = itg.transition_matrix(omega, zeta, dt)
+    cols = itg.forcing_columns(omega, zeta, dt, 2)
+    g1 = cols[..., 1]
+    # Everything the step equations depend on, as one pytree: Newton iterates on a
+    # stop-gradient copy, the implicit correction sees the live one.
+    P = dict(
+        rig=rig, w_x=w_x, w_y=w_y, w_z=w_z, a_mat=a_mat, a_minus_i=a_mat - jnp.eye(l, dtype=dtype),
+        coupling=gamma_z + rig.tire.mass * w_z, m_total=case.mass + rig.gear_mass + rig.tire.mass,
+        lift=case.lift_factor * case.mass * g if lift_force else jnp.zeros((), dtype),
+        c_modal=2.0 * zeta * omega, omega2=omega**2, theta=theta, g0=cols[..., 0] - g1, g1=g1,
+        v_fwd=case.forward_speed, g=g, dt=dt,
+    )
+    v0 = jnp.sqrt(2.0 * g * case.height)
+
+    def contact(P, z, zd, q, v):
+        tau = -(z + P["w_z"] @ q)
+        tau_dot = -(zd + P["w_z"] @ v)
+        fn = P["rig"].tire.normal_force(tau, tau_dot)
+        fl = P["rig"].tire.lateral_force(P["w_y"] @ v, P["v_fwd"] + P["w_x"] @ v, fn)
+        return tau, fn, fl
+
+    def predict(P, state, y):
+        z0, zd0, az0, q0, vq0, n0 = state
+        th, g0, g1, dt = P["theta"], P["g0"], P["g1"], P["dt"]
+        az1, n1 = y[0], y[1:]
+        q1 = th[:, 0, 0] * q0 + th[:, 0, 1] * vq0 + g0[:, 0] * n0 + g1[:, 0] * n1
+        v1 = th[:, 1, 0] * q0 + th[:, 1, 1] * vq0 + g0[:, 1] * n0 + g1[:, 1] * n1
+        z1 = z0 + dt * zd0 + 0.25 * dt**2 * (az0 + az1)
+        zd1 = zd0 + 0.5 * dt * (az0 + az1)
+        qdd1 = n1 - P["c_modal"] * v1 - P["omega2"] * q1
+        return z1, zd1, q1, v1, qdd1
+
+    def residual(y, state, P):
+        az1, n1 = y[0], y[1:]
+        z1, zd1, q1, v1, qdd1 = predict(P, state, y)
+        _, fn, fl = contact(P, z1, zd1, q1, v1)
+        m_total, coupling = P["m_total"], P["coupling"]
+        r_z = (m_total * (az1 + P["g"]) - P["lift"] + coupling @ qdd1 - fn) / m_total
+        rhs = (-P["rig"].gamma(q1) - coupling * (az1 + P["g"]) - P["a_minus_i"] @ qdd1
+               + P["w_z"] * fn + P["w_y"] * fl)
+        return jnp.concatenate([r_z[None], n1 - rhs])
+
+    def jacobian(y, state, P):
+        """dR/dy in closed form (the structure of predict/contact; checked against jacfwd in the tests)."""
+        z1, zd1, q1, v1, qdd1 = predict(P, state, y)
+        tire = P["rig"].tire
+        tau, tau_dot = -(z1 + P["w_z"] @ q1), -(zd1 + P["w_z"] @ v1)
+        fn, (k_f, c_f) = jax.value_and_grad(tire.normal_force, argnums=(0, 1))(tau, tau_dot)
+        v_lat, v_long = P["w_y"] @ v1, P["v_fwd"] + P["w_x"] @ v1
+        l_v, l_x, l_n = jax.grad(tire.lateral_force, argnums=(0, 1, 2))(v_lat, v_long, fn)
+        g1q, g1v, dt = P["g1"][:, 0], P["g1"][:, 1], P["dt"]
+        d_qdd = 1.0 - P["c_modal"] * g1v - P["omega2"] * g1q
+        dfn_da = -(k_f * 0.25 * dt**2 + c_f * 0.5 * dt)
+        dfn_dn = -(k_f * g1q + c_f * g1v) * P["w_z"]
+        dfl_dn = (l_v * P["w_y"] + l_x * P["w_x"]) * g1v + l_n * dfn_dn
+        dfl_da = l_n * dfn_da
+        m_total, coupling = P["m_total"], P["coupling"]
+        top = jnp.concatenate([(1.0 - dfn_da / m_total)[None], (coupling * d_qdd - dfn_dn) / m_total])
+        left = coupling - P["w_z"] * dfn_da - P["w_y"] * dfl_da
+        block = (jnp.eye(q1.shape[0], dtype=q1.dtype) + P["rig"].gamma_jacobian(q1) * g1q[None, :]
+                 + P["a_minus_i"] * d_qdd[None, :] - jnp.outer(P["w_z"], dfn_dn) - jnp.outer(P["w_y"], dfl_dn))
+        return jnp.concatenate([top[None], jnp.concatenate([left[:, None], block], axis=1)])
+
+    # Initial accelerations at touchdown (state known, accelerations from the mass matrix).
+    q_init = jnp.zeros(l, dtype)
+    z_init, zd_init = jnp.zeros((), dtype), -v0
+    tau0, fn0, fl0 = contact(P, z_init, zd_init, q_init, q_init)
+    m_total, coupling = P["m_total"], P["coupling"]
+    big_m = jnp.concatenate([jnp.concatenate([m_total[None], coupling])[None],
+                             jnp.concatenate([coupling[:, None], a_mat], axis=1)])
+    rhs0 = jnp.concatenate([(-m_total * g + P["lift"] + fn0)[None],
+                            -coupling * g - rig.gamma(q_init) + w_z * fn0 + w_y * fl0])
+    acc0 = jnp.linalg.solve(big_m, rhs0)
+    az_init, n_init = acc0[0], acc0[1:]  # N = q'' at q = q' = 0
+    state0 = (z_init, zd_init, az_init, q_init, q_init, n_init)
+    return dict(P=P, predict=predict, contact=contact, residual=residual, jacobian=jacobian, state0=state0,
+                forces0=(tau0, fn0, fl0), v0=v0)
+
+
+def _scan_steps(rig: DropRig, case: DropCase, settings: DropSettings, record: bool, lift_force: bool = True):
+    """The coupled integration of one case (unbatched); returns carry, saved histories and constants."""
+    sysd = _system(rig, case, settings, lift_force)
+    P, predict, contact, residual, jacobian = (sysd[k] for k in ("P", "predict", "contact", "residual", "jacobian"))
+    state0, (tau0, fn0, fl0), v0 = sysd["state0"], sysd["forces0"], sysd["v0"]
+    z_init, zd_init, az_init, q_init, _, n_init = state0
+    dtype = rig.omega.dtype
+    g, dt = P["g"], P["dt"]
+    w_y, w_z, a_mat = P["w_y"], P["w_z"], P["a_mat"]
+    m_total, coupling = P["m_total"], P["coupling"]
+    rtol = settings.rtol
+
+    def solve(state, y_prev, P):
+        s_state, s_P, y_prev = jax.lax.stop_gradient((state, P, y_prev))
+        y_now = jnp.concatenate([s_state[2][None], s_state[5]])
+        y_guess = 2.0 * y_now - y_prev  # linear extrapolation: one Newton iteration fewer
+
+        def cond(c):
+            _, it, done = c
+            return (it < settings.max_iterations) & ~done
+
+        def body(c):
+            y, it, _ = c
+            r = residual(y, s_state, s_P)
+            jac = jacobian(y, s_state, s_P)
+            dy = jnp.linalg.solve(jac, r)
+            y = y - dy
+            done = jnp.linalg.norm(dy) <= rtol * (jnp.linalg.norm(y) + s_P["g"])
+            return y, it + 1, done
+
+        y_star, iters, conv = jax.lax.while_loop(
+            cond, body, (y_guess, jnp.array(0, jnp.int32), jnp.array(False)))
+        y_star = jax.lax.stop_gradient(y_star)
+        jac = jax.lax.stop_gradient(jacobian(y_star, s_state, s_P))
+        r_star = residual(y_star, state, P)
+        y = y_star - jnp.linalg.solve(jac, r_star)
+        res = jnp.linalg.norm(jax.lax.stop_gradient(r_star))
+        return y, iters, conv & jnp.all(jnp.isfinite(y)), res
+
+    temp = settings.temperature
+    temps = {"tire_force": temp * case.mass * g, "acceleration": temp * g, "deflection": temp * 0.01}
+
+    def step(carry, P):
+        (state, forces, energy, peaks, lse, flags, y_prev) = carry
+        z0, zd0, az0, q0, vq0, n0 = state
+        tau0, fn0, fl0 = forces
+        y, iters, conv, res = solve(state, y_prev, P)
+        z1, zd1, q1, v1, _ = predict(P, state, y)
+        az1, n1 = y[0], y[1:]
+        tau1, fn1, fl1 = contact(P, z1, zd1, q1, v1)
+        e_tire, e_lat, e_damp, e_gamma = energy
+        c_modal, dt_, gam = P["c_modal"], P["dt"], P["rig"].gamma
+        e_tire = e_tire + 0.5 * (fn0 + fn1) * (tau1 - tau0)
+        e_lat = e_lat - 0.5 * (fl0 + fl1) * (P["w_y"] @ (q1 - q0))
+        e_damp = e_damp + 0.5 * dt_ * (vq0 @ (c_modal * vq0) + v1 @ (c_modal * v1))
+        e_gamma = e_gamma + 0.5 * (gam(q0) + gam(q1)) @ (q1 - q0)
+        defl = P["w_z"] @ q1
+        peaks = {"tire_force": jnp.maximum(peaks["tire_force"], fn1),
+                 "acceleration": jnp.maximum(peaks["acceleration"], az1),
+                 "deflection": jnp.maximum(peaks["deflection"], defl),
+                 "stroke": jnp.maximum(peaks["stroke"], -z1)}
+        lse = {"tire_force": _lse_update(lse["tire_force"], fn1, temps["tire_force"]),
+               "acceleration": _lse_update(lse["acceleration"], az1, temps["acceleration"]),
+               "deflection": _lse_update(lse["deflection"], defl, temps["deflection"])}
+        it_max, res_max, ok, first, k = flags
+        finite = jnp.all(jnp.isfinite(q1)) & jnp.isfinite(z1)
+        good = conv & finite
+        first = jnp.where((first < 0) & ~good, k, first)
+        flags = (jnp.maximum(it_max, iters), jnp.maximum(res_max, res), ok & good, first, k + 1)
+        return ((z1, zd1, az1, q1, v1, n1), (tau1, fn1, fl1), (e_tire, e_lat, e_damp, e_gamma), peaks, lse,
+                flags, jnp.concatenate([az0[None], n0]))
+
+    def energies(state, forces, energy):
+        z, zd, az, q, v, n = state
+        kinetic = 0.5 * (m_total * zd**2 + 2.0 * zd * (coupling @ v) + v @ (a_mat @ v))
+        potential = g * (m_total * z + coupling @ q) - P["lift"] * z
+        strain = 0.5 * jnp.sum(P["omega2"] * q**2) + energy[3]
+        return kinetic, potential, strain
+
+    step_ckpt = jax.checkpoint(step)
+
+    def save_block(carry, _):
+        carry, _ = jax.lax.scan(lambda c, _: (step_ckpt(c, P), None), carry, None, length=settings.save_every)
+        if not record:
+            return carry, None
+        state, forces, energy = carry[:3]
+        z, zd, az, q, v, _ = state
+        kin, pot, strain = energies(state, forces, energy)
+        out = (z, zd, az, forces[1], forces[2], w_z @ q, z + w_z @ q, w_y @ q, q,
+               kin, pot, strain, energy[0], energy[1], energy[2])
+        return carry, out
+
+    zero = jnp.zeros((), dtype)
+    neg = jnp.asarray(-1e30, dtype)
+    carry0 = (
+        state0,
+        (tau0, fn0, fl0),
+        (zero, zero, zero, zero),
+        {"tire_force": fn0, "acceleration": az_init, "deflection": zero, "stroke": zero},
+        {k: (neg, zero) for k in ("tire_force", "acceleration", "deflection")},
+        (jnp.array(0, jnp.int32), zero, jnp.array(True), jnp.array(-1, jnp.int32), jnp.array(0, jnp.int32)),
+        jnp.concatenate([az_init[None], n_init]),
+    )
+    carry, hist = jax.lax.scan(save_block, carry0, None, length=settings.n_saves)
+    kin0, pot0, strain0 = energies(state0, carry0[1], carry0[2])
+    info = dict(m_total=m_total, v0=v0, e0=kin0 + pot0 + strain0, temps=temps, tire_k=rig.tire.vertical_stiffness,
+                initial=(state0, (tau0, fn0, fl0)), energies=energies)
+    return carry, hist, info
+
+
+def _summarise(carry, hist, info, case: DropCase, settings: DropSettings, record: bool):
+    state, forces, energy, peaks, lse, flags = carry[:6]
+    temps = info["temps"]
+    stroke = peaks["stroke"]
+    g = settings.g
+    kin, pot, strain = info["energies"](state, forces, energy)
+    e_tire, e_lat, e_damp, e_gamma = energy
+    tau_end, fn_end = forces[0], forces[1]
+    stored_tire = 0.5 * info["tire_k"] * jnp.where(fn_end > 0, jnp.maximum(tau_end, 0.0), 0.0) ** 2
+    total_end = kin + pot + strain + e_tire + e_lat + e_damp
+    scale = info["m_total"] * g * (case.height + stroke)
+    peak = {
+        "tire_force": peaks["tire_force"],
+        "acceleration": peaks["acceleration"],
+        "deflection": peaks["deflection"],
+        "stroke": stroke,
+        "tire_force_smooth": _lse_value(lse["tire_force"], temps["tire_force"]),
+        "acceleration_smooth": _lse_value(lse["acceleration"], temps["acceleration"]),
+        "deflection_smooth": _lse_value(lse["deflection"], temps["deflection"]),
+        "load_factor": (peaks["acceleration"] + g) / g,
+        "energy_absorbed_tire": e_tire,
+        "energy_dissipated": e_tire - stored_tire + e_lat + e_damp,
+        "energy_dissipated_damping": e_damp,
+        "energy_dissipated_lateral": e_lat,
+        "energy_initial": info["e0"],
+        "energy_balance_error_end": (total_end - info["e0"]) / scale,
+    }
+    energy_hist = {}
+    if record:
+        (z, zd, az, fn, fl, defl, wz, wy, q, k_h, p_h, s_h, et_h, el_h, ed_h) = hist
+        total = k_h + p_h + s_h + et_h + el_h + ed_h
+        err = jnp.max(jnp.abs(total - info["e0"])) / scale
+        peak["energy_balance_error"] = err
+        after = jnp.arange(z.shape[0]) > jnp.argmin(z)
+        peak["rebound_height"] = jnp.max(jnp.where(after, z, -jnp.inf)) - jnp.min(z)
+        peak["rebound_velocity"] = jnp.max(zd)
+        energy_hist = {"kinetic": k_h, "potential": p_h, "strain": s_h, "tire_absorbed": et_h,
+                       "lateral_absorbed": el_h, "damping_dissipated": ed_h, "total": total}
+    else:
+        peak["energy_balance_error"] = jnp.abs(peak["energy_balance_error_end"])
+    it_max, res_max, ok, first, _ = flags
+    result = itg.RESULTS.where(ok, itg.RESULTS.successful, itg.RESULTS.newton_not_converged)
+    return peak, energy_hist, result, it_max, res_max, first
+
+
+def _drop_one(rig: DropRig, case: DropCase, settings: DropSettings, record: bool = True,
+              lift_force: bool = True) -> DropResult:
+    carry, hist, info = _scan_steps(rig, case, settings, record, lift_force)
+    peak, energy_hist, result, it_max, res_max, first = _summarise(carry, hist, info, case, settings, record)
+    dtype = rig.omega.dtype
+    if record:
+        t = jnp.arange(1, settings.n_saves + 1, dtype=dtype) * settings.dt * settings.save_every
+        (state0, forces0) = info["initial"]
+        z0, zd0, az0, q0, v0q, _ = state0
+        wx, wy, wz, _ = rig.global_vectors(case.attitude_deg)
+        (z, zd, az, fn, fl, defl, wpos, ypos, q, *_rest) = hist
+        cat = lambda a, b: jnp.concatenate([jnp.asarray(a)[None], b])  # noqa: E731
+        kin0, pot0, str0 = info["energies"](state0, forces0, (0.0, 0.0, 0.0, 0.0))
+        energy0 = {"kinetic": kin0, "potential": pot0, "strain": str0, "tire_absorbed": 0.0,
+                   "lateral_absorbed": 0.0, "damping_dissipated": 0.0, "total": info["e0"]}
+        energy_hist = {k: cat(jnp.asarray(energy0[k], dtype), v) for k, v in energy_hist.items()}
+        hist_out = dict(t=cat(jnp.zeros((), dtype), t), mass_displacement=cat(z0, z), mass_velocity=cat(zd0, zd),
+                        mass_acceleration=cat(az0, az), tire_normal_force=cat(forces0[1], fn),
+                        tire_lateral_force=cat(forces0[2], fl), gear_deflection=cat(wz @ q0, defl),
+                        wheel_vertical_position=cat(z0 + wz @ q0, wpos), wheel_lateral_position=cat(wy @ q0, ypos),
+                        q=jnp.concatenate([q0[None], q]))
+    else:
+        empty = jnp.zeros((0,), dtype)
+        hist_out = dict(t=empty, mass_displacement=empty, mass_velocity=empty, mass_acceleration=empty,
+                        tire_normal_force=empty, tire_lateral_force=empty, gear_deflection=empty,
+                        wheel_vertical_position=empty, wheel_lateral_position=empty,
+                        q=jnp.zeros((0, rig.n_modes), dtype))
+    return DropResult(**hist_out, energy=energy_hist, peaks=peak, contact_velocity=info["v0"], result=result,
+                      newton_iterations=it_max, residual=res_max, first_failure=first, g=settings.g)
+
+
+def _effective_mass_case(rig, case, settings):
+    """CS-23.725(b): W_e = W (h + (1 - L) d) / (h + d), d from a first run with the full mass."""
+    first = _drop_one(rig, case, settings, record=False, lift_force=False)
+    d = first.peaks["stroke"]
+    w_e = case.mass * (case.height + (1.0 - case.lift_factor) * d) / (case.height + d)
+    return eqx.tree_at(lambda c: c.mass, case, w_e)
+
+
+def _run(rig, case, settings, record):
+    if settings.effective_mass_rule:
+        eff = _effective_mass_case(rig, case, settings)
+        res = _drop_one(rig, eff, settings, record, lift_force=False)
+        n_j = res.peaks["tire_force"] / (eff.mass * settings.g)
+        peaks = dict(res.peaks, effective_mass=eff.mass,
+                     limit_load_factor=n_j * eff.mass / case.mass + case.lift_factor)
+        return eqx.tree_at(lambda r: r.peaks, res, peaks)
+    return _drop_one(rig, case, settings, record)
+
+
+_run_jit = eqx.filter_jit(_run)
+
+
+def _batched(rig, case, settings, record):
+    """vmap over whatever leading axes the case and the rig leaves carry (rig batched if omega is 2-D)."""
+    rig_axis = 0 if rig.omega.ndim == 2 else None
+    case_axis = 0 if jnp.ndim(case.mass) == 1 else None
+    if rig_axis is None and case_axis is None:
+        return _run(rig, case, settings, record)
+    rig_axes = jax.tree.map(lambda x: 0 if rig_axis == 0 else None, rig)
+    return jax.vmap(lambda r, c: _run(r, c, settings, record), in_axes=(rig_axes, case_axis))(rig, case)
+
+
+_batched_jit = eqx.filter_jit(_batched)
+
+
+def drop_test(model, cases=None, tire: Optional[Tire] = None, *, settings: Optional[DropSettings] = None,
+              record: bool = True, participation=None, gear_mass=None, check: bool = True,
+              throw: bool = False, **setting_overrides):
+    """Drop the gear ROM: one case, a sequence/dict of cases (batched in one jit/vmap call), or all of Table 4.
+
+    ``model``: a :class:`rom.ModalROM` with ``wheel:z`` (see :meth:`DropRig.from_model`) or a
+    :class:`DropRig`; a rig whose leaves carry a leading axis (samples) is vmapped together with the
+    cases (same batch size) or alone.  ``cases``: a DropCase, a name "A"/"B"/"C", a list of
+    those, a dict name -> DropCase, or None (all three paper cases).  Returns a DropResult (batched
+    leaves when several cases) or a dict name -> DropResult for named inputs.  ``check`` warns when the
+    gear deflection leaves ``model.meta["validity"]``; ``throw`` raises on a failed contact solve.
+    """
+    settings = settings or DropSettings(**setting_overrides)
+    if setting_overrides and settings is not None and not isinstance(settings, DropSettings):
+        raise TypeError("settings must be a rom.DropSettings")
+    rig = model if isinstance(model, DropRig) else DropRig.from_model(model, tire, participation=participation,
+                                                                      gear_mass=gear_mass)
+    if isinstance(model, DropRig) and tire is not None:
+        rig = eqx.tree_at(lambda r: r.tire, rig, tire)
+    named = None
+    if cases is None:
+        cases = dict(PAPER_DROP_CASES)
+    if isinstance(cases, str):
+        cases = [cases]
+    if isinstance(cases, Mapping):
+        named = list(cases)
+        case_list = list(cases.values())
+    elif isinstance(cases, DropCase):
+        case_list = None
+    else:
+        case_list = [_resolve_case(c) for c in cases]
+        if all(isinstance(c, str) for c in cases):
+            named = list(cases)
+    if case_list is None:
+        res = _batched_jit(rig, cases, settings, record)
+    else:
+        res = _batched_jit(rig, stack_cases(case_list), settings, record)
+    _report_failures(res, throw)
+    if check and isinstance(model, ModalROM) and record:
+        check_drop_validity(model, res)
+    if named is not None:
+        return {n: jax.tree.map(lambda x: x[i], res) for i, n in enumerate(named)}
+    return res
+
+
+def _resolve_case(c) -> DropCase:
+    if isinstance(c, DropCase):
+        return c
+    if isinstance(c, str):
+        if c.upper() not in PAPER_DROP_CASES:
+            raise ValueError(f"unknown drop case {c!r}; the paper's cases are {list(PAPER_DROP_CASES)}")
+        return PAPER_DROP_CASES[c.upper()]
+    raise TypeError(f"a drop case must be a rom.DropCase or a name 'A'/'B'/'C', got {type(c).__name__}")
+
+
+def _report_failures(res: DropResult, throw: bool):
+    ok = np.asarray(res.result == itg.RESULTS.successful)
+    if not np.all(ok):
+        n_bad = int(np.size(ok) - np.count_nonzero(ok))
+        msg = (f"{n_bad} of {np.size(ok)} drop case(s) failed: the coupled contact Newton did not converge or the "
+               f"state became non-finite (max iterations {int(np.max(np.asarray(res.newton_iterations)))}, "
+               f"max residual {float(np.nanmax(np.asarray(res.residual))):.3g}, first failing step "
+               f"{np.asarray(res.first_failure).ravel()[~ok.ravel()][:5].tolist()})")
+        if throw:
+            raise RuntimeError(msg)
+        warnings.warn(msg, RuntimeWarning, stacklevel=3)
+
+
+# ----------------------------------------------------------------------------- validity
+def _local_ranges(validity) -> dict[str, tuple[float, float]]:
+    """Find {dof: (lo, hi)} displacement ranges anywhere in a meta["validity"] record."""
+    found: dict[str, tuple[float, float]] = {}
+
+    def walk(node, key_hint=""):
+        if isinstance(node, Mapping):
+            for k, v in node.items():
+                if isinstance(v, (list, tuple)) and len(v) == 2 and all(isinstance(x, (int, float)) for x in v) \
+                        and ":" in str(k) and "load" not in key_hint and "force" not in key_hint:
+                    found.setdefault(str(k), (float(min(v)), float(max(v))))
+                elif isinstance(v, Mapping):
+                    walk(v, key_hint + "/" + str(k).lower())
+
+    walk(validity)
+    return found
+
+
+def check_drop_validity(model: ModalROM, result: DropResult, warn: bool = True) -> list[str]:
+    """Warn when the drop's wheel displacements leave the static-test range of ``model.meta["validity"]``.
+
+    Uses :func:`rom.check_validity` for the ``rom.validity_range`` format (q_min/q_max,
+    y_min/y_max); other records with {dof: [lo, hi]} displacement ranges are
+    checked locally.  Returns the messages.
+    """
+    q = np.asarray(result.q).reshape(-1, model.n_modes)
+    y = q @ np.asarray(model.phi).T
+    validity = model.meta.get("validity") or {}
+    if "q_min" in validity or "y_min" in validity:
+        from ._validity import check_validity
+
+        msgs = check_validity(model, q, kind="q")
+        if warn and msgs:
+            warnings.warn("drop validity: the gear leaves the range its ROM was identified on: " + "; ".join(msgs),
+                          UserWarning, stacklevel=3)
+        return msgs
+    ranges = _local_ranges(validity)
+    msgs = []
+    flat = y
+    for dof, (lo, hi) in ranges.items():
+        if dof not in model.dofs:
+            continue
+        col = flat[:, model.dof_index(dof)]
+        ymin, ymax = float(np.min(col)), float(np.max(col))
+        span = max(hi - lo, 1e-12)
+        if ymin < lo - 1e-9 or ymax > hi + 1e-9:
+            out_by = max(lo - ymin, ymax - hi)
+            msgs.append(f"gear displacement at {dof} spans [{ymin * 1e3:.4g}, {ymax * 1e3:.4g}] mm, outside the "
+                        f"static-test range [{lo * 1e3:.4g}, {hi * 1e3:.4g}] mm the ROM was identified on "
+                        f"(by {out_by * 1e3:.4g} mm = {out_by / span:.2g} x the tested span): extrapolated")
+    if warn and msgs:
+        warnings.warn("drop validity: " + "; ".join(msgs), UserWarning, stacklevel=3)
+    return msgs
+
+
+# ----------------------------------------------------------------------------- sweep API
+def drop_peak_outputs(params: DropRig, case: DropCase, settings: Optional[DropSettings] = None) -> dict:
+    """Scalar peak outputs of one drop, jit/vmap/grad-able (no histories kept).
+
+    ``params`` is a :class:`DropRig` pytree (:func:`default_drop_params` gives the
+    documented default), ``case`` a :class:`DropCase`.  Returns peak_tire_force_n,
+    peak_acceleration_g, max_deflection_m, stroke_m (exact peaks over all steps),
+    their ``*_smooth`` log-sum-exp versions (temperature ``settings.temperature``
+    x M g / g / 0.01 m), energy_dissipated_j, energy_balance_error, and
+    ``failed`` (1.0 where the contact solve failed; the other outputs are then
+    not to be trusted), newton_iterations.
+    """
+    settings = settings or DropSettings()
+    res = _run(params, case, settings, record=False)
+    p = res.peaks
+    g = settings.g
+    return {
+        "peak_tire_force_n": p["tire_force"],
+        "peak_acceleration_g": p["acceleration"] / g,
+        "max_deflection_m": p["deflection"],
+        "stroke_m": p["stroke"],
+        "peak_tire_force_n_smooth": p["tire_force_smooth"],
+        "peak_acceleration_g_smooth": p["acceleration_smooth"] / g,
+        "max_deflection_m_smooth": p["deflection_smooth"],
+        "energy_dissipated_j": p["energy_dissipated"],
+        "energy_balance_error": p["energy_balance_error"],
+        "failed": jnp.where(res.result == itg.RESULTS.successful, 0.0, 1.0),
+        "newton_iterations": res.newton_iterations,
+    }
+
+
+def default_drop_params(model: Optional[ModalROM] = None, tire: Optional[Tire] = None) -> DropRig:
+    """The documented default parameter pytree: the synthetic stand-in gear (:func:`synthetic_gear_rom`)
+    or ``model``, with the Table 3 tire."""
+    model = synthetic_gear_rom() if model is None else model
+    return DropRig.from_model(model, tire or Tire.paper())
+
+
+# ----------------------------------------------------------------------------- synthetic gear
+def synthetic_gear_rom(nonlinear: bool = True, zeta: float = 0.02) -> ModalROM:
+    """A SYNTHETIC STAND-IN gear ROM for development and tests (not identified from any test).
+
+    Four modes at Table 1's first four frequencies (34.09, 78.52, 84.00, 137.81
+    Hz), mass-normalised shapes at ``wheel:z`` and ``wheel:y`` chosen so the
+    linear static flexibility at the wheel is 28.61 mm / 1000 N (Table 2);
+    participation factors for a 6 kg gear.  ``nonlinear``: a conservative
+    hardening quartic potential in mode 1 (stiffer by ~30 % at 0.2 m).  meta
+    records the static-test range (Table 2: 0 .. -28.61 mm at wheel:z) for the
+    validity guard.
+    """
+    f_hz = np.array([34.09, 78.52, 84.00, 137.81])
+    omega = 2 * np.pi * f_hz
+    flex = 28.61e-3 / 1000.0
+    share = np.array([0.93, 0.015, 0.04, 0.015])  # share of the wheel:z flexibility per mode
+    phi_z = np.sqrt(share * flex) * omega
+    phi_y = np.array([0.25, 0.9, -0.3, 0.2])
+    gear_mass = 6.0
+    eff_share = np.array([0.45, 0.05, 0.12, 0.08])  # effective-mass fractions (sum < 1)
+    part_z = np.sqrt(eff_share * gear_mass) * np.sign(phi_z)
+    l = 4
+    quartic = None
+    if nonlinear:
+        quartic = np.zeros(poly.n_quartic(l))
+        quartic[0] = 1.2e5  # q1^4 coefficient: gamma_1 = 4 d q1^3
+    meta = {
+        "stand_in": "synthetic gear ROM for drop development (rom.synthetic_gear_rom); not a measured model",
+        "participation_z": part_z.tolist(),
+        "gear_mass_kg": gear_mass,
+    }
+    phi = np.stack([phi_z, phi_y])
+    dofs = ("wheel:z", "wheel:y")
+    if nonlinear:
+        model = ModalROM.from_potential(omega, np.full(l, zeta), phi, dofs, None, quartic, meta=meta)
+    else:
+        model = ModalROM(omega, np.full(l, zeta), phi, dofs, meta=meta)
+    # The static test's range (Table 2 loads, downward at wheel:z), from the linear static solution.
+    loads = np.zeros((10, 2))
+    loads[:, 0] = -np.arange(100.0, 1001.0, 100.0)
+    q_static = (loads @ phi) / omega**2
+    from ._validity import validity_range
+
+    return model.with_meta(validity=validity_range(model, q=q_static, forces=loads,
+                                                   label="synthetic stand-in of Table 2's static test"))
+
+
+# ----------------------------------------------------------------------------- article helpers
+def participation_from_article(article, model: ModalROM, n_modes: Optional[int] = None) -> dict:
+    """Participation factors Gamma = Phi_full^T M r (axes x, y, z) and the gear mass from a virtual article.
+
+    The article's full mode shapes are matched to the ROM's modes by the shapes at
+    the ROM's DOFs (sign included): returns {"participation_x", "participation_y",
+    "participation_z", "gear_mass_kg"} ready for ``model.with_meta(**...)``.
+    """
+    m = np.asarray(article.mass_matrix())
+    l = model.n_modes
+    n = n_modes or max(l, l + 4)
+    full = article.modal_rom(n, tuple(d for d in model.dofs), 0.0) if hasattr(article, "modal_rom") else None
+    shapes = _article_modes(article, n)
+    rows = [article.dof_index(d) for d in model.dofs]
+    out = {}
+    # Match each ROM mode to the article mode whose wheel-DOF shape is closest (MAC on the ROM's DOFs).
+    phi_rom = np.asarray(model.phi)
+    phi_art = shapes[rows]
+    chosen, signs = [], []
+    for j in range(l):
+        a = phi_rom[:, j]
+        macs = (phi_art.T @ a) ** 2 / (np.sum(phi_art**2, 0) * (a @ a) + 1e-300)
+        macs[chosen] = -1
+        freq_pen = 0.0
+        if full is not None:
+            w_art = np.asarray(full.omega)
+            freq_pen = np.abs(w_art - float(model.omega[j])) / float(model.omega[j])
+        k = int(np.argmax(macs - 0.5 * freq_pen))
+        chosen.append(k)
+        signs.append(np.sign(phi_art[:, k] @ a) or 1.0)
+    sel = shapes[:, chosen] * np.asarray(signs)
+    for axis in "xyz":
+        try:
+            r = np.asarray(article.rigid_translation(axis))
+        except Exception:  # noqa: BLE001 -- an article without that axis
+            continue
+        out[f"participation_{axis}"] = (sel.T @ m @ r).tolist()
+        if axis == "z":
+            out["gear_mass_kg"] = float(r @ m @ r)
+    return out
+
+
+def _article_modes(article, n):
+    import scipy.linalg as sla
+
+    m = np.asarray(article.mass_matrix())
+    k = np.asarray(article.tangent_stiffness(np.zeros(m.shape[0])))
+    w2, vec = sla.eigh(k, m, subset_by_index=[0, n - 1])
+    return vec  # mass-normalised

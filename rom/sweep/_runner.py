@@ -1,0 +1,390 @@
+"""Run N cases of any scenario, streamed in chunks, sharded over devices, resumable.
+
+A *scenario* is a pure JAX function ``params_pytree -> dict`` of outputs (scalars,
+or small arrays such as a time history) plus a boolean ``"failed"`` flag (a
+non-converged Newton solve, a contact failure, ...).  :func:`run_sweep` samples
+the distributions (see :mod:`rom.sweep._distributions`), maps every chunk of
+``chunk_size`` cases over all local devices with
+:func:`integrators.sharded_vmap` (``shard_map`` on a 1-D device mesh), and
+keeps only the chunk's outputs: memory is O(chunk_size) for the simulation and
+O(N) for the scalar results.
+
+With ``out_dir`` every finished chunk is written atomically as
+``chunk_NNNNNN.npz`` (no pickles) and recorded in ``manifest.json``; a sweep
+that is interrupted keeps those chunks, and calling ``run_sweep`` again with
+the same arguments (``resume=True``) runs only the missing chunks.  Cases are
+sampled per case index (not per chunk), so a resumed sweep gives the same
+numbers as an uninterrupted one.  Cases whose ``failed`` flag is set, or whose
+outputs are not finite, are counted, listed with their parameters, excluded
+from the statistics with a warning -- and never stop the sweep.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import io
+import json
+import os
+import resource
+import sys
+import time
+import warnings
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Callable, Optional, Sequence
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+import integrators as itg
+
+from .._files import atomic_write_bytes, atomic_write_text
+from . import _statistics
+from ._distributions import ParameterSpace, UnitSampler
+
+MANIFEST = "manifest.json"
+FORMAT = "rom-sweep/1"
+
+
+def peak_memory_mb() -> float:
+    """Peak resident memory of this process so far (resource.getrusage), MiB."""
+    r = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
+    return r / 1024.0 if sys.platform != "darwin" else r / 2**20
+
+
+# ---------------------------------------------------------------------------
+# The batched case evaluator shared by sweeps, Sobol designs and tornado runs.
+
+
+class CaseEvaluator:
+    """u rows (B, dim) -> outputs, failed flags and sampled values, B split over devices.
+
+    Rows are padded to a fixed ``chunk_size`` (copies of the last row, then
+    trimmed) so every chunk reuses one compiled program.
+    """
+
+    def __init__(self, scenario_fn: Callable, space: ParameterSpace, outputs: Optional[Sequence[str]],
+                 chunk_size: int, devices=None):
+        if not callable(scenario_fn):
+            raise TypeError(f"scenario_fn must be a function params -> dict of outputs, got {type(scenario_fn).__name__}")
+        if not isinstance(chunk_size, (int, np.integer)) or chunk_size < 1:
+            raise ValueError(f"chunk_size must be a positive integer, got {chunk_size!r}")
+        self.space = space
+        self.scenario_fn = scenario_fn
+        self.devices = list(jax.local_devices() if devices is None else devices)
+        n_dev = len(self.devices)
+        # A multiple of the device count: no device idles on padding.
+        self.chunk_size = int(-(-int(chunk_size) // n_dev) * n_dev)
+        probe = jax.eval_shape(lambda u: scenario_fn(space.insert(space.base, space.transform(space.distributions, u))),
+                               jax.ShapeDtypeStruct((space.dim,), jnp.float64))
+        if not isinstance(probe, dict):
+            raise TypeError(f"scenario_fn must return a dict of outputs (plus 'failed'), got {type(probe).__name__}")
+        available = [k for k in probe if k != "failed"]
+        if outputs is None:
+            outputs = available
+        outputs = list(outputs)
+        unknown = [k for k in outputs if k not in probe or k == "failed"]
+        if unknown:
+            raise ValueError(f"outputs {unknown} are not produced by the scenario; it gives {available}")
+        if not outputs:
+            raise ValueError("outputs must name at least one output of the scenario")
+        self.outputs = outputs
+        self.output_shapes = {k: tuple(probe[k].shape) for k in outputs}
+        self.has_failed_flag = "failed" in probe
+        names = self.outputs
+
+        def case(u, shared):
+            dists, base = shared
+            x = space.transform(dists, u)
+            out = scenario_fn(space.insert(base, x))
+            res = {k: jnp.asarray(out[k], jnp.float64) for k in names}
+            bad = jnp.asarray(out.get("failed", False), bool).reshape(())
+            for v in res.values():
+                bad = bad | ~jnp.all(jnp.isfinite(v))
+            return res, bad, x
+
+        self._run = itg.sharded_vmap(case, self.devices)
+
+    def __call__(self, u: np.ndarray, distributions=None, base=None):
+        n = u.shape[0]
+        if n > self.chunk_size:
+            raise ValueError(f"at most chunk_size={self.chunk_size} rows per call, got {n}")
+        if n < self.chunk_size:
+            u = np.concatenate([u, np.repeat(u[-1:], self.chunk_size - n, axis=0)])
+        shared = (self.space.distributions if distributions is None else distributions,
+                  self.space.base if base is None else base)
+        res, bad, x = self._run(jnp.asarray(u), shared)
+        res = {k: np.asarray(v)[:n] for k, v in res.items()}
+        return res, np.asarray(bad)[:n], np.asarray(x)[:n]
+
+    def evaluate(self, u: np.ndarray, progress: bool = False, desc: str = "cases"):
+        """All rows of u, chunk by chunk (in memory)."""
+        outs = {k: [] for k in self.outputs}
+        bads, xs = [], []
+        bar = _bar(u.shape[0], progress, desc)
+        for a in range(0, u.shape[0], self.chunk_size):
+            res, bad, x = self(u[a:a + self.chunk_size])
+            for k in outs:
+                outs[k].append(res[k])
+            bads.append(bad)
+            xs.append(x)
+            bar.update(bad.size)
+        bar.close()
+        return {k: np.concatenate(v) for k, v in outs.items()}, np.concatenate(bads), np.concatenate(xs)
+
+
+def _bar(total, progress, desc, initial=0):
+    from tqdm.auto import tqdm
+
+    return tqdm(total=total, initial=initial, unit="case", unit_scale=True, desc=desc,
+                disable=not progress, dynamic_ncols=True, leave=False)
+
+
+# ---------------------------------------------------------------------------
+# Results.
+
+
+@dataclass
+class SweepResult:
+    """Outputs of every case (failed ones included, flagged), the sampled values and timing."""
+
+    outputs: dict
+    failed: np.ndarray
+    parameters: np.ndarray
+    parameter_names: list
+    n: int
+    seconds: float
+    cases_per_second: float
+    peak_memory_mb: float
+    chunks_run: int
+    chunks_resumed: int
+    meta: dict = field(default_factory=dict)
+
+    @property
+    def n_failed(self) -> int:
+        return int(np.count_nonzero(self.failed))
+
+    def values(self, name: str) -> np.ndarray:
+        """Output ``name`` of the cases that did not fail."""
+        if name not in self.outputs:
+            raise ValueError(f"unknown output {name!r}; have {sorted(self.outputs)}")
+        return self.outputs[name][~self.failed]
+
+    def failed_cases(self, limit: Optional[int] = None) -> list:
+        idx = np.flatnonzero(self.failed)
+        if limit is not None:
+            idx = idx[:limit]
+        return [{"index": int(i), "parameters": dict(zip(self.parameter_names, map(float, self.parameters[i])))} for i in idx]
+
+    def statistics(self, name: str, threshold=None, percentiles=_statistics.DEFAULT_PERCENTILES,
+                   confidence: float = 0.95, **kw) -> dict:
+        if self.outputs[name].ndim != 1:
+            raise ValueError(f"output {name!r} is not scalar per case (shape {self.outputs[name].shape[1:]}); summarise it yourself")
+        return _statistics.summarize(self.values(name), percentiles, threshold, confidence, **kw)
+
+    def summary(self, thresholds: Optional[dict] = None, percentiles=_statistics.DEFAULT_PERCENTILES,
+                confidence: float = 0.95, max_failed_listed: int = 100) -> dict:
+        """JSON-ready: counts, timing, per-output statistics, the failed cases (first ``max_failed_listed``)."""
+        thresholds = thresholds or {}
+        stats = {k: self.statistics(k, thresholds.get(k), percentiles, confidence)
+                 for k, v in self.outputs.items() if v.ndim == 1 and self.n_failed < self.n}
+        return {
+            "cases": self.n,
+            "failed": self.n_failed,
+            "seconds": round(self.seconds, 4),
+            "cases_per_second": self.cases_per_second,
+            "peak_memory_mb": round(self.peak_memory_mb, 1),
+            "chunks_run": self.chunks_run,
+            "chunks_resumed": self.chunks_resumed,
+            "statistics": stats,
+            "failed_cases": self.failed_cases(max_failed_listed),
+            "meta": self.meta,
+        }
+
+
+# ---------------------------------------------------------------------------
+# Fingerprint and files.
+
+
+def _digest_tree(h, tree):
+    leaves, treedef = jax.tree.flatten(tree)
+    h.update(str(treedef).encode())
+    for leaf in leaves:
+        a = np.asarray(leaf)
+        h.update(str(a.dtype).encode() + str(a.shape).encode())
+        h.update(np.ascontiguousarray(a).tobytes())
+
+
+def sweep_fingerprint(scenario_name, space, n, chunk_size, sampler, seed, outputs) -> str:
+    h = hashlib.sha256()
+    h.update(json.dumps([FORMAT, scenario_name, int(n), int(chunk_size), sampler, int(seed), list(outputs),
+                         space.column_names]).encode())
+    _digest_tree(h, space.base)
+    _digest_tree(h, space.distributions)
+    return h.hexdigest()
+
+
+def _chunk_name(i: int) -> str:
+    return f"chunk_{i:06d}.npz"
+
+
+def _write_chunk(path: Path, start, res, bad, x):
+    buf = io.BytesIO()
+    arrays = {"index": np.arange(start, start + bad.size, dtype=np.int64), "failed": bad, "parameters": x}
+    arrays.update({f"out_{k}": v for k, v in res.items()})
+    np.savez(buf, **arrays)
+    atomic_write_bytes(path, buf.getvalue(), overwrite=True)
+
+
+def _read_chunk(path: Path, outputs):
+    with np.load(path, allow_pickle=False) as z:
+        return {k: z[f"out_{k}"] for k in outputs}, z["failed"], z["parameters"]
+
+
+def _clear(out_dir: Path):
+    for p in out_dir.glob("chunk_*.npz"):
+        p.unlink()
+    (out_dir / MANIFEST).unlink(missing_ok=True)
+
+
+# ---------------------------------------------------------------------------
+
+
+def run_sweep(
+    scenario_fn: Callable,
+    base_params_pytree,
+    distributions: dict,
+    n: int,
+    outputs: Optional[Sequence[str]] = None,
+    chunk_size: int = 4096,
+    out_dir=None,
+    resume: bool = True,
+    devices=None,
+    progress: bool = True,
+    *,
+    sampler: str = "random",
+    seed: int = 0,
+    overwrite: bool = False,
+    scenario_name: Optional[str] = None,
+    on_chunk: Optional[Callable] = None,
+    warn_failed: bool = True,
+) -> SweepResult:
+    """Run ``n`` sampled cases of ``scenario_fn`` and collect ``outputs``.
+
+    Args:
+        scenario_fn: pure JAX ``params -> {"output": scalar, ..., "failed": bool}``.
+        base_params_pytree: nominal parameters (nested dicts / equinox modules of arrays).
+        distributions: ``{path: distribution}`` (see :mod:`rom.sweep._distributions`).
+        n: number of cases.
+        outputs: names to keep (default: all but ``failed``).
+        chunk_size: cases per compiled batch (rounded up to a multiple of the device count).
+        out_dir: folder for chunk files and ``manifest.json`` (None: in memory only).
+        resume: continue a sweep found in ``out_dir`` with the same fingerprint.
+        devices: devices to shard over (default: all local devices).
+        progress: tqdm bar with cases/s.
+        sampler: ``"random"``, ``"lhs"`` or ``"sobol"``; seed: its seed.
+        overwrite: replace a different (or, with ``resume=False``, any) sweep in ``out_dir``.
+        scenario_name: recorded in the manifest and fingerprint (default: the function's name).
+        on_chunk: called as ``on_chunk(chunk_index, n_done)`` after each finished chunk.
+    """
+    if not isinstance(n, (int, np.integer)) or n < 1:
+        raise ValueError(f"n must be a positive integer number of cases, got {n!r}")
+    t_start = time.perf_counter()
+    space = ParameterSpace(base_params_pytree, distributions)
+    ev = CaseEvaluator(scenario_fn, space, outputs, chunk_size, devices)
+    chunk = ev.chunk_size
+    n_chunks = -(-int(n) // chunk)
+    units = UnitSampler(sampler, space.dim, n, seed)
+    name = scenario_name or getattr(scenario_fn, "__qualname__", type(scenario_fn).__name__)
+    fingerprint = sweep_fingerprint(name, space, n, chunk, sampler, seed, ev.outputs)
+
+    done: dict[int, str] = {}
+    manifest = None
+    if out_dir is not None:
+        out_dir = Path(out_dir)
+        out_dir.mkdir(parents=True, exist_ok=True)
+        mpath = out_dir / MANIFEST
+        if mpath.exists():
+            old = json.loads(mpath.read_text())
+            same = old.get("fingerprint") == fingerprint
+            if same and resume:
+                done = {int(k): v for k, v in old.get("chunks", {}).items() if (out_dir / v).exists()}
+            elif overwrite:
+                _clear(out_dir)
+            else:
+                why = "was made with different settings" if not same else "exists and resume=False"
+                raise FileExistsError(f"{mpath}: a sweep there {why}; pass overwrite=True (CLI: --overwrite) to replace it")
+        manifest = {
+            "format": FORMAT, "scenario": name, "fingerprint": fingerprint, "n": int(n), "chunk_size": chunk,
+            "n_chunks": n_chunks, "sampler": sampler, "seed": int(seed), "outputs": ev.outputs,
+            "parameter_names": space.column_names, "devices": [str(d) for d in ev.devices],
+            "chunks": {str(k): v for k, v in sorted(done.items())}, "complete": False,
+        }
+        atomic_write_text(mpath, json.dumps(manifest, indent=1) + "\n", overwrite=True)
+
+    res_all = {k: np.empty((n,) + ev.output_shapes[k]) for k in ev.outputs}
+    bad_all = np.zeros(n, bool)
+    x_all = np.empty((n, space.dim))
+    for i, fname in done.items():
+        a = i * chunk
+        res, bad, x = _read_chunk(out_dir / fname, ev.outputs)
+        for k in ev.outputs:
+            res_all[k][a:a + bad.size] = res[k]
+        bad_all[a:a + bad.size], x_all[a:a + bad.size] = bad, x
+
+    n_resumed = sum(min(chunk, n - i * chunk) for i in done)
+    bar = _bar(n, progress, name, initial=n_resumed)
+    t_first = None
+    ran = 0
+    cases_after_first = 0
+    t_after_first = 0.0
+    try:
+        for i in range(n_chunks):
+            if i in done:
+                continue
+            t0 = time.perf_counter()
+            a, b = i * chunk, min(n, (i + 1) * chunk)
+            res, bad, x = ev(units.rows(a, b))
+            for k in ev.outputs:
+                res_all[k][a:b] = res[k]
+            bad_all[a:b], x_all[a:b] = bad, x
+            if out_dir is not None:
+                _write_chunk(out_dir / _chunk_name(i), a, res, bad, x)
+                manifest["chunks"][str(i)] = _chunk_name(i)
+                atomic_write_text(out_dir / MANIFEST, json.dumps(manifest, indent=1) + "\n", overwrite=True)
+            dt = time.perf_counter() - t0
+            if t_first is None:
+                t_first = dt
+            else:
+                cases_after_first += b - a
+                t_after_first += dt
+            ran += 1
+            bar.update(b - a)
+            bar.set_postfix(failed=int(bad_all[:b].sum()), refresh=False)
+            if on_chunk is not None:
+                on_chunk(i, b)
+    finally:
+        bar.close()
+    seconds = time.perf_counter() - t_start
+    n_run = n - n_resumed
+    # Steady-state rate (first chunk includes compilation) when there is more than one chunk.
+    rate = cases_after_first / t_after_first if t_after_first > 0 else (n_run / seconds if n_run else float("nan"))
+    result = SweepResult(
+        outputs=res_all, failed=bad_all, parameters=x_all, parameter_names=space.column_names, n=int(n),
+        seconds=seconds, cases_per_second=float(rate), peak_memory_mb=peak_memory_mb(), chunks_run=ran,
+        chunks_resumed=len(done),
+        meta={"scenario": name, "sampler": sampler, "seed": int(seed), "chunk_size": chunk,
+              "devices": len(ev.devices), "first_chunk_seconds": t_first, "fingerprint": fingerprint},
+    )
+    if out_dir is not None:
+        manifest["complete"] = True
+        manifest["failed"] = result.n_failed
+        atomic_write_text(out_dir / MANIFEST, json.dumps(manifest, indent=1) + "\n", overwrite=True)
+    if result.n_failed and warn_failed:
+        first = result.failed_cases(3)
+        warnings.warn(
+            f"{result.n_failed} of {n} cases failed (solver/contact flag or non-finite output); they are "
+            f"excluded from the statistics. First: {first}", RuntimeWarning, stacklevel=2,
+        )
+    return result

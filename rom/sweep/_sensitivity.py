@@ -1,0 +1,251 @@
+"""Which parameters matter: gradients of statistics, local derivatives, Sobol indices, tornado.
+
+* :func:`statistic_gradient` -- d mean / d theta and d std / d theta of an output,
+  theta being the distribution parameters (means, stds, covariances: the
+  reparameterisation trick, x = g(u; theta) with u fixed) *and* the float
+  leaves of the base parameters (e.g. every ROM coefficient that is not
+  sampled).  Streams over chunks like the sweep (one reverse pass per case):
+  mean = S1/S0, d mean = G1/S0, var = S2/S0 - mean^2,
+  d var = 2 (G2/S0 - mean d mean), with S_k = sum f^k, G1 = sum grad f,
+  G2 = sum f grad f over the cases that did not fail.
+* :func:`local_sensitivities` -- d y / d x_i at the medians of the inputs, also
+  scaled by the input standard deviation ("sigma-normalised") and as an
+  elasticity (x / y) d y / d x.
+* :func:`sobol_indices` -- first-order (Saltelli 2010) and total (Jansen 1999)
+  variance-based indices of each distribution key (a key is one group: all its
+  columns are resampled together), from a scrambled Sobol A/B design of
+  n (k + 2) cases, with bootstrap confidence intervals.
+* :func:`tornado` -- one-at-a-time swings: each group at its low/high quantile
+  (default 5 % / 95 %), the others at their medians.
+"""
+
+from __future__ import annotations
+
+import time
+import warnings
+from typing import Optional
+
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+import integrators as itg
+
+from ._distributions import ParameterSpace, UnitSampler
+from ._runner import CaseEvaluator, _bar
+
+
+def _output_fn(scenario_fn, output):
+    def f(params):
+        out = scenario_fn(params)
+        if output not in out:
+            raise ValueError(f"output {output!r} is not produced by the scenario; it gives {sorted(k for k in out if k != 'failed')}")
+        return out[output], jnp.asarray(out.get("failed", False), bool).reshape(())
+
+    return f
+
+
+def statistic_gradient(scenario_fn, base, distributions: dict, n: int, output: str, chunk_size: int = 4096,
+                       sampler: str = "random", seed: int = 0, devices=None, progress: bool = False) -> dict:
+    """Mean and std of ``output`` over ``n`` cases and their gradients (see module docstring).
+
+    Returns ``{"mean", "std", "grad_mean": {"distributions", "base"}, "grad_std": {...}, "n_ok", "failed", "seconds"}``;
+    the gradient trees have the structure of ``space.distributions`` (resolved distributions) and of the
+    float leaves of ``base`` (others None).
+    """
+    t0 = time.perf_counter()
+    space = ParameterSpace(base, distributions)
+    f_out = _output_fn(scenario_fn, output)
+    dyn_base, static_base = eqx.partition(space.base, eqx.is_inexact_array)
+    dyn_dist, static_dist = eqx.partition(space.distributions, eqx.is_inexact_array)
+
+    def case(u, shared):
+        dd, db = shared
+
+        def f(dd, db):
+            dists = eqx.combine(dd, static_dist)
+            params = space.insert(eqx.combine(db, static_base), space.transform(dists, u))
+            val, bad = f_out(params)
+            return jnp.where(bad, 0.0, val), (val, bad)
+
+        (_, (val, bad)), grads = jax.value_and_grad(f, argnums=(0, 1), has_aux=True)(dd, db)
+        bad = bad | ~jnp.isfinite(val)
+        for g in jax.tree.leaves(grads):
+            bad = bad | ~jnp.all(jnp.isfinite(g))
+        grads = jax.tree.map(lambda g: jnp.where(bad, 0.0, g), grads)
+        return jnp.where(bad, 0.0, val), bad, grads
+
+    devices = list(jax.local_devices() if devices is None else devices)
+    chunk = int(-(-int(chunk_size) // len(devices)) * len(devices))
+    run = itg.sharded_vmap(case, devices)
+
+    @jax.jit
+    def reduce(val, bad, grads, m):
+        ok = (~bad) & (jnp.arange(val.shape[0]) < m)
+        w = ok.astype(val.dtype)
+        v = val * w
+        g1 = jax.tree.map(lambda g: jnp.tensordot(w, g, 1), grads)
+        g2 = jax.tree.map(lambda g: jnp.tensordot(v, g, 1), grads)
+        return jnp.sum(w), jnp.sum(v), jnp.sum(v * v), g1, g2
+
+    units = UnitSampler(sampler, space.dim, n, seed)
+    s0 = s1 = s2 = 0.0
+    G1 = G2 = None
+    bar = _bar(n, progress, f"grad {output}")
+    for a in range(0, n, chunk):
+        b = min(n, a + chunk)
+        u = units.rows(a, b)
+        if b - a < chunk:
+            u = np.concatenate([u, np.repeat(u[-1:], chunk - (b - a), axis=0)])
+        val, bad, grads = run(jnp.asarray(u), (dyn_dist, dyn_base))
+        c0, c1, c2, g1, g2 = reduce(val, bad, grads, b - a)
+        s0, s1, s2 = s0 + float(c0), s1 + float(c1), s2 + float(c2)
+        G1 = g1 if G1 is None else jax.tree.map(jnp.add, G1, g1)
+        G2 = g2 if G2 is None else jax.tree.map(jnp.add, G2, g2)
+        bar.update(b - a)
+    bar.close()
+    n_ok = int(round(s0))
+    if n_ok < 2:
+        raise ValueError(f"fewer than 2 of {n} cases succeeded; no statistics")
+    if n_ok < n:
+        warnings.warn(f"{n - n_ok} of {n} cases failed and are excluded from the gradient", RuntimeWarning, stacklevel=2)
+    mean = s1 / s0
+    var = max(s2 / s0 - mean * mean, 0.0)
+    std = var**0.5
+    dmean = jax.tree.map(lambda g: np.asarray(g) / s0, G1)
+    dvar = jax.tree.map(lambda g2, dm: 2 * (np.asarray(g2) / s0 - mean * dm), G2, dmean)
+    dstd = jax.tree.map(lambda dv: dv / (2 * std) if std > 0 else np.zeros_like(dv), dvar)
+    return {
+        "output": output,
+        "mean": mean,
+        "grad_mean_named": named_leaves(dmean),
+        "grad_std_named": named_leaves(dstd),
+        "std": std,
+        "grad_mean": {"distributions": dmean[0], "base": dmean[1]},
+        "grad_std": {"distributions": dstd[0], "base": dstd[1]},
+        "n_ok": n_ok,
+        "failed": n - n_ok,
+        "seconds": time.perf_counter() - t0,
+    }
+
+
+def named_leaves(tree) -> dict:
+    """{"distributions.mass.mean[0]": value, "base.gear_stiffness": value, ...} of a gradient pair."""
+    out = {}
+    for prefix, sub in zip(("distributions", "base"), tree):
+        for kp, leaf in jax.tree_util.tree_flatten_with_path(sub)[0]:
+            stem = prefix + "".join(
+                f".{k.key}" if hasattr(k, "key") else f".{k.name}" if hasattr(k, "name") else f"[{k.idx}]" for k in kp)
+            a = np.asarray(leaf)
+            if a.ndim == 0:
+                out[stem] = float(a)
+            else:
+                for idx in np.ndindex(*a.shape):
+                    out[f"{stem}[{','.join(map(str, idx))}]"] = float(a[idx])
+    return out
+
+
+def local_sensitivities(scenario_fn, base, distributions: dict, output: str) -> dict:
+    """d output / d x at the input medians; sigma-normalised and elasticities, sorted by importance."""
+    space = ParameterSpace(base, distributions)
+    f_out = _output_fn(scenario_fn, output)
+    x0 = space.nominal()
+
+    def f(x):
+        return f_out(space.insert(space.base, x))[0]
+
+    y0, bad = f_out(space.insert(space.base, x0))
+    jac = jax.jacfwd(f)(x0) if space.dim <= 32 else jax.jacrev(f)(x0)
+    jac, x0, sd = np.asarray(jac), np.asarray(x0), np.asarray(space.std())
+    y0 = float(y0)
+    cols = [
+        {"parameter": name, "nominal": float(x), "derivative": float(d), "sigma_normalized": float(d * s),
+         "elasticity": float(d * x / y0) if y0 != 0 else float("nan")}
+        for name, x, d, s in zip(space.column_names, x0, jac, sd)
+    ]
+    cols.sort(key=lambda c: -abs(c["sigma_normalized"]))
+    groups = {k: float(np.sqrt(np.sum((jac[a:b] * sd[a:b]) ** 2))) for k, (a, b) in space.groups.items()}
+    return {"output": output, "nominal_output": y0, "failed": bool(bad), "columns": cols, "groups": groups}
+
+
+def sobol_indices(scenario_fn, base, distributions: dict, n: int, output: str, chunk_size: int = 4096,
+                  seed: int = 0, devices=None, progress: bool = False, n_boot: int = 200,
+                  confidence: float = 0.95) -> dict:
+    """First-order and total Sobol indices per distribution key; n (k + 2) scenario runs."""
+    t0 = time.perf_counter()
+    space = ParameterSpace(base, distributions)
+    d = space.dim
+    groups = list(space.groups.items())
+    k = len(groups)
+    ab = UnitSampler("sobol", 2 * d, n, seed).rows(0, n)
+    A, B = ab[:, :d], ab[:, d:]
+    blocks = [A, B]
+    for _, (a, b) in groups:
+        m = A.copy()
+        m[:, a:b] = B[:, a:b]
+        blocks.append(m)
+    ev = CaseEvaluator(scenario_fn, space, [output], min(chunk_size, n * (k + 2)), devices)
+    res, bad, _ = ev.evaluate(np.concatenate(blocks), progress, f"sobol {output}")
+    f = res[output].reshape(k + 2, n)
+    ok = ~bad.reshape(k + 2, n).any(axis=0)
+    n_ok = int(ok.sum())
+    if n_ok < 10:
+        raise ValueError(f"only {n_ok} of {n} Sobol rows succeeded; no indices")
+    if n_ok < n:
+        warnings.warn(f"{n - n_ok} of {n} Sobol rows had a failed case and are excluded", RuntimeWarning, stacklevel=2)
+    f = f[:, ok]
+
+    def estimate(fs):
+        # Centering changes no expectation but removes the mean's large contribution to the variance.
+        fs = fs - np.mean(fs[:2])
+        fA, fB, fAB = fs[0], fs[1], fs[2:]
+        var = np.var(np.concatenate([fA, fB]))
+        if var <= 0:
+            return np.zeros(k), np.zeros(k), 0.0
+        first = np.mean(fB * (fAB - fA), axis=1) / var
+        total = 0.5 * np.mean((fA - fAB) ** 2, axis=1) / var
+        return first, total, var
+
+    first, total, var = estimate(f)
+    rng = np.random.default_rng(seed)
+    boots_f, boots_t = np.empty((n_boot, k)), np.empty((n_boot, k))
+    for i in range(n_boot):
+        bf, bt, _ = estimate(f[:, rng.integers(0, n_ok, n_ok)])
+        boots_f[i], boots_t[i] = bf, bt
+    lo, hi = 100 * (1 - confidence) / 2, 100 * (1 + confidence) / 2
+    out = {}
+    for j, (name, _) in enumerate(groups):
+        out[name] = {
+            "first": float(first[j]), "first_ci": [float(np.percentile(boots_f[:, j], lo)), float(np.percentile(boots_f[:, j], hi))],
+            "total": float(total[j]), "total_ci": [float(np.percentile(boots_t[:, j], lo)), float(np.percentile(boots_t[:, j], hi))],
+        }
+    ranked = sorted(out, key=lambda g: -out[g]["total"])
+    return {"output": output, "indices": out, "ranking": ranked, "variance": float(var), "n": int(n),
+            "cases": int(n * (k + 2)), "failed_rows": int(n - n_ok), "seconds": time.perf_counter() - t0,
+            "estimators": "first: Saltelli 2010; total: Jansen 1999"}
+
+
+def tornado(scenario_fn, base, distributions: dict, output: str, low: float = 0.05, high: float = 0.95,
+            devices=None) -> dict:
+    """One-at-a-time output swings, each distribution key at its ``low``/``high`` quantile."""
+    if not 0 < low < high < 1:
+        raise ValueError(f"need 0 < low < high < 1 (quantiles), got low={low}, high={high}")
+    space = ParameterSpace(base, distributions)
+    groups = list(space.groups.items())
+    rows = [np.full(space.dim, 0.5)]
+    for _, (a, b) in groups:
+        for q in (low, high):
+            r = np.full(space.dim, 0.5)
+            r[a:b] = q
+            rows.append(r)
+    ev = CaseEvaluator(scenario_fn, space, [output], len(rows), devices)
+    res, bad, _ = ev(np.asarray(rows))
+    y = res[output]
+    bars = []
+    for j, (name, _) in enumerate(groups):
+        lo_v, hi_v = float(y[1 + 2 * j]), float(y[2 + 2 * j])
+        bars.append({"parameter": name, "low": lo_v, "high": hi_v, "swing": abs(hi_v - lo_v),
+                     "failed": bool(bad[1 + 2 * j] or bad[2 + 2 * j])})
+    bars.sort(key=lambda b: -b["swing"])
+    return {"output": output, "nominal": float(y[0]), "quantiles": [low, high], "bars": bars}
