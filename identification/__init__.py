@@ -11,3 +11,5 @@ from ._modal_identification import ModalResult, identify_modal  # noqa: E402
 from ._uff import read_uff_frf, write_uff_frf, write_uff_modes  # noqa: E402
 from ._modal_plots import plot_frf_fit, plot_mac, plot_stabilisation  # noqa: E402
 from ._static_plots import plot_static_fit  # noqa: E402
+
+from ._calibration import CalibrationResult, calibrate_article  # noqa: E402,F401

@@ -164,3 +164,62 @@ def simulate_augmented(augmented, forces, dt: float, *, substeps: int = 1, q0=No
 def _integrate_jit(omega, zeta, model, laws, values, rows, smoothing, loads, dt, substeps, q0, v0):
     return integrate_augmented(omega, zeta, model.gamma, laws, values, rows, smoothing, loads, dt,
                                substeps, q0, v0)
+
+
+def integrate_switched(omega, zeta, gamma_fn, law_names, law_index, values, row, eps, loads, dt_save,
+                       substeps: int = 1):
+    """One extra force whose law is chosen by a traced index into ``law_names``.
+
+    ``values`` is padded to the longest parameter vector; ``mass_change`` is the
+    rank-one added mass m phi_e^T phi_e (Sherman-Morrison).  One compiled
+    function then serves every law, DOF and starting point of a diagnosis
+    (vmap over ``law_index``, ``values``, ``row``, ``eps``).
+    """
+    specs = [rom.get_law(n) for n in law_names]
+    branches = [lambda p, y, v, e, dm, s=s: s.force(p, y, v, e, dm) for s in specs]
+    mass_flags = jnp.asarray([s.added_mass_index is not None for s in specs])
+    dtype = omega.dtype
+    n_modes = omega.shape[0]
+    dt = dt_save / substeps
+    full, half, c_half, b1, b2, b4 = etdrk4_coefficients(omega, zeta, dt)
+    m_add = jnp.where(mass_flags[law_index], values[0], 0.0)
+    rr = jnp.dot(row, row)
+    dt_mass = rr * dt
+
+    def n(q, v, p):
+        lin = -2.0 * zeta * omega * v - omega**2 * q
+        f = jax.lax.switch(law_index, branches, values, jnp.dot(row, q), jnp.dot(row, v), eps, dt_mass)
+        total = p - gamma_fn(q) + row * f
+        rhs = lin + total
+        acc = rhs - row * (m_add * jnp.dot(row, rhs) / (1.0 + m_add * rr))
+        return acc - lin
+
+    def prop(mat, q, v):
+        return mat[:, 0, 0] * q + mat[:, 0, 1] * v, mat[:, 1, 0] * q + mat[:, 1, 1] * v
+
+    def step(q0_, v0_, p0, p1):
+        pm = 0.5 * (p0 + p1)
+        n_u = n(q0_, v0_, p0)
+        hq, hv = prop(half, q0_, v0_)
+        aq, av = hq + c_half[:, 0] * n_u, hv + c_half[:, 1] * n_u
+        n_a = n(aq, av, pm)
+        bq, bv = hq + c_half[:, 0] * n_a, hv + c_half[:, 1] * n_a
+        n_b = n(bq, bv, pm)
+        haq, hav = prop(half, aq, av)
+        w = 2.0 * n_b - n_u
+        n_c = n(haq + c_half[:, 0] * w, hav + c_half[:, 1] * w, p1)
+        fq, fv = prop(full, q0_, v0_)
+        nab = n_a + n_b
+        return (fq + b1[:, 0] * n_u + b2[:, 0] * nab + b4[:, 0] * n_c,
+                fv + b1[:, 1] * n_u + b2[:, 1] * nab + b4[:, 1] * n_c)
+
+    def interval(carry, xs):
+        q, v = carry
+        pa, pb = xs
+        for i in range(substeps):
+            q, v = step(q, v, pa + (i / substeps) * (pb - pa), pa + ((i + 1) / substeps) * (pb - pa))
+        return (q, v), q
+
+    z = jnp.zeros(n_modes, dtype)
+    _, qs = jax.lax.scan(interval, (z, z), (loads[:-1], loads[1:]))
+    return jnp.concatenate([z[None], qs])

@@ -2,9 +2,9 @@
 
 For one law, every candidate DOF and several starting points form one batch:
 the output-error least-squares problem (residuals whitened by the per-channel
-noise floor) is solved by ``optimistix.LevenbergMarquardt`` (forward-mode
-Jacobian: few parameters, many residuals) under ``jax.vmap``, jitted once per
-law.  Parameters are fitted in dimensionless form, physical = scale x
+noise floor) is solved by Levenberg-Marquardt (:func:`levenberg_marquardt`,
+forward-mode Jacobian: few parameters, many residuals) under ``jax.vmap``,
+jitted once per law.  Parameters are fitted in dimensionless form, physical = scale x
 transform(theta), with scales from the DOF's static stiffness, modal mass and
 response amplitude so one tolerance suits every structure; the transforms keep
 physically signed quantities positive (friction force, gap, contact stiffness,
@@ -21,7 +21,6 @@ import equinox as eqx
 import jax
 import jax.numpy as jnp
 import numpy as np
-import optimistix as optx
 
 import rom
 
@@ -59,7 +58,7 @@ def _transform(law, theta):
 def _starts(law) -> np.ndarray:
     """Starting thetas, shape (R, p)."""
     if law in ("linear_stiffness", "mass_change"):
-        vals = np.array([-0.3, -0.05, 0.05, 0.3, 1.0])
+        vals = np.array([-0.3, -0.05, 0.05, 0.5])
         return np.log1p(vals)[:, None]
     if law in ("viscous_damping",):
         return np.array([[-0.02], [0.002], [0.02], [0.1]])
@@ -68,8 +67,53 @@ def _starts(law) -> np.ndarray:
     if law in ("coulomb_friction", "quadratic_damping"):
         return _sp_inv(np.array([0.003, 0.03, 0.3]))[:, None]
     if law == "bilinear_stiffness":
-        return np.array([[_logit(g), _sp_inv(k)] for g in (0.2, 0.5, 0.8) for k in (0.3, 3.0)])
+        return np.array([[_logit(g), _sp_inv(k)] for g in (0.3, 0.7) for k in (0.5, 3.0)])
     raise ValueError(law)
+
+
+def levenberg_marquardt(fn, theta0, args, max_steps: int = 40, rtol: float = 1e-7):
+    """Small dense Levenberg-Marquardt for few parameters and many residuals.
+
+    Forward-mode Jacobian (one pass with p tangents), Marquardt scaling of the
+    normal equations, accept/reject with the damping divided by 3 / multiplied
+    by 4.  Stops when the relative decrease of the cost falls under ``rtol``
+    twice in a row (or after ``max_steps``).  Written for vmap: no
+    data-dependent Python control flow.  (``optimistix.LevenbergMarquardt``
+    does the same job but, batched under vmap on CPU, ran 5-30x slower here.)
+    Returns (theta, cost, converged, steps).
+    """
+    def cost_of(th):
+        r = fn(th, args)
+        return jnp.sum(r**2)
+
+    jac = jax.jacfwd(lambda th: fn(th, args))
+    p = theta0.shape[0]
+
+    def cond(state):
+        _, _, _, k, calm, _ = state
+        return (k < max_steps) & (calm < 2)
+
+    def body(state):
+        th, cost, lam, k, calm, _ = state
+        r = fn(th, args)
+        J = jac(th)
+        g = J.T @ r
+        H = J.T @ J
+        d = jnp.diag(H) + 1e-12 * (jnp.trace(H) / p + 1e-300)
+        step = -jnp.linalg.solve(H + lam * jnp.diag(d), g)
+        th_new = th + step
+        cost_new = cost_of(th_new)
+        ok = jnp.isfinite(cost_new) & (cost_new < cost)
+        rel = jnp.where(ok, (cost - cost_new) / jnp.maximum(cost, 1e-300), 0.0)
+        calm = jnp.where(ok & (rel < rtol), calm + 1, jnp.where(ok, 0, calm))
+        calm = jnp.where(lam > 1e10, 2, calm)
+        return (jnp.where(ok, th_new, th), jnp.where(ok, cost_new, cost),
+                jnp.where(ok, lam / 3.0, lam * 4.0), k + 1, calm, ok)
+
+    cost0 = cost_of(theta0)
+    state = (theta0, cost0, jnp.asarray(1e-3, theta0.dtype), jnp.asarray(0), jnp.asarray(0), jnp.asarray(True))
+    th, cost, lam, k, calm, _ = jax.lax.while_loop(cond, body, state)
+    return th, cost, calm >= 2, k
 
 
 @dataclass
@@ -133,37 +177,42 @@ def law_smoothing(law, s) -> float:
     return 0.0
 
 
-def _simulate(model, dt, loads, law, values, row, eps, lin_theta, substeps):
-    om, ze = model.omega, model.zeta
-    if lin_theta is not None:
-        l = om.shape[0]
-        om = om * jnp.exp(lin_theta[:l])
-        ze = ze * jnp.exp(lin_theta[l:])
-    laws = () if law is None else (law,)
-    vals = () if law is None else (values,)
-    rows = jnp.zeros((0, om.shape[0])) if law is None else row[None]
-    q, _ = integrate_augmented(om, ze, model.gamma, laws, vals, rows, () if law is None else (eps,),
-                               loads, dt, substeps)
-    return q @ model.phi.T
+P_MAX = 2  # longest parameter vector among the fitted laws
+SWITCH_LAWS = ("none",) + FITTED_LAWS
 
 
-def _residual_fn(problem: FitProblem, law, loads_list, y_list):
+def _transform_switched(law_index, theta):
+    branches = [lambda t: jnp.zeros(P_MAX, t.dtype)]
+    for law in FITTED_LAWS:
+        branches.append(lambda t, law=law: jnp.zeros(P_MAX, t.dtype).at[: len(rom.get_law(law).parameters)].set(
+            jnp.atleast_1d(_transform(law, t[: len(rom.get_law(law).parameters)]))))
+    return jax.lax.switch(law_index, branches, theta)
+
+
+def _residual_fn(problem: FitProblem, loads_list, y_list):
+    """theta (P_MAX [+ 2l]), args (law_index, row, scale, eps) -> whitened residuals."""
+    from ._augmented import integrate_switched
+
     model, dt = problem.model, jnp.asarray(problem.dt)
     out_idx = jnp.asarray(problem.out_idx)
     inv_sigma = jnp.asarray(1.0 / problem.sigma)
-    n_lin = 2 * model.n_modes if problem.refit_linear else 0
+    l = model.n_modes
     loads_list = [jnp.asarray(x) for x in loads_list]
     y_list = [jnp.asarray(x) for x in y_list]
+    phi = model.phi
 
     def residual(theta, args):
-        row, scale, eps = args
-        lin = theta[:n_lin] if n_lin else None
-        th = theta[n_lin:]
-        values = None if law is None else scale * _transform(law, th)
+        law_index, row, scale, eps = args
+        values = scale * _transform_switched(law_index, theta[:P_MAX])
+        om, ze = model.omega, model.zeta
+        if problem.refit_linear:
+            om = om * jnp.exp(theta[P_MAX:P_MAX + l])
+            ze = ze * jnp.exp(theta[P_MAX + l:P_MAX + 2 * l])
         parts = []
         for loads, y in zip(loads_list, y_list):
-            ys = _simulate(model, dt, loads, law, values, row, eps, lin, problem.substeps)
-            parts.append(((ys[:, out_idx] - y) * inv_sigma).ravel())
+            q = integrate_switched(om, ze, model.gamma, SWITCH_LAWS, law_index, values, row, eps, loads, dt,
+                                   problem.substeps)
+            parts.append((((q @ phi.T)[:, out_idx] - y) * inv_sigma).ravel())
         r = jnp.concatenate(parts)
         return jnp.where(jnp.isfinite(r), r, 1e6)
 
@@ -192,122 +241,121 @@ class CandidateFit:
     def extra_force(self) -> rom.ExtraForce:
         return rom.ExtraForce(self.name, self.dof, smoothing=self.smoothing, **self.parameters)
 
+    def base_model(self, model):
+        if self.linear_theta is None:
+            return model
+        th = np.asarray(self.linear_theta)
+        l = model.n_modes
+        return rom.ModalROM(np.asarray(model.omega) * np.exp(th[:l]), np.asarray(model.zeta) * np.exp(th[l:]),
+                            model.phi, model.dofs, model.quadratic, model.cubic, model.meta)
+
     def augmented(self, model) -> rom.AugmentedROM:
-        if self.linear_theta is not None:
-            th = np.asarray(self.linear_theta)
-            l = model.n_modes
-            model = rom.ModalROM(np.asarray(model.omega) * np.exp(th[:l]), np.asarray(model.zeta) * np.exp(th[l:]),
-                                 model.phi, model.dofs, model.quadratic, model.cubic, model.meta)
+        model = self.base_model(model)
         if self.name == "none":
             return rom.AugmentedROM(model)
         return rom.AugmentedROM(model, [self.extra_force()])
+
+    def to_dict(self) -> dict:
+        return {"name": self.name, "dof": self.dof, "parameters": self.parameters,
+                "nrmse_train": self.nrmse_train, "nrmse_validation": self.nrmse_validation,
+                "chi2_train": self.chi2_train, "chi2_validation": self.chi2_validation, "bic": self.bic,
+                "n_parameters": self.n_parameters, "converged": self.converged, "steps": self.steps}
 
 
 def _energy(y_list):
     return float(sum(np.sum(np.asarray(y) ** 2) for y in y_list))
 
 
-def _metrics_fn(problem, law):
-    """theta, args -> (chi2_train, sse_train, chi2_val, sse_val); sse in m^2."""
-    sig = jnp.asarray(problem.sigma)
-    fn_t = _residual_fn(problem, law, problem.loads_train, problem.y_train)
-    fn_v = _residual_fn(problem, law, problem.loads_val, problem.y_val) if problem.y_val else None
+class BatchFitter:
+    """All laws x DOFs x starts through ONE compiled LM (law chosen by a traced index).
 
-    def metrics(theta, args):
-        rt = fn_t(theta, args).reshape(-1, sig.shape[0])
-        out = [jnp.sum(rt**2), jnp.sum((rt * sig) ** 2)]
-        if fn_v is None:
-            out += [jnp.nan, jnp.nan]
-        else:
-            rv = fn_v(theta, args).reshape(-1, sig.shape[0])
-            out += [jnp.sum(rv**2), jnp.sum((rv * sig) ** 2)]
-        return jnp.stack(out)
+    ``fit(lanes)`` takes a fixed number of lanes (padded) so the compiled
+    function is reused for every law and for the refinement pass.
+    """
 
-    return metrics
+    def __init__(self, problem: FitProblem, n_lanes: int):
+        self.problem = problem
+        self.n_lanes = n_lanes
+        self.n_theta = P_MAX + (2 * problem.model.n_modes if problem.refit_linear else 0)
+        sig = jnp.asarray(problem.sigma)
+        fn_t = _residual_fn(problem, problem.loads_train, problem.y_train)
+        fn_v = _residual_fn(problem, problem.loads_val, problem.y_val) if problem.y_val else None
+
+        def metrics(theta, args):
+            rt = fn_t(theta, args).reshape(-1, sig.shape[0])
+            out = [jnp.sum(rt**2), jnp.sum((rt * sig) ** 2)]
+            if fn_v is None:
+                out += [jnp.nan, jnp.nan]
+            else:
+                rv = fn_v(theta, args).reshape(-1, sig.shape[0])
+                out += [jnp.sum(rv**2), jnp.sum((rv * sig) ** 2)]
+            return jnp.stack(out)
+
+        def one(theta, law_index, row, scale, eps, max_steps):
+            args = (law_index, row, scale, eps)
+            val, _, ok, steps = levenberg_marquardt(fn_t, theta, args, max_steps=max_steps)
+            return val, metrics(val, args), ok, steps
+
+        self._run = jax.jit(jax.vmap(one, in_axes=(0, 0, 0, 0, 0, None)))
+
+    def fit(self, lanes, max_steps):
+        """lanes: list of dicts(theta, law_index, row, scale, eps) -> arrays (theta, metrics, ok, steps)."""
+        n = len(lanes)
+        if n == 0:
+            return [], np.zeros((0, 4)), [], []
+        padded = lanes + [lanes[-1]] * (-n % self.n_lanes)
+        res = [[], [], [], []]
+        for start in range(0, len(padded), self.n_lanes):
+            chunk = padded[start:start + self.n_lanes]
+            stack = lambda k, dt=float: jnp.asarray(np.asarray([c[k] for c in chunk], dtype=dt))
+            out = self._run(stack("theta"), stack("law_index", np.int32), stack("row"), stack("scale"),
+                            stack("eps"), jnp.asarray(max_steps))
+            for r, o in zip(res, out):
+                r.append(np.asarray(o))
+        return tuple(np.concatenate(r)[:n] for r in res)
 
 
-def fit_none(problem: FitProblem) -> CandidateFit:
-    """The baseline itself (optionally with the linear part refitted) as the candidate ``none``."""
-    t0 = time.perf_counter()
-    n_lin = 2 * problem.model.n_modes if problem.refit_linear else 0
-    l = problem.model.n_modes
-    dummy = (jnp.zeros(l), jnp.zeros(0), jnp.zeros(()))
-    fn = _residual_fn(problem, None, problem.loads_train, problem.y_train)
-    metrics = _metrics_fn(problem, None)
-    solver = optx.LevenbergMarquardt(rtol=1e-6, atol=1e-8)
+def lanes_for(problem: FitProblem, law: str, dofs, theta=None):
+    """Starting lanes for ``law`` at each DOF (several starts each unless ``theta`` is given)."""
+    model = problem.model
+    phi = np.asarray(model.phi)
+    n_lin = 2 * model.n_modes if problem.refit_linear else 0
+    lanes = []
+    starts = [np.zeros(1)] if law == "none" else _starts(law)
+    for d in dofs:
+        s = problem.dof_scales[d]
+        sc = np.ones(P_MAX)
+        if law != "none":
+            ls = law_scale(law, s)
+            sc[: ls.size] = ls
+        for th in ([np.asarray(theta, float)] if theta is not None else starts):
+            full = np.zeros(P_MAX + n_lin)
+            if theta is not None:
+                full[:] = th
+            else:
+                full[: th.size] = th
+            lanes.append(dict(theta=full, law_index=SWITCH_LAWS.index(law), row=phi[model.dof_index(d)],
+                              scale=sc, eps=law_smoothing(law, s) if law != "none" else 0.0, law=law, dof=d))
+    return lanes
 
-    def run(th):
-        if n_lin:
-            sol = optx.least_squares(fn, solver, th, args=dummy, max_steps=60, throw=False)
-            val, ok, steps = sol.value, sol.result == optx.RESULTS.successful, sol.stats["num_steps"]
-        else:
-            val, ok, steps = th, jnp.array(True), jnp.array(0)
-        return val, metrics(val, dummy), ok, steps
 
-    val, m, ok, steps = jax.jit(run)(jnp.zeros(n_lin))
-    return _finish(problem, None, "none", None, np.asarray(val), dummy, n_lin, 0.0, np.asarray(m),
-                   bool(ok), int(steps), t0)
-
-
-def _finish(problem, law, name, dof, theta, args, n_lin, eps, m, converged, steps, t0):
+def candidate_from_lane(problem: FitProblem, lane, theta, m, ok, steps, seconds=0.0) -> CandidateFit:
+    law = lane["law"]
     chi2_t, sse_t, chi2_v, sse_v = (float(x) for x in m)
     nv = float(np.sqrt(sse_v / _energy(problem.y_val))) if problem.y_val else float("nan")
     n = problem.n_train
-    p = int(np.size(theta))
+    n_lin = 2 * problem.model.n_modes if problem.refit_linear else 0
+    spec = rom.get_law(law)
+    p = len(spec.parameters) + n_lin
     bic = n * np.log(max(chi2_t, 1e-300) / n) + p * np.log(n)
-    params = {}
-    if law is not None:
-        row, scale, _ = args
-        values = np.asarray(scale) * np.asarray(_transform(law, jnp.asarray(theta[n_lin:])))
-        params = {k: float(v) for k, v in zip(rom.get_law(law).parameters, np.atleast_1d(values))}
+    values = np.asarray(lane["scale"]) * np.asarray(
+        _transform_switched(SWITCH_LAWS.index(law), jnp.asarray(theta[:P_MAX])))
+    params = {k: float(v) for k, v in zip(spec.parameters, values)}
     return CandidateFit(
-        name=name, dof=dof, parameters=params, n_parameters=p - n_lin if law else 0,
-        chi2_train=chi2_t, nrmse_train=float(np.sqrt(sse_t / _energy(problem.y_train))),
-        nrmse_validation=nv, chi2_validation=chi2_v, bic=float(bic), smoothing=float(eps),
-        linear_theta=(np.asarray(theta[:n_lin]).tolist() if n_lin else None), converged=converged, steps=steps,
-        seconds=time.perf_counter() - t0,
+        name=law, dof=None if law == "none" else lane["dof"], parameters=params,
+        n_parameters=len(spec.parameters), chi2_train=chi2_t,
+        nrmse_train=float(np.sqrt(sse_t / _energy(problem.y_train))), nrmse_validation=nv,
+        chi2_validation=chi2_v, bic=float(bic), smoothing=float(lane["eps"]),
+        linear_theta=(np.asarray(theta[P_MAX:]).tolist() if n_lin else None), converged=bool(ok),
+        steps=int(steps), seconds=seconds,
     )
-
-
-def fit_law(problem: FitProblem, law: str, dofs=None, max_steps: int = 60) -> list[CandidateFit]:
-    """Fit ``law`` at each DOF in ``dofs`` (all model DOFs by default), several starts each.
-
-    One jit per law; the DOFs x starts batch is a vmap of optimistix LM.
-    Returns the best start per DOF.
-    """
-    t0 = time.perf_counter()
-    model = problem.model
-    dofs = list(model.dofs if dofs is None else dofs)
-    starts = _starts(law)
-    n_lin = 2 * model.n_modes if problem.refit_linear else 0
-    thetas, rows, scales, epss, owners = [], [], [], [], []
-    phi = np.asarray(model.phi)
-    for d in dofs:
-        s = problem.dof_scales[d]
-        for th in starts:
-            thetas.append(np.concatenate([np.zeros(n_lin), th]))
-            rows.append(phi[model.dof_index(d)])
-            scales.append(law_scale(law, s))
-            epss.append(law_smoothing(law, s))
-            owners.append(d)
-    thetas, rows, scales, epss = (jnp.asarray(np.asarray(x, float)) for x in (thetas, rows, scales, epss))
-    fn = _residual_fn(problem, law, problem.loads_train, problem.y_train)
-    solver = optx.LevenbergMarquardt(rtol=1e-6, atol=1e-8)
-
-    metrics = _metrics_fn(problem, law)
-
-    def one(th, row, scale, eps):
-        sol = optx.least_squares(fn, solver, th, args=(row, scale, eps), max_steps=max_steps, throw=False)
-        m = metrics(sol.value, (row, scale, eps))
-        return sol.value, m, sol.result == optx.RESULTS.successful, sol.stats["num_steps"]
-
-    vals, m, ok, steps = jax.jit(jax.vmap(one))(thetas, rows, scales, epss)
-    vals, m, ok, steps = (np.asarray(x) for x in (vals, m, ok, steps))
-    out = []
-    for d in dofs:
-        idx = [i for i, o in enumerate(owners) if o == d]
-        best = min(idx, key=lambda i: m[i, 0] if np.isfinite(m[i, 0]) else np.inf)
-        args = (rows[best], scales[best], epss[best])
-        out.append(_finish(problem, law, law, d, vals[best], args, n_lin, float(epss[best]), m[best],
-                           bool(ok[best]), int(steps[best]), t0))
-    return out

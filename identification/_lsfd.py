@@ -28,7 +28,7 @@ import numpy as np
 
 from rom import FRFData
 
-from ._modal_tools import kind_power, synthesize_frf
+from ._modal_tools import kind_power, small_blas, synthesize_frf
 
 
 @dataclass(frozen=True)
@@ -64,7 +64,8 @@ def _solve_real(a, rhs):
     scale = np.linalg.norm(ar, axis=0)
     scale = np.where(scale > 0, scale, 1.0)
     rr = np.concatenate([rhs.real, rhs.imag])
-    return np.linalg.lstsq(ar / scale, rr, rcond=None)[0] / scale[:, None]
+    with small_blas():
+        return np.linalg.lstsq(ar / scale, rr, rcond=None)[0] / scale[:, None]
 
 
 def lsfd(frf: FRFData, poles, fmin=None, fmax=None, lower_residual=True, upper_residual=True,

@@ -34,7 +34,7 @@ import scipy.linalg as sla
 
 from rom import FRFData
 
-from ._modal_tools import mac, modal_from_poles
+from ._modal_tools import mac, modal_from_poles, small_blas
 
 STATUS_LABELS = ("new", "frequency", "frequency+damping", "frequency+vector", "stable")
 
@@ -68,58 +68,92 @@ class StabilisationDiagram:
         return {lab: int(np.sum(self.status == k)) for k, lab in enumerate(STATUS_LABELS)}
 
 
-def _output_weights(h: np.ndarray) -> np.ndarray:
-    """One scalar per output: 1 / RMS of its FRFs, so every sensor counts alike."""
+WEIGHTINGS = ("uniform", "relative")
+
+
+def _output_weights(h: np.ndarray, weighting: str) -> np.ndarray:
+    """(n_o, F) equation-error weights.
+
+    ``uniform``: one scalar per output, 1 / RMS of its FRFs (every sensor counts
+    alike, lines weighted by their magnitude as in plain LSCF);
+    ``relative``: 1 / |H_o(f)| per line (relative error, the right choice for
+    noise proportional to the FRF magnitude).
+    """
+    if weighting not in WEIGHTINGS:
+        raise ValueError(f"weighting must be one of {WEIGHTINGS}, got {weighting!r}")
     rms = np.sqrt(np.mean(np.abs(h) ** 2, axis=(1, 2)))
     if np.any(rms == 0):
         bad = np.flatnonzero(rms == 0)
         raise ValueError(f"FRFs of output(s) {bad.tolist()} are identically zero in the band")
-    return 1.0 / rms
+    if weighting == "uniform":
+        return np.repeat((1.0 / rms)[:, None], h.shape[2], axis=1)
+    mag = np.sqrt(np.mean(np.abs(h) ** 2, axis=1))
+    return 1.0 / np.maximum(mag, 1e-12 * rms[:, None])
+
+
+def _toeplitz_blocks(c, q):
+    """Real block matrix M[(a,k),(r,l)] = Re c[r - a, k, l] from c over lags -(q-1)..q-1 (index lag + q - 1)."""
+    lag = np.arange(q)[None, :] - np.arange(q)[:, None] + q - 1  # (a, r)
+    blocks = c[lag].real  # (q, q, n_k, n_l)
+    return blocks.transpose(0, 2, 1, 3).reshape(q * c.shape[1], q * c.shape[2])
 
 
 def _reduced_normal_matrices(freq_hz, h, order_max, dt, weights):
-    """T (m, m) summed over outputs and S (n_o, q, m), R (q, q) at the highest order."""
-    n_o, n_i, _ = h.shape
+    """R^-1/2-whitened S (n_o, q, m) and T (m, m) at the highest order (q = p+1, m = q n_i).
+
+    ``weights`` (n_o, F) weight the equation error of output o at every line.
+    With the z-domain basis every normal-equation block is Toeplitz (it depends
+    on the lag r - a only), so all of them come from sums over lines of
+    w^2 exp(i w dt lag) times 1 (R_o), H (S_o) or H^H H (T).  The Cholesky factor
+    of R_o is nested: the factor of a leading block is the leading block of the
+    factor, and so is its inverse.  Hence ``Z_o = L_o^-1 S_o`` computed once at
+    the highest order gives every lower order by slicing.
+    """
+    n_o, n_i, n_f = h.shape
     q = order_max + 1
-    x = np.exp(1j * 2 * np.pi * freq_hz[:, None] * dt * np.arange(q)[None, :])  # (F, q)
-    hw = h * weights[:, None, None]
-    # Y_o[f, r*n_i + k] = -Omega_r(f) H_ok(f)
-    y = -(x[None, :, :, None] * np.transpose(hw, (0, 2, 1))[:, :, None, :]).reshape(n_o, len(freq_hz), q * n_i)
-    r = (x.conj().T @ x).real
-    s = np.einsum("fa,ofb->oab", x.conj(), y).real
-    yy = y.reshape(-1, q * n_i)
-    t = (yy.conj().T @ yy).real
-    return r, s, t
+    lags = np.arange(-(q - 1), q)
+    e = np.exp(1j * 2 * np.pi * dt * lags[:, None] * freq_hz[None, :])  # (2q-1, F)
+    w2 = weights**2
+    hw = h * w2[:, None, :]
+    cr = e @ w2.T  # (2q-1, n_o)
+    # S_o[a, (r,k)] = -Re sum_f w^2 e^{i w dt (r-a)} H_ok(f)
+    g = (e @ hw.reshape(n_o * n_i, n_f).T).reshape(2 * q - 1, n_o, n_i)
+    # T[(a,k),(r,l)] = Re sum_o sum_f w^2 e^{i w dt (r-a)} conj(H_ok) H_ol
+    hh = np.einsum("okf,olf,of->fkl", h.conj(), h, w2).reshape(n_f, n_i * n_i)
+    t = _toeplitz_blocks((e @ hh).reshape(2 * q - 1, n_i, n_i), q)
+    z = np.empty((n_o, q, q * n_i))
+    for o in range(n_o):
+        chol = np.linalg.cholesky(_toeplitz_blocks(cr[:, o, None, None], q))
+        z[o] = sla.solve_triangular(chol, -_toeplitz_blocks(g[:, o, None, :], q), lower=True)
+    return z, t
 
 
-def _poles_at_order(r, s, t, p, n_i, dt):
-    q, m = p + 1, (p + 1) * n_i
-    rp = r[:q, :q]
-    sp = s[:, :q, :m]
-    try:
-        cf = sla.cho_factor(rp)
-        rinv_s = np.stack([sla.cho_solve(cf, so) for so in sp])
-    except np.linalg.LinAlgError:
-        rinv_s = np.linalg.solve(rp[None], sp)
-    mm = t[:m, :m] - np.einsum("oab,oac->bc", sp, rinv_s)
+def _poles_at_order(mm, p, n_i, dt, keep):
+    """Poles and participation vectors from the reduced normal matrix ``mm`` ((p+1) n_i square).
+
+    ``keep(poles) -> mask`` picks the physical poles; participation vectors are
+    computed for those only (null vector of D(z)^T, cheaper than eigenvectors).
+    """
     k = p * n_i
     try:
         alpha = -np.linalg.solve(mm[:k, :k], mm[:k, k:])  # (p n_i, n_i): alpha_0..alpha_{p-1} stacked
     except np.linalg.LinAlgError:
         alpha = -np.linalg.lstsq(mm[:k, :k], mm[:k, k:], rcond=None)[0]
-    # block companion of the transposed polynomial sum z^r alpha_r^T: right eigenvectors
-    # [w; z w; ...] with w^T D(z) = 0, i.e. the participation vectors.
+    blocks = alpha.reshape(p, n_i, n_i)
     comp = np.zeros((k, k))
     if p > 1:
         comp[: k - n_i, n_i:] = np.eye(k - n_i)
-    comp[k - n_i :, :] = -alpha.reshape(p, n_i, n_i).transpose(0, 2, 1).transpose(1, 0, 2).reshape(n_i, k)
-    z, vec = np.linalg.eig(comp)
+    comp[k - n_i :, :] = -blocks.transpose(1, 0, 2).reshape(n_i, k)  # companion of sum z^r alpha_r
+    z = np.linalg.eigvals(comp)
     with np.errstate(divide="ignore", invalid="ignore"):
         poles = np.log(z) / dt
-    part = vec[:n_i, :]
-    nrm = np.linalg.norm(part, axis=0)
-    part = part / np.where(nrm > 0, nrm, 1.0)
-    return poles, part.T
+    mask = keep(poles)
+    zk = z[mask]
+    # D(z)^T w = 0 (w^T D = 0): the participation vector of the pole
+    coef = np.concatenate([blocks, np.eye(n_i)[None]], axis=0)  # alpha_0..alpha_p
+    d = np.einsum("nr,rij->nji", zk[:, None] ** np.arange(p + 1)[None, :], coef)
+    part = np.linalg.svd(d)[2][:, -1, :].conj() if zk.size else np.zeros((0, n_i), complex)
+    return poles[mask], part
 
 
 def _match(prev, cur):
@@ -141,6 +175,7 @@ def stabilisation_diagram(
     tol_damp: float = 0.05,
     tol_mac: float = 0.02,
     zeta_max: float = 0.2,
+    weighting: str = "uniform",
 ) -> StabilisationDiagram:
     """Run pLSCF for orders ``order_min..order_max`` in [fmin, fmax] Hz and classify every pole.
 
@@ -166,17 +201,36 @@ def stabilisation_diagram(
             f"band {fmin}..{fmax} Hz holds {n_f} lines, too few for order_max={order_max} with "
             f"{n_i} reference(s); lower order_max or widen the band"
         )
+    with small_blas():
+        return _sweep(band, fmin, fmax, order_min, order_max, tol_freq, tol_damp, tol_mac, zeta_max, weighting)
+
+
+def _sweep(band, fmin, fmax, order_min, order_max, tol_freq, tol_damp, tol_mac, zeta_max, weighting):
+    f = band.freq
+    n_o, n_i, n_f = band.frf.shape
     dt = 1.0 / (2.0 * fmax)
-    r, s, t = _reduced_normal_matrices(f, band.frf, order_max, dt, _output_weights(band.frf))
+    z, t = _reduced_normal_matrices(f, band.frf, order_max, dt, _output_weights(band.frf, weighting))
+    gram = np.zeros_like(t)
+
+    def keep(poles):
+        fr, ze = modal_from_poles(poles)
+        with np.errstate(invalid="ignore"):
+            return (np.isfinite(poles) & (poles.imag > 0) & (poles.real < 0) & (fr >= fmin) & (fr <= fmax)
+                    & (ze < zeta_max))  # sum_o Z_o[:q]^T Z_o[:q], grown one basis row at a time
 
     rows = []
     prev = None
     orders = np.arange(order_min, order_max + 1)
+    q_done = 0
     for p in orders:
-        poles, part = _poles_at_order(r, s, t, int(p), n_i, dt)
+        q, m = int(p) + 1, (int(p) + 1) * n_i
+        for row in range(q_done, q):
+            zr = z[:, row, :]
+            gram += zr.T @ zr
+        q_done = q
+        poles, part = _poles_at_order(t[:m, :m] - gram[:m, :m], int(p), n_i, dt, keep)
         fr, ze = modal_from_poles(poles)
-        keep = np.isfinite(poles) & (poles.imag > 0) & (poles.real < 0) & (fr >= fmin) & (fr <= fmax) & (ze < zeta_max)
-        cur = {"poles": poles[keep], "freq": fr[keep], "zeta": ze[keep], "part": part[keep]}
+        cur = {"poles": poles, "freq": fr, "zeta": ze, "part": part}
         status = np.zeros(cur["poles"].size, dtype=int)
         m = _match(prev, cur)
         if m is not None:
@@ -204,20 +258,23 @@ def select_poles(
     diagram: StabilisationDiagram,
     n_modes: int | None = None,
     cluster_tol: float = 0.002,
-    min_fraction: float = 0.25,
+    min_fraction: float = 0.5,
     min_size: int = 3,
+    from_order: int | None = None,
 ) -> np.ndarray:
     """Automatic pole selection: indices into ``diagram`` of one pole per physical mode, by frequency.
 
     Rule:
       1. candidates are the fully stable poles (frequency, damping and
-         participation vector; status 4);
+         participation vector; status 4) of the upper half of the order sweep
+         (orders >= ``from_order``, default the middle order): low orders
+         under-model closely spaced modes and show one merged pole for them;
       2. they are clustered (average linkage) with the distance
          ``|f_a - f_b| / max(f_a, f_b) + 0.1 (1 - MAC(l_a, l_b))``
          cut at ``cluster_tol`` (0.2 %: far below the 0.5 % of the closest
          landing-gear pair, far above the scatter of a stable pole);
       3. a cluster is a mode if it holds at least ``max(min_size, min_fraction
-         x number of orders)`` poles (a physical pole re-appears at most orders,
+         x number of candidate orders)`` poles (a physical pole re-appears at most orders,
          a noise pole does not); with ``n_modes`` the ``n_modes`` largest
          clusters are kept instead;
       4. each mode is represented by the pole of its cluster closest to the
@@ -228,11 +285,15 @@ def select_poles(
     from scipy.cluster.hierarchy import fcluster, linkage
     from scipy.spatial.distance import squareform
 
-    idx = np.flatnonzero(diagram.stable)
+    orders = diagram.orders
+    if from_order is None:
+        from_order = int(orders[0] + (orders[-1] - orders[0]) // 2)
+    n_cand_orders = int(np.sum(orders >= from_order))
+    idx = np.flatnonzero(diagram.stable & (diagram.order >= from_order))
     band = f"{diagram.fmin:g}..{diagram.fmax:g} Hz"
     if idx.size == 0:
         raise NoStablePoleError(
-            f"no stable pole in {band} up to order {int(diagram.orders[-1])}: the band holds no "
+            f"no stable pole in {band} at orders {from_order}..{int(orders[-1])}: the band holds no "
             "identifiable mode (or raise order_max / widen the band)"
         )
     f = diagram.freq_hz[idx]
@@ -254,7 +315,7 @@ def select_poles(
         if len(order) < n_modes:
             raise NoStablePoleError(f"asked for {n_modes} modes, but {band} holds only {len(order)} stable pole clusters")
     else:
-        need = max(min_size, int(np.ceil(min_fraction * len(diagram.orders))))
+        need = max(min_size, int(np.ceil(min_fraction * n_cand_orders)))
         order = np.flatnonzero(sizes >= need)
         if order.size == 0:
             raise NoStablePoleError(

@@ -119,7 +119,13 @@ def _make_implicit_solve(tol, max_iterations, steps):
     def solve_jvp(primals, tangents):
         q, its = solve(*primals)
         omega, a, b, p = primals
-        _, dr = jax.jvp(lambda *args: _residual(q, *args), primals, tangents)
+        d_omega, d_a, d_b, d_p = tangents
+        # R is linear in (omega^2, a, b, p): its directional derivative with q held fixed
+        dr = 2.0 * omega * d_omega * q - d_p
+        if a is not None:
+            dr = dr + d_a @ poly.monomials(q, 2)
+        if b is not None:
+            dr = dr + d_b @ poly.monomials(q, 3)
         dq = -jnp.linalg.solve(_tangent(q, omega, a, b), dr)
         return (q, its), (dq, jnp.zeros_like(its))
 
@@ -593,6 +599,40 @@ def fit_static_direct(model: rom.ModalROM, test: StaticTest, *, terms: Sequence[
                    {"q_scale": q_scale.tolist()})
 
 
+class _OEArgs(eqx.Module):
+    """Everything the output-error residual needs, as arrays, so one compiled LM serves every fit of a shape."""
+
+    omega: jax.Array
+    map_a: Optional[jax.Array]
+    map_b: Optional[jax.Array]
+    modal_loads: jax.Array
+    phi_measured: jax.Array
+    measured: jax.Array
+    weights: jax.Array
+    sqrt_regularisation: jax.Array
+
+
+def _jnp_or_none(x):
+    return None if x is None else jnp.asarray(x)
+
+
+def _oe_data_residual(theta, args: _OEArgs):
+    l = args.omega.shape[0]
+    a = None if args.map_a is None else (args.map_a @ theta).reshape(l, -1)
+    b = None if args.map_b is None else (args.map_b @ theta).reshape(l, -1)
+    q, _ = jax.vmap(_solver(), in_axes=(None, None, None, 0))(args.omega, a, b, args.modal_loads)
+    return ((q @ args.phi_measured.T - args.measured) * args.weights).ravel()
+
+
+def _oe_residual(theta, args: _OEArgs):
+    return jnp.concatenate([_oe_data_residual(theta, args), args.sqrt_regularisation * theta])
+
+
+@eqx.filter_jit
+def _oe_data_residual_and_jacobian(theta, args):
+    return _oe_data_residual(theta, args), jax.jacfwd(_oe_data_residual)(theta, args)
+
+
 def fit_static_output_error(model: rom.ModalROM, test: StaticTest, *, terms: Sequence[str] = _TERMS,
                             modes: Optional[Sequence[int]] = None, regularisation=0.0, sigma=None,
                             conservative: bool = False, initial=None, rtol: float = 1e-10,
@@ -619,15 +659,7 @@ def fit_static_output_error(model: rom.ModalROM, test: StaticTest, *, terms: Seq
     p_j = jnp.asarray(p)
     phi_m = lin.phi[rows]
     sqrt_lam = jnp.asarray(np.sqrt(lam))
-    solve = _solver()
-
-    def data_residual(theta):
-        a, b = par.coefficients(theta)
-        q, _ = jax.vmap(solve, in_axes=(None, None, None, 0))(lin.omega, a, b, p_j)
-        return ((q @ phi_m.T - meas) * w).ravel()
-
-    def residual(theta, args):
-        return jnp.concatenate([data_residual(theta), sqrt_lam * theta])
+    args = _OEArgs(lin.omega, _jnp_or_none(par.map_a), _jnp_or_none(par.map_b), p_j, phi_m, meas, w, sqrt_lam)
 
     if initial is None:
         theta0 = np.zeros(par.size)
@@ -642,14 +674,14 @@ def fit_static_output_error(model: rom.ModalROM, test: StaticTest, *, terms: Seq
         if theta0.shape != (par.size,):
             raise ValueError(f"initial must be 'direct', None or an array of {par.size} scaled coefficients")
     solver = optx.LevenbergMarquardt(rtol=rtol, atol=atol)
-    sol = optx.least_squares(residual, solver, jnp.asarray(theta0), max_steps=max_steps, throw=False)
+    sol = optx.least_squares(_oe_residual, solver, jnp.asarray(theta0), args, max_steps=max_steps, throw=False)
     theta_s = np.asarray(sol.value)
     msgs = []
     result = "successful" if sol.result == optx.RESULTS.successful else str(sol.result)
     if sol.result != optx.RESULTS.successful:
         msgs.append(f"Levenberg-Marquardt stopped with {result} after {int(sol.stats['num_steps'])} steps "
                     f"(max_steps={max_steps}); the coefficients are the last iterate")
-    res_final, jac = jax.jit(lambda th: (data_residual(th), jax.jacfwd(data_residual)(th)))(jnp.asarray(theta_s))
+    res_final, jac = _oe_data_residual_and_jacobian(jnp.asarray(theta_s), args)
     jac = np.asarray(jac)
     ident, determined, more = _identifiability(jac, lam, par, test, n_data, "output-error")
     msgs += more

@@ -33,6 +33,10 @@ class AbstractModalTerm(eqx.Module):
         """d force / d q; autodiff by default, override with a closed form."""
         return jax.jacfwd(lambda x: self.force(t, x, args))(q)
 
+    def force_and_jacobian(self, t, q, args):
+        """(force, d force/dq) at one point; override when both come cheaper together."""
+        return self.force(t, q, args), self.jacobian(t, q, args)
+
     @property
     def is_linear(self) -> bool:
         return False

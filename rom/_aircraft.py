@@ -45,11 +45,25 @@ from jaxtyping import Array, Float
 import integrators as itg
 
 from ._model import ModalROM
-from ._simulate import ROMTerm
 from .aero import AeroTables, StripModel, WingPlanform, naca4415_standin_tables, strip_loads, strip_model
 from .aero._strip import dof_forces
 
 G0 = 9.80665
+
+
+def _twice(f):
+    """x -> (f(x), f(x)) with one evaluation (value and Jacobian from one jacfwd trace)."""
+
+    def g(x):
+        y = f(x)
+        return y, y
+
+    return g
+
+
+def _stop(tree):
+    """stop_gradient on the array leaves only (python-number settings stay python numbers)."""
+    return jax.tree.map(lambda x: jax.lax.stop_gradient(x) if eqx.is_array(x) else x, tree)
 
 
 def isa_density(h):
@@ -112,7 +126,6 @@ class FlightSystem(eqx.Module):
     wing: Optional[ModalROM]
     strip_mass: Float[Array, " s"]
     gust: Any = None
-    solver: itg.CacciolaMuscolino = itg.CacciolaMuscolino(rtol=1e-11, atol=1e-14, max_iterations=30)
     rtol: float = 1e-9
     atol: float = 1e-13
     max_coupling_iterations: int = eqx.field(static=True, default=30)
@@ -179,13 +192,17 @@ class FlightSystem(eqx.Module):
                      jnp.sum(sl.pitch_moment), strip_fz, f_dof, p)
 
     def rigid_body_rhs(self, rb, qw, vw, elevator, thrust):
+        """d/dt [X, H, u, w, theta, q] (module docstring)."""
+        return self.rhs_and_loads(rb, qw, vw, elevator, thrust)[0]
+
+    def rhs_and_loads(self, rb, qw, vw, elevator, thrust):
         ac = self.aircraft
         ld = self.loads(rb, qw, vw, elevator, thrust)
         X, H, u, w, th, qp = (rb[i] for i in range(6))
         c, s = jnp.cos(th), jnp.sin(th)
         du = ld.fx / ac.mass_kg - G0 * s + w * qp
         dw = ld.fz / ac.mass_kg - G0 * c - u * qp
-        return jnp.stack([u * c - w * s, u * s + w * c, du, dw, qp, ld.moment / ac.iyy_kg_m2])
+        return jnp.stack([u * c - w * s, u * s + w * c, du, dw, qp, ld.moment / ac.iyy_kg_m2]), ld
 
     def wing_acceleration(self, qw, vw, p):
         """q'' of the wing ROM under modal load p."""
@@ -255,6 +272,8 @@ def flight_system(
 
 
 class StepState(eqx.Module):
+    """Flight state, wing state, aerodynamic modal load and rigid-body derivative at one instant."""
+
     rb: Float[Array, " 6"]
     qw: Float[Array, " l"]
     vw: Float[Array, " l"]
@@ -265,57 +284,102 @@ class StepInfo(eqx.Module):
     loads: Loads
     iterations: Any
     converged: Any
-    structure_iterations: Any
 
 
-def _rk4(sys: FlightSystem, rb0, dt, wing_at, elevator, thrust):
-    def f(tau, x):
-        qw, vw = wing_at(tau)
-        return sys.rigid_body_rhs(x, qw, vw, elevator, thrust)
+def _rk4(sys: FlightSystem, state: StepState, k1, dt, wing_at, elevator, thrust, freeze_body=False):
+    """Classical RK4 from ``state.rb`` given its first stage k1 (computed once per step).
 
-    k1 = f(0.0, rb0)
-    k2 = f(0.5, rb0 + 0.5 * dt * k1)
-    k3 = f(0.5, rb0 + 0.5 * dt * k2)
-    k4 = f(1.0, rb0 + dt * k3)
-    return rb0 + dt / 6.0 * (k1 + 2 * k2 + 2 * k3 + k4)
+    Stages 2-4 and the evaluation of the loads at the new state run in one
+    loop, so the force model is traced once.  Returns (rb1, rhs at rb1, loads at rb1).
+    """
+    rb0 = state.rb
+    if freeze_body:
+        qw, vw = wing_at(1.0)
+        k, ld = sys.rhs_and_loads(rb0, qw, vw, elevator, thrust)
+        return rb0, k, ld
+    coef = jnp.array([0.5, 0.5, 1.0, 0.0], rb0.dtype)
+    taus = jnp.array([0.5, 0.5, 1.0, 1.0], rb0.dtype)
+    weights = jnp.array([2.0, 2.0, 1.0, 0.0], rb0.dtype)
+    qw0, vw0 = wing_at(1.0)
+    _, ld0 = jax.eval_shape(sys.rhs_and_loads, rb0, qw0, vw0, elevator, thrust)
+    ld0 = jax.tree.map(lambda x: jnp.zeros(x.shape, x.dtype), ld0)
+
+    def stage(i, carry):
+        k_prev, acc, _, _ = carry
+        x = jnp.where(i < 3, rb0 + dt * coef[i] * k_prev, rb0 + dt / 6.0 * acc)
+        qw, vw = wing_at(taus[i])
+        k, ld = sys.rhs_and_loads(x, qw, vw, elevator, thrust)
+        return k, acc + weights[i] * k, x, ld
+
+    k_end, _, rb1, ld = jax.lax.fori_loop(0, 4, stage, (k1, k1, rb0, ld0))
+    return rb1, k_end, ld
 
 
-def _coupling_map(sys: FlightSystem, state: StepState, s, dt, coeffs, t, elevator, thrust, freeze_body):
-    """G(s): the wing state at t+dt that results from assuming s (steps 1-5)."""
+def _coupling_map(sys: FlightSystem, state: StepState, s, dt, coeffs, t, elevator, thrust, freeze_body, k1=None):
+    """G(s): the wing state at t+dt that results from assuming s (steps 1-5).
+
+    The wing step is the transition-matrix (Cacciola-Muscolino) formula, seed
+    eq. 14 / landing-gear eq. 25, with the nonlinear restoring force -gamma(q)
+    and the aerodynamic load at both ends of the step:
+    z1 = Theta0 z0 + Gamma0 e2 (p0 - gamma(q0)) + Gamma1 e2 (p1(s) - gamma(q1)).
+    The Newton iteration on s therefore solves the structural nonlinearity
+    (step 3) and the fluid-structure coupling (steps 4-5) together.
+    """
     l = sys.n_modes
     q1, v1 = s[:l], s[l:]
 
     def wing_at(tau):
         return (1 - tau) * state.qw + tau * q1, (1 - tau) * state.vw + tau * v1
 
-    rb1 = state.rb if freeze_body else _rk4(sys, state.rb, dt, wing_at, elevator, thrust)
-    ld = sys.loads(rb1, q1, v1, elevator, thrust)
-    term = ROMTerm(sys.wing)
-    qn, vn, stats = sys.solver.step(term, coeffs, t, dt, state.qw, state.vw, state.p, ld.modal_load, None)
-    return jnp.concatenate([qn, vn]), (rb1, ld, stats)
+    rb1, drb1, ld = _rk4(sys, state, k1, dt, wing_at, elevator, thrust, freeze_body)
+    theta, g0, g1 = coeffs
+    n0 = state.p - sys.wing.gamma(state.qw)
+    n1 = ld.modal_load - sys.wing.gamma(q1)
+    qn = theta[:, 0, 0] * state.qw + theta[:, 0, 1] * state.vw + g0[:, 0] * n0 + g1[:, 0] * n1
+    vn = theta[:, 1, 0] * state.qw + theta[:, 1, 1] * state.vw + g0[:, 1] * n0 + g1[:, 1] * n1
+    return jnp.concatenate([qn, vn]), (rb1, drb1, ld)
 
 
-def coupled_step(sys: FlightSystem, state: StepState, t, dt, coeffs, elevator, thrust,
-                 freeze_body: bool = False, differentiable: bool = False):
-    """Advance flight and wing by one step (module docstring).  Returns (state, StepInfo)."""
+def coupling_matrix(sys: FlightSystem, state: StepState, dt, coeffs, t, elevator, thrust):
+    """I - dG/ds of the coupling map with the flight state held (forward mode, 2l tangents).
+
+    The rigid-body response within one step hardly changes the aerodynamic
+    derivatives, so the RK4 part is left out of the Jacobian (chord Newton).
+    """
     if sys.rigid:
-        rb1 = state.rb if freeze_body else _rk4(sys, state.rb, dt, lambda tau: (state.qw, state.vw), elevator, thrust)
-        ld = sys.loads(rb1, state.qw, state.vw, elevator, thrust)
-        zero = jnp.array(0, jnp.int32)
-        return StepState(rb1, state.qw, state.vw, state.p), StepInfo(ld, zero, jnp.array(True), zero)
+        return jnp.zeros((0, 0), state.rb.dtype)
+    f_sys, f_state, f_args = _stop((sys, state, (dt, coeffs, t, elevator, thrust)))
     l = sys.n_modes
-    args = (dt, coeffs, t, elevator, thrust, freeze_body)
-    frozen = jax.lax.stop_gradient((sys, state, args[:5]))
-    f_sys, f_state, f_args = frozen
+    acc = f_sys.wing_acceleration(f_state.qw, f_state.vw, f_state.p)
+    s0 = jnp.concatenate([f_state.qw + dt * f_state.vw, f_state.vw + dt * acc])
+    jac = jax.jacfwd(lambda s: _coupling_map(f_sys, f_state, s, *f_args, True)[0])(s0)
+    return jnp.eye(2 * l, dtype=s0.dtype) - jac
+
+
+def coupled_step(sys: FlightSystem, state: StepState, t, dt, coeffs, elevator, thrust, lhs,
+                 freeze_body: bool = False, differentiable: bool = False):
+    """Advance flight and wing by one step (module docstring).  Returns (state, StepInfo).
+
+    ``lhs`` is the coupling matrix of :func:`coupling_matrix` (possibly from an
+    earlier step: the iteration is a chord Newton, only its speed depends on it).
+    """
+    if sys.rigid:
+        k1 = None if freeze_body else sys.rigid_body_rhs(state.rb, state.qw, state.vw, elevator, thrust)
+        rb1, _, ld = _rk4(sys, state, k1, dt, lambda tau: (state.qw, state.vw), elevator, thrust, freeze_body)
+        return StepState(rb1, state.qw, state.vw, state.p), StepInfo(ld, jnp.array(0, jnp.int32), jnp.array(True))
+    l = sys.n_modes
+    k1 = None if freeze_body else sys.rigid_body_rhs(state.rb, state.qw, state.vw, elevator, thrust)
+    args = (dt, coeffs, t, elevator, thrust, freeze_body, k1)
+    f_sys, f_state, f_args, f_lhs = _stop((sys, state, args[:5] + (k1,), lhs))
 
     def g_frozen(s):
-        return _coupling_map(f_sys, f_state, s, *f_args, freeze_body)
+        return _coupling_map(f_sys, f_state, s, *f_args[:5], freeze_body, f_args[5])
 
-    s0 = jnp.concatenate([state.qw + dt * state.vw, state.vw])
-    s0 = jax.lax.stop_gradient(s0)
-    jac = jax.jacfwd(lambda s: g_frozen(s)[0])(s0)
-    lhs = jnp.eye(2 * l, dtype=s0.dtype) - jac
+    acc = f_sys.wing_acceleration(f_state.qw, f_state.vw, f_state.p)
+    s0 = jnp.concatenate([f_state.qw + dt * f_state.vw + 0.5 * dt**2 * acc, f_state.vw + dt * acc])
     scale = jnp.concatenate([jnp.ones(l, s0.dtype), jnp.full(l, dt, s0.dtype)])
+    _, aux0 = jax.eval_shape(g_frozen, s0)
+    aux0 = jax.tree.map(lambda x: jnp.zeros(x.shape, x.dtype), aux0)
 
     def cond(c):
         _, it, done, _ = c
@@ -323,30 +387,34 @@ def coupled_step(sys: FlightSystem, state: StepState, t, dt, coeffs, elevator, t
 
     def body(c):
         s, it, _, _ = c
-        gs, (_, _, stats) = g_frozen(s)
-        ds = jnp.linalg.solve(lhs, s - gs)
+        gs, aux = g_frozen(s)
+        ds = jnp.linalg.solve(f_lhs, s - gs)
         s_new = s - ds
         done = jnp.linalg.norm(ds * scale) <= sys.atol + sys.rtol * jnp.linalg.norm(s_new * scale)
-        return s_new, it + 1, done, stats.iterations
+        return s_new, it + 1, done, aux
 
-    s_star, iters, conv, s_it = jax.lax.while_loop(
-        cond, body, (s0, jnp.array(0, jnp.int32), jnp.array(False), jnp.array(0, jnp.int32))
-    )
+    s_star, iters, conv, aux = jax.lax.while_loop(cond, body, (s0, jnp.array(0, jnp.int32), jnp.array(False), aux0))
     if differentiable:
         # implicit-function theorem: one live Newton correction at the converged point
         gs, _ = _coupling_map(sys, state, s_star, *args)
-        s_fin = s_star - jnp.linalg.solve(jax.lax.stop_gradient(lhs), s_star - gs)
+        s_fin = s_star - jnp.linalg.solve(f_lhs, s_star - gs)
+        _, (rb1, drb1, ld) = _coupling_map(sys, state, s_fin, *args)
     else:
         s_fin = s_star
-    _, (rb1, ld, _) = _coupling_map(sys, state, s_fin, *args)
+        rb1, drb1, ld = aux  # from the last iteration (within the coupling tolerance of s_star)
     conv = conv & jnp.all(jnp.isfinite(s_fin))
-    return StepState(rb1, s_fin[:l], s_fin[l:], ld.modal_load), StepInfo(ld, iters, conv, s_it)
+    return StepState(rb1, s_fin[:l], s_fin[l:], ld.modal_load), StepInfo(ld, iters, conv)
 
 
 def solver_coefficients(sys: FlightSystem, dt):
+    """Theta0(dt) and Gamma0 e2, Gamma1 e2 per mode (``integrators.transition_matrix`` / ``forcing_columns``)."""
     if sys.rigid:
         return None
-    return sys.solver.init(ROMTerm(sys.wing), jnp.asarray(dt, sys.wing.omega.dtype))
+    dt = jnp.asarray(dt, sys.wing.omega.dtype)
+    theta = itg.transition_matrix(sys.wing.omega, sys.wing.zeta, dt)
+    cols = itg.forcing_columns(sys.wing.omega, sys.wing.zeta, dt, 2)
+    g1 = cols[..., 1]
+    return theta, cols[..., 0] - g1, g1
 
 
 def initial_state(sys: FlightSystem, rb, qw=None, vw=None, elevator=0.0, thrust=0.0) -> StepState:
@@ -372,6 +440,22 @@ def static_deflection(model: ModalROM, forces, iterations: int = 50):
 
     q = jax.lax.fori_loop(0, iterations, body, jnp.zeros_like(p))
     return q, jnp.linalg.norm(model.static_force(q) - p)
+
+
+def static_aeroelastic(sys: FlightSystem, rb, elevator, thrust, iterations: int = 30):
+    """Wing deflection in static equilibrium with its own aerodynamic load at flight state ``rb``."""
+    if sys.rigid:
+        return jnp.zeros((0,), rb.dtype)
+    zero = jnp.zeros(sys.n_modes, rb.dtype)
+
+    def res(q):
+        return sys.wing.static_force(q) - sys.loads(rb, q, zero, elevator, thrust).modal_load
+
+    def body(_, q):
+        jac, r = jax.jacfwd(_twice(res), has_aux=True)(q)
+        return q - jnp.linalg.solve(jac, r)
+
+    return jax.lax.fori_loop(0, iterations, body, zero)
 
 
 class TrimResult(eqx.Module):
@@ -418,7 +502,7 @@ def trim(sys: FlightSystem, speed, altitude, iterations: int = 40) -> TrimResult
         return jnp.concatenate([jnp.stack(r[:3])] + r[3:])
 
     x0 = jnp.concatenate([jnp.array([0.0, 0.0, 0.3]), jnp.zeros(l)])
-    frozen = jax.lax.stop_gradient(sys)
+    frozen = _stop(sys)
 
     def body(_, x):
         r = residual(x, frozen)
@@ -637,23 +721,27 @@ def fly_mission(sys: FlightSystem, mission: Mission | None = None, autopilot: Au
     return _fly(sys, mission, autopilot, jnp.asarray(dt), n_steps)
 
 
-@eqx.filter_jit
-def _fly(sys, mission, ap, dt, n_steps):
+def _fly_impl(sys, mission, ap, dt, n_steps, jacobian_every=25):
     th0 = jnp.radians(mission.takeoff_pitch_deg)
     v0 = mission.catapult_speed_m_s
     # catapult release at the rail height, pitch 7 deg, 4 deg angle of attack (rail set-up)
     a0 = jnp.radians(4.0)
     rb0 = jnp.stack([0.0, mission.catapult_height_m, v0 * jnp.cos(a0), -v0 * jnp.sin(a0), th0, 0.0])
-    state = initial_state(sys, rb0)
+    # the wing leaves the rail in static equilibrium with its aerodynamic load
+    thrust0 = sys.aircraft.thrust_max_n
+    state = initial_state(sys, rb0, static_aeroelastic(sys, rb0, 0.0, thrust0), None, 0.0, thrust0)
     coeffs = solver_coefficients(sys, dt)
     z = jnp.zeros(())
     ap0 = APState(jnp.array(0, jnp.int32), z, z, z, z, th0, jnp.array(False), jnp.zeros(4))
 
     def step(carry, k):
-        state, st, crashed = carry
+        state, st, crashed, lhs, last_it = carry
         t = k * dt
         elev, thr, st_new, _, _ = _autopilot(sys, mission, ap, st, state.rb, t, dt)
-        new, info = coupled_step(sys, state, t, dt, coeffs, elev, thr)
+        if not sys.rigid:
+            lhs = jax.lax.cond((k % jacobian_every == 0) | (last_it > 4),
+                               lambda: coupling_matrix(sys, state, dt, coeffs, t, elev, thr), lambda: lhs)
+        new, info = coupled_step(sys, state, t, dt, coeffs, elev, thr, lhs)
         H = new.rb[1]
         touch = (H <= 0.0) & ~st.landed
         hdot = new.rb[2] * jnp.sin(new.rb[4]) + new.rb[3] * jnp.cos(new.rb[4])
@@ -672,10 +760,15 @@ def _fly(sys, mission, ap, dt, n_steps):
                    tip_twist=twist, root_moment=sys.root_bending_moment(ld, new.qw, new.vw), elevator=elev,
                    thrust=thr, phase=st.phase, timer=st.timer, iterations=info.iterations,
                    converged=info.converged | frozen)
-        return (new, st_new, crashed), rec
+        return (new, st_new, crashed, lhs, info.iterations), rec
 
-    (state, st, crashed), rec = jax.lax.scan(step, (state, ap0, jnp.array(False)), jnp.arange(n_steps))
+    lhs0 = jnp.zeros((2 * sys.n_modes,) * 2)
+    carry0 = (state, ap0, jnp.array(False), lhs0, jnp.array(0, jnp.int32))
+    (state, st, crashed, _, _), rec = jax.lax.scan(step, carry0, jnp.arange(n_steps))
     return MissionResult(landed=st.landed, touchdown=st.touchdown, crashed=crashed, **rec)
+
+
+_fly = eqx.filter_jit(_fly_impl)
 
 
 def hold_errors(res: MissionResult, mission: Mission) -> dict:

@@ -971,51 +971,84 @@ def synthetic_gear_rom(nonlinear: bool = True, zeta: float = 0.02) -> ModalROM:
 
 
 # ----------------------------------------------------------------------------- article helpers
-def participation_from_article(article, model: ModalROM, n_modes: Optional[int] = None) -> dict:
+def participation_from_article(article, model: ModalROM, n_candidates: Optional[int] = None) -> dict:
     """Participation factors Gamma = Phi_full^T M r (axes x, y, z) and the gear mass from a virtual article.
 
-    The article's full mode shapes are matched to the ROM's modes by the shapes at
-    the ROM's DOFs (sign included): returns {"participation_x", "participation_y",
-    "participation_z", "gear_mass_kg"} ready for ``model.with_meta(**...)``.
+    Each ROM mode is matched to the article mode whose shape at the ROM's DOFs
+    is closest (MAC, with a frequency penalty), sign aligned; returns
+    {"participation_x", "participation_y", "participation_z", "gear_mass_kg"}
+    ready for ``model.with_meta(**...)``.  (The article is a synthetic stand-in.)
     """
     m = np.asarray(article.mass_matrix())
     l = model.n_modes
-    n = n_modes or max(l, l + 4)
-    full = article.modal_rom(n, tuple(d for d in model.dofs), 0.0) if hasattr(article, "modal_rom") else None
-    shapes = _article_modes(article, n)
-    rows = [article.dof_index(d) for d in model.dofs]
-    out = {}
-    # Match each ROM mode to the article mode whose wheel-DOF shape is closest (MAC on the ROM's DOFs).
+    n = min(int(n_candidates or l + 6), int(article.n_free))
+    omega_art, shapes = (np.asarray(a) for a in article.modes(n))
+    phi_art = np.asarray(article.observation_matrix(model.dofs)) @ shapes
     phi_rom = np.asarray(model.phi)
-    phi_art = shapes[rows]
     chosen, signs = [], []
     for j in range(l):
         a = phi_rom[:, j]
         macs = (phi_art.T @ a) ** 2 / (np.sum(phi_art**2, 0) * (a @ a) + 1e-300)
-        macs[chosen] = -1
-        freq_pen = 0.0
-        if full is not None:
-            w_art = np.asarray(full.omega)
-            freq_pen = np.abs(w_art - float(model.omega[j])) / float(model.omega[j])
-        k = int(np.argmax(macs - 0.5 * freq_pen))
+        score = macs - 0.5 * np.abs(omega_art - float(model.omega[j])) / float(model.omega[j])
+        score[chosen] = -np.inf
+        k = int(np.argmax(score))
         chosen.append(k)
-        signs.append(np.sign(phi_art[:, k] @ a) or 1.0)
+        signs.append(float(np.sign(phi_art[:, k] @ a)) or 1.0)
     sel = shapes[:, chosen] * np.asarray(signs)
+    out = {}
     for axis in "xyz":
-        try:
-            r = np.asarray(article.rigid_translation(axis))
-        except Exception:  # noqa: BLE001 -- an article without that axis
-            continue
+        r = np.asarray(article.rigid_translation(axis))
         out[f"participation_{axis}"] = (sel.T @ m @ r).tolist()
         if axis == "z":
             out["gear_mass_kg"] = float(r @ m @ r)
     return out
 
 
-def _article_modes(article, n):
-    import scipy.linalg as sla
+# ----------------------------------------------------------------------------- reports
+def drop_summary(result: DropResult, case: Optional[DropCase] = None, histories: bool = False,
+                 max_points: int = 1000) -> dict:
+    """JSON-able scalars (SI units plus g / mm conveniences) of one unbatched DropResult."""
+    p = {k: float(v) for k, v in result.peaks.items()}
+    g = result.g
+    out = {
+        "status": "ok" if bool(result.succeeded) else str(result.result).split("<")[-1].rstrip(">") or "failed",
+        "succeeded": bool(result.succeeded),
+        "contact_velocity_m_s": float(result.contact_velocity),
+        "peak_acceleration_g": p["acceleration"] / g,
+        "peak_acceleration_g_smooth": p["acceleration_smooth"] / g,
+        "peak_load_factor": p["load_factor"],
+        "peak_tire_force_n": p["tire_force"],
+        "peak_tire_force_n_smooth": p["tire_force_smooth"],
+        "max_deflection_mm": 1e3 * p["deflection"],
+        "max_stroke_mm": 1e3 * p["stroke"],
+        "rebound_height_mm": 1e3 * p.get("rebound_height", float("nan")),
+        "rebound_velocity_m_s": p.get("rebound_velocity", float("nan")),
+        "energy_initial_j": p["energy_initial"],
+        "energy_absorbed_tire_j": p["energy_absorbed_tire"],
+        "energy_dissipated_j": p["energy_dissipated"],
+        "energy_dissipated_modal_damping_j": p["energy_dissipated_damping"],
+        "energy_dissipated_lateral_scrub_j": p["energy_dissipated_lateral"],
+        "energy_balance_error_pct": 100.0 * p["energy_balance_error"],
+        "newton_iterations_max": int(result.newton_iterations),
+        "newton_residual_max": float(result.residual),
+        "first_failure_step": int(result.first_failure),
+    }
+    for k in ("effective_mass", "limit_load_factor"):
+        if k in p:
+            out[k] = p[k]
+    if case is not None:
+        out["case"] = case.to_dict()
+    if histories and result.t.shape[0]:
+        stride = max(1, int(np.ceil(result.t.shape[0] / max_points)))
+        out["histories"] = {
+            name: np.asarray(getattr(result, name))[::stride].tolist()
+            for name in ("t", "mass_displacement", "mass_velocity", "mass_acceleration", "tire_normal_force",
+                         "tire_lateral_force", "gear_deflection", "wheel_vertical_position", "wheel_lateral_position")
+        }
+        out["histories"]["units"] = "SI (s, m, m/s, m/s^2, N); time from touchdown"
+    return out
 
-    m = np.asarray(article.mass_matrix())
-    k = np.asarray(article.tangent_stiffness(np.zeros(m.shape[0])))
-    w2, vec = sla.eigh(k, m, subset_by_index=[0, n - 1])
-    return vec  # mass-normalised
+
+def index_result(result: DropResult, i: int) -> DropResult:
+    """Case i of a batched DropResult."""
+    return jax.tree.map(lambda x: x[i], result)

@@ -38,8 +38,13 @@ class ModalROM(eqx.Module):
         zeta: damping ratios, shape (l,), 0 <= zeta < 1.
         phi: mass-normalised mode shapes at ``dofs``, shape (n_dof, l).
         dofs: names of the physical DOFs (rows of phi).
-        quadratic: a^r_jk, shape (l, l(l+1)/2), or None.
-        cubic: b^r_jkm, shape (l, l(l+1)(l+2)/6), or None.
+        quadratic: a^r_jk, shape (m, m(m+1)/2), or None.
+        cubic: b^r_jkm, shape (m, m(m+1)(m+2)/6), or None.
+
+    Usually m = l.  With m < l the polynomial acts on (and depends on) the
+    first m modes only and the higher modes stay linear -- the usual case of a
+    ROM that keeps many stiff linear modes for accuracy but has static-test
+    data for the nonlinearity of a few.
         meta_json: free metadata as a JSON string (see :attr:`meta`).
     """
 
@@ -91,15 +96,18 @@ class ModalROM(eqx.Module):
                     f"zeta must be < 1 (underdamped modes; the closed-form transition matrix of "
                     f"seed eq. 28 needs omega_D > 0), got {z}"
                 )
-        if self.quadratic is not None and self.quadratic.shape != (l, poly.n_quadratic(l)):
+        m = self.n_nonlinear
+        if m > l:
+            raise ValueError(f"quadratic/cubic act on {m} modes but the model has only {l}")
+        if self.quadratic is not None and self.quadratic.shape != (m, poly.n_quadratic(m)):
             raise ValueError(
-                f"quadratic must have shape ({l}, {poly.n_quadratic(l)}) = (modes, l(l+1)/2 monomials "
-                f"q_j q_k, j<=k), got {self.quadratic.shape}"
+                f"quadratic must have shape (m, m(m+1)/2) (m <= {l} nonlinear modes; monomials q_j q_k, j<=k), "
+                f"e.g. ({l}, {poly.n_quadratic(l)}); got {self.quadratic.shape}"
             )
-        if self.cubic is not None and self.cubic.shape != (l, poly.n_cubic(l)):
+        if self.cubic is not None and self.cubic.shape != (m, poly.n_cubic(m)):
             raise ValueError(
-                f"cubic must have shape ({l}, {poly.n_cubic(l)}) = (modes, l(l+1)(l+2)/6 monomials "
-                f"q_j q_k q_m, j<=k<=m), got {self.cubic.shape}"
+                f"cubic must have shape (m, m(m+1)(m+2)/6) (m <= {l} nonlinear modes, the same m as quadratic; "
+                f"monomials q_j q_k q_m, j<=k<=m), e.g. ({l}, {poly.n_cubic(l)}); got {self.cubic.shape}"
             )
 
     # -- construction -------------------------------------------------------
@@ -144,6 +152,14 @@ class ModalROM(eqx.Module):
         return self.quadratic is None and self.cubic is None
 
     @property
+    def n_nonlinear(self) -> int:
+        """Number m of leading modes the polynomial acts on (0 if linear)."""
+        for coef in (self.quadratic, self.cubic):
+            if coef is not None:
+                return int(coef.shape[0]) if coef.ndim == 2 else -1
+        return 0
+
+    @property
     def frequencies_hz(self):
         return self.omega / (2 * jnp.pi)
 
@@ -156,21 +172,31 @@ class ModalROM(eqx.Module):
     # -- physics ------------------------------------------------------------
     def gamma(self, q: Float[Array, " l"]) -> Float[Array, " l"]:
         """Nonlinear modal restoring force gamma(q) (seed eq. 15)."""
-        out = jnp.zeros_like(q)
+        m = self.n_nonlinear
+        qm = q[:m]
+        out = jnp.zeros_like(qm)
         if self.quadratic is not None:
-            out = out + self.quadratic @ poly.monomials(q, 2)
+            out = out + self.quadratic @ poly.monomials(qm, 2)
         if self.cubic is not None:
-            out = out + self.cubic @ poly.monomials(q, 3)
-        return out
+            out = out + self.cubic @ poly.monomials(qm, 3)
+        return jnp.zeros_like(q).at[:m].set(out) if m < q.shape[0] else out
 
     def gamma_jacobian(self, q: Float[Array, " l"]) -> Float[Array, "l l"]:
-        """d gamma / d q in closed form."""
-        jac = jnp.zeros((q.shape[0], q.shape[0]), q.dtype)
+        """d gamma / d q in closed form (product rule over the monomials)."""
+        m = self.n_nonlinear
+        qm = q[:m]
+        jac = jnp.zeros((m, m), q.dtype)
         if self.quadratic is not None:
-            jac = jac + self.quadratic @ poly.monomial_jacobian(q, 2)
+            jac = jac + self.quadratic @ poly.monomial_jacobian(qm, 2)
         if self.cubic is not None:
-            jac = jac + self.cubic @ poly.monomial_jacobian(q, 3)
+            jac = jac + self.cubic @ poly.monomial_jacobian(qm, 3)
+        if m < q.shape[0]:
+            jac = jnp.zeros((q.shape[0], q.shape[0]), q.dtype).at[:m, :m].set(jac)
         return jac
+
+    def jacobian_tensors(self):
+        """Symmetric derivative tensors of the m nonlinear modes (see rom._polynomial)."""
+        return poly.jacobian_tensors(self.quadratic, self.cubic, self.n_nonlinear)
 
     def static_force(self, q):
         """Modal force needed to hold q statically: omega^2 q + gamma(q)."""

@@ -47,18 +47,28 @@ def monomials(q, degree: int):
     return out
 
 
+@lru_cache(maxsize=None)
+def _factor_selectors(l: int, degree: int) -> np.ndarray:
+    """selector[c, n, i] = 1 where factor c of monomial n is q_i."""
+    idx = monomial_indices(l, degree)
+    sel = np.zeros((degree, idx.shape[0], l))
+    for c in range(degree):
+        sel[c, np.arange(idx.shape[0]), idx[:, c]] = 1.0
+    return sel
+
+
 def monomial_jacobian(q, degree: int):
-    """d monomials / d q, shape (n, l): product rule over the factors."""
+    """d monomials / d q, shape (n, l): product rule over the factors (no scatter)."""
     l = q.shape[-1]
     idx = monomial_indices(l, degree)
+    sel = _factor_selectors(l, degree)
     jac = jnp.zeros((idx.shape[0], l), q.dtype)
-    rows = np.arange(idx.shape[0])
     for c in range(degree):
         others = jnp.ones(idx.shape[0], q.dtype)
         for c2 in range(degree):
             if c2 != c:
                 others = others * q[idx[:, c2]]
-        jac = jac.at[rows, idx[:, c]].add(others)
+        jac = jac + jnp.asarray(sel[c], q.dtype) * others[:, None]
     return jac
 
 
@@ -114,3 +124,51 @@ def is_conservative(a, b, l: int, atol: float = 1e-9) -> bool:
         if float(jnp.max(jnp.abs(jac - jac.T))) > atol * scale:
             return False
     return True
+
+
+DENSE_MAX_MODES = 8
+
+
+@lru_cache(maxsize=None)
+def _placement(l: int, degree: int) -> np.ndarray:
+    """One-hot map from monomial n to its index tuple: shape (n_monomials,) + (l,) * degree."""
+    idx = monomial_indices(l, degree)
+    out = np.zeros((idx.shape[0],) + (l,) * degree)
+    for n, tup in enumerate(idx):
+        out[(n,) + tuple(tup)] = 1.0
+    return out
+
+
+def jacobian_tensors(a, b, l: int):
+    """Fully symmetric tensors with J_r(q) = JA_r q + JB_r : (q q^T).
+
+    JA[r, i, k] = d^2 gamma_r / dq_i dq_k (constant part of the quadratic
+    term), JB[r, i, k, m] = d^3 gamma_r / dq_i dq_k dq_m / 2.  Then
+    gamma(q) = J_quad(q) q / 2 + J_cub(q) q / 3, so one contraction yields both
+    the force and its Jacobian (Euler's theorem for homogeneous polynomials).
+    """
+    ja = jb = None
+    if a is not None:
+        t = jnp.einsum("rn,njk->rjk", a, jnp.asarray(_placement(l, 2), a.dtype))
+        ja = t + jnp.swapaxes(t, 1, 2)
+    if b is not None:
+        t = jnp.einsum("rn,njkm->rjkm", b, jnp.asarray(_placement(l, 3), b.dtype))
+        perms = [(0, 1, 2, 3), (0, 1, 3, 2), (0, 2, 1, 3), (0, 2, 3, 1), (0, 3, 1, 2), (0, 3, 2, 1)]
+        jb = sum(jnp.transpose(t, p) for p in perms) / 2.0
+    return ja, jb
+
+
+def gamma_and_jacobian_dense(ja, jb, q):
+    """(gamma(q), d gamma/dq) from the tensors of :func:`jacobian_tensors`."""
+    l = q.shape[-1]
+    jac = jnp.zeros((l, l), q.dtype)
+    force = jnp.zeros((l,), q.dtype)
+    if ja is not None:
+        jq = ja @ q
+        jac = jac + jq
+        force = force + 0.5 * (jq @ q)
+    if jb is not None:
+        jc = jb.reshape(l, l, l * l) @ jnp.outer(q, q).reshape(l * l)
+        jac = jac + jc
+        force = force + (jc @ q) / 3.0
+    return force, jac

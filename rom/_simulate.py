@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from typing import Any
+from typing import Any, Optional
 
 import equinox as eqx
 import jax
@@ -11,13 +11,45 @@ from jaxtyping import Array, Float
 
 import integrators as itg
 
+from . import _polynomial as poly
 from ._model import ModalROM
 
 
 class ROMTerm(itg.AbstractModalTerm):
-    """The ROM as an integrator term: force(q) = -gamma(q) (closed-form Jacobian)."""
+    """The ROM as an integrator term: force(q) = -gamma(q) (closed-form Jacobian).
+
+    For up to ``DENSE_MAX_MODES`` modes the polynomial is also held as dense
+    symmetric derivative tensors, so each Newton iteration gets the force and
+    its Jacobian from one contraction of small arrays (no gathers/scatters,
+    which XLA vectorises poorly across a batch).
+    """
 
     model: ModalROM
+    ja: Optional[Array] = None
+    jb: Optional[Array] = None
+
+    def __init__(self, model: ModalROM):
+        self.model = model
+        if not model.is_linear and model.n_nonlinear <= poly.DENSE_MAX_MODES:
+            self.ja, self.jb = model.jacobian_tensors()
+        else:
+            self.ja = self.jb = None
+
+    def force_and_jacobian(self, t, q, args):
+        if self.ja is None and self.jb is None:
+            return self.force(t, q, args), self.jacobian(t, q, args)
+        m = self.model.n_nonlinear
+        g, j = poly.gamma_and_jacobian_dense(self.ja, self.jb, q[:m])
+        if m < q.shape[0]:
+            l = q.shape[0]
+            g = jnp.zeros(l, q.dtype).at[:m].set(g)
+            j = jnp.zeros((l, l), q.dtype).at[:m, :m].set(j)
+        return -g, -j
+
+    @property
+    def nonlinear_modes(self):
+        m = self.model.n_nonlinear
+        return None if m in (0, self.model.n_modes) else tuple(range(m))
 
     @property
     def omega(self):

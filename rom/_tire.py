@@ -24,7 +24,7 @@ Smooth surrogate (for gradients through contact onset/separation): with
 replaced by the C1 ramp  r(x) = 0 (x <= 0), x^2 / (2 d) (0 < x < d), x - d/2
 (x >= d), and the gate [tau > 0] by its derivative clip(tau / delta, 0, 1).
 The surrogate is still exactly zero for tau <= 0 and never negative; it
-differs from the exact law only within delta of contact onset/separation.
+differs from the exact law by at most K delta (each ramp shifts by half its width).
 ``smoothing = 0`` (default) is the exact law; gradients of the exact law exist
 almost everywhere and are what the tests check against finite differences.
 """
@@ -49,16 +49,20 @@ def smooth_ramp(x, width):
 
 
 def ramp(x, width=0.0):
-    """max(0, x), or the C1 :func:`smooth_ramp` when ``width`` > 0 (traceable)."""
-    exact = jnp.maximum(x, 0.0)
-    return jnp.where(jnp.asarray(width) > 0, smooth_ramp(x, width), exact)
+    """max(0, x), or the C1 :func:`smooth_ramp` when ``width`` > 0 (traceable, NaN-free gradients)."""
+    width = jnp.asarray(width)
+    on = width > 0
+    safe = jnp.where(on, width, 1.0)  # keeps d/dwidth finite where the exact branch is taken
+    return jnp.where(on, smooth_ramp(x, safe), jnp.maximum(x, 0.0))
 
 
 def gate(x, width=0.0):
     """[x > 0], or clip(x / width, 0, 1) when ``width`` > 0."""
+    width = jnp.asarray(width)
+    on = width > 0
+    safe = jnp.where(on, width, 1.0)
     exact = (x > 0).astype(jnp.result_type(x, float))
-    w = jnp.maximum(width, 1e-300)
-    return jnp.where(jnp.asarray(width) > 0, jnp.clip(x / w, 0.0, 1.0), exact)
+    return jnp.where(on, jnp.clip(x / safe, 0.0, 1.0), exact)
 
 
 class Tire(eqx.Module):

@@ -101,3 +101,40 @@ def test_float32_is_explicit_and_kept():
     assert r.y.dtype == jnp.float32
     r64 = rom.simulate(m64, jnp.zeros((20, 2)), 1e-4, q0=jnp.ones(3) * 1e-4)
     np.testing.assert_allclose(np.asarray(r.y), np.asarray(r64.y), rtol=2e-4, atol=1e-9)
+
+
+def test_nonlinearity_on_leading_modes_equals_zero_padded_full_form():
+    l, m = 6, 3
+    rng = np.random.default_rng(11)
+    a_m = rng.standard_normal((m, rom.n_quadratic(m)))
+    b_m = rng.standard_normal((m, rom.n_cubic(m)))
+    a_full = np.zeros((l, rom.n_quadratic(l)))
+    b_full = np.zeros((l, rom.n_cubic(l)))
+    full_q = {tuple(t): i for i, t in enumerate(rom.monomial_indices(l, 2))}
+    full_c = {tuple(t): i for i, t in enumerate(rom.monomial_indices(l, 3))}
+    for n, t in enumerate(rom.monomial_indices(m, 2)):
+        a_full[:m, full_q[tuple(t)]] = a_m[:, n]
+    for n, t in enumerate(rom.monomial_indices(m, 3)):
+        b_full[:m, full_c[tuple(t)]] = b_m[:, n]
+    args = (np.arange(1, l + 1) * 100.0, np.full(l, 0.01), rng.standard_normal((2, l)), ["a", "b"])
+    part = rom.ModalROM(*args, a_m, b_m)
+    full = rom.ModalROM(*args, a_full, b_full)
+    assert part.n_nonlinear == m and full.n_nonlinear == l
+    q = jnp.asarray(rng.standard_normal(l))
+    np.testing.assert_allclose(np.asarray(part.gamma(q)), np.asarray(full.gamma(q)), rtol=1e-13)
+    np.testing.assert_allclose(np.asarray(part.gamma_jacobian(q)), np.asarray(full.gamma_jacobian(q)), rtol=1e-13)
+    f = jnp.zeros((200, 2)).at[:, 0].set(3e3)
+    np.testing.assert_allclose(
+        np.asarray(rom.simulate(part, f, 1e-3).y), np.asarray(rom.simulate(full, f, 1e-3).y), rtol=1e-9, atol=1e-14
+    )
+    with pytest.raises(ValueError, match="same m"):
+        rom.ModalROM(*args, a_m, b_full[:4, :rom.n_cubic(4)])
+
+
+def test_dense_force_and_jacobian_equal_monomial_form():
+    m = _model(l=4, seed=9)
+    term = rom.ROMTerm(m)
+    q = jnp.array([0.3, -0.2, 0.5, 0.1])
+    f, j = term.force_and_jacobian(0.0, q, None)
+    np.testing.assert_allclose(np.asarray(f), -np.asarray(m.gamma(q)), rtol=1e-12)
+    np.testing.assert_allclose(np.asarray(j), -np.asarray(m.gamma_jacobian(q)), rtol=1e-12, atol=1e-13)

@@ -30,12 +30,13 @@ class CacciolaMuscolino(AbstractModalSolver):
     """Transition-matrix step (seed eqs. 25-37); Newton on the implicit part.
 
     Newton stops when ||dq||_2 <= atol + rtol ||q||_2 (eq. 37 on the update) or
-    after ``max_iterations``.  The returned q1 is differentiated implicitly
+    after ``max_iterations``; the implicit-differentiation correction below is
+    one more Newton update, so the returned q1 is accurate to about rtol^2.  The returned q1 is differentiated implicitly
     (one Newton correction with the converged Jacobian), never through the
     iterations, so reverse mode stores nothing per iteration.
     """
 
-    rtol: float = 1e-12
+    rtol: float = 1e-10
     atol: float = 1e-14
     max_iterations: int = 20
 
@@ -80,37 +81,43 @@ class CacciolaMuscolino(AbstractModalSolver):
         def full_q(q_sub, bq):
             return q_sub if sub is None else bq.at[idx].set(q_sub)
 
+        def residual_and_jacobian(q_sub, bq, gq, trm):
+            f, j = trm.force_and_jacobian(t1, full_q(q_sub, bq), args)
+            if sub is not None:
+                f, j = f[idx], j[np.ix_(idx, idx)]
+            r = q_sub - bq[idx] - gq[idx] * f
+            return r, jnp.eye(idx.size, dtype=q_sub.dtype) - gq[idx][:, None] * j
+
         def residual(q_sub, bq, gq, trm):
             return q_sub - bq[idx] - gq[idx] * trm.force(t1, full_q(q_sub, bq), args)[idx]
-
-        def jac(q_sub, bq, gq, trm):
-            j = trm.jacobian(t1, full_q(q_sub, bq), args)[np.ix_(idx, idx)]
-            return jnp.eye(idx.size, dtype=q_sub.dtype) - gq[idx][:, None] * j
 
         # Newton on frozen inputs: no derivative flows through the iterations.
         s_bq, s_gq, s_term = jax.lax.stop_gradient((base_q, g1[:, 0], term))
         guess = (s_bq + s_gq * jax.lax.stop_gradient(n0 - p0))[idx]
         # A tolerance below the working precision could never be met (float32 runs).
         rtol = max(self.rtol, 8 * float(jnp.finfo(q0.dtype).eps))
+        eye = jnp.eye(idx.size, dtype=q0.dtype)
 
         def cond(carry):
-            _, it, done = carry
+            _, _, it, done = carry
             return (it < self.max_iterations) & ~done
 
         def body(carry):
-            q, it, _ = carry
-            dq = solve_small(jac(q, s_bq, s_gq, s_term), residual(q, s_bq, s_gq, s_term))
+            q, _, it, _ = carry
+            r, j = residual_and_jacobian(q, s_bq, s_gq, s_term)
+            dq = solve_small(j, r)
             q = q - dq
             done = jnp.linalg.norm(dq) <= self.atol + rtol * jnp.linalg.norm(q)
-            return q, it + 1, done
+            return q, j, it + 1, done
 
-        q_star, iterations, converged = jax.lax.while_loop(
-            cond, body, (guess, jnp.array(0, jnp.int32), jnp.array(False))
+        q_star, j_last, iterations, converged = jax.lax.while_loop(
+            cond, body, (guess, eye, jnp.array(0, jnp.int32), jnp.array(False))
         )
         q_star = checkpoint_name(q_star, "newton_solution")
         # Implicit function theorem: one Newton correction whose derivative is
-        # -J^-1 dR/dparams; at the solution it leaves the value unchanged.
-        j_star = jax.lax.stop_gradient(jac(q_star, s_bq, s_gq, s_term))
+        # -J^-1 dR/dparams (J from the last iteration, within the tolerance of
+        # the converged one); at the solution it leaves the value unchanged.
+        j_star = jax.lax.stop_gradient(j_last)
         r_star = residual(q_star, base_q, g1[:, 0], term)
         q1 = full_q(q_star - solve_small(j_star, r_star), base_q)
         res_norm = jnp.linalg.norm(jax.lax.stop_gradient(r_star))

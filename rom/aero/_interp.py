@@ -45,6 +45,7 @@ class Table(eqx.Module):
     values: Float[Array, "..."]
     names: tuple[str, ...] = eqx.field(static=True)
     edge: tuple[str, ...] = eqx.field(static=True)
+    ranges: tuple = eqx.field(static=True)
 
     def __init__(self, axes: Sequence, values, names: Sequence[str] | None = None, edge="clamp"):
         axes = tuple(jnp.asarray(a, jnp.result_type(float)) for a in axes)
@@ -52,6 +53,9 @@ class Table(eqx.Module):
         self.values = jnp.asarray(values, jnp.result_type(float))
         self.names = tuple(names) if names is not None else tuple(f"x{k}" for k in range(len(axes)))
         self.edge = (edge,) * len(axes) if isinstance(edge, str) else tuple(edge)
+        self.ranges = tuple(
+            (float(a[0]), float(a[-1])) if _is_concrete(a) else (float("nan"), float("nan")) for a in axes
+        )
 
     def __check_init__(self):
         d = len(self.axes)
@@ -80,6 +84,7 @@ class Table(eqx.Module):
         return len(self.axes)
 
     def with_edge(self, edge) -> "Table":
+        """The same table under another edge policy."""
         return Table(self.axes, self.values, self.names, edge)
 
     def __call__(self, *coords):
@@ -89,10 +94,7 @@ class Table(eqx.Module):
 def _check_range(table: Table, k: int, x):
     lo, hi = table.axes[k][0], table.axes[k][-1]
     bad = (x < lo) | (x > hi) | ~jnp.isfinite(x)
-    msg = (
-        f"{table.names[k]} outside the table range [{float(lo) if _is_concrete(lo) else lo}, "
-        f"{float(hi) if _is_concrete(hi) else hi}] (edge policy 'error')"
-    )
+    msg = f"{table.names[k]} outside the table range [{table.ranges[k][0]:g}, {table.ranges[k][1]:g}] (edge policy 'error')"
     if _is_concrete(x) and _is_concrete(lo):
         if bool(np.any(np.asarray(bad))):
             raise ValueError(f"{msg}: got {np.asarray(x)}")

@@ -1,14 +1,15 @@
 """Geometrically nonlinear 3-D beam finite elements (co-rotational, energy based).
 
-Each node carries 6 DOFs: three translations and a *total* rotation vector psi
-(global components; the nodal triad is ``exp(psi) @ T0``).  An element takes
+Each node carries 6 DOFs: three translations and *total* rotation parameters c
+(global components, Cayley / conformal Rodrigues c = 2 tan(theta/2) n, equal
+to the rotation vector to second order; the nodal triad is ``R(c) @ T0``).  An element takes
 its rigid rotation from the current chord and the mean of the nodal e2 axes
 (Crisfield's co-rotational frame); what is left are small local deformations
 
     axial stretch  l - L,   twist  theta_x,j - theta_x,i,
     end rotations  theta_y, theta_z (bending in two planes, Hermite cubics),
 
-measured with the exact rotation logarithm.  The element strain energy is the
+measured with a rotation logarithm accurate to O(theta^5).  The element strain energy is the
 linear Euler-Bernoulli energy of these local quantities, optionally with a
 quartic curvature term 1/4 EI beta kappa^4 (a *calibrated nonlinear section
 parameter*, used by the wing stand-in, see ``_wing.py``).  Internal forces and
@@ -33,7 +34,6 @@ import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, Bool, Float, Int
 
-_SMALL = 1e-3  # angle^2 below which series expansions are used (exact to ~1e-20)
 
 
 # --- rotations ---------------------------------------------------------------
@@ -41,29 +41,33 @@ def _skew(v):
     return jnp.array([[0.0, -v[2], v[1]], [v[2], 0.0, -v[0]], [-v[1], v[0], 0.0]], dtype=v.dtype)
 
 
-def rotation_matrix(psi: Float[Array, "3"]) -> Float[Array, "3 3"]:
-    """exp(skew(psi)) by Rodrigues' formula, smooth (and twice differentiable) at 0."""
-    t2 = psi @ psi
-    small = t2 < _SMALL
-    t2s = jnp.where(small, 1.0, t2)
-    t = jnp.sqrt(t2s)
-    a = jnp.where(small, 1 - t2 / 6 + t2**2 / 120 - t2**3 / 5040 + t2**4 / 362880, jnp.sin(t) / t)
-    b = jnp.where(small, 0.5 - t2 / 24 + t2**2 / 720 - t2**3 / 40320 + t2**4 / 3628800, (1 - jnp.cos(t)) / t2s)
-    k = _skew(psi)
-    return jnp.eye(3, dtype=psi.dtype) + a * k + b * (k @ k)
+def rotation_matrix(c: Float[Array, "3"]) -> Float[Array, "3 3"]:
+    """Rotation for Cayley (conformal Rodrigues) parameters c = 2 tan(theta/2) n.
+
+    R = I + 4 / (4 + c.c) (S + S^2 / 2), S = skew(c): rational, smooth at 0, no
+    branches (small jit graphs for element Hessians), valid for |theta| < pi.
+    c equals the rotation vector theta n to second order.
+    """
+    k = _skew(c)
+    return jnp.eye(3, dtype=c.dtype) + (4.0 / (4.0 + c @ c)) * (k + 0.5 * (k @ k))
 
 
 def rotation_log(r: Float[Array, "3 3"]) -> Float[Array, "3"]:
-    """Rotation vector of r (|angle| < pi/2 assumed: local rotations of an element)."""
-    w = 0.5 * jnp.array([r[2, 1] - r[1, 2], r[0, 2] - r[2, 0], r[1, 0] - r[0, 1]])
-    s2 = w @ w
-    c = 0.5 * (jnp.trace(r) - 1.0)
-    small = s2 < _SMALL
-    s = jnp.sqrt(jnp.where(small, 1.0, s2))
-    # arcsin(s)/s series; exact branch uses atan2 for robustness
-    factor = jnp.where(small, 1 + s2 / 6 + 3 * s2**2 / 40 + 5 * s2**3 / 112 + 35 * s2**4 / 1152,
-                       jnp.arctan2(s, c) / s)
-    return factor * w
+    """Rotation vector of a near-identity rotation (element-local rotations).
+
+    Cayley parameters c = 2 vee(r - r^T) / (1 + tr r) = 2 tan(theta/2) n, then
+    theta n = c (1 - c.c / 12) + O(theta^5): relative error < 1e-5 for theta < 0.2.
+    """
+    w = jnp.array([r[2, 1] - r[1, 2], r[0, 2] - r[2, 0], r[1, 0] - r[0, 1]])
+    c = 2.0 * w / (1.0 + jnp.trace(r))
+    return c * (1.0 - (c @ c) / 12.0)
+
+
+def rotation_vector(c: Float[Array, "3"]) -> Float[Array, "3"]:
+    """Exact rotation vector theta n from Cayley parameters c (for reporting)."""
+    t = jnp.sqrt(c @ c)
+    safe = jnp.where(t > 1e-12, t, 1.0)
+    return jnp.where(t > 1e-12, 2.0 * jnp.arctan(0.5 * safe) / safe, 1.0 - (c @ c) / 12.0) * c
 
 
 # --- sections and model ------------------------------------------------------
@@ -152,7 +156,7 @@ class BeamModel(eqx.Module):
     def tangent_stiffness(self, u: Float[Array, " n"]) -> Float[Array, "n n"]:
         """d internal_force / du, assembled from element Hessians."""
         ue = self._element_vectors(u)
-        ke = jax.vmap(jax.hessian(element_energy))(ue, *self._element_args())
+        ke = jax.vmap(jax.jacfwd(jax.jacfwd(element_energy)))(ue, *self._element_args())
         return self._assemble_matrix(ke)
 
     def mass_matrix(self) -> Float[Array, "n n"]:
@@ -236,7 +240,8 @@ class StaticSolution(NamedTuple):
     residual: Float[Array, " S"]
 
 
-def _newton(model, f, u0, max_iter, rtol):
+def _newton(model, f, u0, max_iter=40, rtol=1e-9):
+    """Newton on f_int(u) = f from u0: (u, iterations, residual norm), all float."""
     scale = jnp.maximum(jnp.linalg.norm(f), 1e-6)
 
     def cond(state):
@@ -246,34 +251,31 @@ def _newton(model, f, u0, max_iter, rtol):
     def body(state):
         u, it, _ = state
         u = u - jnp.linalg.solve(model.tangent_stiffness(u), model.internal_force(u) - f)
-        return u, it + 1, jnp.linalg.norm(model.internal_force(u) - f)
+        return u, it + 1.0, jnp.linalg.norm(model.internal_force(u) - f)
 
     res0 = jnp.linalg.norm(model.internal_force(u0) - f)
-    u, it, res = jax.lax.while_loop(cond, body, (u0, 0, res0))
-    return u, it, res, res <= rtol * scale * 10
+    return jax.lax.while_loop(cond, body, (u0, jnp.zeros((), u0.dtype), res0))
 
 
-@jax.custom_vjp
+def _converged(f, res, rtol=1e-9):
+    # the floor of the residual is set by round-off in the stiffest (axial) terms
+    return res <= 1e3 * rtol * jnp.maximum(jnp.linalg.norm(f), 1e-6)
+
+
+@jax.custom_jvp
 def _equilibrium(model, f, u0):
-    return _newton(model, f, u0, 40, 1e-10)
+    return _newton(model, f, u0)
 
 
-def _equilibrium_fwd(model, f, u0):
-    out = _newton(model, f, u0, 40, 1e-10)
-    return out, (model, out[0])
-
-
-def _equilibrium_bwd(res, cot):
-    # implicit differentiation: f_int(u*, model) = f  =>  K du = df - d f_int/d model dmodel
-    model, u = res
-    ubar = cot[0]
-    lam = jnp.linalg.solve(model.tangent_stiffness(u).T, ubar)
-    _, vjp = jax.vjp(lambda m: m.internal_force(u), model)
-    (mbar,) = vjp(-lam)
-    return mbar, lam, jnp.zeros_like(u)
-
-
-_equilibrium.defvjp(_equilibrium_fwd, _equilibrium_bwd)
+@_equilibrium.defjvp
+def _equilibrium_jvp(primals, tangents):
+    # implicit function theorem: K du = df - (d f_int / d model) dmodel; u0 has no influence
+    model, f, u0 = primals
+    dmodel, df, _ = tangents
+    u, it, res = _newton(model, f, u0)
+    _, dfint = jax.jvp(lambda m: m.internal_force(u), (model,), (dmodel,))
+    du = jnp.linalg.solve(model.tangent_stiffness(u), df - dfint)
+    return (u, it, res), (du, jnp.zeros_like(it), jnp.zeros_like(res))
 
 
 def solve_static(model: BeamModel, loads: Float[Array, "S n"], substeps: int = 1) -> StaticSolution:
@@ -291,12 +293,13 @@ def solve_static(model: BeamModel, loads: Float[Array, "S n"], substeps: int = 1
     def step(u, fs):
         f_prev, f = fs
         ok = jnp.array(True)
-        its = jnp.array(0)
+        its = jnp.zeros(())
         for k in range(1, substeps):
-            u, it, _, c = _equilibrium(model, f_prev + (f - f_prev) * k / substeps, u)
-            ok, its = ok & c, its + it
-        u, it, res, c = _equilibrium(model, f, u)
-        return u, (u, ok & c, its + it, res)
+            fk = f_prev + (f - f_prev) * k / substeps
+            u, it, res = _equilibrium(model, fk, u)
+            ok, its = ok & _converged(fk, res), its + it
+        u, it, res = _equilibrium(model, f, u)
+        return u, (u, ok & _converged(f, res), (its + it).astype(int), res)
 
     _, (u, conv, its, res) = jax.lax.scan(step, jnp.zeros(model.n_free), (prev, loads))
     return StaticSolution(u, conv, its, res)
@@ -356,7 +359,7 @@ def newmark(model: BeamModel, damping: Float[Array, "n n"], forces: Float[Array,
         un, it, res = jax.lax.while_loop(cond, body, (u_pred, 0, jnp.linalg.norm(residual(u_pred))))
         an = (un - u_pred) / (beta * dt**2)
         vn = v_pred + gamma * dt * an
-        return (un, vn, an), (un, vn, res <= rtol * scale * 10, it)
+        return (un, vn, an), (un, vn, res <= rtol * scale * 1e3, it)
 
     z = jnp.zeros(n)
     _, (u, v, conv, its) = jax.lax.scan(step, (z, z, a0), forces[1:])

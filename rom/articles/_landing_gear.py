@@ -98,3 +98,23 @@ def landing_gear_article(n_elements=None, calibrated: bool = True, params=None) 
             "section": f"width {WIDTH} m (assumed), thickness {THICKNESS} m; E_in = {params['EI_in'] / (WIDTH * THICKNESS**3 / 12) / 1e9:.1f} GPa implied"}
     return VirtualArticle("landing_gear", model, names, (n,) + tuple(nodes), ((0.0, 0.0, 0.0),) * len(names),
                           json.dumps(published), json.dumps(meta))
+
+
+def landing_gear_calibration(n_elements: int = DEFAULT_ELEMENTS, initial=None, n_frequencies: int = 4):
+    """Calibration problem: modes 1..n_frequencies of Table 1 and the static curve of Table 2."""
+    from ._problem import CalibrationProblem
+
+    start = INITIAL if initial is None else initial
+    data = seed_data("landing_gear")
+    n_free = 6 * n_elements
+    wheel_z = 6 * (n_elements - 1) + 2
+    pattern = np.zeros(n_free)
+    pattern[wheel_z] = -1.0  # downward load at the wheel junction
+    return CalibrationProblem(
+        name="landing_gear", parameter_names=PARAMETER_NAMES,
+        build=lambda p: landing_gear_model(p, n_elements),
+        theta0=jnp.log(jnp.array([float(start[k]) for k in PARAMETER_NAMES])),
+        target_frequencies_hz=jnp.array(data["modal_test"]["frequency_hz"][:n_frequencies]),
+        static_loads_n=jnp.array(data["static_test"]["load_n"], float),
+        target_static_mm=jnp.array(data["static_test"]["displacement_mm"]),
+        static_pattern=jnp.asarray(pattern), static_dof=wheel_z, static_sign=-1.0)

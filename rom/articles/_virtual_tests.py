@@ -160,7 +160,7 @@ class VirtualArticle(eqx.Module):
 
     # -- full-order access -----------------------------------------------------
     def mass_matrix(self):
-        return self.model.mass_matrix()
+        return _mass_jit(self.model)
 
     def internal_force(self, u):
         return self.model.internal_force(u)
@@ -180,7 +180,7 @@ class VirtualArticle(eqx.Module):
         """(omega rad/s (n,), mass-normalised phi (n_free, n)) of the linearised FE model."""
         if not isinstance(n_modes, (int, np.integer)) or not 1 <= n_modes <= self.n_free:
             raise ValueError(f"n_modes must be an integer in 1..{self.n_free}, got {n_modes!r}")
-        return natural_modes(self.model, int(n_modes))
+        return _natural_modes_jit(self.model, int(n_modes))
 
     def frequencies_hz(self, n: int) -> np.ndarray:
         return np.asarray(self.modes(n)[0]) / (2 * np.pi)
@@ -189,8 +189,7 @@ class VirtualArticle(eqx.Module):
         """Modal damping C = M Phi diag(2 zeta omega) Phi^T M over the first n_modes (default: all)."""
         _check_zeta(zeta)
         omega, phi = self.modes(self.n_free if n_modes is None else n_modes)
-        m = self.mass_matrix()
-        mp = m @ phi
+        mp = _mass_jit(self.model) @ phi
         return (mp * (2 * zeta * omega)) @ mp.T
 
     # -- virtual tests -----------------------------------------------------------
@@ -317,3 +316,5 @@ def _check_zeta(zeta):
 
 _solve_static_jit = jax.jit(solve_static, static_argnums=2)
 _newmark_jit = jax.jit(newmark)
+_natural_modes_jit = jax.jit(natural_modes, static_argnums=1)
+_mass_jit = jax.jit(lambda model: model.mass_matrix())

@@ -25,8 +25,8 @@ from ._distributions import (
     UnitSampler,
 )
 from ._runner import CaseEvaluator, SweepResult, peak_memory_mb, run_sweep
-from ._scenarios import FreeScenario, default_free_model, sdof_drop_base, sdof_drop_outputs
-from ._sensitivity import local_sensitivities, sobol_indices, statistic_gradient, tornado
+from ._scenarios import DROP_SWEEP_SETTINGS, FreeScenario, default_free_model, drop_scenario, sdof_drop_base, sdof_drop_outputs
+from ._sensitivity import local_sensitivities, regression_sensitivities, sobol_indices, statistic_gradient, tornado
 from ._statistics import exceedance, mean_ci, percentile_ci, percentiles_ci, summarize
 from ._plots import histogram_plot, percentile_band_plot, percentile_bands, tornado_plot
 
@@ -46,6 +46,9 @@ __all__ = [
     "exceedance",
     "histogram_plot",
     "local_sensitivities",
+    "regression_sensitivities",
+    "drop_scenario",
+    "DROP_SWEEP_SETTINGS",
     "mean_ci",
     "peak_memory_mb",
     "percentile_band_plot",

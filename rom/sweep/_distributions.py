@@ -168,7 +168,7 @@ class MultivariateNormal(AbstractDistribution):
 
     Use :meth:`from_covariance` with the mean pytree and covariance of an
     identification.  ``cov`` must be symmetric positive semi-definite; a tiny
-    diagonal jitter (1e-12 of its mean diagonal) makes semi-definite ones work.
+    diagonal jitter (1e-12 of each variance) makes semi-definite ones work.
     """
 
     mean: Optional[jax.Array] = None
@@ -206,9 +206,9 @@ class MultivariateNormal(AbstractDistribution):
         return MultivariateNormal(mean, self.cov)
 
     def _chol(self):
-        d = self.cov.shape[0]
-        jitter = 1e-12 * jnp.mean(jnp.diag(self.cov)) + 1e-300
-        return jnp.linalg.cholesky(self.cov + jitter * jnp.eye(d))
+        # Per-entry jitter (1e-12 of each variance) keeps semi-definite covariances factorable
+        # without mixing the scales of, e.g., omega (1e4 rad^2/s^2) and zeta (1e-6).
+        return jnp.linalg.cholesky(self.cov + jnp.diag(1e-12 * jnp.diag(self.cov) + 1e-300))
 
     def transform(self, u):
         return self.mean + self._chol() @ ndtri(u)

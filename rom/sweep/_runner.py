@@ -57,6 +57,25 @@ def peak_memory_mb() -> float:
 # The batched case evaluator shared by sweeps, Sobol designs and tornado runs.
 
 
+# Compiled batch functions, reused by later sweeps of the same scenario and parameter structure
+# (the values of the base parameters and distributions are arguments, not constants).
+_COMPILED: dict = {}
+
+
+def _structure(tree) -> str:
+    leaves, treedef = jax.tree.flatten(tree)
+    return str(treedef) + str([(np.shape(x), str(getattr(x, "dtype", type(x)))) for x in leaves])
+
+
+def _cache_key(scenario_fn, space, outputs, chunk_size, devices):
+    try:
+        hash(scenario_fn)
+    except TypeError:
+        return None
+    return (scenario_fn, space.keys, tuple(space.column_names), _structure(space.base),
+            _structure(space.distributions), tuple(outputs), int(chunk_size), tuple(d.id for d in devices))
+
+
 class CaseEvaluator:
     """u rows (B, dim) -> outputs, failed flags and sampled values, B split over devices.
 
@@ -104,7 +123,15 @@ class CaseEvaluator:
                 bad = bad | ~jnp.all(jnp.isfinite(v))
             return res, bad, x
 
-        self._run = itg.sharded_vmap(case, self.devices)
+        key = _cache_key(scenario_fn, space, names, self.chunk_size, self.devices)
+        run = _COMPILED.get(key) if key is not None else None
+        if run is None:
+            run = itg.sharded_vmap(case, self.devices)
+            if key is not None:
+                if len(_COMPILED) >= 32:
+                    _COMPILED.pop(next(iter(_COMPILED)))
+                _COMPILED[key] = run
+        self._run = run
 
     def __call__(self, u: np.ndarray, distributions=None, base=None):
         n = u.shape[0]

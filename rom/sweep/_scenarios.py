@@ -22,11 +22,15 @@ differentiable, so they exercise the whole sweep machinery.
 
 from __future__ import annotations
 
+import warnings
+
 import equinox as eqx
 import jax.numpy as jnp
 import numpy as np
 
 from .._model import ModalROM
+import integrators as itg
+
 from .._simulate import simulate
 
 GRAVITY = 9.80665
@@ -171,5 +175,41 @@ class FreeScenario(eqx.Module):
             "peak_displacement": jnp.max(jnp.abs(y)),
             "final_displacement": y[-1],
             "peak_modal_velocity": jnp.max(jnp.linalg.norm(resp.v, axis=1)),
-            "failed": resp.solution.result != resp.solution.result.successful,
+            "failed": resp.solution.result != itg.RESULTS.successful,
         }
+
+
+# ---------------------------------------------------------------------------
+# Scenarios of the other models (drop: issue 6, gust: issue 7), adapted to the sweep form.
+
+DROP_SWEEP_SETTINGS = dict(duration=0.2, dt=1e-3, save_every=10)
+"""Coarse drop settings for sweeps: 200 steps of 1 ms.  On the synthetic gear the peak tire force
+differs from the default dt = 50 us by 0.05 % (cases A, B, C), far below the input scatter."""
+
+
+def drop_scenario(model=None, case="A", settings=None, tire=None):
+    """(scenario_fn, base) for the landing-gear drop of :func:`rom.drop_peak_outputs`.
+
+    base = {"rig": DropRig, "case": DropCase}: sample e.g. "case.mass",
+    "case.height", "case.attitude_deg", "rig.tire.vertical_stiffness",
+    "rig.tire.vertical_damping", "rig.omega", "rig.zeta", "rig.cubic".
+    ``model`` defaults to the synthetic stand-in gear (:func:`rom.synthetic_gear_rom`);
+    ``case`` a Table 4 name or a :class:`rom.DropCase`.
+    """
+    from .. import _drop
+
+    settings = settings if settings is not None else _drop.DropSettings(**DROP_SWEEP_SETTINGS)
+    if isinstance(settings, dict):
+        settings = _drop.DropSettings(**settings)
+    if isinstance(case, str):
+        if case not in _drop.PAPER_DROP_CASES:
+            raise ValueError(f"case must be one of {sorted(_drop.PAPER_DROP_CASES)} or a DropCase, got {case!r}")
+        case = _drop.PAPER_DROP_CASES[case]
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", UserWarning)  # the massless-gear note of DropRig.from_model
+        rig = _drop.default_drop_params(model, tire)
+
+    def drop(params):
+        return _drop.drop_peak_outputs(params["rig"], params["case"], settings)
+
+    return drop, {"rig": rig, "case": case}

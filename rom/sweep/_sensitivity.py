@@ -249,3 +249,34 @@ def tornado(scenario_fn, base, distributions: dict, output: str, low: float = 0.
                      "failed": bool(bad[1 + 2 * j] or bad[2 + 2 * j])})
     bars.sort(key=lambda b: -b["swing"])
     return {"output": output, "nominal": float(y[0]), "quantiles": [low, high], "bars": bars}
+
+
+def regression_sensitivities(result, output: str, groups: Optional[dict] = None) -> dict:
+    """Standardised regression coefficients of ``output`` on the sampled inputs of a finished sweep.
+
+    Free (no extra runs): SRC_i = b_i sd(x_i) / sd(y) of the least-squares fit
+    y ~ b0 + sum b_i x_i over the cases that did not fail.  For an (almost)
+    linear response with independent inputs SRC_i^2 is the first-order Sobol
+    index and R^2 says how linear it is; ``groups`` ({name: (start, stop)}
+    columns, e.g. ``ParameterSpace.groups``) sums SRC^2 per distribution key.
+    """
+    y = result.values(output)
+    x = result.parameters[~result.failed]
+    sd_x = x.std(axis=0)
+    sd_y = y.std()
+    keep = sd_x > 0
+    xs = (x[:, keep] - x[:, keep].mean(0)) / sd_x[keep]
+    if sd_y == 0 or xs.shape[1] == 0:
+        raise ValueError(f"output {output!r} or the inputs do not vary; no regression sensitivities")
+    coef, *_ = np.linalg.lstsq(np.column_stack([np.ones(len(y)), xs]), (y - y.mean()) / sd_y, rcond=None)
+    src = np.zeros(x.shape[1])
+    src[keep] = coef[1:]
+    fit = np.column_stack([np.ones(len(y)), xs]) @ coef
+    r2 = 1 - np.mean(((y - y.mean()) / sd_y - fit) ** 2)
+    names = result.parameter_names
+    cols = sorted(({"parameter": n, "src": float(s)} for n, s in zip(names, src)), key=lambda c: -abs(c["src"]))
+    out = {"output": output, "r2": float(r2), "columns": cols, "n": int(len(y))}
+    if groups:
+        g = {k: float(np.sum(src[a:b] ** 2)) for k, (a, b) in groups.items()}
+        out["groups_src2"] = dict(sorted(g.items(), key=lambda kv: -kv[1]))
+    return out

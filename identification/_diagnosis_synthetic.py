@@ -1,0 +1,120 @@
+"""Synthetic stand-in recordings with one concealed effect (for tests, the benchmark, the reproduce stage).
+
+Not measurements: random modal structures, a shaker-like band-limited force at
+one DOF (broadband or stepped-amplitude), a truth model = the given linear ROM
+plus one extra force law (or none, for controls), simulated at 4 substeps with
+sharper surrogates than the diagnosis uses, and white measurement noise.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from scipy import signal
+
+import rom
+
+from ._augmented import simulate_augmented
+from ._diagnosis_candidates import FITTED_LAWS, dof_scales
+
+TRUTH_SUBSTEPS = 4
+
+
+def random_structure(rng, n_modes: int, n_dofs: int | None = None) -> rom.ModalROM:
+    """Random linear modal ROM: f1 in 2-5 Hz, ratio 1.6-2.6 between modes, zeta 1-4 %."""
+    n_dofs = n_dofs or max(n_modes + 1, 2)
+    f = [rng.uniform(2.0, 5.0)]
+    for _ in range(n_modes - 1):
+        f.append(f[-1] * rng.uniform(1.6, 2.6))
+    phi = rng.normal(size=(n_dofs, n_modes)) * 0.3
+    dofs = [f"s{i + 1:02d}:z" for i in range(n_dofs)]
+    return rom.ModalROM(2 * np.pi * np.asarray(f), rng.uniform(0.01, 0.04, n_modes), phi, dofs,
+                        meta={"source": "synthetic stand-in structure (random modes)"})
+
+
+def sample_step(model) -> float:
+    """dt with the top mode at 1/10 of the sampling rate."""
+    return 1.0 / (10.0 * float(np.max(np.asarray(model.frequencies_hz))))
+
+
+def excitation(rng, model, n_samples: int, dt: float, kind: str = "broadband", input_dof=None,
+               amplitude: float = 1.0) -> np.ndarray:
+    """Band-limited random force (N) at one DOF; ``stepped`` has 4 blocks at 0.25, 0.5, 1, 1.5 x."""
+    nyq = 0.5 / dt
+    f_top = float(np.max(np.asarray(model.frequencies_hz)))
+    b, a = signal.butter(4, min(1.5 * f_top, 0.4 * nyq) / nyq)
+    u = signal.lfilter(b, a, rng.normal(size=n_samples))
+    u = u / np.std(u) * amplitude
+    if kind == "stepped":
+        u = u * np.repeat([0.25, 0.5, 1.0, 1.5], int(np.ceil(n_samples / 4)))[:n_samples]
+    elif kind != "broadband":
+        raise ValueError(f"kind must be 'broadband' or 'stepped', got {kind!r}")
+    u[:8] *= np.linspace(0, 1, 8)  # start from rest without a jump
+    forces = np.zeros((n_samples, model.n_dofs))
+    forces[:, model.dof_index(input_dof or model.dofs[0])] = u
+    return forces
+
+
+def draw_parameters(rng, law: str, s: dict) -> dict:
+    """Effect sizes relative to the DOF's stiffness, mass and linear response amplitude."""
+    sign = rng.choice([-1.0, 1.0])
+    return {
+        "linear_stiffness": lambda: {"k": sign * rng.uniform(0.1, 0.4) * s["k_eff"]},
+        "viscous_damping": lambda: {"c": rng.uniform(0.03, 0.1) * s["c_eff"]},
+        "quadratic_stiffness": lambda: {"k2": sign * rng.uniform(0.2, 0.5) * s["k_eff"] / s["y_max"]},
+        "cubic_stiffness": lambda: {"k3": rng.uniform(0.2, 1.0) * s["k_eff"] / s["y_max"] ** 2},
+        "coulomb_friction": lambda: {"force": rng.uniform(0.05, 0.15) * s["k_eff"] * s["y_rms"]},
+        "quadratic_damping": lambda: {"c2": rng.uniform(0.05, 0.2) * s["c_eff"] / s["v_max"]},
+        "bilinear_stiffness": lambda: {"gap": rng.uniform(0.3, 0.6) * s["y_max"],
+                                       "k_contact": rng.uniform(0.5, 2.0) * s["k_eff"]},
+        "mass_change": lambda: {"m": sign * rng.uniform(0.1, 0.4) * s["m_eff"]},
+    }[law]()
+
+
+def truth_smoothing(law: str, s: dict) -> float:
+    if law == "coulomb_friction":
+        return 0.002 * s["v_rms"]
+    if law == "bilinear_stiffness":
+        return 0.002 * s["y_max"]
+    return 0.0
+
+
+def concealed_case(seed: int, law: str, n_modes: int | None = None, n_samples: int = 6000,
+                   noise: float | None = None, dof=None, parameters=None):
+    """One synthetic case: the given (linear) model, the truth with one effect, recordings.
+
+    Returns a dict with ``model``, ``truth`` (AugmentedROM), ``train`` (stepped +
+    broadband recordings), ``validation`` (a stepped recording), ``law``, ``dof``,
+    ``parameters``, ``noise``.  ``law="none"`` makes a control (truth = model).
+    """
+    if law != "none" and law not in FITTED_LAWS:
+        raise ValueError(f"law must be 'none' or one of {FITTED_LAWS}, got {law!r}")
+    rng = np.random.default_rng(seed)
+    n_modes = n_modes or int(rng.integers(1, 5))
+    model = random_structure(rng, n_modes)
+    dt = sample_step(model)
+    noise = float(rng.uniform(0.005, 0.02)) if noise is None else float(noise)
+    kinds = [("stepped", n_samples), ("broadband", n_samples // 2), ("stepped", n_samples // 2)]
+    forces = [excitation(rng, model, n, dt, k) for k, n in kinds]
+    dof = dof or str(rng.choice(model.dofs))
+    lin = [simulate_augmented(model, f, dt) for f in forces[:1]]
+    scales = dof_scales(model, [np.asarray(r.y) for r in lin], [np.asarray(r.v @ model.phi.T) for r in lin])[dof]
+    if law == "none":
+        truth = rom.AugmentedROM(model)
+        parameters = {}
+    else:
+        parameters = parameters or draw_parameters(rng, law, scales)
+        truth = rom.AugmentedROM(model, [rom.ExtraForce(law, dof, smoothing=truth_smoothing(law, scales),
+                                                        **parameters)])
+    recs = []
+    for (kind, _), f in zip(kinds, forces):
+        y = np.asarray(simulate_augmented(truth, f, dt, substeps=TRUTH_SUBSTEPS).y)
+        sigma = noise * np.std(y, axis=0)
+        y = y + rng.normal(size=y.shape) * sigma
+        t = np.arange(f.shape[0]) * dt
+        recs.append(rom.Recording(
+            t, inputs={model.dofs[0]: f[:, 0]}, outputs={d: y[:, i] for i, d in enumerate(model.dofs)},
+            comments=[f"synthetic stand-in recording ({kind} excitation), concealed effect: "
+                      f"{law}{'' if law == 'none' else ' at ' + dof}, noise {100 * noise:.2g} %"]))
+    return {"model": model, "truth": truth, "train": recs[:2], "validation": recs[2:], "law": law,
+            "dof": None if law == "none" else dof, "parameters": parameters, "noise": noise, "dt": dt,
+            "n_modes": n_modes, "scales": scales}

@@ -1,0 +1,64 @@
+"""Calibration problems of the virtual articles: residuals of FE predictions vs the published tables.
+
+Pure JAX functions of a parameter vector theta (logs of the positive section
+parameters), so ``identification.calibrate_article`` can run gradient-based
+least squares on them (forward-mode Jacobians through the eigen-solution and
+the implicitly differentiated Newton static solution).
+"""
+
+from __future__ import annotations
+
+from typing import Callable
+
+import equinox as eqx
+import jax.numpy as jnp
+import numpy as np
+
+from ._beam import natural_modes, solve_static
+
+
+class CalibrationProblem(eqx.Module):
+    """Weighted residuals r(theta): (f_FE / f_pub - 1) / freq_tol and (d_FE - d_pub) / static_tol_mm.
+
+    ``build(params) -> BeamModel``; params = {name: exp(theta_i)}; the static
+    test applies ``static_pattern`` (n_free,) scaled by each published load and
+    reads ``static_dof`` (index into u; sign -1 reports a downward deflection).
+    """
+
+    name: str = eqx.field(static=True)
+    parameter_names: tuple[str, ...] = eqx.field(static=True)
+    build: Callable = eqx.field(static=True)
+    theta0: jnp.ndarray
+    target_frequencies_hz: jnp.ndarray
+    static_loads_n: jnp.ndarray
+    target_static_mm: jnp.ndarray
+    static_pattern: jnp.ndarray
+    static_dof: int = eqx.field(static=True)
+    static_sign: float = eqx.field(static=True, default=1.0)
+    freq_tol: float = eqx.field(static=True, default=0.01)
+    static_tol_mm: float = eqx.field(static=True, default=0.3)
+    prior_weight: float = eqx.field(static=True, default=0.0)
+
+    def params(self, theta) -> dict:
+        return {k: jnp.exp(theta[i]) for i, k in enumerate(self.parameter_names)}
+
+    def predict(self, theta):
+        """(frequencies Hz of the first len(targets) modes, static curve mm at the published loads, converged)."""
+        model = self.build(self.params(theta))
+        n = self.target_frequencies_hz.shape[0]
+        omega, _ = natural_modes(model, n)
+        loads = self.static_loads_n[:, None] * self.static_pattern[None, :]
+        sol = solve_static(model, loads, substeps=1)
+        return omega / (2 * jnp.pi), 1e3 * self.static_sign * sol.u[:, self.static_dof], sol.converged
+
+    def residuals(self, theta):
+        freq, static, _ = self.predict(theta)
+        r = [(freq / self.target_frequencies_hz - 1.0) / self.freq_tol,
+             (static - self.target_static_mm) / self.static_tol_mm]
+        if self.prior_weight:
+            r.append(self.prior_weight * (theta - self.theta0))
+        return jnp.concatenate(r)
+
+
+def rms(a, b) -> float:
+    return float(np.sqrt(np.mean((np.asarray(a) - np.asarray(b)) ** 2)))
