@@ -62,7 +62,7 @@ def workload(stiff: bool):
 
 
 def case_params(batch: int):
-    u = (np.arange(batch) + 0.5) / batch
+    u = (0.5 + np.arange(batch) * 0.6180339887498949) % 1.0  # the same first cases for every batch size
     return jnp.asarray(0.8 + 0.4 * u), jnp.asarray(1.2 - 0.4 * u)  # amplitude factor, cubic factor
 
 
@@ -73,6 +73,8 @@ def pulse(t):
 def scaled(model, cubic_factor):
     import equinox as eqx
 
+    if model.cubic is None:
+        return model
     return eqx.tree_at(lambda m: m.cubic, model, model.cubic * cubic_factor)
 
 
@@ -95,22 +97,33 @@ T_OUT = np.arange(N_OUT) * DT_OUT
 
 
 # ------------------------------------------------------------------ ours
+def batched_model(model, cubic_factors):
+    """The model with one cubic coefficient set per case on a trailing axis."""
+    import equinox as eqx
+
+    return eqx.tree_at(lambda m: m.cubic, model, model.cubic[..., None] * cubic_factors)
+
+
+def ours_response(model, solver, substeps, amps, cfs, dtype, checkpoint=False):
+    """Batch-native run: every case on the trailing axis of one integration; y (T, B)."""
+    m = batched_model(model.astype(dtype), cfs.astype(dtype))
+    phi = m.phi[0]
+
+    def load(t, args):
+        return phi[:, None] * (pulse(t) * amps).astype(dtype)[None, :]
+
+    sol = itg.integrate(rom.ROMTerm(m), solver, load_fn=load, n_save=N_OUT, dt_save=DT_OUT,
+                        substeps=substeps, throw=False, checkpoint=checkpoint)
+    return jnp.einsum("tlb,l->tb", sol.q, phi)
+
+
 def ours_fn(model, solver, substeps, dtype):
-    m = model.astype(dtype)
+    def run(cases, shared):
+        amps, cfs = cases
+        return ours_response(model, solver, substeps, amps, cfs, dtype)
 
-    def one(params, _):
-        amp, cf = params
-        mm = scaled(m, cf.astype(dtype))
-        phi = mm.phi[0]
-
-        def load(t, args):
-            return phi * (pulse(t) * amp).astype(dtype)
-
-        sol = itg.integrate(rom.ROMTerm(mm), solver, load_fn=load, n_save=N_OUT, dt_save=DT_OUT,
-                            substeps=substeps, throw=False, checkpoint=False)
-        return sol.q @ phi
-
-    return itg.sharded_vmap(one)
+    sharded = itg.shard_cases(run)
+    return lambda params, _=None: sharded(params, None).T
 
 
 # --------------------------------------------------------------- diffrax
@@ -248,21 +261,25 @@ def run_workload(stiff: bool, batches, quick: bool):
     model = workload(stiff)
     n_check = 4
     ref = reference(model, n_check)
-    results = {"methods": {}, "reference": "diffrax Dopri8 PID rtol 1e-12 atol 1e-16"}
+    lin = diffrax_fn(model.linear(), "dopri8", ("adaptive", 1e-10), jnp.float64)(case_params(n_check))
+    nonlinearity = rel_err(lin, ref)
+    print(f"  nonlinearity: the linear ROM differs from the nonlinear one by {100 * nonlinearity:.1f} % (max, relative)")
+    results = {"methods": {}, "reference": "diffrax Dopri8 PID rtol 1e-12 atol 1e-16",
+               "linear_vs_nonlinear_rel_diff": nonlinearity}
 
-    cm_ladder = [20, 40, 80, 160]  # substeps per 1 ms output interval
-    etd_ladder = [2, 4, 8, 16]
+    cm_ladder = [1, 2, 4, 5, 10, 20, 40, 80]  # substeps per 1 ms output interval (coarse first)
+    etd_ladder = [1, 2, 4, 8, 16]
     candidates = {
         "ours_cacciola_muscolino": (lambda s: ours_fn(model, itg.CacciolaMuscolino(), s, jnp.float64), cm_ladder),
         "ours_etdrk4": (lambda s: ours_fn(model, itg.ETDRK4(), s, jnp.float64), etd_ladder),
         "diffrax_tsit5_adaptive": (
-            lambda s: diffrax_fn(model, "tsit5", ("adaptive", s), jnp.float64), [1e-5, 1e-6, 1e-7, 1e-8, 1e-9]),
+            lambda s: diffrax_fn(model, "tsit5", ("adaptive", s), jnp.float64), [1e-3, 1e-4, 1e-5, 1e-6, 1e-7, 1e-8, 1e-9]),
         "diffrax_tsit5_fixed": (
-            lambda s: diffrax_fn(model, "tsit5", ("fixed", s), jnp.float64), [2e-4, 1e-4, 5e-5, 2.5e-5, 1.25e-5]),
+            lambda s: diffrax_fn(model, "tsit5", ("fixed", s), jnp.float64), [1e-3, 5e-4, 2.5e-4, 2e-4, 1e-4, 5e-5, 2.5e-5, 1.25e-5]),
     }
     if stiff:
         candidates["diffrax_kvaerno5_adaptive"] = (
-            lambda s: diffrax_fn(model, "kvaerno5", ("adaptive", s), jnp.float64), [1e-5, 1e-6, 1e-7, 1e-8])
+            lambda s: diffrax_fn(model, "kvaerno5", ("adaptive", s), jnp.float64), [1e-3, 1e-4, 1e-5, 1e-6, 1e-7, 1e-8])
     chosen = {}
     for label, (make, ladder) in candidates.items():
         setting, fn, err, tried = choose(label, make, ladder, ref, n_check)
@@ -285,7 +302,7 @@ def run_workload(stiff: bool, batches, quick: bool):
 
     # scipy, looping over cases
     n_sc = 2 if quick else 4
-    for method, ladder in (("RK45", [1e-6, 1e-7, 1e-8, 1e-9]), ("Radau", [1e-6, 1e-7, 1e-8])):
+    for method, ladder in (("RK45", [1e-4, 1e-5, 1e-6, 1e-7, 1e-8, 1e-9]), ("Radau", [1e-4, 1e-5, 1e-6, 1e-7, 1e-8])):
         label = f"scipy_{method.lower()}"
         found = None
         tried = []
@@ -314,18 +331,12 @@ def run_workload(stiff: bool, batches, quick: bool):
 
 
 def grad_cost(model, substeps, batch):
+    """Cost of jax.grad of a scalar of the response w.r.t. all ROM coefficients."""
     amps, cfs = case_params(batch)
 
     def loss(m):
-        def one(amp, cf):
-            mm = scaled(m, cf)
-            phi = mm.phi[0]
-            sol = itg.integrate(rom.ROMTerm(mm), itg.CacciolaMuscolino(),
-                                load_fn=lambda t, a: phi * pulse(t) * amp, n_save=N_OUT, dt_save=DT_OUT,
-                                substeps=substeps, throw=False)
-            return jnp.sum((sol.q @ phi) ** 2)
-
-        return jnp.sum(jax.vmap(one)(amps, cfs))
+        y = ours_response(m, itg.CacciolaMuscolino(), substeps, amps, cfs, jnp.float64, checkpoint=True)
+        return jnp.sum(y**2)
 
     fwd = jax.jit(loss)
     grd = jax.jit(jax.grad(loss))

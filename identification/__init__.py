@@ -12,4 +12,9 @@ from ._uff import read_uff_frf, write_uff_frf, write_uff_modes  # noqa: E402
 from ._modal_plots import plot_frf_fit, plot_mac, plot_stabilisation  # noqa: E402
 from ._static_plots import plot_static_fit  # noqa: E402
 
-from ._calibration import CalibrationResult, calibrate_article  # noqa: E402,F401
+from ._calibration import CalibrationResult, calibrate_article, levenberg_marquardt  # noqa: E402,F401
+from ._augmented import AugmentedResponse, simulate_augmented  # noqa: E402,F401
+from ._diagnosis import Diagnosis, Thresholds, check_recordings, diagnose, identify_baseline  # noqa: E402,F401
+from ._diagnosis_candidates import FITTED_LAWS, CandidateFit  # noqa: E402,F401
+from ._diagnosis_views import noise_std, nrmse, restoring_force  # noqa: E402,F401
+from ._diagnosis_synthetic import concealed_case  # noqa: E402,F401

@@ -167,30 +167,39 @@ def _integrate_jit(omega, zeta, model, laws, values, rows, smoothing, loads, dt,
 
 
 def integrate_switched(omega, zeta, gamma_fn, law_names, law_index, values, row, eps, loads, dt_save,
-                       substeps: int = 1):
+                       substeps: int = 1, restart=None):
     """One extra force whose law is chosen by a traced index into ``law_names``.
 
     ``values`` is padded to the longest parameter vector; ``mass_change`` is the
     rank-one added mass m phi_e^T phi_e (Sherman-Morrison).  One compiled
     function then serves every law, DOF and starting point of a diagnosis
-    (vmap over ``law_index``, ``values``, ``row``, ``eps``).
+    (vmap over ``law_index``, ``values``, ``row``, ``eps``).  ``restart`` (T,)
+    bool marks samples where a new recording starts from rest, so several
+    recordings run in one scan.
     """
-    specs = [rom.get_law(n) for n in law_names]
-    branches = [lambda p, y, v, e, dm, s=s: s.force(p, y, v, e, dm) for s in specs]
-    mass_flags = jnp.asarray([s.added_mass_index is not None for s in specs])
     dtype = omega.dtype
     n_modes = omega.shape[0]
     dt = dt_save / substeps
     full, half, c_half, b1, b2, b4 = etdrk4_coefficients(omega, zeta, dt)
-    m_add = jnp.where(mass_flags[law_index], values[0], 0.0)
+    # The law index only picks weights of a fixed set of features (computed once,
+    # outside the time loop), so the compiled step is small and law-independent.
+    w, gap, m_add = _law_weights(law_names, law_index, values)
     rr = jnp.dot(row, row)
     dt_mass = rr * dt
+    eps_v = jnp.maximum(eps, jnp.abs(w[4]) * dt_mass)
+    eps_v = jnp.where(eps_v > 0, eps_v, 1.0)
+    eps_y = jnp.where(eps > 0, eps, 1.0)
+    exact_y = eps <= 0
+
+    def force(y, v):
+        bil = jnp.where(exact_y, jnp.maximum(jnp.abs(y) - gap, 0.0) * jnp.sign(y),
+                        eps_y * jnp.logaddexp((jnp.abs(y) - gap) / eps_y, 0.0) * jnp.tanh(y / eps_y))
+        return -(w[0] * y + w[1] * v + w[2] * y**2 + w[3] * y**3 + w[4] * jnp.tanh(v / eps_v)
+                 + w[5] * jnp.abs(v) * v + w[6] * bil)
 
     def n(q, v, p):
         lin = -2.0 * zeta * omega * v - omega**2 * q
-        f = jax.lax.switch(law_index, branches, values, jnp.dot(row, q), jnp.dot(row, v), eps, dt_mass)
-        total = p - gamma_fn(q) + row * f
-        rhs = lin + total
+        rhs = lin + p - gamma_fn(q) + row * force(jnp.dot(row, q), jnp.dot(row, v))
         acc = rhs - row * (m_add * jnp.dot(row, rhs) / (1.0 + m_add * rr))
         return acc - lin
 
@@ -215,11 +224,41 @@ def integrate_switched(omega, zeta, gamma_fn, law_names, law_index, values, row,
 
     def interval(carry, xs):
         q, v = carry
-        pa, pb = xs
+        pa, pb, fresh = xs
         for i in range(substeps):
             q, v = step(q, v, pa + (i / substeps) * (pb - pa), pa + ((i + 1) / substeps) * (pb - pa))
+        q = jnp.where(fresh, 0.0, q)
+        v = jnp.where(fresh, 0.0, v)
         return (q, v), q
 
     z = jnp.zeros(n_modes, dtype)
-    _, qs = jax.lax.scan(interval, (z, z), (loads[:-1], loads[1:]))
+    restart = jnp.zeros(loads.shape[0], bool) if restart is None else restart
+    _, qs = jax.lax.scan(interval, (z, z), (loads[:-1], loads[1:], restart[1:]))
     return jnp.concatenate([z[None], qs])
+
+
+_FEATURE_OF = {"linear_stiffness": 0, "viscous_damping": 1, "quadratic_stiffness": 2, "cubic_stiffness": 3,
+               "coulomb_friction": 4, "quadratic_damping": 5, "bilinear_stiffness": 6}
+
+
+def _law_weights(law_names, law_index, values):
+    """Feature weights (7,), clearance gap and added mass of the law ``law_names[law_index]``."""
+    rows_w, gaps, masses = [], [], []
+    for name in law_names:
+        spec = rom.get_law(name)
+        w = jnp.zeros(7, values.dtype)
+        gap = jnp.zeros((), values.dtype)
+        mass = jnp.zeros((), values.dtype)
+        if name == "bilinear_stiffness":
+            w = w.at[6].set(values[1])
+            gap = values[0]
+        elif name == "mass_change":
+            mass = values[0]
+        elif name in _FEATURE_OF:
+            w = w.at[_FEATURE_OF[name]].set(values[0])
+        elif name != "none":
+            raise ValueError(f"law {spec.name!r} has no feature form")
+        rows_w.append(w)
+        gaps.append(gap)
+        masses.append(mass)
+    return jnp.stack(rows_w)[law_index], jnp.stack(gaps)[law_index], jnp.stack(masses)[law_index]

@@ -239,11 +239,12 @@ def identify_baseline(recordings, n_modes=None, progress=print) -> rom.ModalROM:
                          f"identified modes; inputs {missing} have no y: channel")
     centred = [rom.Recording(r.t, {d: x - x.mean() for d, x in r.inputs.items()},
                              {d: x - x.mean() for d, x in r.outputs.items()}) for r in recordings]
-    nper = int(min(4096, max(256, 2 ** int(np.log2(r0.t.size / 8)))))
+    nper = int(min(4096, max(256, 2 ** int(np.log2(r0.t.size / 4)))))
     est = estimate_frf(centred, response="displacement", nperseg=nper)
     frf = est.h1
-    fmax = 0.6 * 0.5 / r0.dt
-    res = identify_modal(frf, fmin=float(frf.freq[1]), fmax=min(fmax, float(frf.freq[-1])), n_modes=n_modes)
+    fmin, fmax = float(frf.freq[1]), min(0.6 * 0.5 / r0.dt, float(frf.freq[-1]))
+    n_lines = int(np.sum((frf.freq >= fmin) & (frf.freq <= fmax)))
+    res = identify_modal(frf, fmin=fmin, fmax=fmax, n_modes=n_modes, order_max=int(min(30, max(4, n_lines // 4))))
     if not res.mass_normalised:
         raise ValueError("the identified modes could not be mass-normalised (a driving-point FRF is needed)")
     m = res.model
@@ -321,8 +322,13 @@ def diagnose(
         check_recordings(model, validation, "validation")
         if abs(validation[0].dt - dt) > 1e-9 * dt or sorted(validation[0].outputs) != sorted(recordings[0].outputs):
             raise ValueError("validation recordings must have the sample step and output channels of the training ones")
+    if isinstance(laws, str):
+        laws = (laws,)
     for laws_name in laws:
         rom.get_law(laws_name)
+        if laws_name != "none" and laws_name not in cand.FITTED_LAWS:
+            raise ValueError(f"laws: {laws_name!r} has no fitted form; choose from {cand.FITTED_LAWS}")
+    laws = tuple(law_ for law_ in laws if law_ != "none")  # 'none' is the baseline itself
     dofs = list(model.dofs if dofs is None else dofs)
     for d in dofs:
         model.dof_index(d)
@@ -404,6 +410,8 @@ def diagnose(
                 best[ln["dof"]] = (c2, i)
         for d, (c2, i) in best.items():
             screened.append((c2, lanes[i], th_[i]))
+        if not best:
+            continue
         bd = min(best, key=lambda d: best[d][0])
         say(f"  candidate {law:<20s} screened at {len(dofs)} DOFs x {len(lanes) // len(dofs)} starts: best "
             f"{bd} misfit {best[bd][0] / n_train:.4g} x noise ({time.perf_counter() - t0:.1f} s)")

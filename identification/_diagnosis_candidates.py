@@ -14,6 +14,7 @@ make the mass matrix or the static stiffness singular.
 
 from __future__ import annotations
 
+import functools
 import time
 from dataclasses import dataclass
 
@@ -86,8 +87,16 @@ def levenberg_marquardt(fn, theta0, args, max_steps: int = 40, rtol: float = 1e-
         r = fn(th, args)
         return jnp.sum(r**2)
 
-    jac = jax.jacfwd(lambda th: fn(th, args))
     p = theta0.shape[0]
+
+    def both(x):
+        r = fn(x, args)
+        return r, r
+
+    def value_and_jac(th):
+        # one forward pass carries the primal and the p tangents (a single scan)
+        J, r = jax.jacfwd(both, has_aux=True)(th)
+        return r, J
 
     def cond(state):
         _, _, _, k, calm, _ = state
@@ -95,8 +104,7 @@ def levenberg_marquardt(fn, theta0, args, max_steps: int = 40, rtol: float = 1e-
 
     def body(state):
         th, cost, lam, k, calm, _ = state
-        r = fn(th, args)
-        J = jac(th)
+        r, J = value_and_jac(th)
         g = J.T @ r
         H = J.T @ J
         d = jnp.diag(H) + 1e-12 * (jnp.trace(H) / p + 1e-300)
@@ -189,34 +197,74 @@ def _transform_switched(law_index, theta):
     return jax.lax.switch(law_index, branches, theta)
 
 
-def _residual_fn(problem: FitProblem, loads_list, y_list):
+def _problem_data(problem: FitProblem) -> dict:
+    """The arrays of a problem (a pytree): the compiled fit is then reused for every problem of equal shapes."""
+    m = problem.model
+    return {"omega": m.omega, "zeta": m.zeta, "phi": m.phi, "quadratic": m.quadratic, "cubic": m.cubic,
+            **_joined("train", problem.loads_train, problem.y_train),
+            **_joined("val", problem.loads_val, problem.y_val),
+            "out_idx": jnp.asarray(problem.out_idx), "sigma": jnp.asarray(problem.sigma),
+            "dt": jnp.asarray(problem.dt)}
+
+
+def _joined(which, loads, ys):
+    """Recordings joined in time, with a restart-from-rest flag at each start (one scan for all)."""
+    if not ys:
+        return {f"loads_{which}": None, f"y_{which}": None, f"restart_{which}": None}
+    restart = np.concatenate([np.eye(1, y.shape[0], 0, dtype=bool)[0] for y in ys])
+    return {f"loads_{which}": jnp.concatenate([jnp.asarray(x) for x in loads]),
+            f"y_{which}": jnp.concatenate([jnp.asarray(y) for y in ys]),
+            f"restart_{which}": jnp.asarray(restart)}
+
+
+def _residual_from_data(data, which: str, refit_linear: bool, substeps: int):
     """theta (P_MAX [+ 2l]), args (law_index, row, scale, eps) -> whitened residuals."""
     from ._augmented import integrate_switched
 
-    model, dt = problem.model, jnp.asarray(problem.dt)
-    out_idx = jnp.asarray(problem.out_idx)
-    inv_sigma = jnp.asarray(1.0 / problem.sigma)
-    l = model.n_modes
-    loads_list = [jnp.asarray(x) for x in loads_list]
-    y_list = [jnp.asarray(x) for x in y_list]
-    phi = model.phi
+    l = data["omega"].shape[0]
+    model = rom.ModalROM(data["omega"], data["zeta"], data["phi"], tuple(f"d{i}" for i in range(data["phi"].shape[0])),
+                         data["quadratic"], data["cubic"])
+    inv_sigma = 1.0 / data["sigma"]
+    phi, out_idx, dt = data["phi"], data["out_idx"], data["dt"]
 
     def residual(theta, args):
         law_index, row, scale, eps = args
         values = scale * _transform_switched(law_index, theta[:P_MAX])
-        om, ze = model.omega, model.zeta
-        if problem.refit_linear:
+        om, ze = data["omega"], data["zeta"]
+        if refit_linear:
             om = om * jnp.exp(theta[P_MAX:P_MAX + l])
             ze = ze * jnp.exp(theta[P_MAX + l:P_MAX + 2 * l])
-        parts = []
-        for loads, y in zip(loads_list, y_list):
-            q = integrate_switched(om, ze, model.gamma, SWITCH_LAWS, law_index, values, row, eps, loads, dt,
-                                   problem.substeps)
-            parts.append((((q @ phi.T)[:, out_idx] - y) * inv_sigma).ravel())
-        r = jnp.concatenate(parts)
+        q = integrate_switched(om, ze, model.gamma, SWITCH_LAWS, law_index, values, row, eps,
+                               data["loads_" + which], dt, substeps, data["restart_" + which])
+        r = (((q @ phi.T)[:, out_idx] - data["y_" + which]) * inv_sigma).ravel()
         return jnp.where(jnp.isfinite(r), r, 1e6)
 
     return residual
+
+
+@functools.partial(jax.jit, static_argnames=("refit_linear", "substeps"))
+def _fit_lanes(data, thetas, law_index, rows, scales, eps, max_steps, *, refit_linear, substeps):
+    fn_t = _residual_from_data(data, "train", refit_linear, substeps)
+    has_val = data["y_val"] is not None
+    fn_v = _residual_from_data(data, "val", refit_linear, substeps) if has_val else None
+    sig = data["sigma"]
+
+    def metrics(theta, args):
+        rt = fn_t(theta, args).reshape(-1, sig.shape[0])
+        out = [jnp.sum(rt**2), jnp.sum((rt * sig) ** 2)]
+        if fn_v is None:
+            out += [jnp.nan, jnp.nan]
+        else:
+            rv = fn_v(theta, args).reshape(-1, sig.shape[0])
+            out += [jnp.sum(rv**2), jnp.sum((rv * sig) ** 2)]
+        return jnp.stack(out)
+
+    def one(theta, li, row, scale, e):
+        args = (li, row, scale, e)
+        val, _, ok, steps = levenberg_marquardt(fn_t, theta, args, max_steps=max_steps)
+        return val, metrics(val, args), ok, steps
+
+    return jax.vmap(one)(thetas, law_index, rows, scales, eps)
 
 
 @dataclass
@@ -270,33 +318,15 @@ class BatchFitter:
     """All laws x DOFs x starts through ONE compiled LM (law chosen by a traced index).
 
     ``fit(lanes)`` takes a fixed number of lanes (padded) so the compiled
-    function is reused for every law and for the refinement pass.
+    function is reused for every law, for the refinement pass, and for every
+    later problem with the same array shapes.
     """
 
     def __init__(self, problem: FitProblem, n_lanes: int):
         self.problem = problem
         self.n_lanes = n_lanes
         self.n_theta = P_MAX + (2 * problem.model.n_modes if problem.refit_linear else 0)
-        sig = jnp.asarray(problem.sigma)
-        fn_t = _residual_fn(problem, problem.loads_train, problem.y_train)
-        fn_v = _residual_fn(problem, problem.loads_val, problem.y_val) if problem.y_val else None
-
-        def metrics(theta, args):
-            rt = fn_t(theta, args).reshape(-1, sig.shape[0])
-            out = [jnp.sum(rt**2), jnp.sum((rt * sig) ** 2)]
-            if fn_v is None:
-                out += [jnp.nan, jnp.nan]
-            else:
-                rv = fn_v(theta, args).reshape(-1, sig.shape[0])
-                out += [jnp.sum(rv**2), jnp.sum((rv * sig) ** 2)]
-            return jnp.stack(out)
-
-        def one(theta, law_index, row, scale, eps, max_steps):
-            args = (law_index, row, scale, eps)
-            val, _, ok, steps = levenberg_marquardt(fn_t, theta, args, max_steps=max_steps)
-            return val, metrics(val, args), ok, steps
-
-        self._run = jax.jit(jax.vmap(one, in_axes=(0, 0, 0, 0, 0, None)))
+        self._data = _problem_data(problem)
 
     def fit(self, lanes, max_steps):
         """lanes: list of dicts(theta, law_index, row, scale, eps) -> arrays (theta, metrics, ok, steps)."""
@@ -308,8 +338,9 @@ class BatchFitter:
         for start in range(0, len(padded), self.n_lanes):
             chunk = padded[start:start + self.n_lanes]
             stack = lambda k, dt=float: jnp.asarray(np.asarray([c[k] for c in chunk], dtype=dt))
-            out = self._run(stack("theta"), stack("law_index", np.int32), stack("row"), stack("scale"),
-                            stack("eps"), jnp.asarray(max_steps))
+            out = _fit_lanes(self._data, stack("theta"), stack("law_index", np.int32), stack("row"),
+                             stack("scale"), stack("eps"), jnp.asarray(max_steps),
+                             refit_linear=self.problem.refit_linear, substeps=self.problem.substeps)
             for r, o in zip(res, out):
                 r.append(np.asarray(o))
         return tuple(np.concatenate(r)[:n] for r in res)

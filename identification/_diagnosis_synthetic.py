@@ -60,8 +60,8 @@ def draw_parameters(rng, law: str, s: dict) -> dict:
     return {
         "linear_stiffness": lambda: {"k": sign * rng.uniform(0.1, 0.4) * s["k_eff"]},
         "viscous_damping": lambda: {"c": rng.uniform(0.03, 0.1) * s["c_eff"]},
-        "quadratic_stiffness": lambda: {"k2": sign * rng.uniform(0.2, 0.5) * s["k_eff"] / s["y_max"]},
-        "cubic_stiffness": lambda: {"k3": rng.uniform(0.2, 1.0) * s["k_eff"] / s["y_max"] ** 2},
+        "quadratic_stiffness": lambda: {"k2": sign * rng.uniform(0.1, 0.3) * s["k_eff"] / s["y_max"]},
+        "cubic_stiffness": lambda: {"k3": rng.uniform(0.1, 0.4) * s["k_eff"] / s["y_max"] ** 2},
         "coulomb_friction": lambda: {"force": rng.uniform(0.05, 0.15) * s["k_eff"] * s["y_rms"]},
         "quadratic_damping": lambda: {"c2": rng.uniform(0.05, 0.2) * s["c_eff"] / s["v_max"]},
         "bilinear_stiffness": lambda: {"gap": rng.uniform(0.3, 0.6) * s["y_max"],
@@ -79,12 +79,13 @@ def truth_smoothing(law: str, s: dict) -> float:
 
 
 def concealed_case(seed: int, law: str, n_modes: int | None = None, n_samples: int = 6000,
-                   noise: float | None = None, dof=None, parameters=None):
+                   noise: float | None = None, dof=None, parameters=None, single: bool = False):
     """One synthetic case: the given (linear) model, the truth with one effect, recordings.
 
     Returns a dict with ``model``, ``truth`` (AugmentedROM), ``train`` (stepped +
     broadband recordings), ``validation`` (a stepped recording), ``law``, ``dof``,
     ``parameters``, ``noise``.  ``law="none"`` makes a control (truth = model).
+    ``single``: one stepped training recording and a quarter-length held-out one.
     """
     if law != "none" and law not in FITTED_LAWS:
         raise ValueError(f"law must be 'none' or one of {FITTED_LAWS}, got {law!r}")
@@ -94,6 +95,8 @@ def concealed_case(seed: int, law: str, n_modes: int | None = None, n_samples: i
     dt = sample_step(model)
     noise = float(rng.uniform(0.005, 0.02)) if noise is None else float(noise)
     kinds = [("stepped", n_samples), ("broadband", n_samples // 2), ("stepped", n_samples // 2)]
+    if single:  # one training recording of n_samples, one held-out of n_samples / 4
+        kinds = [("stepped", n_samples), ("stepped", n_samples // 4)]
     forces = [excitation(rng, model, n, dt, k) for k, n in kinds]
     dof = dof or str(rng.choice(model.dofs))
     lin = [simulate_augmented(model, f, dt) for f in forces[:1]]
@@ -102,7 +105,7 @@ def concealed_case(seed: int, law: str, n_modes: int | None = None, n_samples: i
         truth = rom.AugmentedROM(model)
         parameters = {}
     else:
-        parameters = parameters or draw_parameters(rng, law, scales)
+        parameters = {k: float(v) for k, v in (parameters or draw_parameters(rng, law, scales)).items()}
         truth = rom.AugmentedROM(model, [rom.ExtraForce(law, dof, smoothing=truth_smoothing(law, scales),
                                                         **parameters)])
     recs = []
@@ -115,6 +118,7 @@ def concealed_case(seed: int, law: str, n_modes: int | None = None, n_samples: i
             t, inputs={model.dofs[0]: f[:, 0]}, outputs={d: y[:, i] for i, d in enumerate(model.dofs)},
             comments=[f"synthetic stand-in recording ({kind} excitation), concealed effect: "
                       f"{law}{'' if law == 'none' else ' at ' + dof}, noise {100 * noise:.2g} %"]))
-    return {"model": model, "truth": truth, "train": recs[:2], "validation": recs[2:], "law": law,
+    n_train = 1 if single else 2
+    return {"model": model, "truth": truth, "train": recs[:n_train], "validation": recs[n_train:], "law": law,
             "dof": None if law == "none" else dof, "parameters": parameters, "noise": noise, "dt": dt,
             "n_modes": n_modes, "scales": scales}

@@ -2,8 +2,9 @@
 
 With the poles fixed, every FRF H_oi is linear in its residues (complex, one per
 pole), a real lower residual LR (the inertia of modes below the band; receptance
-term LR / (i w)^2) and a real upper residual UR (flexibility of modes above the
-band; receptance term UR), see :mod:`identification._modal_tools`.  All FRFs share
+term LR / (i w)^2) and a real upper residual (flexibility of modes above the
+band; receptance UR_0 + UR_1 (i w)^2 + ..., the Taylor series of those modes;
+the second term matters when a mode sits just above fmax), see :mod:`identification._modal_tools`.  All FRFs share
 one design matrix, so one real least-squares solve gives every residue.
 
 Mode shapes: the scaled residue ``A_r = 2 i w_dr R_r`` equals ``phi_r phi_r^T``
@@ -35,12 +36,19 @@ from ._modal_tools import kind_power, small_blas, synthesize_frf
 class LSFDResult:
     residues: np.ndarray  # (l, n_out, n_in) complex, receptance convention
     lower: np.ndarray | None  # (n_out, n_in) real, receptance LR
-    upper: np.ndarray | None  # (n_out, n_in) real, receptance UR
+    upper: np.ndarray | None  # (n_terms, n_out, n_in) real, receptance UR_k of (i w)^(2k)
     shapes: np.ndarray  # (n_out, l) complex; mass-normalised if mass_normalised
     participation: np.ndarray  # (l, n_in) complex, l_r of A_r ~ psi_r l_r^T
     mass_normalised: bool
     driving_points: tuple[tuple[int, int], ...]  # (output index, input index)
     rank_one_error: np.ndarray  # (l,) ||A_r - psi l^T|| / ||A_r||: how well one shape explains A_r
+
+
+def _n_upper(upper_residual) -> int:
+    n = int(upper_residual)  # True -> 1 term, or an explicit number of terms
+    if n < 0 or n > 3:
+        raise ValueError(f"upper_residual must be a bool or a number of terms 0..3, got {upper_residual!r}")
+    return n
 
 
 def _design(freq_hz, poles, kind, lower_residual, upper_residual):
@@ -52,8 +60,8 @@ def _design(freq_hz, poles, kind, lower_residual, upper_residual):
     res_cols = []
     if lower_residual:
         res_cols.append(1 / iw**2)
-    if upper_residual:
-        res_cols.append(np.ones_like(iw))
+    for term in range(_n_upper(upper_residual)):
+        res_cols.append(iw ** (2 * term))  # Taylor series of the modes above the band: UR_0 + UR_1 (i w)^2 + ...
     res = (np.stack(res_cols, axis=1) if res_cols else np.zeros((iw.size, 0))) * (iw**k)[:, None]
     return b * (iw**k)[:, None], c * (iw**k)[:, None], res
 
@@ -68,7 +76,7 @@ def _solve_real(a, rhs):
         return np.linalg.lstsq(ar / scale, rr, rcond=None)[0] / scale[:, None]
 
 
-def lsfd(frf: FRFData, poles, fmin=None, fmax=None, lower_residual=True, upper_residual=True,
+def lsfd(frf: FRFData, poles, fmin=None, fmax=None, lower_residual=True, upper_residual=3,
          participation=None) -> LSFDResult:
     """Residues, residuals and mode shapes for the upper-half-plane ``poles`` (rad/s) in [fmin, fmax].
 
@@ -76,6 +84,8 @@ def lsfd(frf: FRFData, poles, fmin=None, fmax=None, lower_residual=True, upper_r
     residues are constrained to ``R_r = psi_r l_r^T`` (poly-reference LSFD: only
     the shapes are unknown, which keeps closely spaced modes apart); without it
     every FRF gets free complex residues that are split by SVD afterwards.
+    On the synthetic landing-gear truth the constrained form keeps MAC > 0.994
+    for the 433.5/435.6 Hz pair in every FRF kind (free residues: 0.96-0.999).
     """
     poles = np.atleast_1d(np.asarray(poles, dtype=complex))
     if poles.ndim != 1 or poles.size == 0:
@@ -83,6 +93,8 @@ def lsfd(frf: FRFData, poles, fmin=None, fmax=None, lower_residual=True, upper_r
     if np.any(poles.imag <= 0) or not np.all(np.isfinite(poles)):
         raise ValueError("poles must be finite with positive imaginary part (one per mode)")
     band = frf.band(fmin, fmax)
+    if band.freq[0] <= 0:
+        raise ValueError("the LSFD band must start above 0 Hz (the residual terms are singular at DC); raise fmin")
     n_o, n_i, n_f = band.frf.shape
     l = poles.size
     b, c, res = _design(band.freq, poles, band.kind, lower_residual, upper_residual)
@@ -114,8 +126,8 @@ def lsfd(frf: FRFData, poles, fmin=None, fmax=None, lower_residual=True, upper_r
     if lower_residual:
         lower = resid[pos]
         pos += 1
-    if upper_residual:
-        upper = resid[pos]
+    if _n_upper(upper_residual):
+        upper = resid[pos:]
     shapes, part, massn, drive, r1 = shapes_from_residues(residues, poles, band.outputs, band.inputs)
     return LSFDResult(residues, lower, upper, shapes, part, massn, drive, r1)
 

@@ -45,6 +45,11 @@ class ModalResult:
     def n_modes(self) -> int:
         return int(self.frequencies_hz.size)
 
+    def __repr__(self) -> str:
+        f = ", ".join(f"{v:.4g}" for v in self.frequencies_hz)
+        return (f"ModalResult({self.n_modes} modes [{f}] Hz, fit error {100 * self.fit_error:.2f} %, "
+                f"mass_normalised={self.mass_normalised})")
+
     @property
     def report(self) -> str:
         return modal_report(self)
@@ -57,6 +62,7 @@ def modal_report(res: ModalResult) -> str:
         f"band {o['fmin']:g}..{o['fmax']:g} Hz, {res.frf.freq.size} lines, kind {res.frf.kind}, "
         f"{len(res.frf.outputs)} outputs x {len(res.frf.inputs)} references {list(res.frf.inputs)}",
         f"orders {o['order_min']}..{o['order_max']}, selection: {o['selection']}",
+        f"LSFD: {o['lsfd']}",
         f"shapes: {'mass-normalised at driving point(s) ' + str([res.frf.inputs[j] for _, j in res.lsfd.driving_points]) if res.mass_normalised else 'unit-normalised (no driving point: NOT mass-normalised)'}",
         f"FRF fit error ||H - H_syn|| / ||H|| = {100 * res.fit_error:.2f} %, FRAC min {res.frac.min():.4f}",
         "",
@@ -85,7 +91,8 @@ def identify_modal(
     cluster_tol: float = 0.002,
     min_fraction: float = 0.25,
     lower_residual: bool = True,
-    upper_residual: bool = True,
+    upper_residual: int = 3,
+    poly_reference_lsfd: bool | None = None,
     meta: dict | None = None,
 ) -> ModalResult:
     """Identify natural frequencies, damping and mode shapes from an FRF matrix.
@@ -101,7 +108,10 @@ def identify_modal(
             automatic rule).
         tol_freq, tol_damp, tol_mac, zeta_max: stability tests.
         cluster_tol, min_fraction: automatic selection rule.
-        lower_residual, upper_residual: LSFD residual terms.
+        lower_residual, upper_residual: LSFD residual terms (upper: number of
+            Taylor terms UR_0 + UR_1 (i w)^2 + UR_2 (i w)^4, 0..3).
+        poly_reference_lsfd: constrain residues to psi_r l_r^T with the pLSCF
+            participation vectors (default: yes with two or more references).
 
     Returns a :class:`ModalResult`; ``.model`` is a linear ``rom.ModalROM`` whose
     DOFs are ``frf.outputs``.  Raises ``NoStablePoleError`` (a ``ValueError``) if
@@ -115,6 +125,8 @@ def identify_modal(
         raise ValueError(f"fmin must be < fmax (Hz), got fmin={fmin}, fmax={fmax}")
     if fmax <= frf.freq[0] or fmin >= frf.freq[-1]:
         raise ValueError(f"band {fmin}..{fmax} Hz lies outside the FRF axis {frf.freq[0]}..{frf.freq[-1]} Hz")
+    if fmin <= 0:  # the 0 Hz line carries no modal information and the lower residual is singular there
+        fmin = float(frf.freq[frf.freq > 0][0])
     diagram = stabilisation_diagram(frf, fmin, fmax, order_max, order_min, tol_freq, tol_damp, tol_mac, zeta_max)
     if select_hz is not None:
         sel = select_poles_near(diagram, select_hz)
@@ -125,7 +137,10 @@ def identify_modal(
                      f"automatic: stable-pole clusters (tol {cluster_tol:g}) with >= {min_fraction:g} of the orders")
     sel = sel[np.argsort(diagram.freq_hz[sel])]
     poles = diagram.poles[sel]
-    fit = lsfd(frf, poles, fmin, fmax, lower_residual, upper_residual)
+    if poly_reference_lsfd is None:
+        poly_reference_lsfd = len(frf.inputs) > 1
+    part = diagram.participation[sel] if poly_reference_lsfd else None
+    fit = lsfd(frf, poles, fmin, fmax, lower_residual, upper_residual, participation=part)
     band = frf.band(fmin, fmax)
     syn = synthesize(band, poles, fit)
     f_hz, zeta = modal_from_poles(poles)
@@ -133,7 +148,9 @@ def identify_modal(
     mpc = modal_phase_collinearity(fit.shapes)
     options = dict(fmin=fmin, fmax=fmax, order_min=order_min, order_max=order_max, selection=selection,
                    tol_freq=tol_freq, tol_damp=tol_damp, tol_mac=tol_mac, zeta_max=zeta_max,
-                   lower_residual=lower_residual, upper_residual=upper_residual)
+                   lower_residual=lower_residual, upper_residual=upper_residual,
+                   lsfd="poly-reference (participation vectors from pLSCF)" if poly_reference_lsfd
+                   else "free residues per FRF, rank-one split by SVD")
     model_meta = {
         "source": "identification.identify_modal (pLSCF + LSFD)",
         "band_hz": [fmin, fmax],

@@ -87,7 +87,8 @@ def synthesize_frf(freq_hz, poles, residues, kind="receptance", lower=None, uppe
     """FRF matrix (n_out, n_in, n_freq) from poles (l,) and residues (l, n_out, n_in).
 
     ``lower``/``upper`` are the residual matrices LR, UR (n_out, n_in) of the
-    receptance model (see module doc); ``kind`` multiplies by (i w)^k.
+    receptance model (see module doc; ``upper`` may be (n_terms, n_out, n_in),
+    term k multiplying (i w)^(2k)); ``kind`` multiplies by (i w)^k.
     """
     iw = 2j * np.pi * np.asarray(freq_hz, dtype=float)
     poles = np.asarray(poles, dtype=complex)
@@ -101,7 +102,10 @@ def synthesize_frf(freq_hz, poles, residues, kind="receptance", lower=None, uppe
         if lower is not None:
             h = h + np.asarray(lower)[..., None] / iw**2
     if upper is not None:
-        h = h + np.asarray(upper)[..., None]
+        up = np.asarray(upper)
+        up = up[None] if up.ndim == 2 else up
+        for k in range(up.shape[0]):
+            h = h + up[k][..., None] * iw ** (2 * k)
     return h * iw ** kind_power(kind)
 
 

@@ -123,7 +123,13 @@ def _reduced_normal_matrices(freq_hz, h, order_max, dt, weights):
     t = _toeplitz_blocks((e @ hh).reshape(2 * q - 1, n_i, n_i), q)
     z = np.empty((n_o, q, q * n_i))
     for o in range(n_o):
-        chol = np.linalg.cholesky(_toeplitz_blocks(cr[:, o, None, None], q))
+        ro = _toeplitz_blocks(cr[:, o, None, None], q)
+        try:
+            chol = np.linalg.cholesky(ro)
+        except np.linalg.LinAlgError:
+            # a narrow band far from 0 Hz covers a short arc of the unit circle, where the
+            # basis is nearly collinear; a tiny ridge keeps the whitening finite
+            chol = np.linalg.cholesky(ro + 1e-10 * np.trace(ro) / q * np.eye(q))
         z[o] = sla.solve_triangular(chol, -_toeplitz_blocks(g[:, o, None, :], q), lower=True)
     return z, t
 
@@ -335,7 +341,8 @@ def select_poles(
 
 def select_poles_near(diagram: StabilisationDiagram, approx_hz, window: float = 0.02) -> np.ndarray:
     """Manual selection: for each approximate frequency the stable pole within +-``window`` (relative)
-    at the highest order, nearest in frequency; falls back to frequency-stable poles (status >= 1).
+    at the highest order, nearest in frequency (poles stable in fewer tests are not offered:
+    noise poles pass one or two tests by chance).
     """
     approx = np.atleast_1d(np.asarray(approx_hz, dtype=float))
     if approx.ndim != 1 or approx.size == 0 or not np.all(np.isfinite(approx)):
@@ -343,14 +350,11 @@ def select_poles_near(diagram: StabilisationDiagram, approx_hz, window: float = 
     out = []
     for fa in approx:
         near = np.abs(diagram.freq_hz - fa) <= window * fa
-        for ok in (near & diagram.stable, near & (diagram.status >= 1)):
-            cand = np.flatnonzero(ok)
-            if cand.size:
-                top = cand[diagram.order[cand] == diagram.order[cand].max()]
-                out.append(top[np.argmin(np.abs(diagram.freq_hz[top] - fa))])
-                break
-        else:
+        cand = np.flatnonzero(near & diagram.stable)
+        if cand.size == 0:
             raise NoStablePoleError(f"no stable pole within {100 * window:g} % of {fa:g} Hz")
+        top = cand[diagram.order[cand] == diagram.order[cand].max()]
+        out.append(top[np.argmin(np.abs(diagram.freq_hz[top] - fa))])
     if len(set(out)) != len(out):
         raise ValueError(f"approx_hz {approx.tolist()} pick the same pole twice; give distinct frequencies")
     return np.array(out)

@@ -108,18 +108,25 @@ def _continuation(omega, a, b, p, tol, max_iterations, steps):
 
 
 def _make_implicit_solve(tol, max_iterations, steps):
-    """q*(omega, a, b, p) with the derivative of the implicit function theorem:
-    R(q*, theta) = 0  =>  dq* = -(dR/dq)^{-1} (dR/dtheta . dtheta)."""
+    """q*(omega, a, b, p; q0) with the derivative of the implicit function theorem:
+    R(q*, theta) = 0  =>  dq* = -(dR/dq)^{-1} (dR/dtheta . dtheta).
+
+    ``steps == 1``: damped Newton from the guess q0 (a warm start; its tangent
+    is ignored, the solution does not depend on it); ``steps > 1``: load
+    continuation from zero (q0 unused)."""
 
     @jax.custom_jvp
-    def solve(omega, a, b, p):
+    def solve(omega, a, b, p, q0):
+        if steps == 1:
+            q, it = _newton_one(omega, a, b, p, q0, tol, max_iterations)
+            return q, it.astype(p.dtype)
         return _continuation(omega, a, b, p, tol, max_iterations, steps)
 
     @solve.defjvp
     def solve_jvp(primals, tangents):
         q, its = solve(*primals)
-        omega, a, b, p = primals
-        d_omega, d_a, d_b, d_p = tangents
+        omega, a, b, p, _ = primals
+        d_omega, d_a, d_b, d_p, _ = tangents
         # R is linear in (omega^2, a, b, p): its directional derivative with q held fixed
         dr = 2.0 * omega * d_omega * q - d_p
         if a is not None:
@@ -156,7 +163,7 @@ def _solver(tol=1e-12, max_iterations=60, steps=4):
 def _equilibria(model: rom.ModalROM, modal_loads, implicit=True, unrolled_iterations=30):
     p = jnp.atleast_2d(modal_loads)
     if implicit:
-        q, its = jax.vmap(_solver(), in_axes=(None, None, None, 0))(model.omega, model.quadratic, model.cubic, p)
+        q, its = jax.vmap(_solver(), in_axes=(None, None, None, 0, 0))(model.omega, model.quadratic, model.cubic, p, p)
     else:
         q = jax.vmap(lambda pi: _unrolled_solve(model.omega, model.quadratic, model.cubic, pi, unrolled_iterations))(p)
         its = jnp.full(p.shape[0], unrolled_iterations)
@@ -393,6 +400,11 @@ def _prepare(model, test, modes, terms, conservative):
     return lin, forces, p, q_scale, par, rows
 
 
+def _kept(model, modes):
+    """0-based indices (into the input model) of the modes the identified ROM keeps."""
+    return list(range(model.n_modes)) if modes is None else [int(m) for m in modes]
+
+
 def _regularisation_vector(regularisation, n):
     lam = np.asarray(regularisation, dtype=float)
     if lam.ndim == 0:
@@ -596,7 +608,7 @@ def fit_static_direct(model: rom.ModalROM, test: StaticTest, *, terms: Sequence[
     cov_s = _covariance(design, lam, rss, design.shape[0], absolute_sigma=False)
     return _finish("direct", lin, par, theta_s, cov_s, test, forces, rows, lam, ident, msgs,
                    {"result": "successful", "steps": 1, "force_residual_rms": float(np.sqrt(rss / rhs.size))},
-                   {"q_scale": q_scale.tolist()})
+                   {"q_scale": q_scale.tolist(), "modes": _kept(model, modes)})
 
 
 class _OEArgs(eqx.Module):
@@ -616,27 +628,85 @@ def _jnp_or_none(x):
     return None if x is None else jnp.asarray(x)
 
 
-def _oe_data_residual(theta, args: _OEArgs):
+def _oe_data_residual(theta, args: _OEArgs, q0=None):
+    """Weighted displacement residual; with a warm start q0 (n_steps, l) Newton starts there (one continuation
+    step), without it the equilibria are found by load continuation from zero.  Aux: (q, relative residual)."""
     l = args.omega.shape[0]
     a = None if args.map_a is None else (args.map_a @ theta).reshape(l, -1)
     b = None if args.map_b is None else (args.map_b @ theta).reshape(l, -1)
-    q, _ = jax.vmap(_solver(), in_axes=(None, None, None, 0))(args.omega, a, b, args.modal_loads)
-    return ((q @ args.phi_measured.T - args.measured) * args.weights).ravel()
+    solve = _solver() if q0 is None else _solver(steps=1)
+    start = args.modal_loads if q0 is None else q0
+    q, _ = jax.vmap(solve, in_axes=(None, None, None, 0, 0))(args.omega, a, b, args.modal_loads, start)
+    r = jax.vmap(lambda qi, pi: _residual(qi, args.omega, a, b, pi))(q, args.modal_loads)
+    scale = jnp.max(jnp.abs(args.modal_loads), axis=-1) + jnp.max(args.omega**2 * jnp.abs(q), axis=-1) + 1e-300
+    rel = jnp.max(jnp.abs(r), axis=-1) / scale
+    return ((q @ args.phi_measured.T - args.measured) * args.weights).ravel(), (q, rel)
 
 
 def _oe_residual(theta, args: _OEArgs):
-    return jnp.concatenate([_oe_data_residual(theta, args), args.sqrt_regularisation * theta])
+    return jnp.concatenate([_oe_data_residual(theta, args)[0], args.sqrt_regularisation * theta])
 
 
 @eqx.filter_jit
-def _oe_data_residual_and_jacobian(theta, args):
-    return _oe_data_residual(theta, args), jax.jacfwd(_oe_data_residual)(theta, args)
+def _oe_data_residual_and_jacobian(theta, args, q0=None):
+    """(residual, Jacobian d residual / d theta (forward mode through the implicit solve), q, relative residual)."""
+    jac, (res, (q, rel)) = jax.jacfwd(lambda t: (lambda out: (out[0], out))(_oe_data_residual(t, args, q0)),
+                                      has_aux=True)(theta)
+    return res, jac, q, rel
+
+
+def _levenberg_marquardt(theta0, args, sqrt_lam, xtol, gtol, max_steps, eq_tol=1e-8):
+    """Levenberg-Marquardt with Nielsen's damping update on r = [data residual; sqrt(lambda) theta].
+
+    Every evaluation finds the equilibria by load continuation from zero, so
+    the fit always follows the branch that starts at the unloaded state (a warm
+    start from the previous iterate can jump to another root of the
+    polynomial).  A trial whose equilibria do not converge is a failed step."""
+
+    def evaluate(theta):
+        r, j, _, rel = _oe_data_residual_and_jacobian(jnp.asarray(theta), args)
+        ok = bool(np.all(np.asarray(rel) <= eq_tol)) and bool(np.all(np.isfinite(np.asarray(r))))
+        r = np.concatenate([np.asarray(r), sqrt_lam * theta])
+        j = np.vstack([np.asarray(j), np.diag(sqrt_lam)])
+        return r, j, ok
+
+    theta = np.asarray(theta0, dtype=float).copy()
+    r, j, ok = evaluate(theta)
+    if not ok:
+        theta = np.zeros_like(theta)
+        r, j, ok = evaluate(theta)
+    a, g = j.T @ j, j.T @ r
+    mu, nu = 1e-3 * max(float(np.max(np.diag(a))), 1e-300), 2.0
+    cost = float(r @ r)
+    for step in range(1, max_steps + 1):
+        if np.max(np.abs(g)) <= gtol:
+            return theta, True, step - 1
+        h = np.linalg.solve(a + mu * np.eye(a.shape[0]), -g)
+        if np.linalg.norm(h) <= xtol * (np.linalg.norm(theta) + xtol):
+            return theta, True, step - 1
+        r_new, j_new, ok = evaluate(theta + h)
+        cost_new = float(r_new @ r_new) if ok else np.inf
+        predicted = float(h @ (mu * h - g))
+        rho = (cost - cost_new) / predicted if predicted > 0 else -1.0
+        if rho > 0:
+            converged = (cost - cost_new) <= 1e-15 * cost
+            theta, r, j, cost = theta + h, r_new, j_new, cost_new
+            a, g = j.T @ j, j.T @ r
+            mu *= max(1.0 / 3.0, 1.0 - (2.0 * rho - 1.0) ** 3)
+            nu = 2.0
+            if converged:
+                return theta, True, step
+        else:
+            mu *= nu
+            nu *= 2.0
+    return theta, False, max_steps
 
 
 def fit_static_output_error(model: rom.ModalROM, test: StaticTest, *, terms: Sequence[str] = _TERMS,
                             modes: Optional[Sequence[int]] = None, regularisation=0.0, sigma=None,
                             conservative: bool = False, initial=None, rtol: float = 1e-10,
-                            atol: float = 1e-12, max_steps: int = 200) -> StaticFit:
+                            atol: float = 1e-12, max_steps: int = 200,
+                            optimizer: str = "levenberg-marquardt") -> StaticFit:
     """Output-error estimator: minimise sum(((y_ROM(F_i) - x_i) / sigma)^2) + sum(lambda * theta~^2).
 
     y_ROM is the equilibrium of the ROM under the test loads (Newton with load
@@ -648,6 +718,14 @@ def fit_static_output_error(model: rom.ModalROM, test: StaticTest, *, terms: Seq
     ``regularisation``: weight of the zero-mean prior on the scaled
     coefficients (scalar or one per coefficient).  ``initial``: scaled start
     (array), "direct" (the direct estimate) or None (zeros = the linear ROM).
+
+    ``optimizer``: "levenberg-marquardt" (default: Nielsen-damped LM driving one
+    compiled residual-and-Jacobian function; the Jacobian is the exact forward
+    derivative through the implicit equilibrium) or "optimistix"
+    (``optimistix.LevenbergMarquardt`` on the same residual).  Both minimise the
+    same function; the default is faster on CPU for these small problems (the
+    optimistix loop spends ~0.1-0.5 s per step on a loaded 2-core machine).
+    Stopping: relative step < ``rtol`` or gradient < ``atol``.
     """
     lin, forces, p, q_scale, par, rows = _prepare(model, test, modes, terms, conservative)
     lam = _regularisation_vector(regularisation, par.size)
@@ -673,23 +751,31 @@ def fit_static_output_error(model: rom.ModalROM, test: StaticTest, *, terms: Seq
         theta0 = np.asarray(initial, dtype=float)
         if theta0.shape != (par.size,):
             raise ValueError(f"initial must be 'direct', None or an array of {par.size} scaled coefficients")
-    solver = optx.LevenbergMarquardt(rtol=rtol, atol=atol)
-    sol = optx.least_squares(_oe_residual, solver, jnp.asarray(theta0), args, max_steps=max_steps, throw=False)
-    theta_s = np.asarray(sol.value)
     msgs = []
-    result = "successful" if sol.result == optx.RESULTS.successful else str(sol.result)
-    if sol.result != optx.RESULTS.successful:
-        msgs.append(f"Levenberg-Marquardt stopped with {result} after {int(sol.stats['num_steps'])} steps "
+    if optimizer == "optimistix":
+        solver = optx.LevenbergMarquardt(rtol=rtol, atol=atol)
+        sol = optx.least_squares(_oe_residual, solver, jnp.asarray(theta0), args, max_steps=max_steps, throw=False)
+        theta_s = np.asarray(sol.value)
+        ok = sol.result == optx.RESULTS.successful
+        result = "successful" if ok else str(sol.result)
+        steps = int(sol.stats["num_steps"])
+    elif optimizer == "levenberg-marquardt":
+        theta_s, ok, steps = _levenberg_marquardt(theta0, args, np.sqrt(lam), rtol, atol, max_steps)
+        result = "successful" if ok else "max_steps reached"
+    else:
+        raise ValueError(f"optimizer must be 'levenberg-marquardt' or 'optimistix', got {optimizer!r}")
+    if not ok:
+        msgs.append(f"Levenberg-Marquardt ({optimizer}) stopped with {result} after {steps} steps "
                     f"(max_steps={max_steps}); the coefficients are the last iterate")
-    res_final, jac = _oe_data_residual_and_jacobian(jnp.asarray(theta_s), args)
+    res_final, jac, _, _ = _oe_data_residual_and_jacobian(jnp.asarray(theta_s), args)
     jac = np.asarray(jac)
     ident, determined, more = _identifiability(jac, lam, par, test, n_data, "output-error")
     msgs += more
     rss = float(np.sum(np.asarray(res_final) ** 2))
     cov_s = _covariance(jac, lam, rss, n_data, absolute)
     return _finish("output-error", lin, par, theta_s, cov_s, test, forces, rows, lam, ident, msgs,
-                   {"result": result, "steps": int(sol.stats["num_steps"]), "weighted_rss": rss},
-                   {"q_scale": q_scale.tolist(), "sigma_given": bool(absolute)})
+                   {"result": result, "steps": steps, "optimizer": optimizer, "weighted_rss": rss},
+                   {"q_scale": q_scale.tolist(), "sigma_given": bool(absolute), "modes": _kept(model, modes)})
 
 
 def fit_static(model, test, method: str = "output-error", **kwargs) -> StaticFit:

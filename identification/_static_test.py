@@ -74,7 +74,7 @@ class StaticTest:
         self._warn_non_monotonic()
 
     def _warn_non_monotonic(self):
-        """Within each load direction (steps with parallel force vectors) the amplitude should not reverse."""
+        """Along each load direction (steps whose force vectors point the same way) the amplitude should not reverse."""
         f = np.stack(list(self.loads.values()), axis=1)
         norms = np.linalg.norm(f, axis=1)
         groups: list[tuple[np.ndarray, list[float]]] = []
@@ -83,9 +83,8 @@ class StaticTest:
                 continue
             u = fi / ni
             for ref, amps in groups:
-                c = float(u @ ref)
-                if abs(abs(c) - 1.0) < 1e-9:
-                    amps.append(np.sign(c) * ni)
+                if abs(float(u @ ref) - 1.0) < 1e-9:  # same direction and sense: one ramp
+                    amps.append(ni)
                     break
             else:
                 groups.append((u, [ni]))

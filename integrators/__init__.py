@@ -23,7 +23,7 @@ _jax.config.update("jax_enable_x64", True)
 
 from ._host import host_device_count_hint  # noqa: E402
 from ._integrate import integrate  # noqa: E402
-from ._parallel import shard_batch, sharded_vmap  # noqa: E402
+from ._parallel import shard_batch, shard_cases, sharded_vmap  # noqa: E402
 from ._results import RESULTS  # noqa: E402
 from ._solution import Solution  # noqa: E402
 from ._solver import AbstractModalSolver, CacciolaMuscolino, ETDRK4, StepStats  # noqa: E402
@@ -48,6 +48,7 @@ __all__ = [
     "host_device_count_hint",
     "integrate",
     "shard_batch",
+    "shard_cases",
     "sharded_vmap",
     "system_matrix",
     "transition_matrix",

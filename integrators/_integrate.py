@@ -20,23 +20,29 @@ def _concrete(x) -> bool:
     return not isinstance(x, jax.core.Tracer)
 
 
-def _check_inputs(term, q0, v0, loads, dt_save, substeps):
+def _check_inputs(term, q0, v0, loads, dt_save, substeps, batch):
     if not isinstance(substeps, (int, np.integer)) or substeps < 1:
         raise ValueError(f"substeps must be a positive integer, got {substeps!r}")
     if _concrete(dt_save) and not (np.asarray(dt_save) > 0):
         raise ValueError(f"dt_save must be > 0 (seconds), got {dt_save!r}")
-    n_modes = term.omega.shape[-1]
-    if q0.shape != (n_modes,) or v0.shape != (n_modes,):
+    n_modes = term.omega.shape[0]
+    want = (n_modes,) + batch
+    if q0.shape != want or v0.shape != want:
         raise ValueError(
-            f"q0 and v0 must have shape ({n_modes},) (one entry per mode), got {q0.shape} and {v0.shape}"
+            f"q0 and v0 must have shape {want} (modes first, then case axes), got {q0.shape} and {v0.shape}"
         )
-    if loads.ndim != 2 or loads.shape[1] != n_modes or loads.shape[0] < 2:
+    if loads.ndim < 2 or loads.shape[1] != n_modes or loads.shape[0] < 2:
         raise ValueError(
-            f"loads must have shape (n_samples >= 2, {n_modes}) (modal load per sample), got {loads.shape}"
+            f"loads must have shape (n_samples >= 2, {n_modes}, *cases) (modal load per sample), got {loads.shape}"
         )
     for name, arr in (("loads", loads), ("q0", q0), ("v0", v0)):
         if _concrete(arr) and not bool(jnp.all(jnp.isfinite(arr))):
             raise ValueError(f"{name} contains NaN or inf")
+
+
+def _where(pred, a, b):
+    """Elementwise choice between two RESULTS items (one result per case)."""
+    return jax.tree.map(lambda x, y: jnp.where(pred, x, y), a, b)
 
 
 def integrate(
@@ -58,6 +64,12 @@ def integrate(
 ) -> Solution:
     """Integrate q'' + 2 zeta omega q' + omega^2 q = p(t) + term.force(t, q, args).
 
+    Single case: q0, v0 of shape (l,), loads (T, l).  Batch-native runs put the
+    cases on trailing axes everywhere -- q0 (l, *cases), loads (T, l, *cases),
+    omega/zeta/force coefficients (l, ...) or (l, ..., *cases) -- so each step
+    is contiguous work over all cases (several times faster on a CPU than
+    ``vmap``, whose batch axis comes first).  Results carry the same axes.
+
     The known modal load p is either ``loads``, samples at the save times
     t0 + k dt_save (k = 0..T-1) taken as linear in between (the papers'
     assumption, for which the linear step is exact), or ``load_fn(t, args)``, a
@@ -72,28 +84,38 @@ def integrate(
     solutions, so memory does not grow with the Newton iterations.
     """
     solver = CacciolaMuscolino() if solver is None else solver
-    n_modes = term.omega.shape[-1]
+    n_modes = term.omega.shape[0]
     if (loads is None) == (load_fn is None):
-        raise ValueError("give exactly one of loads (samples, shape (T, l)) or load_fn (callable t, args -> (l,))")
+        raise ValueError("give exactly one of loads (samples, shape (T, l, *cases)) or load_fn (callable t, args -> (l, *cases))")
     if load_fn is not None:
         if n_save is None or int(n_save) < 2:
             raise ValueError(f"n_save must be an integer >= 2 with load_fn, got {n_save!r}")
         dtype = jnp.result_type(term.omega.dtype)
         n_total = int(n_save)
-        sample_loads = jnp.zeros((2, n_modes), dtype)  # for the shape checks only
+        load_batch = tuple(jax.eval_shape(lambda t: jnp.asarray(load_fn(t, args)), jnp.asarray(t0, dtype)).shape[1:])
     else:
         loads = jnp.asarray(loads)
         dtype = jnp.result_type(term.omega.dtype, loads.dtype)
         loads = loads.astype(dtype)
         n_total = loads.shape[0]
-        sample_loads = loads
-    q0 = jnp.zeros(n_modes, dtype) if q0 is None else jnp.asarray(q0, dtype)
-    v0 = jnp.zeros(n_modes, dtype) if v0 is None else jnp.asarray(v0, dtype)
-    _check_inputs(term, q0, v0, sample_loads, dt_save, substeps)
+        load_batch = loads.shape[2:]
+    for name, x in (("q0", q0), ("v0", v0)):
+        if x is not None and (jnp.ndim(x) < 1 or jnp.shape(x)[0] != n_modes):
+            raise ValueError(f"{name} must have shape ({n_modes}, *cases) (modes first), got {jnp.shape(x)}")
+    # Case axes (batch-native runs) trail the mode axis everywhere: q (l, *batch).
+    shapes = [load_batch, term.omega.shape[1:]]
+    shapes += [jnp.shape(x)[1:] for x in (q0, v0) if x is not None]
+    batch = tuple(jnp.broadcast_shapes(*shapes))
+    q0 = jnp.zeros((n_modes,) + batch, dtype) if q0 is None else jnp.broadcast_to(jnp.asarray(q0, dtype), (n_modes,) + batch)
+    v0 = jnp.zeros((n_modes,) + batch, dtype) if v0 is None else jnp.broadcast_to(jnp.asarray(v0, dtype), (n_modes,) + batch)
+    if loads is not None and loads.shape[2:] != batch and loads.ndim >= 2:
+        loads = jnp.broadcast_to(loads, loads.shape[:2] + batch)
+    sample_loads = loads if loads is not None else jnp.zeros((2, n_modes) + batch, dtype)
+    _check_inputs(term, q0, v0, sample_loads, dt_save, substeps, batch)
     dt_save_arr = jnp.asarray(dt_save, dtype)
     dt = dt_save_arr / substeps
     t0 = jnp.asarray(t0, dtype)
-    coeffs = solver.init(term, dt)
+    coeffs = solver.init(term, dt, len(batch))
     n_intervals = n_total - 1
 
     def substep(carry, i, t_start, p_start, p_end):
@@ -123,9 +145,9 @@ def integrate(
         if progress:
             progress_callback(k, n_intervals)
         q, v = carry
-        ok = jnp.all(stats.converged)
-        finite = jnp.all(jnp.isfinite(q)) & jnp.all(jnp.isfinite(v))
-        out = (q, v, jnp.max(stats.iterations), ok, jnp.max(stats.residual), finite)
+        ok = jnp.all(stats.converged, axis=0)
+        finite = jnp.all(jnp.isfinite(q), axis=0) & jnp.all(jnp.isfinite(v), axis=0)
+        out = (q, v, jnp.max(stats.iterations, axis=0), ok, jnp.max(stats.residual, axis=0), finite)
         return carry, out
 
     ks = jnp.arange(n_intervals)
@@ -137,22 +159,21 @@ def integrate(
     _, (qs, vs, its, conv, res, finite) = jax.lax.scan(interval, (q0, v0), xs)
     qs = jnp.concatenate([q0[None], qs])
     vs = jnp.concatenate([v0[None], vs])
-    its = jnp.concatenate([jnp.zeros(1, its.dtype), its])
-    conv = jnp.concatenate([jnp.ones(1, bool), conv])
-    res = jnp.concatenate([jnp.zeros(1, res.dtype), res])
-    finite = jnp.concatenate([jnp.ones(1, bool), finite])
+    its = jnp.concatenate([jnp.zeros((1,) + batch, its.dtype), its])
+    conv = jnp.concatenate([jnp.ones((1,) + batch, bool), conv])
+    res = jnp.concatenate([jnp.zeros((1,) + batch, res.dtype), res])
+    finite = jnp.concatenate([jnp.ones((1,) + batch, bool), finite])
 
     bad = ~conv | ~finite
-    any_bad = jnp.any(bad)
-    first = jnp.where(any_bad, jnp.argmax(bad), -1)
-    first_nonfinite = jnp.where(first >= 0, ~finite[jnp.maximum(first, 0)], False)
-    result = RESULTS.where(
-        any_bad,
-        RESULTS.where(first_nonfinite, RESULTS.nonfinite_state, RESULTS.newton_not_converged),
-        RESULTS.successful,
+    any_bad = jnp.any(bad, axis=0)
+    first = jnp.where(any_bad, jnp.argmax(bad, axis=0), -1)
+    first_nonfinite = jnp.where(
+        first >= 0, ~jnp.take_along_axis(finite, jnp.maximum(first, 0)[None], axis=0)[0], False
     )
+    result = _where(any_bad, _where(first_nonfinite, RESULTS.nonfinite_state, RESULTS.newton_not_converged),
+                    RESULTS.successful)
     ts = t0 + jnp.arange(n_total, dtype=dtype) * dt_save_arr
     sol = Solution(ts, qs, vs, its, conv, res, result, first.astype(jnp.int32))
     if throw:
-        sol = result.error_if(sol, result != RESULTS.successful)
+        sol = result.error_if(sol, jnp.any(result != RESULTS.successful))
     return sol

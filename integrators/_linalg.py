@@ -15,10 +15,12 @@ UNROLL_MAX = 8
 
 
 def solve_small(a, b):
-    """Solve a x = b for a (n, n), b (n,); unrolled for n <= UNROLL_MAX."""
-    n = a.shape[-1]
+    """Solve a x = b for a (n, n, *batch), b (n, *batch); unrolled for n <= UNROLL_MAX."""
+    n = a.shape[0]
     if n > UNROLL_MAX:
-        return jnp.linalg.solve(a, b)
+        am = jnp.moveaxis(jnp.moveaxis(a, 0, -1), 0, -1)  # (*batch, rows, cols)
+        bm = jnp.moveaxis(b, 0, -1)[..., None]
+        return jnp.moveaxis(jnp.linalg.solve(am, bm)[..., 0], -1, 0)
     rows = [a[i] for i in range(n)]
     rhs = [b[i] for i in range(n)]
     for k in range(n):

@@ -67,3 +67,48 @@ def sharded_vmap(fn, devices=None):
         return jax.tree.map(lambda x: x[:n], out) if pad else out
 
     return run
+
+
+def shard_cases(fn, devices=None):
+    """Return ``g(cases, shared)`` running a batch-native ``fn`` split over devices.
+
+    ``fn(cases, shared)`` takes a pytree whose array leaves carry the cases on
+    their LAST axis (the layout of batch-native :func:`integrators.integrate`)
+    and returns a pytree of the same kind.  The case axis is padded to a
+    multiple of the device count (copies of the last case) and trimmed again.
+    """
+    mesh = _mesh(devices)
+    n_dev = mesh.devices.size
+    compiled = {}
+
+    def spec(x):
+        return P(*([None] * (x.ndim - 1) + ["batch"]))
+
+    def mapped_for(cases, shared):
+        key = (jax.tree.structure(cases), tuple(x.ndim for x in jax.tree.leaves(cases)), jax.tree.structure(shared))
+        if key not in compiled:
+            local = jax.tree.map(lambda x: jax.ShapeDtypeStruct(x.shape[:-1] + (x.shape[-1] // n_dev,), x.dtype), cases)
+            out_shape = jax.eval_shape(fn, local, shared)
+            compiled[key] = jax.jit(
+                jax.shard_map(
+                    fn,
+                    mesh=mesh,
+                    in_specs=(jax.tree.map(spec, cases), P()),
+                    out_specs=jax.tree.map(spec, out_shape),
+                    check_vma=False,
+                )
+            )
+        return compiled[key]
+
+    def run(cases, shared=None):
+        sizes = {x.shape[-1] for x in jax.tree.leaves(cases)}
+        if len(sizes) != 1:
+            raise ValueError(f"all case arrays need the same last-axis size, got {sorted(sizes)}")
+        n = sizes.pop()
+        pad = (-n) % n_dev
+        if pad:
+            cases = jax.tree.map(lambda x: jnp.concatenate([x, jnp.repeat(x[..., -1:], pad, axis=-1)], axis=-1), cases)
+        out = mapped_for(cases, shared)(cases, shared)
+        return jax.tree.map(lambda x: x[..., :n], out) if pad else out
+
+    return run

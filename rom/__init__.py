@@ -18,6 +18,13 @@ from ._polynomial import is_conservative, monomial_indices, n_cubic, n_quadratic
 from ._simulate import Response, ROMTerm, get_solver, simulate, simulate_many
 from ._validity import check_validity
 
+from . import aero
+from ._aircraft import (PHASES, Aircraft, Autopilot, FlightSystem, Mission, MissionResult, TrimResult, coupled_step, coupling_matrix,
+                        flight_system, fly_mission, hold_errors, isa_density, static_aeroelastic, static_deflection, trim)
+from ._gust import (GustCase, GustSetup, OneMinusCosineGust, design_gust_velocity, flight_profile_alleviation,
+                    gust_cases, gust_peak_outputs, gust_response, gust_sweep, reference_gust_velocity_eas)
+from ._flight_plots import plot_flight_state, plot_gust_envelope, plot_wing_loads
+
 __all__ = [
     "AugmentedROM",
     "EXTRA_FORCES_FIELD",
@@ -95,4 +102,34 @@ __all__ += [
     "smooth_ramp",
     "stack_cases",
     "synthetic_gear_rom",
+    "aero",
+    "Aircraft",
+    "Autopilot",
+    "FlightSystem",
+    "Mission",
+    "MissionResult",
+    "TrimResult",
+    "coupled_step",
+    "coupling_matrix",
+    "flight_system",
+    "fly_mission",
+    "hold_errors",
+    "isa_density",
+    "static_aeroelastic",
+    "static_deflection",
+    "trim",
+    "GustCase",
+    "GustSetup",
+    "OneMinusCosineGust",
+    "design_gust_velocity",
+    "flight_profile_alleviation",
+    "gust_cases",
+    "gust_peak_outputs",
+    "gust_response",
+    "gust_sweep",
+    "reference_gust_velocity_eas",
+    "plot_flight_state",
+    "plot_gust_envelope",
+    "plot_wing_loads",
+    "PHASES",
 ]

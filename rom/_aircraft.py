@@ -111,6 +111,7 @@ class Loads(eqx.Module):
     strip_fz: Any  # N, vertical strip loads on the ROM (aero + inertia relief)
     dof_force: Any  # N / N m at the ROM DOFs
     modal_load: Any
+    table_saturated: Any  # a strip angle of attack outside the table's range (clamped)
 
 
 class FlightSystem(eqx.Module):
@@ -188,8 +189,11 @@ class FlightSystem(eqx.Module):
         strip_fz = fz_aero - self.strip_mass * n_z * G0
         f_dof = dof_forces(self.strip, strip_fz, sl.torsion)
         p = jnp.zeros((0,), rb.dtype) if self.wing is None else self.wing.modal_load(f_dof)
+        lo, hi = self.tables.table.ranges[1]
+        alpha_deg = jnp.degrees(sl.alpha)
+        saturated = jnp.any((alpha_deg < lo) | (alpha_deg > hi))
         return Loads(fx, fz, moment, vel, alpha, qbar, n_z, jnp.sum(lift_v), jnp.sum(sl.drag),
-                     jnp.sum(sl.pitch_moment), strip_fz, f_dof, p)
+                     jnp.sum(sl.pitch_moment), strip_fz, f_dof, p, saturated)
 
     def rigid_body_rhs(self, rb, qw, vw, elevator, thrust):
         """d/dt [X, H, u, w, theta, q] (module docstring)."""
@@ -249,12 +253,16 @@ def flight_system(
         raise TypeError(f"wing must be a rom.ModalROM, got {type(wing).__name__}")
     strip = strip_model(wing, planform)
     if tables is None:
+        # clamp on both axes inside the coupled iteration (intermediate Newton iterates may leave the
+        # table); excursions of the converged state are counted in Loads.table_saturated and reported
         tables = naca4415_standin_tables(
-            span_m=2 * planform.semi_span_m, area_m2=2 * planform.half_area_m2, mean_chord_m=planform.mean_chord_m
+            span_m=2 * planform.semi_span_m, area_m2=2 * planform.half_area_m2, mean_chord_m=planform.mean_chord_m,
+            edge="clamp",
         )
     if wing_mass_kg is None:
         wing_mass_kg = float(wing.meta.get("wing_mass_kg", 0.4))
-    area = np.asarray(strip.area)
+    edges, y = planform.stations()
+    area = planform.chord(y) * np.diff(edges)
     strip_mass = jnp.asarray(wing_mass_kg * area / area.sum())
     return FlightSystem(
         aircraft=Aircraft() if aircraft is None else aircraft,
@@ -350,8 +358,7 @@ def coupling_matrix(sys: FlightSystem, state: StepState, dt, coeffs, t, elevator
         return jnp.zeros((0, 0), state.rb.dtype)
     f_sys, f_state, f_args = _stop((sys, state, (dt, coeffs, t, elevator, thrust)))
     l = sys.n_modes
-    acc = f_sys.wing_acceleration(f_state.qw, f_state.vw, f_state.p)
-    s0 = jnp.concatenate([f_state.qw + dt * f_state.vw, f_state.vw + dt * acc])
+    s0 = jnp.concatenate([f_state.qw + dt * f_state.vw, f_state.vw])
     jac = jax.jacfwd(lambda s: _coupling_map(f_sys, f_state, s, *f_args, True)[0])(s0)
     return jnp.eye(2 * l, dtype=s0.dtype) - jac
 
@@ -375,8 +382,7 @@ def coupled_step(sys: FlightSystem, state: StepState, t, dt, coeffs, elevator, t
     def g_frozen(s):
         return _coupling_map(f_sys, f_state, s, *f_args[:5], freeze_body, f_args[5])
 
-    acc = f_sys.wing_acceleration(f_state.qw, f_state.vw, f_state.p)
-    s0 = jnp.concatenate([f_state.qw + dt * f_state.vw + 0.5 * dt**2 * acc, f_state.vw + dt * acc])
+    s0 = jnp.concatenate([f_state.qw + dt * f_state.vw, f_state.vw])
     scale = jnp.concatenate([jnp.ones(l, s0.dtype), jnp.full(l, dt, s0.dtype)])
     _, aux0 = jax.eval_shape(g_frozen, s0)
     aux0 = jax.tree.map(lambda x: jnp.zeros(x.shape, x.dtype), aux0)
@@ -396,8 +402,11 @@ def coupled_step(sys: FlightSystem, state: StepState, t, dt, coeffs, elevator, t
     s_star, iters, conv, aux = jax.lax.while_loop(cond, body, (s0, jnp.array(0, jnp.int32), jnp.array(False), aux0))
     if differentiable:
         # implicit-function theorem: one live Newton correction at the converged point
+        # (with the exact Jacobian at the solution: the chord matrix would bias the derivative)
+        s_star = jax.lax.stop_gradient(s_star)
+        exact = jnp.eye(2 * l, dtype=s_star.dtype) - jax.jacfwd(lambda x: g_frozen(x)[0])(s_star)
         gs, _ = _coupling_map(sys, state, s_star, *args)
-        s_fin = s_star - jnp.linalg.solve(f_lhs, s_star - gs)
+        s_fin = s_star - jnp.linalg.solve(exact, s_star - gs)
         _, (rb1, drb1, ld) = _coupling_map(sys, state, s_fin, *args)
     else:
         s_fin = s_star
@@ -429,6 +438,7 @@ def initial_state(sys: FlightSystem, rb, qw=None, vw=None, elevator=0.0, thrust=
 # -- static solutions ----------------------------------------------------------
 
 
+@eqx.filter_jit
 def static_deflection(model: ModalROM, forces, iterations: int = 50):
     """Static ROM solution: q with omega^2 q + gamma(q) = phi^T f (Newton from rest). Returns (q, residual)."""
     p = model.modal_load(jnp.asarray(forces, model.omega.dtype))
@@ -494,30 +504,32 @@ def trim(sys: FlightSystem, speed, altitude, iterations: int = 40) -> TrimResult
         qw = x[3:]
         rb = _level_rb(alpha, speed, altitude)
         zero = jnp.zeros(l, x.dtype)
-        d = sys_.rigid_body_rhs(rb, qw, zero, elev, thr)
-        r = [d[2] / G0, d[3] / G0, d[5] / G0]
+        d, ld = sys_.rhs_and_loads(rb, qw, zero, elev, thr)
+        r = [jnp.stack([d[2], d[3], d[5]]) / G0]
         if l:
-            ld = sys_.loads(rb, qw, zero, elev, thr)
             r.append((sys_.wing.static_force(qw) - ld.modal_load) / sys_.wing.omega**2)
-        return jnp.concatenate([jnp.stack(r[:3])] + r[3:])
+        return jnp.concatenate(r), (d, ld)
 
     x0 = jnp.concatenate([jnp.array([0.0, 0.0, 0.3]), jnp.zeros(l)])
     frozen = _stop(sys)
 
-    def body(_, x):
-        r = residual(x, frozen)
-        jac = jax.jacfwd(residual)(x, frozen)
-        return x - jnp.linalg.solve(jac, r)
+    def both(y):
+        out = residual(y, frozen)
+        return out[0], out
 
-    x = jax.lax.fori_loop(0, iterations, body, x0)
-    x = jax.lax.stop_gradient(x)
-    jac = jax.lax.stop_gradient(jax.jacfwd(residual)(x, frozen))
-    x = x - jnp.linalg.solve(jac, residual(x, sys))
+    def body(_, carry):
+        x, _ = carry
+        jac, (r, _) = jax.jacfwd(both, has_aux=True)(x)
+        return x - jnp.linalg.solve(jac, r), jac
+
+    x, jac = jax.lax.fori_loop(0, iterations, body, (x0, jnp.eye(3 + l)))
+    x, jac = jax.lax.stop_gradient((x, jac))
+    r_live, _ = residual(x, sys)
+    x = x - jnp.linalg.solve(jac, r_live)  # implicit-function correction (value unchanged at convergence)
     alpha, elev, thr, qw = x[0], x[1], x[2] * 1000.0, x[3:]
     rb = _level_rb(alpha, speed, altitude)
     zero = jnp.zeros(l, x.dtype)
-    d = sys.rigid_body_rhs(rb, qw, zero, elev, thr)
-    ld = sys.loads(rb, qw, zero, elev, thr)
+    _, (d, ld) = residual(x, sys)
     acc = [jnp.abs(d[2]), jnp.abs(d[3]), jnp.abs(d[5]) * 1.0]
     if l:
         acc.append(jnp.abs(sys.tip_deflection(sys.wing_acceleration(qw, zero, ld.modal_load))))
@@ -659,7 +671,7 @@ def _autopilot(sys: FlightSystem, mission: Mission, ap: Autopilot, st: APState, 
     thrust = jnp.clip(thrust_raw, 0.0, ac.thrust_max_n)
     # integrators with anti-windup
     int_theta = jnp.where(jnp.abs(elev_raw) < lim, st.int_theta + dt * e_th, st.int_theta)
-    int_speed = jnp.where((thrust_raw > 0) & (thrust_raw < ac.thrust_max_n),
+    int_speed = jnp.where((thrust_raw > 0) & (thrust_raw < ac.thrust_max_n) & (jnp.abs(v_cmd - vel) < 3.0),
                           st.int_speed + dt * ap.ki_v * (v_cmd - vel), st.int_speed)
     theta_bias = jnp.where(use_hdot, st.theta_bias + dt * ap.ki_hdot * vscale * hdot_err, alpha)
     # phase logic
@@ -703,6 +715,7 @@ class MissionResult(eqx.Module):
     phase: Any
     timer: Any
     iterations: Any
+    table_saturated: Any
     converged: Any
     landed: Any
     touchdown: Any
@@ -759,7 +772,7 @@ def _fly_impl(sys, mission, ap, dt, n_steps, jacobian_every=25):
                    wing_lift=ld.wing_lift, wing_drag=ld.wing_drag, wing_moment=ld.wing_moment, tip_z=tip,
                    tip_twist=twist, root_moment=sys.root_bending_moment(ld, new.qw, new.vw), elevator=elev,
                    thrust=thr, phase=st.phase, timer=st.timer, iterations=info.iterations,
-                   converged=info.converged | frozen)
+                   table_saturated=ld.table_saturated & ~frozen, converged=info.converged | frozen)
         return (new, st_new, crashed, lhs, info.iterations), rec
 
     lhs0 = jnp.zeros((2 * sys.n_modes,) * 2)

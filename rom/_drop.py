@@ -250,6 +250,32 @@ def read_cases(path) -> list[DropCase]:
 
 
 # ----------------------------------------------------------------------------- the rig
+def _polynomial_jacobian_unrolled(q, terms):
+    """sum over (degree, coefficients) of coefficients @ d monomials / dq, written out product by product."""
+    l = q.shape[0]
+    out = jnp.zeros((l, l), q.dtype)
+    for degree, coef in terms:
+        if coef is None:
+            continue
+        idx = poly.monomial_indices(l, degree)
+        cols = []
+        for i in range(l):
+            col = jnp.zeros(l, q.dtype)
+            for n_row, comb in enumerate(idx.tolist()):
+                count = comb.count(i)
+                if count == 0:
+                    continue
+                rest = list(comb)
+                rest.remove(i)
+                value = q[rest[0]]
+                for j in rest[1:]:
+                    value = value * q[j]
+                col = col + coef[:, n_row] * (count * value)
+            cols.append(col)
+        out = out + jnp.stack(cols, axis=1)
+    return out
+
+
 class DropRig(eqx.Module):
     """Everything of the drop assembly except the case: gear ROM at the wheel, participation, tire.
 
@@ -342,6 +368,10 @@ class DropRig(eqx.Module):
         return out
 
     def gamma_jacobian(self, q):
+        """d gamma / d q; for few modes by explicit products (vectorises far better under vmap)."""
+        l = q.shape[0]
+        if l <= 6:
+            return _polynomial_jacobian_unrolled(q, ((2, self.quadratic), (3, self.cubic)))
         jac = jnp.zeros((q.shape[0], q.shape[0]), q.dtype)
         if self.quadratic is not None:
             jac = jac + self.quadratic @ poly.monomial_jacobian(q, 2)
@@ -453,6 +483,33 @@ class DropResult(eqx.Module):
         return self.result == itg.RESULTS.successful
 
 
+def _solve_small(a, b):
+    """Solve a x = b for a small dense a by unrolled Gaussian elimination without pivoting.
+
+    The coupled step matrix is close to the (positive-definite) mass matrix [[1, L/M], [L, A]],
+    so no pivoting is needed; unrolled, the solve vectorises over a batch, where LAPACK's
+    per-matrix calls dominate the step cost on CPU.  A singular matrix gives inf/NaN, which
+    the step reports as a failure.
+    """
+    n = a.shape[-1]
+    a = [[a[i, j] for j in range(n)] for i in range(n)]
+    b = [b[i] for i in range(n)]
+    for k in range(n):
+        inv = 1.0 / a[k][k]
+        for i in range(k + 1, n):
+            f = a[i][k] * inv
+            for j in range(k + 1, n):
+                a[i][j] = a[i][j] - f * a[k][j]
+            b[i] = b[i] - f * b[k]
+    x = [None] * n
+    for i in reversed(range(n)):
+        acc = b[i]
+        for j in range(i + 1, n):
+            acc = acc - a[i][j] * x[j]
+        x[i] = acc / a[i][i]
+    return jnp.stack(x)
+
+
 def _system(rig: DropRig, case: DropCase, settings: DropSettings, lift_force: bool = True):
     """Constants P, the step equations (predict, contact, residual, jacobian) and the touchdown state."""
     dtype = rig.omega.dtype
@@ -511,7 +568,7 @@ def _system(rig: DropRig, case: DropCase, settings: DropSettings, lift_force: bo
         tau, tau_dot = -(z1 + P["w_z"] @ q1), -(zd1 + P["w_z"] @ v1)
         fn, (k_f, c_f) = jax.value_and_grad(tire.normal_force, argnums=(0, 1))(tau, tau_dot)
         v_lat, v_long = P["w_y"] @ v1, P["v_fwd"] + P["w_x"] @ v1
-        l_v, l_x, l_n = jax.grad(tire.lateral_force, argnums=(0, 1, 2))(v_lat, v_long, fn)
+        l_v, l_x, l_n = jax.jacfwd(tire.lateral_force, argnums=(0, 1, 2))(v_lat, v_long, fn)
         g1q, g1v, dt = P["g1"][:, 0], P["g1"][:, 1], P["dt"]
         d_qdd = 1.0 - P["c_modal"] * g1v - P["omega2"] * g1q
         dfn_da = -(k_f * 0.25 * dt**2 + c_f * 0.5 * dt)
@@ -559,24 +616,26 @@ def _scan_steps(rig: DropRig, case: DropCase, settings: DropSettings, record: bo
         y_guess = 2.0 * y_now - y_prev  # linear extrapolation: one Newton iteration fewer
 
         def cond(c):
-            _, it, done = c
-            return (it < settings.max_iterations) & ~done
+            return (c[1] < settings.max_iterations) & ~c[2]
 
         def body(c):
-            y, it, _ = c
+            y, it, _, _ = c
             r = residual(y, s_state, s_P)
             jac = jacobian(y, s_state, s_P)
-            dy = jnp.linalg.solve(jac, r)
+            dy = _solve_small(jac, r)
             y = y - dy
             done = jnp.linalg.norm(dy) <= rtol * (jnp.linalg.norm(y) + s_P["g"])
-            return y, it + 1, done
+            return y, it + 1, done, jac
 
-        y_star, iters, conv = jax.lax.while_loop(
-            cond, body, (y_guess, jnp.array(0, jnp.int32), jnp.array(False)))
+        n_y = y_guess.shape[0]
+        y_star, iters, conv, jac = jax.lax.while_loop(
+            cond, body, (y_guess, jnp.array(0, jnp.int32), jnp.array(False), jnp.eye(n_y, dtype=y_guess.dtype)))
         y_star = jax.lax.stop_gradient(y_star)
-        jac = jax.lax.stop_gradient(jacobian(y_star, s_state, s_P))
+        # Implicit function theorem with the last iteration's Jacobian (evaluated within the
+        # tolerance of y*, so its error in the derivative is of the order of the tolerance).
+        jac = jax.lax.stop_gradient(jac)
         r_star = residual(y_star, state, P)
-        y = y_star - jnp.linalg.solve(jac, r_star)
+        y = y_star - _solve_small(jac, r_star)
         res = jnp.linalg.norm(jax.lax.stop_gradient(r_star))
         return y, iters, conv & jnp.all(jnp.isfinite(y)), res
 
@@ -774,9 +833,11 @@ def drop_test(model, cases=None, tire: Optional[Tire] = None, *, settings: Optio
     leaves when several cases) or a dict name -> DropResult for named inputs.  ``check`` warns when the
     gear deflection leaves ``model.meta["validity"]``; ``throw`` raises on a failed contact solve.
     """
-    settings = settings or DropSettings(**setting_overrides)
-    if setting_overrides and settings is not None and not isinstance(settings, DropSettings):
-        raise TypeError("settings must be a rom.DropSettings")
+    if settings is not None and setting_overrides:
+        raise TypeError(f"pass either settings= or setting keywords {sorted(setting_overrides)}, not both")
+    settings = DropSettings(**setting_overrides) if settings is None else settings
+    if not isinstance(settings, DropSettings):
+        raise TypeError(f"settings must be a rom.DropSettings, got {type(settings).__name__}")
     rig = model if isinstance(model, DropRig) else DropRig.from_model(model, tire, participation=participation,
                                                                       gear_mass=gear_mass)
     if isinstance(model, DropRig) and tire is not None:
@@ -817,13 +878,18 @@ def _resolve_case(c) -> DropCase:
     raise TypeError(f"a drop case must be a rom.DropCase or a name 'A'/'B'/'C', got {type(c).__name__}")
 
 
+def _finite_max(x) -> float:
+    x = np.asarray(x, float)
+    return float(np.max(x[np.isfinite(x)])) if np.any(np.isfinite(x)) else float("nan")
+
+
 def _report_failures(res: DropResult, throw: bool):
     ok = np.asarray(res.result == itg.RESULTS.successful)
     if not np.all(ok):
         n_bad = int(np.size(ok) - np.count_nonzero(ok))
         msg = (f"{n_bad} of {np.size(ok)} drop case(s) failed: the coupled contact Newton did not converge or the "
                f"state became non-finite (max iterations {int(np.max(np.asarray(res.newton_iterations)))}, "
-               f"max residual {float(np.nanmax(np.asarray(res.residual))):.3g}, first failing step "
+               f"max residual {_finite_max(res.residual):.3g}, first failing step "
                f"{np.asarray(res.first_failure).ravel()[~ok.ravel()][:5].tolist()})")
         if throw:
             raise RuntimeError(msg)

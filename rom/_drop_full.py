@@ -13,17 +13,19 @@ r_z + sin(theta) r_x the rigid vertical translation in gear axes):
 
 the same assembly as :mod:`rom._drop` with Phi = I.  Time stepping: Newmark
 average acceleration (trapezoidal, order 2, no numerical damping) with Newton
-on [Z1, u1] (Jacobian by forward-mode AD of the residual, i.e. the exact
-tangent stiffness and contact derivatives); modal damping ``zeta`` on all FE
-modes (``article.damping_matrix``).
+on [Z1, u1] (modified Newton: the article's tangent stiffness and the contact
+derivatives at the step's first iterate, reused); modal damping ``zeta`` on
+all FE modes (``article.damping_matrix``).
 """
 
 from __future__ import annotations
 
 from typing import Optional
 
+import equinox as eqx
 import jax
 import jax.numpy as jnp
+import jax.scipy.linalg as jsl
 import numpy as np
 
 import integrators as itg
@@ -48,53 +50,77 @@ def _selector(article, name, n):
     return e
 
 
-def full_order_drop(article, case: DropCase, tire: Optional[Tire] = None, *, zeta: float = 0.02,
+def full_order_drop(article, case, tire: Optional[Tire] = None, *, zeta: float = 0.02,
                     n_damped_modes: Optional[int] = None, settings: Optional[DropSettings] = None,
-                    rtol: float = 1e-10, max_iterations: int = 25) -> DropResult:
-    """Drop the full-order article (synthetic stand-in) with the tire and mass of ``case``."""
+                    rtol: float = 1e-10, max_iterations: int = 25):
+    """Drop the full-order article (synthetic stand-in) with the tire and mass of ``case``.
+
+    ``case``: a DropCase or a dict name -> DropCase (all run in one vmapped, cached compilation;
+    returns a dict of DropResults then).
+    """
     tire = Tire.paper() if tire is None else tire
     settings = settings or DropSettings()
+    named = isinstance(case, dict)
+    cases = list(case.values()) if named else [case]
     m_g = jnp.asarray(article.mass_matrix())
-    n = m_g.shape[0]
     c_g = jnp.asarray(article.damping_matrix(zeta, n_damped_modes))
-    e = {c: _selector(article, f"wheel:{c}", n) for c in ("x", "y", "z", "rx", "ry", "rz")}
-    r_x = np.asarray(article.rigid_translation("x"))
-    r_z = np.asarray(article.rigid_translation("z"))
-    th = np.deg2rad(float(case.attitude_deg))
-    e_vert = np.cos(th) * e["z"] + np.sin(th) * e["x"]
-    e_long = np.cos(th) * e["x"] - np.sin(th) * e["z"]
+    n = m_g.shape[0]
+    sel = jnp.asarray(np.stack([_selector(article, f"wheel:{c}", n) for c in ("x", "y", "z", "rx", "ry", "rz")]))
+    rig = jnp.stack([jnp.asarray(article.rigid_translation("x")), jnp.asarray(article.rigid_translation("z"))])
+    arr = lambda f: jnp.asarray([float(getattr(c, f)) for c in cases])  # noqa: E731
+    case_arrays = {f: arr(f) for f in ("mass", "height", "attitude_deg", "forward_speed", "lift_factor")}
+    hist, stats, init = _full_run(article, tire, m_g, c_g, sel, rig, case_arrays, settings, float(rtol),
+                                  int(max_iterations))
+    results = [_full_result(jax.tree.map(lambda x: np.asarray(x[i]), hist),
+                            jax.tree.map(lambda x: np.asarray(x[i]), stats),
+                            jax.tree.map(lambda x: np.asarray(x[i]), init), settings) for i in range(len(cases))]
+    if named:
+        return dict(zip(case.keys(), results))
+    return results[0]
+
+
+@eqx.filter_jit
+def _full_run(article, tire, m_g, c_g, sel, rig, case_arrays, settings, rtol, max_iterations):
+    return jax.vmap(lambda c: _full_one(article, tire, m_g, c_g, sel, rig, c, settings, rtol, max_iterations))(
+        case_arrays)
+
+
+def _full_one(article, tire, m_g, c_g, sel, rig, case, settings, rtol, max_iterations):
+    n = m_g.shape[0]
+    e = dict(zip(("x", "y", "z", "rx", "ry", "rz"), sel))
+    r_x, r_z = rig
+    th = jnp.deg2rad(case["attitude_deg"])
+    e_vert = jnp.cos(th) * e["z"] + jnp.sin(th) * e["x"]
+    e_long = jnp.cos(th) * e["x"] - jnp.sin(th) * e["z"]
     e_lat = e["y"]
-    r_vert = np.cos(th) * r_z + np.sin(th) * r_x
-    m_w, i_xx, i_zz = float(tire.mass), float(tire.inertia_xx), float(tire.inertia_zz)
-    m_wheel = m_w * (np.outer(e["x"], e["x"]) + np.outer(e["y"], e["y"]) + np.outer(e["z"], e["z"])) \
-        + i_xx * (np.outer(e["rx"], e["rx"]) + np.outer(e["ry"], e["ry"])) + i_zz * np.outer(e["rz"], e["rz"])
-    gear_mass = float(r_z @ np.asarray(m_g) @ r_z)
-    coupling = np.asarray(m_g) @ r_vert + m_w * e_vert
-    m_total = float(case.mass) + gear_mass + m_w
-    lift = float(case.lift_factor) * float(case.mass) * settings.g
-    big_m = jnp.asarray(np.block([[np.array([[m_total]]), coupling[None, :]],
-                                  [coupling[:, None], np.asarray(m_g) + m_wheel]]))
-    e_vert_j, e_long_j, e_lat_j = (jnp.asarray(v) for v in (e_vert, e_long, e_lat))
-    coupling_j = jnp.asarray(coupling)
+    r_vert = jnp.cos(th) * r_z + jnp.sin(th) * r_x
+    m_w, i_xx, i_zz = tire.mass, tire.inertia_xx, tire.inertia_zz
+    m_wheel = m_w * (jnp.outer(e["x"], e["x"]) + jnp.outer(e["y"], e["y"]) + jnp.outer(e["z"], e["z"])) \
+        + i_xx * (jnp.outer(e["rx"], e["rx"]) + jnp.outer(e["ry"], e["ry"])) + i_zz * jnp.outer(e["rz"], e["rz"])
+    gear_mass = r_z @ m_g @ r_z
+    coupling = m_g @ r_vert + m_w * e_vert
+    m_total = case["mass"] + gear_mass + m_w
     g = settings.g
     dt = settings.dt
-    v_fwd = float(case.forward_speed)
+    lift = case["lift_factor"] * case["mass"] * g
+    big_m = jnp.concatenate([jnp.concatenate([m_total[None], coupling])[None],
+                             jnp.concatenate([coupling[:, None], m_g + m_wheel], axis=1)])
 
     def forces(x, v):
-        tau = -(x[0] + e_vert_j @ x[1:])
-        tau_dot = -(v[0] + e_vert_j @ v[1:])
+        tau = -(x[0] + e_vert @ x[1:])
+        tau_dot = -(v[0] + e_vert @ v[1:])
         fn = tire.normal_force(tau, tau_dot)
-        fl = tire.lateral_force(e_lat_j @ v[1:], v_fwd + e_long_j @ v[1:], fn)
+        fl = tire.lateral_force(e_lat @ v[1:], case["forward_speed"] + e_long @ v[1:], fn)
         return tau, fn, fl
 
     def external(x, v):
         _, fn, fl = forces(x, v)
         top = -m_total * g + lift + fn
-        rest = -g * coupling_j + e_vert_j * fn + e_lat_j * fl
+        rest = -g * coupling + e_vert * fn + e_lat * fl
         return jnp.concatenate([top[None], rest])
 
     def internal(x, v):
-        return jnp.concatenate([jnp.zeros(1), c_g @ v[1:] + article.internal_force(x[1:])])
+        return jnp.concatenate([jnp.zeros(1, x.dtype), c_g @ v[1:] + article.internal_force(x[1:])])
 
     def kin(x1, x0, v0, a0):
         a1 = 4.0 / dt**2 * (x1 - x0 - dt * v0) - a0
@@ -105,73 +131,133 @@ def full_order_drop(article, case: DropCase, tire: Optional[Tire] = None, *, zet
         v1, a1 = kin(x1, x0, v0, a0)
         return (big_m @ a1 + internal(x1, v1) - external(x1, v1)) / m_total
 
-    v_init = jnp.zeros(n + 1).at[0].set(-jnp.sqrt(2 * g * float(case.height)))
+    v_init = jnp.zeros(n + 1).at[0].set(-jnp.sqrt(2 * g * case["height"]))
     x_init = jnp.zeros(n + 1)
     a_init = jnp.linalg.solve(big_m, external(x_init, v_init) - internal(x_init, v_init))
 
     def step(carry, _):
         x0, v0, a0 = carry
 
+        def jacobian(x):
+            # Mass/damping/tangent blocks in closed form; the contact part by forward AD of the cheap
+            # external-force function alone.
+            k_t = article.tangent_stiffness(x[1:])
+            inner = jnp.zeros((n + 1, n + 1)).at[1:, 1:].set(2.0 / dt * c_g + k_t)
+            ext = jax.jacfwd(lambda xx: external(xx, kin(xx, x0, v0, a0)[0]))(x)
+            return (4.0 / dt**2 * big_m + inner - ext) / m_total
+
         def cond(c):
-            _, it, done = c
+            _, it, done, _ = c
             return (it < max_iterations) & ~done
 
         def body(c):
-            x, it, _ = c
+            # Modified Newton: the Jacobian of the step's first iterate, reused.
+            x, it, _, lu = c
             r = residual(x, x0, v0, a0)
-            jac = jax.jacfwd(residual)(x, x0, v0, a0)
-            dx = jnp.linalg.solve(jac, r)
+            dx = jsl.lu_solve(lu, r)
             x = x - dx
-            return x, it + 1, jnp.linalg.norm(dx) <= rtol * (jnp.linalg.norm(x) + 1e-3)
+            return x, it + 1, jnp.linalg.norm(dx) <= rtol * (jnp.linalg.norm(x) + 1e-3), lu
 
         guess = x0 + dt * v0 + 0.5 * dt**2 * a0
-        x1, it, conv = jax.lax.while_loop(cond, body, (guess, jnp.array(0), jnp.array(False)))
+        lu = jsl.lu_factor(jacobian(guess))
+        x1, it, conv, _ = jax.lax.while_loop(cond, body, (guess, jnp.array(0), jnp.array(False), lu))
         v1, a1 = kin(x1, x0, v0, a0)
         _, fn, fl = forces(x1, v1)
-        out = (x1[0], v1[0], a1[0], fn, fl, e_vert_j @ x1[1:], x1[0] + e_vert_j @ x1[1:], e_lat_j @ x1[1:],
+        out = (x1[0], v1[0], a1[0], fn, fl, e_vert @ x1[1:], x1[0] + e_vert @ x1[1:], e_lat @ x1[1:],
                it, conv, jnp.linalg.norm(residual(x1, x0, v0, a0)))
         return (x1, v1, a1), out
 
-    @jax.jit
-    def run(x_init, v_init, a_init):
-        def block(carry, _):
-            carry, outs = jax.lax.scan(step, carry, None, length=settings.save_every)
-            last = jax.tree.map(lambda o: o[-1], outs[:8])
-            stats = (jnp.max(outs[8]), jnp.all(outs[9]), jnp.max(outs[10]), jnp.max(outs[3]), jnp.max(outs[2]),
-                     jnp.max(outs[5]), jnp.min(outs[0]))
-            return carry, (last, stats)
+    def block(carry, _):
+        carry, outs = jax.lax.scan(step, carry, None, length=settings.save_every)
+        last = jax.tree.map(lambda o: o[-1], outs[:8])
+        stats = (jnp.max(outs[8]), jnp.all(outs[9]), jnp.max(outs[10]), jnp.max(outs[3]), jnp.max(outs[2]),
+                 jnp.max(outs[5]), jnp.min(outs[0]))
+        return carry, (last, stats)
 
-        _, (hist, stats) = jax.lax.scan(block, (x_init, v_init, a_init), None, length=settings.n_saves)
-        return hist, stats
-
-    hist, stats = run(x_init, v_init, a_init)
-    z, zd, az, fn, fl, defl, wz, wy = (np.asarray(h) for h in hist)
-    its, conv, res, fn_max, az_max, defl_max, z_min = (np.asarray(s) for s in stats)
+    _, (hist, stats) = jax.lax.scan(block, (x_init, v_init, a_init), None, length=settings.n_saves)
     _, fn0, fl0 = forces(x_init, v_init)
+    return hist, stats, (v_init[0], a_init[0], fn0, fl0)
+
+
+def _full_result(hist, stats, init, settings) -> DropResult:
+    z, zd, az, fn, fl, defl, wz, wy = hist
+    its, conv, res, fn_max, az_max, defl_max, z_min = stats
+    v0, a0, fn0, fl0 = (float(x) for x in init)
+    g = settings.g
     cat = lambda a, b: np.concatenate([[float(a)], b])  # noqa: E731
     t = np.arange(settings.n_saves + 1) * settings.dt * settings.save_every
     ok = bool(np.all(conv))
     first = int(np.argmax(~conv)) * settings.save_every if not ok else -1
-    peaks = {"tire_force": float(max(fn_max.max(), float(fn0))), "acceleration": float(max(az_max.max(), float(a_init[0]))),
+    peaks = {"tire_force": float(max(fn_max.max(), fn0)), "acceleration": float(max(az_max.max(), a0)),
              "deflection": float(max(defl_max.max(), 0.0)), "stroke": float(-min(z_min.min(), 0.0))}
     peaks["load_factor"] = (peaks["acceleration"] + g) / g
     return DropResult(
-        t=t, mass_displacement=cat(0.0, z), mass_velocity=cat(v_init[0], zd), mass_acceleration=cat(a_init[0], az),
+        t=t, mass_displacement=cat(0.0, z), mass_velocity=cat(v0, zd), mass_acceleration=cat(a0, az),
         tire_normal_force=cat(fn0, fn), tire_lateral_force=cat(fl0, fl), gear_deflection=cat(0.0, defl),
         wheel_vertical_position=cat(0.0, wz), wheel_lateral_position=cat(0.0, wy), q=np.zeros((t.size, 0)),
-        energy={}, peaks=peaks, contact_velocity=float(-v_init[0]),
+        energy={}, peaks=peaks, contact_velocity=-v0,
         result=itg.RESULTS.successful if ok else itg.RESULTS.newton_not_converged,
         newton_iterations=int(its.max()), residual=float(res.max()), first_failure=first, g=g)
 
 
-def article_drop_rom(article, n_modes: int = 4, zeta: float = 0.02, nonlinear: bool = True):
+def fit_drop_range_rom(article, n_modes: int = 4, zeta: float = 0.02, max_vertical_n: float = 8000.0,
+                       max_lateral_n: float = 5000.0, n_grid: int = 5):
+    """Nonlinear ROM of the article by the papers' direct estimator (seed 000 eqs. 13-15) on a static
+    test over the DROP load range (upward wheel:z up to ``max_vertical_n``, lateral +-``max_lateral_n``).
+
+    q = Phi^+ y over the wheel DOFs, then gamma(q) = Phi^T F - omega^2 q solved for all quadratic and
+    cubic coefficients by minimum-norm least squares.  Synthetic stand-in (virtual static test).
+    """
+    from . import _polynomial as poly
+
+    lin = article.modal_rom(n_modes, ROM_DOFS, zeta)
+    fz = np.linspace(0.0, max_vertical_n, n_grid + 1)[1:]
+    fy = np.linspace(-max_lateral_n, max_lateral_n, n_grid)
+    grid = np.array([(a, b) for a in fz for b in fy] + [(-a, 0.0) for a in fz[:2] * 0.25])
+    y = article.static_test({"wheel:z": grid[:, 0], "wheel:y": grid[:, 1]})
+    disp = np.stack([y[d] for d in ROM_DOFS], axis=1)
+    phi = np.asarray(lin.phi)
+    q = disp @ np.linalg.pinv(phi).T
+    forces = np.zeros((grid.shape[0], len(ROM_DOFS)))
+    forces[:, ROM_DOFS.index("wheel:z")] = grid[:, 0]
+    forces[:, ROM_DOFS.index("wheel:y")] = grid[:, 1]
+    target = forces @ phi - q * np.asarray(lin.omega) ** 2
+    basis = np.concatenate([np.asarray(poly.monomials(jnp.asarray(q), 2)), np.asarray(poly.monomials(jnp.asarray(q), 3))],
+                           axis=1)
+    coef, *_ = np.linalg.lstsq(basis, target, rcond=1e-10)
+    nq = poly.n_quadratic(n_modes)
+    model = rom_model_from(lin, coef[:nq].T, coef[nq:].T)
+    return model
+
+
+def rom_model_from(lin, a, b):
+    from ._model import ModalROM
+
+    return ModalROM(lin.omega, lin.zeta, lin.phi, lin.dofs, a, b,
+                    meta={"source": "virtual article (synthetic stand-in)",
+                          "kind": "direct static fit (seed eqs. 13-15) over the drop load range"})
+
+
+def article_drop_rom(article, n_modes: int = 4, zeta: float = 0.02, nonlinear: bool = True, use_step: bool = True):
     """A gear ROM of the article (STEP nonlinear or exact linear modes) at the wheel DOFs, with participation."""
     rom_model = None
-    if nonlinear and hasattr(article, "step_rom"):
+    if nonlinear and use_step and hasattr(article, "step_rom"):
         try:
             rom_model = article.step_rom(n_modes, ROM_DOFS, zeta)
-        except ImportError:  # the STEP module is not there yet: linear modes
+        except Exception as exc:  # noqa: BLE001 -- STEP unavailable or failing: linear modes, said so
+            import warnings
+
+            warnings.warn(f"STEP ROM of the article failed ({type(exc).__name__}: {str(exc)[:120]}); "
+                          f"using its linear modes", RuntimeWarning, stacklevel=2)
             rom_model = None
+    if rom_model is None and nonlinear:
+        try:
+            rom_model = fit_drop_range_rom(article, n_modes, zeta)
+        except Exception as exc:  # noqa: BLE001
+            import warnings
+
+            warnings.warn(f"drop-range static fit failed ({type(exc).__name__}: {exc}); linear modes",
+                          RuntimeWarning, stacklevel=2)
     if rom_model is None:
         rom_model = article.modal_rom(n_modes, ROM_DOFS, zeta)
     return rom_model.with_meta(**participation_from_article(article, rom_model))
@@ -202,8 +288,9 @@ def compare_with_full_order(article=None, model=None, cases=None, tire: Optional
         warnings.simplefilter("ignore")
         roms = drop_test(model, cases, tire, settings=settings, check=False)
     out = {}
+    fulls = full_order_drop(article, dict(cases), tire, zeta=zeta, settings=settings)
     for name, case in cases.items():
-        full = full_order_drop(article, case, tire, zeta=zeta, settings=settings)
+        full = fulls[name]
         r = roms[name]
         rec = {"rom": r, "full": full}
         for key, label in (("acceleration", "peak_acceleration"), ("tire_force", "peak_tire_force"),

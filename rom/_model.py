@@ -170,28 +170,22 @@ class ModalROM(eqx.Module):
             raise ValueError(f"unknown DOF {dof!r}; the model has {list(self.dofs)}") from None
 
     # -- physics ------------------------------------------------------------
-    def gamma(self, q: Float[Array, " l"]) -> Float[Array, " l"]:
-        """Nonlinear modal restoring force gamma(q) (seed eq. 15)."""
+    def gamma(self, q: Float[Array, " l *batch"]) -> Float[Array, " l *batch"]:
+        """Nonlinear modal restoring force gamma(q) (seed eq. 15).
+
+        q has the mode axis first; trailing axes (if any) are cases.
+        """
         m = self.n_nonlinear
-        qm = q[:m]
-        out = jnp.zeros_like(qm)
-        if self.quadratic is not None:
-            out = out + self.quadratic @ poly.monomials(qm, 2)
-        if self.cubic is not None:
-            out = out + self.cubic @ poly.monomials(qm, 3)
+        out = poly.gamma_first(self.quadratic, self.cubic, q[:m])
         return jnp.zeros_like(q).at[:m].set(out) if m < q.shape[0] else out
 
-    def gamma_jacobian(self, q: Float[Array, " l"]) -> Float[Array, "l l"]:
+    def gamma_jacobian(self, q: Float[Array, " l *batch"]) -> Float[Array, "l l *batch"]:
         """d gamma / d q in closed form (product rule over the monomials)."""
         m = self.n_nonlinear
-        qm = q[:m]
-        jac = jnp.zeros((m, m), q.dtype)
-        if self.quadratic is not None:
-            jac = jac + self.quadratic @ poly.monomial_jacobian(qm, 2)
-        if self.cubic is not None:
-            jac = jac + self.cubic @ poly.monomial_jacobian(qm, 3)
+        jac = poly.gamma_jacobian_first(self.quadratic, self.cubic, q[:m])
         if m < q.shape[0]:
-            jac = jnp.zeros((q.shape[0], q.shape[0]), q.dtype).at[:m, :m].set(jac)
+            l = q.shape[0]
+            jac = jnp.zeros((l, l) + q.shape[1:], q.dtype).at[:m, :m].set(jac)
         return jac
 
     def jacobian_tensors(self):

@@ -128,6 +128,76 @@ def is_conservative(a, b, l: int, atol: float = 1e-9) -> bool:
 
 DENSE_MAX_MODES = 8
 
+# ---- mode-first forms: q has shape (l, *batch), coefficients (m, n) or (m, n, *batch).
+# These serve single cases (batch = ()) and batch-native runs (batch axes last,
+# so every operation is contiguous over the cases) with the same code.
+
+
+def _contract(coef, x, core: int, n_contract: int = 1):
+    """Sum the leading n_contract axes of x against the last core axes of coef.
+
+    coef has ``core`` axes, plus the cases' batch axes when it differs per case.
+    Shared coefficients make a matrix product; per-case ones an elementwise
+    product and a sum, which stays contiguous over the trailing case axis
+    (a batched dot with a trailing batch axis would be transposed every step).
+    """
+    if coef.ndim == core:  # shared coefficients
+        return jnp.tensordot(coef, x, axes=n_contract)
+    lead = core - n_contract
+    expanded = x.reshape((1,) * lead + x.shape)
+    return jnp.sum(coef * expanded, axis=tuple(range(lead, core)))
+
+
+def _dot_modes(jac, q):
+    """sum_i jac[r, i, ...] q[i, ...] without a batched dot."""
+    return jnp.sum(jac * q[None], axis=1)
+
+
+def monomials_first(q, degree: int):
+    """Monomials of degree ``degree`` along the leading (mode) axis: (n, *batch)."""
+    idx = monomial_indices(q.shape[0], degree)
+    out = q[idx[:, 0]]
+    for c in range(1, degree):
+        out = out * q[idx[:, c]]
+    return out
+
+
+def gamma_first(a, b, q):
+    """gamma(q) for q (m, *batch)."""
+    out = jnp.zeros_like(q)
+    if a is not None:
+        out = out + _contract(a, monomials_first(q, 2), 2)
+    if b is not None:
+        out = out + _contract(b, monomials_first(q, 3), 2)
+    return out
+
+
+def monomial_jacobian_first(q, degree: int):
+    """d monomials / d q for q (l, *batch): shape (n, l, *batch)."""
+    l = q.shape[0]
+    idx = monomial_indices(l, degree)
+    sel = _factor_selectors(l, degree)
+    extra = (1,) * (q.ndim - 1)
+    jac = 0.0
+    for c in range(degree):
+        others = jnp.ones((idx.shape[0],) + q.shape[1:], q.dtype)
+        for c2 in range(degree):
+            if c2 != c:
+                others = others * q[idx[:, c2]]
+        jac = jac + jnp.asarray(sel[c], q.dtype).reshape(sel[c].shape + extra) * others[:, None]
+    return jac
+
+
+def gamma_jacobian_first(a, b, q):
+    """d gamma/dq for q (m, *batch): shape (m, m, *batch)."""
+    m = q.shape[0]
+    jac = jnp.zeros((m, m) + q.shape[1:], q.dtype)
+    if a is not None:
+        jac = jac + _contract(a, monomial_jacobian_first(q, 2), 2)
+    if b is not None:
+        jac = jac + _contract(b, monomial_jacobian_first(q, 3), 2)
+    return jac
+
 
 @lru_cache(maxsize=None)
 def _placement(l: int, degree: int) -> np.ndarray:
@@ -142,33 +212,37 @@ def _placement(l: int, degree: int) -> np.ndarray:
 def jacobian_tensors(a, b, l: int):
     """Fully symmetric tensors with J_r(q) = JA_r q + JB_r : (q q^T).
 
-    JA[r, i, k] = d^2 gamma_r / dq_i dq_k (constant part of the quadratic
-    term), JB[r, i, k, m] = d^3 gamma_r / dq_i dq_k dq_m / 2.  Then
-    gamma(q) = J_quad(q) q / 2 + J_cub(q) q / 3, so one contraction yields both
-    the force and its Jacobian (Euler's theorem for homogeneous polynomials).
+    JA[r, i, k] = d^2 gamma_r / dq_i dq_k (the quadratic term's constant
+    Hessian), JB[r, i, k, m] = d^3 gamma_r / dq_i dq_k dq_m / 2, each with the
+    coefficients' batch axes last.  Then gamma(q) = J_quad(q) q / 2 +
+    J_cub(q) q / 3 (Euler's theorem for homogeneous polynomials), so one
+    contraction yields both the force and its Jacobian.
     """
     ja = jb = None
     if a is not None:
-        t = jnp.einsum("rn,njk->rjk", a, jnp.asarray(_placement(l, 2), a.dtype))
+        t = jnp.einsum("rn...,njk->rjk...", a, jnp.asarray(_placement(l, 2), a.dtype))
         ja = t + jnp.swapaxes(t, 1, 2)
     if b is not None:
-        t = jnp.einsum("rn,njkm->rjkm", b, jnp.asarray(_placement(l, 3), b.dtype))
+        nb = b.ndim - 2
+        t = jnp.einsum("rn...,njkm->rjkm...", b, jnp.asarray(_placement(l, 3), b.dtype))
+        tail = tuple(range(4, 4 + nb))
         perms = [(0, 1, 2, 3), (0, 1, 3, 2), (0, 2, 1, 3), (0, 2, 3, 1), (0, 3, 1, 2), (0, 3, 2, 1)]
-        jb = sum(jnp.transpose(t, p) for p in perms) / 2.0
+        jb = sum(jnp.transpose(t, p + tail) for p in perms) / 2.0
     return ja, jb
 
 
 def gamma_and_jacobian_dense(ja, jb, q):
-    """(gamma(q), d gamma/dq) from the tensors of :func:`jacobian_tensors`."""
-    l = q.shape[-1]
-    jac = jnp.zeros((l, l), q.dtype)
-    force = jnp.zeros((l,), q.dtype)
+    """(gamma(q), d gamma/dq) for q (m, *batch) from :func:`jacobian_tensors`."""
+    m = q.shape[0]
+    jac = jnp.zeros((m, m) + q.shape[1:], q.dtype)
+    force = jnp.zeros_like(q)
     if ja is not None:
-        jq = ja @ q
+        jq = _contract(ja, q, 3)
         jac = jac + jq
-        force = force + 0.5 * (jq @ q)
+        force = force + 0.5 * _dot_modes(jq, q)
     if jb is not None:
-        jc = jb.reshape(l, l, l * l) @ jnp.outer(q, q).reshape(l * l)
+        qq = q[:, None] * q[None, :]
+        jc = _contract(jb, qq, 4, n_contract=2)
         jac = jac + jc
-        force = force + (jc @ q) / 3.0
+        force = force + _dot_modes(jc, q) / 3.0
     return force, jac

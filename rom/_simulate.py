@@ -42,8 +42,8 @@ class ROMTerm(itg.AbstractModalTerm):
         g, j = poly.gamma_and_jacobian_dense(self.ja, self.jb, q[:m])
         if m < q.shape[0]:
             l = q.shape[0]
-            g = jnp.zeros(l, q.dtype).at[:m].set(g)
-            j = jnp.zeros((l, l), q.dtype).at[:m, :m].set(j)
+            g = jnp.zeros_like(q).at[:m].set(g)
+            j = jnp.zeros((l, l) + q.shape[1:], q.dtype).at[:m, :m].set(j)
         return -g, -j
 
     @property
@@ -136,10 +136,36 @@ def simulate(
 
 
 def simulate_many(model: ModalROM, forces: Float[Array, "B T n"], dt: float, **kwargs) -> Response:
-    """Batch of load cases on one model, split over all local devices."""
+    """Batch of load cases on one model, batch-native and split over all local devices.
+
+    ``forces`` is (B, T, n_dof); the result's y, q, v are (B, T, ...), and the
+    solver diagnostics per case are batch-first too.  Internally the cases run
+    on the trailing axis of one integration (see :func:`integrators.integrate`).
+    """
     kwargs.setdefault("throw", False)
+    forces = jnp.asarray(forces)
+    if forces.ndim != 3 or forces.shape[2] != model.n_dofs:
+        raise ValueError(
+            f"forces must have shape (n_cases, n_samples, {model.n_dofs}) with columns {list(model.dofs)}, got {forces.shape}"
+        )
+    solver = get_solver(kwargs.pop("method", "cacciola-muscolino"))
+    q0 = kwargs.pop("q0", None)
+    v0 = kwargs.pop("v0", None)
+    loads = jnp.einsum("btn,nl->tlb", forces.astype(model.omega.dtype), model.phi)
 
-    def one(f, m):
-        return simulate(m, f, dt, **kwargs)
+    def run(cases, m):
+        lds, qa, va = cases
+        return itg.integrate(ROMTerm(m), solver, loads=lds, dt_save=dt, q0=qa, v0=va, **kwargs)
 
-    return itg.sharded_vmap(one)(jnp.asarray(forces), model)
+    l, b = model.n_modes, forces.shape[0]
+    qa = jnp.zeros((l, b), loads.dtype) if q0 is None else jnp.broadcast_to(jnp.asarray(q0, loads.dtype).T, (l, b))
+    va = jnp.zeros((l, b), loads.dtype) if v0 is None else jnp.broadcast_to(jnp.asarray(v0, loads.dtype).T, (l, b))
+    sol = itg.shard_cases(run)((loads, qa, va), model)
+    q = jnp.moveaxis(sol.q, -1, 0)  # (B, T, l)
+    v = jnp.moveaxis(sol.v, -1, 0)
+    per_case = lambda x: jnp.moveaxis(x, -1, 0)  # noqa: E731
+    sol = itg.Solution(
+        sol.ts, q, v, per_case(sol.newton_iterations), per_case(sol.converged), per_case(sol.residual),
+        sol.result, sol.first_failure,
+    )
+    return Response(sol.ts, q @ model.phi.T, q, v, sol)

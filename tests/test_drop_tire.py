@@ -20,8 +20,9 @@ def test_paper_tire_is_table_3():
 def test_normal_force_is_unilateral_and_eq20_in_contact():
     t = rom.Tire.paper()
     tau = jnp.linspace(-0.02, 0.03, 101)
+    force = jax.jit(lambda a, b: t.normal_force(a, b))
     for rate in (-2.0, -0.3, 0.0, 0.5, 3.0):
-        f = np.asarray(t.normal_force(tau, rate))
+        f = np.asarray(force(tau, rate))
         assert np.all(f >= 0)
         assert np.all(f[np.asarray(tau) <= 0] == 0)  # no force, in particular no pull, off the ground
         expected = np.maximum(75000 * np.asarray(tau) + 175 * rate, 0) * (np.asarray(tau) > 0)
@@ -33,9 +34,9 @@ def test_smooth_surrogate_stays_unilateral_and_converges():
     exact = rom.Tire.paper()
     for delta in (1e-3, 1e-4):
         t = rom.Tire.paper(smoothing=delta)
-        f = np.asarray(t.normal_force(tau, 0.7))
+        f = np.asarray(jax.jit(lambda a, b: t.normal_force(a, b))(tau, 0.7))
         assert np.all(f >= 0) and np.all(f[np.asarray(tau) <= 0] == 0)
-        diff = np.abs(f - np.asarray(exact.normal_force(tau, 0.7)))
+        diff = np.abs(f - np.asarray(jax.jit(lambda a, b: exact.normal_force(a, b))(tau, 0.7)))
         # Differs only near onset, by at most K delta/2 + C |rate|.
         assert diff.max() <= 75000 * delta / 2 + 175 * 0.7 + 1e-9
         far = np.asarray(tau) > 2 * delta + 175 * 0.7 / 75000

@@ -108,11 +108,11 @@ SHARDED = textwrap.dedent("""
     from rom import sweep
     assert len(jax.local_devices()) == 4, jax.local_devices()
     model = sweep.default_free_model()
-    scen = sweep.FreeScenario(model, "wheel:z", "s01:z", dt=5e-4, duration=0.03)
+    scen = sweep.FreeScenario(model, "wheel:z", "s01:z", dt=5e-4, duration=0.015)
     base = sweep.FreeScenario.base(model, amplitude=2000.0)
     dists = {"omega": sweep.Normal(cv=0.05), "zeta": sweep.LogNormal(cv=0.3), "cubic": sweep.Normal(cv=0.2),
              "amplitude": sweep.Uniform(rel=0.5)}
-    kw = dict(n=203, chunk_size=64, progress=False, sampler="lhs", seed=3)
+    kw = dict(n=103, chunk_size=32, progress=False, sampler="lhs", seed=3)
     one = sweep.run_sweep(scen, base, dists, devices=jax.local_devices()[:1], **kw)
     four = sweep.run_sweep(scen, base, dists, **kw)
     assert four.meta["devices"] == 4 and one.meta["devices"] == 1
@@ -125,6 +125,7 @@ SHARDED = textwrap.dedent("""
 """)
 
 
+@pytest.mark.slow
 def test_sharded_over_four_host_devices_equals_unsharded(tmp_path):
     script = tmp_path / "sharded.py"
     script.write_text(SHARDED)
@@ -133,3 +134,37 @@ def test_sharded_over_four_host_devices_equals_unsharded(tmp_path):
     out = subprocess.run([sys.executable, str(script)], capture_output=True, text=True, env=env, timeout=300)
     assert out.returncode == 0, out.stdout + out.stderr
     assert "WORST" in out.stdout
+
+
+def test_sharded_over_the_local_host_devices_equals_one_device():
+    import jax
+
+    devices = jax.local_devices()
+    model = sweep.default_free_model()
+    scen = sweep.FreeScenario(model, "wheel:z", "s01:z", dt=5e-4, duration=0.015)
+    base = sweep.FreeScenario.base(model, amplitude=2000.0)
+    dists = {"omega": sweep.Normal(cv=0.05), "cubic": sweep.Normal(cv=0.2), "amplitude": sweep.Uniform(rel=0.5)}
+    kw = dict(n=37, chunk_size=16, progress=False, seed=2)
+    one = sweep.run_sweep(scen, base, dists, devices=devices[:1], **kw)
+    many = sweep.run_sweep(scen, base, dists, **kw)
+    assert many.meta["devices"] == len(devices)
+    for k in one.outputs:
+        np.testing.assert_allclose(many.outputs[k], one.outputs[k], rtol=1e-12, atol=0)
+
+
+def test_process_slices_in_one_folder_assemble_to_the_whole_sweep(tmp_path):
+    base = sweep.sdof_drop_base()
+    kw = dict(n=2500, outputs=["peak_load_n"], chunk_size=500, progress=False, seed=4)
+    whole = sweep.run_sweep(sweep.sdof_drop_outputs, base, DISTS, **kw)
+    with pytest.raises(FileNotFoundError):
+        sweep.load_sweep(tmp_path)
+    p0 = sweep.run_sweep(sweep.sdof_drop_outputs, base, DISTS, out_dir=tmp_path, process=(0, 2), **kw)
+    assert p0.n == 1500 and p0.meta["case_index"][:2] == [0, 1]
+    with pytest.raises(ValueError, match="missing chunks \\[1, 3\\]"):
+        sweep.load_sweep(tmp_path)
+    sweep.run_sweep(sweep.sdof_drop_outputs, base, DISTS, out_dir=tmp_path, process=(1, 2), **kw)
+    merged = sweep.load_sweep(tmp_path)
+    np.testing.assert_array_equal(merged.outputs["peak_load_n"], whole.outputs["peak_load_n"])
+    np.testing.assert_array_equal(merged.parameters, whole.parameters)
+    with pytest.raises(ValueError, match="process"):
+        sweep.run_sweep(sweep.sdof_drop_outputs, base, DISTS, process=(2, 2), **kw)

@@ -9,8 +9,17 @@ from jaxtyping import Array, Bool, Float, Int
 from .._term import AbstractModalTerm
 
 
+def expand_modes(x, batch_ndim: int):
+    """(l,) -> (l, 1, ..., 1) so per-mode arrays broadcast against q (l, *batch)."""
+    import jax.numpy as jnp
+
+    x = jnp.asarray(x)
+    missing = 1 + batch_ndim - x.ndim
+    return x.reshape(x.shape + (1,) * missing) if missing > 0 else x
+
+
 class StepStats(eqx.Module):
-    """Per-step diagnostics of an implicit solve (zeros for explicit solvers)."""
+    """Per-step diagnostics of an implicit solve (zeros for explicit solvers); per case."""
 
     iterations: Int[Array, ""]
     converged: Bool[Array, ""]
@@ -30,8 +39,12 @@ class AbstractModalSolver(eqx.Module):
     name: ClassVar[str]
 
     @abc.abstractmethod
-    def init(self, term: AbstractModalTerm, dt) -> Any:
-        """Per-mode coefficients for step size dt."""
+    def init(self, term: AbstractModalTerm, dt, batch_ndim: int = 0) -> Any:
+        """Per-mode coefficients for step size dt, shaped (l, *batch-or-ones, ...).
+
+        ``batch_ndim`` is the number of trailing case axes of the state q
+        (0 for a single case); unbatched omega/zeta get singleton axes there.
+        """
 
     @abc.abstractmethod
     def step_with_load(self, term: AbstractModalTerm, coeffs, t0, dt, q0, v0, load_fn, args):

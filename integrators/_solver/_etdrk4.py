@@ -13,7 +13,7 @@ from typing import ClassVar
 import jax.numpy as jnp
 
 from .._transition import forcing_columns, transition_matrix
-from ._base import AbstractModalSolver, StepStats
+from ._base import AbstractModalSolver, StepStats, expand_modes
 
 
 class ETDRK4(AbstractModalSolver):
@@ -22,11 +22,13 @@ class ETDRK4(AbstractModalSolver):
     order: ClassVar[int] = 4
     name: ClassVar[str] = "etdrk4"
 
-    def init(self, term, dt):
-        full = transition_matrix(term.omega, term.zeta, dt)
-        half = transition_matrix(term.omega, term.zeta, dt / 2)
-        c_half = forcing_columns(term.omega, term.zeta, dt / 2, 1)[..., 0]  # (dt/2) phi1(dt D/2) e2
-        c = forcing_columns(term.omega, term.zeta, dt, 3)  # dt phi_k(dt D) e2
+    def init(self, term, dt, batch_ndim: int = 0):
+        omega = expand_modes(term.omega, batch_ndim)
+        zeta = expand_modes(term.zeta, batch_ndim)
+        full = transition_matrix(omega, zeta, dt)
+        half = transition_matrix(omega, zeta, dt / 2)
+        c_half = forcing_columns(omega, zeta, dt / 2, 1)[..., 0]  # (dt/2) phi1(dt D/2) e2
+        c = forcing_columns(omega, zeta, dt, 3)  # dt phi_k(dt D) e2
         phi1, phi2, phi3 = c[..., 0], c[..., 1], c[..., 2]
         b1 = phi1 - 3.0 * phi2 + 4.0 * phi3
         b2 = 2.0 * phi2 - 4.0 * phi3
@@ -39,20 +41,21 @@ class ETDRK4(AbstractModalSolver):
         p0, p_mid, p1 = load_fn(t0), load_fn(t_mid), load_fn(t0 + dt)
 
         def prop(mat, q, v):
-            return mat[:, 0, 0] * q + mat[:, 0, 1] * v, mat[:, 1, 0] * q + mat[:, 1, 1] * v
+            return mat[..., 0, 0] * q + mat[..., 0, 1] * v, mat[..., 1, 0] * q + mat[..., 1, 1] * v
 
         n_u = p0 + term.force(t0, q0, args)
         hq, hv = prop(half, q0, v0)
-        aq, av = hq + c_half[:, 0] * n_u, hv + c_half[:, 1] * n_u
+        aq, av = hq + c_half[..., 0] * n_u, hv + c_half[..., 1] * n_u
         n_a = p_mid + term.force(t_mid, aq, args)
-        bq = hq + c_half[:, 0] * n_a
+        bq = hq + c_half[..., 0] * n_a
         n_b = p_mid + term.force(t_mid, bq, args)
         haq, hav = prop(half, aq, av)
-        cq = haq + c_half[:, 0] * (2.0 * n_b - n_u)
+        cq = haq + c_half[..., 0] * (2.0 * n_b - n_u)
         n_c = p1 + term.force(t0 + dt, cq, args)
         fq, fv = prop(full, q0, v0)
         n_ab = n_a + n_b
-        q1 = fq + b1[:, 0] * n_u + b2[:, 0] * n_ab + b4[:, 0] * n_c
-        v1 = fv + b1[:, 1] * n_u + b2[:, 1] * n_ab + b4[:, 1] * n_c
-        zero = jnp.zeros((), q0.dtype)
-        return q1, v1, StepStats(jnp.array(0, jnp.int32), jnp.all(jnp.isfinite(q1)), zero)
+        q1 = fq + b1[..., 0] * n_u + b2[..., 0] * n_ab + b4[..., 0] * n_c
+        v1 = fv + b1[..., 1] * n_u + b2[..., 1] * n_ab + b4[..., 1] * n_c
+        batch = q0.shape[1:]
+        ok = jnp.all(jnp.isfinite(q1), axis=0)
+        return q1, v1, StepStats(jnp.zeros(batch, jnp.int32), ok, jnp.zeros(batch, q0.dtype))

@@ -159,6 +159,13 @@ class BeamModel(eqx.Module):
         ke = jax.vmap(jax.jacfwd(jax.jacfwd(element_energy)))(ue, *self._element_args())
         return self._assemble_matrix(ke)
 
+    def force_and_stiffness(self, u: Float[Array, " n"]):
+        """(internal_force(u), tangent_stiffness(u)) from one pass over the elements."""
+        ue = self._element_vectors(u)
+        grad = jax.grad(element_energy)
+        ke, fe = jax.vmap(jax.jacfwd(lambda *a: (grad(*a), grad(*a)), has_aux=True))(ue, *self._element_args())
+        return self._assemble_vector(fe), self._assemble_matrix(ke)
+
     def mass_matrix(self) -> Float[Array, "n n"]:
         s = self.sections
         me = jax.vmap(element_mass)(self.nodes[:-1], self.nodes[1:], self.frames, s.m, s.Ip)
@@ -241,7 +248,7 @@ class StaticSolution(NamedTuple):
 
 
 def _newton(model, f, u0, max_iter=40, rtol=1e-9):
-    """Newton on f_int(u) = f from u0: (u, iterations, residual norm), all float."""
+    """Newton on f_int(u) = f from u0: (u, iterations, residual norm before the last update), all float."""
     scale = jnp.maximum(jnp.linalg.norm(f), 1e-6)
 
     def cond(state):
@@ -250,11 +257,31 @@ def _newton(model, f, u0, max_iter=40, rtol=1e-9):
 
     def body(state):
         u, it, _ = state
-        u = u - jnp.linalg.solve(model.tangent_stiffness(u), model.internal_force(u) - f)
-        return u, it + 1.0, jnp.linalg.norm(model.internal_force(u) - f)
+        fint, k = model.force_and_stiffness(u)
+        r = fint - f
+        return u - jnp.linalg.solve(k, r), it + 1.0, jnp.linalg.norm(r)
 
-    res0 = jnp.linalg.norm(model.internal_force(u0) - f)
-    return jax.lax.while_loop(cond, body, (u0, jnp.zeros((), u0.dtype), res0))
+    return jax.lax.while_loop(cond, body, (u0, jnp.zeros((), u0.dtype), jnp.array(jnp.inf, u0.dtype)))
+
+
+def _newton_with_stiffness(model, f, u0, max_iter=40, rtol=1e-9):
+    """As _newton, also returning the tangent stiffness of the last iterate (for the implicit tangent)."""
+    scale = jnp.maximum(jnp.linalg.norm(f), 1e-6)
+
+    def cond(state):
+        _, _, it, res = state
+        return (it < max_iter) & (res > rtol * scale)
+
+    def body(state):
+        u, _, it, _ = state
+        fint, k = model.force_and_stiffness(u)
+        r = fint - f
+        return u - jnp.linalg.solve(k, r), k, it + 1.0, jnp.linalg.norm(r)
+
+    n = u0.shape[0]
+    init = (u0, jnp.eye(n, dtype=u0.dtype), jnp.zeros((), u0.dtype), jnp.array(jnp.inf, u0.dtype))
+    u, k, it, res = jax.lax.while_loop(cond, body, init)
+    return u, k, it, res
 
 
 def _converged(f, res, rtol=1e-9):
@@ -272,9 +299,9 @@ def _equilibrium_jvp(primals, tangents):
     # implicit function theorem: K du = df - (d f_int / d model) dmodel; u0 has no influence
     model, f, u0 = primals
     dmodel, df, _ = tangents
-    u, it, res = _newton(model, f, u0)
+    u, k, it, res = _newton_with_stiffness(model, f, u0)
     _, dfint = jax.jvp(lambda m: m.internal_force(u), (model,), (dmodel,))
-    du = jnp.linalg.solve(model.tangent_stiffness(u), df - dfint)
+    du = jnp.linalg.solve(k, df - dfint)  # K of the last iterate: within the Newton tolerance of K(u*)
     return (u, it, res), (du, jnp.zeros_like(it), jnp.zeros_like(res))
 
 
@@ -339,11 +366,6 @@ def newmark(model: BeamModel, damping: Float[Array, "n n"], forces: Float[Array,
         u_pred = u + dt * v + dt**2 * (0.5 - beta) * a
         v_pred = v + dt * (1 - gamma) * a
 
-        def residual(un):
-            an = (un - u_pred) / (beta * dt**2)
-            vn = v_pred + gamma * dt * an
-            return m @ an + damping @ vn + model.internal_force(un) - f
-
         scale = jnp.maximum(jnp.linalg.norm(f) + jnp.linalg.norm(m @ a), 1e-9)
 
         def cond(s):
@@ -352,11 +374,13 @@ def newmark(model: BeamModel, damping: Float[Array, "n n"], forces: Float[Array,
 
         def body(s):
             un, it, _ = s
-            kt = model.tangent_stiffness(un) + damping * (gamma / (beta * dt)) + m / (beta * dt**2)
-            un = un - jnp.linalg.solve(kt, residual(un))
-            return un, it + 1, jnp.linalg.norm(residual(un))
+            fint, k = model.force_and_stiffness(un)
+            an = (un - u_pred) / (beta * dt**2)
+            r = m @ an + damping @ (v_pred + gamma * dt * an) + fint - f
+            kt = k + damping * (gamma / (beta * dt)) + m / (beta * dt**2)
+            return un - jnp.linalg.solve(kt, r), it + 1, jnp.linalg.norm(r)
 
-        un, it, res = jax.lax.while_loop(cond, body, (u_pred, 0, jnp.linalg.norm(residual(u_pred))))
+        un, it, res = jax.lax.while_loop(cond, body, (u_pred, 0, jnp.array(jnp.inf)))
         an = (un - u_pred) / (beta * dt**2)
         vn = v_pred + gamma * dt * an
         return (un, vn, an), (un, vn, res <= rtol * scale * 1e3, it)

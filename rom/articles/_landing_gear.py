@@ -16,7 +16,12 @@ one-leg stand-in cannot reproduce beyond mode 4.
 
 Calibrated section parameters (uniform along the leg): in-plane EI (EIz),
 out-of-plane EI (EIy), GJ, mass per length m, polar mass moment Ip and a
-lumped wheel-junction fitting mass.  EA = 12 EIz / t^2 (solid laminate).
+lumped wheel-junction fitting (mass and isotropic rotary inertia).  EA =
+12 EIz / t^2 (solid laminate).  Honest caveat: matching modes 1-4 exactly
+with one uniform leg needs a light leg (0.8 kg/m), a polar mass moment far
+above a solid 80 x 17 mm strip's and a heavy fitting inertia; the stand-in
+matches the published frequencies and static curve, not the (unpublished)
+mode shapes or mass distribution.
 """
 
 from __future__ import annotations
@@ -35,13 +40,12 @@ HEIGHT = 0.400
 THICKNESS = 0.017
 WIDTH = 0.080
 N_SENSORS = 6
-PARAMETER_NAMES = ("EI_in", "EI_out", "GJ", "mass_per_length", "polar_inertia", "fitting_mass")
-# Result of identification.calibrate_article(landing_gear_calibration(24)) (see the reproduce stage).
-CALIBRATED = {"EI_in": 5000.0, "EI_out": 27000.0, "GJ": 150.0, "mass_per_length": 2.8,
-              "polar_inertia": 1.6e-3, "fitting_mass": 0.3}
-INITIAL = {"EI_in": 5000.0, "EI_out": 27000.0, "GJ": 150.0, "mass_per_length": 2.8,
-           "polar_inertia": 1.6e-3, "fitting_mass": 0.3}
-DEFAULT_ELEMENTS = 24
+PARAMETER_NAMES = ("EI_in", "EI_out", "GJ", "mass_per_length", "polar_inertia", "fitting_mass", "fitting_inertia")
+# Result of identification.calibrate_article(landing_gear_calibration(12)) (the reproduce stage reruns it).
+CALIBRATED = {"EI_in": 4067.9734, "EI_out": 23182.646, "GJ": 16001.142, "mass_per_length": 0.79992188,
+              "polar_inertia": 0.16566806, "fitting_mass": 0.25117846, "fitting_inertia": 0.020698785}
+INITIAL = dict(CALIBRATED)
+DEFAULT_ELEMENTS = 12
 
 
 def gear_geometry(n_elements: int) -> np.ndarray:
@@ -69,7 +73,8 @@ def landing_gear_model(params, n_elements: int = DEFAULT_ELEMENTS) -> BeamModel:
                         GJ=params["GJ"] * one, m=params["mass_per_length"] * one,
                         Ip=params["polar_inertia"] * one, beta_y=0 * one, beta_z=0 * one)
     point_mass = jnp.zeros(n_elements + 1).at[-1].set(params["fitting_mass"])
-    return BeamModel(jnp.asarray(nodes), jnp.asarray(frames), sections, point_mass, jnp.zeros((n_elements + 1, 3)))
+    point_inertia = jnp.zeros((n_elements + 1, 3)).at[-1].set(params["fitting_inertia"])
+    return BeamModel(jnp.asarray(nodes), jnp.asarray(frames), sections, point_mass, point_inertia)
 
 
 def sensor_nodes(n_elements: int) -> list[int]:

@@ -9,8 +9,10 @@ one component each (x, y, z translations or rx, ry, rz rotations, global axes).
 A point either sits on a beam node (then ``dof_index`` gives its index in the
 free DOF vector u) or is rigidly offset from one (sensors on the wing's upper
 surface at the leading/trailing edge): its displacement is exact in the
-nonlinear outputs, u + (exp(psi) - I) d, and linearised (u + psi x d) in
-modal ROMs, FRFs and as a load point.
+nonlinear outputs, u + (R(c) - I) d, and linearised (u + c x d) in
+modal ROMs, FRFs and as a load point.  Rotation entries of u are Cayley
+parameters (= rotation vector to 2nd order); ``displacement_at`` and
+``static_test`` report exact rotation-vector components for rx, ry, rz.
 """
 
 from __future__ import annotations
@@ -27,7 +29,7 @@ from jaxtyping import Array, Float
 
 from .._frf import FRFData
 from .._model import ModalROM
-from ._beam import BeamModel, natural_modes, newmark, rotation_matrix, solve_static
+from ._beam import BeamModel, natural_modes, newmark, rotation_matrix, rotation_vector, solve_static
 
 _COMPONENTS = ("x", "y", "z", "rx", "ry", "rz")
 _AXES = {"x": 0, "y": 1, "z": 2}
@@ -152,7 +154,7 @@ class VirtualArticle(eqx.Module):
         for d in dofs:
             node, off, comp = self._point(d)
             j = _COMPONENTS.index(comp)
-            val = full[node, j]
+            val = full[node, j] if j < 3 else rotation_vector(full[node, 3:])[j - 3]
             if np.any(off != 0):
                 val = val + ((rotation_matrix(full[node, 3:]) - jnp.eye(3)) @ jnp.asarray(off))[j]
             out.append(val)

@@ -24,8 +24,16 @@ from ._distributions import (
     Uniform,
     UnitSampler,
 )
-from ._runner import CaseEvaluator, SweepResult, peak_memory_mb, run_sweep
-from ._scenarios import DROP_SWEEP_SETTINGS, FreeScenario, default_free_model, drop_scenario, sdof_drop_base, sdof_drop_outputs
+from ._runner import CaseEvaluator, SweepResult, load_sweep, peak_memory_mb, run_sweep
+from ._scenarios import (
+    DROP_SWEEP_SETTINGS,
+    FreeScenario,
+    default_free_model,
+    drop_scenario,
+    gust_scenario,
+    sdof_drop_base,
+    sdof_drop_outputs,
+)
 from ._sensitivity import local_sensitivities, regression_sensitivities, sobol_indices, statistic_gradient, tornado
 from ._statistics import exceedance, mean_ci, percentile_ci, percentiles_ci, summarize
 from ._plots import histogram_plot, percentile_band_plot, percentile_bands, tornado_plot
@@ -45,9 +53,11 @@ __all__ = [
     "default_free_model",
     "exceedance",
     "histogram_plot",
+    "load_sweep",
     "local_sensitivities",
     "regression_sensitivities",
     "drop_scenario",
+    "gust_scenario",
     "DROP_SWEEP_SETTINGS",
     "mean_ci",
     "peak_memory_mb",

@@ -23,6 +23,7 @@ from __future__ import annotations
 
 import math
 import warnings
+from functools import partial
 from typing import Optional
 
 import equinox as eqx
@@ -329,6 +330,12 @@ def _column_names(path: str, template) -> list[str]:
 SAMPLERS = ("random", "lhs", "sobol")
 
 
+@partial(jax.jit, static_argnums=2)
+def _random_rows(seed, index, dim):
+    key = jax.random.key(seed)
+    return jax.vmap(lambda i: jax.random.uniform(jax.random.fold_in(key, i), (dim,), jnp.float64))(index)
+
+
 class UnitSampler:
     """Rows [start, stop) of an N x dim design in (0, 1), independent of the chunking.
 
@@ -344,15 +351,12 @@ class UnitSampler:
             raise ValueError(f"seed must be a non-negative integer, got {seed!r}")
         self.method, self.dim, self.n, self.seed = method, int(dim), int(n), int(seed)
         self._lhs = None
-        if method == "random":
-            key = jax.random.key(self.seed)
-            self._rows = jax.jit(jax.vmap(lambda i: jax.random.uniform(jax.random.fold_in(key, i), (self.dim,), jnp.float64)))
 
     def rows(self, start: int, stop: int) -> np.ndarray:
         from scipy.stats import qmc
 
         if self.method == "random":
-            u = np.asarray(self._rows(jnp.arange(start, stop, dtype=jnp.uint32)))
+            u = np.asarray(_random_rows(jnp.uint32(self.seed), jnp.arange(start, stop, dtype=jnp.uint32), self.dim))
         elif self.method == "lhs":
             if self._lhs is None:
                 self._lhs = qmc.LatinHypercube(d=self.dim, seed=self.seed).random(self.n)

@@ -111,17 +111,17 @@ class CaseEvaluator:
         self.outputs = outputs
         self.output_shapes = {k: tuple(probe[k].shape) for k in outputs}
         self.has_failed_flag = "failed" in probe
-        names = self.outputs
+        # Every scalar output is compiled in (cheap), so later sweeps, Sobol designs and tornado runs
+        # asking for other scalar outputs of the same scenario reuse the compiled batch.
+        names = sorted(set(outputs) | {k for k in available if tuple(probe[k].shape) == ()})
 
         def case(u, shared):
             dists, base = shared
             x = space.transform(dists, u)
             out = scenario_fn(space.insert(base, x))
             res = {k: jnp.asarray(out[k], jnp.float64) for k in names}
-            bad = jnp.asarray(out.get("failed", False), bool).reshape(())
-            for v in res.values():
-                bad = bad | ~jnp.all(jnp.isfinite(v))
-            return res, bad, x
+            flag = jnp.asarray(out.get("failed", False), bool).reshape(())
+            return res, flag, x
 
         key = _cache_key(scenario_fn, space, names, self.chunk_size, self.devices)
         run = _COMPILED.get(key) if key is not None else None
@@ -141,9 +141,12 @@ class CaseEvaluator:
             u = np.concatenate([u, np.repeat(u[-1:], self.chunk_size - n, axis=0)])
         shared = (self.space.distributions if distributions is None else distributions,
                   self.space.base if base is None else base)
-        res, bad, x = self._run(jnp.asarray(u), shared)
-        res = {k: np.asarray(v)[:n] for k, v in res.items()}
-        return res, np.asarray(bad)[:n], np.asarray(x)[:n]
+        res, flag, x = self._run(jnp.asarray(u), shared)
+        res = {k: np.asarray(res[k])[:n] for k in self.outputs}
+        bad = np.asarray(flag)[:n].copy()
+        for v in res.values():
+            bad |= ~np.all(np.isfinite(v.reshape(n, -1)), axis=1)
+        return res, bad, np.asarray(x)[:n]
 
     def evaluate(self, u: np.ndarray, progress: bool = False, desc: str = "cases"):
         """All rows of u, chunk by chunk (in memory)."""
@@ -270,9 +273,8 @@ def _read_chunk(path: Path, outputs):
 
 
 def _clear(out_dir: Path):
-    for p in out_dir.glob("chunk_*.npz"):
+    for p in [*out_dir.glob("chunk_*.npz"), *out_dir.glob("manifest*.json")]:
         p.unlink()
-    (out_dir / MANIFEST).unlink(missing_ok=True)
 
 
 # ---------------------------------------------------------------------------
@@ -296,6 +298,7 @@ def run_sweep(
     scenario_name: Optional[str] = None,
     on_chunk: Optional[Callable] = None,
     warn_failed: bool = True,
+    process: Optional[tuple] = None,
 ) -> SweepResult:
     """Run ``n`` sampled cases of ``scenario_fn`` and collect ``outputs``.
 
@@ -314,6 +317,10 @@ def run_sweep(
         overwrite: replace a different (or, with ``resume=False``, any) sweep in ``out_dir``.
         scenario_name: recorded in the manifest and fingerprint (default: the function's name).
         on_chunk: called as ``on_chunk(chunk_index, n_done)`` after each finished chunk.
+        process: ``(k, P)``: run only chunks i with i % P == k (one slice per process of a multi-host
+            job, all writing into one shared ``out_dir``; its manifest is ``manifest.p<k>.json``).
+            The result then holds that slice's cases only (``meta["case_index"]``);
+            :func:`load_sweep` assembles the whole sweep from the folder.
     """
     if not isinstance(n, (int, np.integer)) or n < 1:
         raise ValueError(f"n must be a positive integer number of cases, got {n!r}")
@@ -326,17 +333,21 @@ def run_sweep(
     name = scenario_name or getattr(scenario_fn, "__qualname__", type(scenario_fn).__name__)
     fingerprint = sweep_fingerprint(name, space, n, chunk, sampler, seed, ev.outputs)
 
+    k_proc, n_proc = (0, 1) if process is None else (int(process[0]), int(process[1]))
+    if not (n_proc >= 1 and 0 <= k_proc < n_proc):
+        raise ValueError(f"process must be (index, count) with 0 <= index < count, got {process!r}")
+    mine = [i for i in range(n_chunks) if i % n_proc == k_proc]
     done: dict[int, str] = {}
     manifest = None
     if out_dir is not None:
         out_dir = Path(out_dir)
         out_dir.mkdir(parents=True, exist_ok=True)
-        mpath = out_dir / MANIFEST
+        mpath = out_dir / (MANIFEST if n_proc == 1 else f"manifest.p{k_proc}.json")
         if mpath.exists():
             old = json.loads(mpath.read_text())
             same = old.get("fingerprint") == fingerprint
             if same and resume:
-                done = {int(k): v for k, v in old.get("chunks", {}).items() if (out_dir / v).exists()}
+                done = {int(k): v for k, v in old.get("chunks", {}).items() if (out_dir / v).exists() and int(k) in mine}
             elif overwrite:
                 _clear(out_dir)
             else:
@@ -347,8 +358,10 @@ def run_sweep(
             "n_chunks": n_chunks, "sampler": sampler, "seed": int(seed), "outputs": ev.outputs,
             "parameter_names": space.column_names, "devices": [str(d) for d in ev.devices],
             "chunks": {str(k): v for k, v in sorted(done.items())}, "complete": False,
+            "process": [k_proc, n_proc],
         }
         atomic_write_text(mpath, json.dumps(manifest, indent=1) + "\n", overwrite=True)
+        mname = mpath.name
 
     res_all = {k: np.empty((n,) + ev.output_shapes[k]) for k in ev.outputs}
     bad_all = np.zeros(n, bool)
@@ -361,13 +374,14 @@ def run_sweep(
         bad_all[a:a + bad.size], x_all[a:a + bad.size] = bad, x
 
     n_resumed = sum(min(chunk, n - i * chunk) for i in done)
-    bar = _bar(n, progress, name, initial=n_resumed)
+    n_mine = sum(min(chunk, n - i * chunk) for i in mine)
+    bar = _bar(n_mine, progress, name, initial=n_resumed)
     t_first = None
     ran = 0
     cases_after_first = 0
     t_after_first = 0.0
     try:
-        for i in range(n_chunks):
+        for i in mine:
             if i in done:
                 continue
             t0 = time.perf_counter()
@@ -379,7 +393,7 @@ def run_sweep(
             if out_dir is not None:
                 _write_chunk(out_dir / _chunk_name(i), a, res, bad, x)
                 manifest["chunks"][str(i)] = _chunk_name(i)
-                atomic_write_text(out_dir / MANIFEST, json.dumps(manifest, indent=1) + "\n", overwrite=True)
+                atomic_write_text(out_dir / mname, json.dumps(manifest, indent=1) + "\n", overwrite=True)
             dt = time.perf_counter() - t0
             if t_first is None:
                 t_first = dt
@@ -394,24 +408,62 @@ def run_sweep(
     finally:
         bar.close()
     seconds = time.perf_counter() - t_start
-    n_run = n - n_resumed
+    n_run = n_mine - n_resumed
+    case_index = None
+    if n_proc > 1:
+        case_index = np.concatenate([np.arange(i * chunk, min(n, (i + 1) * chunk)) for i in mine]) if mine else np.zeros(0, int)
+        res_all = {k: v[case_index] for k, v in res_all.items()}
+        bad_all, x_all = bad_all[case_index], x_all[case_index]
     # Steady-state rate (first chunk includes compilation) when there is more than one chunk.
     rate = cases_after_first / t_after_first if t_after_first > 0 else (n_run / seconds if n_run else float("nan"))
     result = SweepResult(
-        outputs=res_all, failed=bad_all, parameters=x_all, parameter_names=space.column_names, n=int(n),
+        outputs=res_all, failed=bad_all, parameters=x_all, parameter_names=space.column_names, n=int(bad_all.size),
         seconds=seconds, cases_per_second=float(rate), peak_memory_mb=peak_memory_mb(), chunks_run=ran,
         chunks_resumed=len(done),
         meta={"scenario": name, "sampler": sampler, "seed": int(seed), "chunk_size": chunk,
-              "devices": len(ev.devices), "first_chunk_seconds": t_first, "fingerprint": fingerprint},
+              "devices": len(ev.devices), "first_chunk_seconds": t_first, "fingerprint": fingerprint,
+              "process": [k_proc, n_proc], "case_index": None if case_index is None else case_index.tolist()},
     )
     if out_dir is not None:
         manifest["complete"] = True
         manifest["failed"] = result.n_failed
-        atomic_write_text(out_dir / MANIFEST, json.dumps(manifest, indent=1) + "\n", overwrite=True)
+        atomic_write_text(out_dir / mname, json.dumps(manifest, indent=1) + "\n", overwrite=True)
     if result.n_failed and warn_failed:
         first = result.failed_cases(3)
         warnings.warn(
-            f"{result.n_failed} of {n} cases failed (solver/contact flag or non-finite output); they are "
+            f"{result.n_failed} of {result.n} cases failed (solver/contact flag or non-finite output); they are "
             f"excluded from the statistics. First: {first}", RuntimeWarning, stacklevel=2,
         )
     return result
+
+
+def load_sweep(out_dir) -> SweepResult:
+    """The whole sweep from a folder written by :func:`run_sweep` (one or several processes).
+
+    Raises ``ValueError`` naming the missing chunks if it is not complete.
+    """
+    out_dir = Path(out_dir)
+    manifests = sorted(out_dir.glob("manifest*.json"))
+    if not manifests:
+        raise FileNotFoundError(f"{out_dir}: no manifest.json (not a sweep folder)")
+    infos = [json.loads(m.read_text()) for m in manifests]
+    prints = {m.get("fingerprint") for m in infos}
+    if len(prints) != 1:
+        raise ValueError(f"{out_dir}: manifests of different sweeps ({len(prints)} fingerprints)")
+    info = infos[0]
+    n, chunk, outputs = info["n"], info["chunk_size"], info["outputs"]
+    files = {}
+    for m in infos:
+        files.update({int(k): v for k, v in m["chunks"].items()})
+    missing = [i for i in range(info["n_chunks"]) if i not in files or not (out_dir / files[i]).exists()]
+    if missing:
+        raise ValueError(f"{out_dir}: sweep incomplete, missing chunks {missing[:20]}{' ...' if len(missing) > 20 else ''}")
+    parts = [_read_chunk(out_dir / files[i], outputs) for i in range(info["n_chunks"])]
+    res = {k: np.concatenate([p[0][k] for p in parts]) for k in outputs}
+    bad = np.concatenate([p[1] for p in parts])
+    x = np.concatenate([p[2] for p in parts])
+    if bad.size != n:
+        raise ValueError(f"{out_dir}: chunks hold {bad.size} cases, the manifest says {n}")
+    return SweepResult(res, bad, x, info["parameter_names"], n, float("nan"), float("nan"), peak_memory_mb(), 0,
+                       info["n_chunks"], meta={"scenario": info["scenario"], "sampler": info["sampler"],
+                                               "seed": info["seed"], "chunk_size": chunk, "fingerprint": info["fingerprint"]})

@@ -182,9 +182,12 @@ class FreeScenario(eqx.Module):
 # ---------------------------------------------------------------------------
 # Scenarios of the other models (drop: issue 6, gust: issue 7), adapted to the sweep form.
 
-DROP_SWEEP_SETTINGS = dict(duration=0.2, dt=1e-3, save_every=10)
-"""Coarse drop settings for sweeps: 200 steps of 1 ms.  On the synthetic gear the peak tire force
-differs from the default dt = 50 us by 0.05 % (cases A, B, C), far below the input scatter."""
+DROP_SWEEP_SETTINGS = dict(duration=0.15, dt=1e-3, save_every=10)
+"""Coarse drop settings for peak-load sweeps: 150 steps of 1 ms from touchdown.  On the synthetic
+gear the peak tire force differs from the default dt = 50 us by 0.05 % (cases A, B, C), far below
+the input scatter; the horizon covers the compression phase (the peak tire force of 512 LHS cases
+of A and B with 3-10 % mass/height/tire/frequency scatter equals that of a 0.2 s horizon exactly),
+not the rebound -- use longer settings for rebound or energy outputs."""
 
 
 def drop_scenario(model=None, case="A", settings=None, tire=None):
@@ -213,3 +216,30 @@ def drop_scenario(model=None, case="A", settings=None, tire=None):
         return _drop.drop_peak_outputs(params["rig"], params["case"], settings)
 
     return drop, {"rig": rig, "case": case}
+
+
+def gust_scenario(wing=None, gradient_length_m=30.0, amplitude=1.0, speed_m_s=25.0, setup=None):
+    """(scenario_fn, base) for the 1-cosine gust encounter of ``rom._gust.gust_peak_outputs`` (issue 7).
+
+    base = {"wing": ModalROM, "case": GustCase}: sample e.g. "case.gradient_length_m",
+    "case.speed_m_s", "case.amplitude", "wing.omega", "wing.zeta".  ``wing`` defaults to the
+    synthetic stand-in wing (``rom.aero.standin_wing_rom``); ``failed`` = not converged.
+    """
+    try:
+        from .. import _gust
+    except ImportError as exc:  # the gust model is another issue's; say so plainly
+        raise ValueError(f"the gust scenario needs rom._gust (issue 7), which is not importable: {exc}") from None
+    if wing is None:
+        from ..aero._wing_standin import standin_wing_rom
+
+        wing = standin_wing_rom()
+    setup = _gust.GustSetup() if setup is None else setup
+    case = _gust.GustCase(jnp.asarray(float(gradient_length_m)), jnp.asarray(float(amplitude)),
+                          jnp.asarray(float(speed_m_s)))
+
+    def gust(params):
+        out = dict(_gust.gust_peak_outputs(params["wing"], params["case"], setup))
+        out["failed"] = ~jnp.asarray(out.pop("converged"), bool)
+        return out
+
+    return gust, {"wing": wing, "case": case}

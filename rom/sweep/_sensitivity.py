@@ -93,7 +93,9 @@ def statistic_gradient(scenario_fn, base, distributions: dict, n: int, output: s
     s0 = s1 = s2 = 0.0
     G1 = G2 = None
     bar = _bar(n, progress, f"grad {output}")
+    chunk_seconds = []
     for a in range(0, n, chunk):
+        tc = time.perf_counter()
         b = min(n, a + chunk)
         u = units.rows(a, b)
         if b - a < chunk:
@@ -103,6 +105,8 @@ def statistic_gradient(scenario_fn, base, distributions: dict, n: int, output: s
         s0, s1, s2 = s0 + float(c0), s1 + float(c1), s2 + float(c2)
         G1 = g1 if G1 is None else jax.tree.map(jnp.add, G1, g1)
         G2 = g2 if G2 is None else jax.tree.map(jnp.add, G2, g2)
+        jax.block_until_ready(G2)
+        chunk_seconds.append(time.perf_counter() - tc)
         bar.update(b - a)
     bar.close()
     n_ok = int(round(s0))
@@ -127,6 +131,8 @@ def statistic_gradient(scenario_fn, base, distributions: dict, n: int, output: s
         "n_ok": n_ok,
         "failed": n - n_ok,
         "seconds": time.perf_counter() - t0,
+        "chunk_size": chunk,
+        "chunk_seconds": chunk_seconds,  # the first includes compilation
     }
 
 
@@ -227,8 +233,11 @@ def sobol_indices(scenario_fn, base, distributions: dict, n: int, output: str, c
 
 
 def tornado(scenario_fn, base, distributions: dict, output: str, low: float = 0.05, high: float = 0.95,
-            devices=None) -> dict:
-    """One-at-a-time output swings, each distribution key at its ``low``/``high`` quantile."""
+            devices=None, chunk_size: Optional[int] = None) -> dict:
+    """One-at-a-time output swings, each distribution key at its ``low``/``high`` quantile.
+
+    ``chunk_size`` (default: the 2k + 1 rows) equal to an earlier sweep's reuses its compiled batch.
+    """
     if not 0 < low < high < 1:
         raise ValueError(f"need 0 < low < high < 1 (quantiles), got low={low}, high={high}")
     space = ParameterSpace(base, distributions)
@@ -239,8 +248,8 @@ def tornado(scenario_fn, base, distributions: dict, output: str, low: float = 0.
             r = np.full(space.dim, 0.5)
             r[a:b] = q
             rows.append(r)
-    ev = CaseEvaluator(scenario_fn, space, [output], len(rows), devices)
-    res, bad, _ = ev(np.asarray(rows))
+    ev = CaseEvaluator(scenario_fn, space, [output], chunk_size or len(rows), devices)
+    res, bad, _ = ev.evaluate(np.asarray(rows))
     y = res[output]
     bars = []
     for j, (name, _) in enumerate(groups):

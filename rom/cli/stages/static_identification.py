@@ -57,7 +57,8 @@ def landing_gear_stand_in(n_modes: int = 4):
 
     f_hz = np.asarray(rom.seed_data("landing_gear")["modal_test"]["frequency_hz"][:4], float)
     omega = 2 * np.pi * f_hz
-    share = np.array([0.95, 0.01, 0.0, 0.04])
+    share = np.array([0.95, 0.01, 0.0, 0.04])[:n_modes]
+    share = np.pad(share / share.sum(), (0, 4 - n_modes))  # the kept modes carry the whole compliance
     phi_z = -np.sqrt(share * _small_load_compliance("landing_gear")) * omega  # downward wheel motion
     phi_y = np.array([0.15, 1.0, 0.7, 0.1]) * np.abs(phi_z[0])
     phi = np.stack([phi_z, phi_y])[:, :n_modes]
@@ -72,7 +73,16 @@ def _cantilever_mode(beta, xi):
 
 
 def wing_load_distribution() -> dict:
-    """STAND-IN share of the total load on each of the six areas (Fig. 9 of seed 001): proportional to chord."""
+    """Share of the total load on each of the six areas (Fig. 9 of seed 001; not published, so a STAND-IN).
+
+    The virtual wing article's ``rom.articles.WING_LOAD_FRACTIONS`` when available (so the table and the
+    article's own static test share one distribution), else proportional to the local chord."""
+    try:
+        from rom.articles import WING_LOAD_FRACTIONS
+
+        return {d: float(f) for d, f in zip(WING_AREAS, WING_LOAD_FRACTIONS)}
+    except ImportError:
+        pass
     xi = (np.arange(6) + 0.5) / 6
     chord = 0.600 + (0.270 - 0.600) * xi
     share = chord / chord.sum()
@@ -174,34 +184,67 @@ def _linear_models(ctx):
     return gear, wing, notes
 
 
-def fit_published(model, test, regularisation=1e-6):
-    """Output-error fits of a published table: all modes (regularised) and mode 1 alone; warnings collected."""
+def fit_published(model, test, quick=False, regularisation=1e-6):
+    """Fits of a published table; warnings collected, not emitted.
+
+    Delivered ROM: the papers' general form (output error) with all modes.
+    The full run adds the conservative (potential) form -- it cannot inject
+    energy in long simulations but, with the virtual articles' modes, fits
+    the tables less well -- the papers' direct form and mode 1 alone.
+    """
     import identification
 
+    fits = {}
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
-        full = identification.fit_static_output_error(model, test, regularisation=regularisation)
-        one = identification.fit_static_output_error(model, test, modes=[0])
-        direct = identification.fit_static_direct(model, test, regularisation=regularisation)
-    return full, one, direct, [str(w.message) for w in caught]
+        # quick (CI) runs stop Levenberg-Marquardt earlier; the last steps only polish the fit
+        fits["general"] = identification.fit_static_output_error(model, test, regularisation=regularisation,
+                                                                 max_steps=60 if quick else 200)
+        if not quick:
+            fits["conservative"] = identification.fit_static_output_error(model, test, regularisation=regularisation,
+                                                                          conservative=True)
+            fits["direct"] = identification.fit_static_direct(model, test, regularisation=regularisation)
+            fits["mode1"] = identification.fit_static_output_error(model, test, modes=[0])
+    return fits, [str(w.message) for w in caught]
 
 
-def _recovery_check(ctx, art, model, dofs, load_dofs, scale):
-    """Fit the article's own virtual static test (several load directions) and report the error."""
+def _best_linear_rms(test) -> float:
+    """RMS of the best straight line through the origin (the 'linear' baseline of the issue's numbers)."""
+    f = test.load_axis()
+    x = test.displacement_matrix()[:, 0]
+    c = float(f @ x / (f @ f))
+    return float(np.sqrt(np.mean((c * f - x) ** 2)))
+
+
+def _recovery_check(ctx, art, model, dofs, load_scales):
+    """Fit the article's own virtual static test and report the max relative displacement error.
+
+    Several load directions: each DOF in ``load_scales`` (N) is ramped from
+    zero to +scale and to -scale separately (monotonic ramps, so the
+    full-order solver continues along one branch)."""
     import identification
 
-    amps = np.linspace(-1.0, 1.0, 7 if ctx.quick else 9)
-    amps = amps[amps != 0] * scale
-    loads = {d: [] for d in load_dofs}
-    for d in load_dofs:
-        for dd in load_dofs:
-            loads[dd].append(amps if dd == d else np.zeros_like(amps))
-    loads = {d: np.concatenate(v) for d, v in loads.items()}
-    y = art.static_test(loads)
-    test = identification.StaticTest(loads, {d: y[d] for d in dofs}, label="virtual article static test (synthetic)")
+    n = 3 if ctx.quick else 5
+    frac = np.arange(1, n + 1) / n
+    loads = {d: [] for d in load_scales}
+    disp = {d: [] for d in dofs}
+    for d, scale in load_scales.items():
+        for sign in (1.0, -1.0):
+            ramp = {dd: (sign * scale * frac if dd == d else np.zeros(n)) for dd in load_scales}
+            y = art.static_test(ramp)
+            for dd in load_scales:
+                loads[dd].append(ramp[dd])
+            for dd in dofs:
+                disp[dd].append(y[dd])
+    test = identification.StaticTest({d: np.concatenate(v) for d, v in loads.items()},
+                                     {d: np.concatenate(v) for d, v in disp.items()},
+                                     label="virtual article static test (synthetic)")
+    # modes the loads and sensors do not see (e.g. the gear's out-of-plane modes) carry only undetermined terms
+    phi = np.abs(np.asarray(model.phi)[[model.dof_index(d) for d in set(dofs) | set(load_scales)]])
+    seen = [int(r) for r in np.flatnonzero(phi.max(0) > 1e-6 * phi.max())]
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
-        fit = identification.fit_static_output_error(model, test, regularisation=1e-8)
+        fit = identification.fit_static_output_error(model, test, modes=seen, regularisation=1e-10)
     meas = test.displacement_matrix()
     rel = float(np.max(np.abs(fit.predicted - meas)) / np.max(np.abs(meas)))
     return fit, rel
@@ -220,55 +263,76 @@ def run(ctx):
     }
     out, lines = {}, []
     for name, (lin, test, dof, key) in cases.items():
-        full, one, direct, caught = fit_published(lin, test)
-        ctx.log(f"{name}: RMS {full.rms * 1e3:.3f} mm ({full.model.n_modes} modes), mode 1 alone "
-                f"{one.rms * 1e3:.3f} mm, direct {direct.rms * 1e3:.3f} mm, linear {full.rms_linear * 1e3:.3f} mm")
-        model = full.model.with_meta(label=f"{name} nonlinear ROM identified from {test.label}; linear part: "
+        fits, caught = fit_published(lin, test, quick=ctx.quick)
+        main = fits["general"]
+        ctx.log(f"{name}: RMS {main.rms * 1e3:.3f} mm ({main.model.n_modes} modes, general form), linear ROM "
+                f"{main.rms_linear * 1e3:.3f} mm" + "".join(f", {k} {f.rms * 1e3:.3f} mm" for k, f in fits.items()
+                                                         if k != "general"))
+        model = main.model.with_meta(label=f"{name} nonlinear ROM identified from {test.label}; linear part: "
                                            f"{notes[name]}")
         ctx.artifacts[key] = model
         rom.save_model(ctx.out / f"{name}_nonlinear_rom.json", model, overwrite=True)
+        if "conservative" in fits:
+            ctx.artifacts[key + "_conservative"] = fits["conservative"].model
+            rom.save_model(ctx.out / f"{name}_nonlinear_rom_conservative.json", fits["conservative"].model,
+                           overwrite=True)
+        extra = {f"{k} (RMS {f.rms * 1e3:.2f} mm)": f for k, f in fits.items() if k in ("conservative", "mode1")}
         fig = identification.plot_static_fit(
-            full, dof=dof, extra={f"mode 1 only (RMS {one.rms * 1e3:.2f} mm)": one},
+            main, dof=dof, extra=extra,
             title=f"{name.replace('_', ' ')}: {test.label}\nlinear part: {notes[name]}")
         rom.save_figure(fig, ctx.out / f"{name}_static_fit.png", overwrite=True)
         plt.close(fig)
-        idf = full.identifiability
+        idf = main.identifiability
+        best_line = _best_linear_rms(test)
         out[name] = {
-            "static_rms_mm": full.rms * 1e3,
-            "static_rms_mm_mode1_only": one.rms * 1e3,
-            "static_rms_mm_direct": direct.rms * 1e3,
-            "static_rms_mm_linear_rom": full.rms_linear * 1e3,
+            "static_rms_mm": main.rms * 1e3,
+            "static_rms_mm_linear_rom": main.rms_linear * 1e3,
+            "static_rms_mm_best_line": best_line * 1e3,
             "static_rms_target_mm": TARGET_MM[name],
+            "static_parameterisation": "general (papers'), all modes",
             "static_identifiability": {"rank": idf["rank"], "n_params": idf["n_params"],
                                        "n_data": idf["n_data"], "condition_number": idf["condition_number"]},
             "static_linear_source": notes[name],
         }
+        for k in ("conservative", "direct", "mode1"):
+            if k in fits:
+                out[name][f"static_rms_mm_{k}"] = fits[k].rms * 1e3
+        cells = " | ".join(f"{fits[k].rms * 1e3:.3f}" if k in fits else "-" for k in ("conservative", "direct", "mode1"))
         lines.append(
-            f"| {name} | {full.model.n_modes} | {full.rms * 1e3:.3f} | {one.rms * 1e3:.3f} | {direct.rms * 1e3:.3f} | "
-            f"{full.rms_linear * 1e3:.2f} | <= {TARGET_MM[name]} (paper-like linear {PUBLISHED_LINEAR_MM[name]}) | "
+            f"| {name} | {main.model.n_modes} | {main.rms * 1e3:.3f} | {cells} | {main.rms_linear * 1e3:.2f} | "
+            f"{best_line * 1e3:.2f} | <= {TARGET_MM[name]} (paper-like linear {PUBLISHED_LINEAR_MM[name]}) | "
             f"{idf['rank']} of {idf['n_params']} |"
         )
         if caught:
-            ctx.log(f"{name}: {len(caught)} identifiability warning(s), first: {caught[0][:160]}")
+            ctx.log(f"{name}: {len(caught)} identifiability/solver warning(s), first: {caught[0][:160]}")
     recovery = []
     gear_art = _article(ctx, "landing_gear_article", "landing_gear_article")
-    if gear_art is not None and notes["landing_gear"].startswith("exact"):
+    if gear_art is not None and ctx.quick:
+        recovery.append("recovery check on the landing-gear article's virtual static test: full run only")
+    elif gear_art is not None:
         try:
-            fit, rel = _recovery_check(ctx, gear_art, gear_lin, list(GEAR_DOFS), list(GEAR_DOFS), 1000.0)
+            fit, rel = _recovery_check(ctx, gear_art, gear_art.modal_rom(4, list(GEAR_DOFS)), list(GEAR_DOFS),
+                                       {"wheel:z": 1000.0, "wheel:y": 300.0})
             out["landing_gear"]["static_recovery_rel_error"] = rel
-            recovery.append(f"landing-gear article, loads +-1 kN along wheel:z and wheel:y: max relative "
-                            f"displacement error {100 * rel:.3g} % (target < 1 %)")
+            recovery.append(f"landing-gear article (synthetic), ramps to +-1 kN along wheel:z and +-300 N along "
+                            f"wheel:y, modes {[m + 1 for m in fit.model.meta['identification']['static']['modes']]} "
+                            f"({fit.model.n_modes} of 4; the others have no wheel motion), general form: max relative "
+                            f"displacement error {100 * rel:.3g} % (target < 1 %); linear ROM RMS "
+                            f"{fit.rms_linear * 1e3:.3g} mm, identified {fit.rms * 1e3:.3g} mm")
         except Exception as exc:  # noqa: BLE001 - reported, the stage goes on
             recovery.append(f"landing-gear article recovery check failed: {type(exc).__name__}: {exc}")
     ctx.report.append(
         "\n## Static identification (seed 000 Table 2, seed 001 Table 3)\n\n"
         "Output-error fit (implicit-differentiated Newton equilibria, Levenberg-Marquardt) of the quadratic and "
-        "cubic modal stiffness to the published tables; linear part fixed from the modal stage. One measured "
+        "cubic modal stiffness to the published tables; linear part fixed from the modal stage. The delivered "
+        "ROM uses the papers' general form; the potential (energy-conserving) form, the papers' direct form "
+        "(q = phi^+ x) and mode 1 alone are shown beside it (full run only). One measured "
         "point and one load direction determine only a few coefficient combinations (rank column); a small prior "
         "toward zero fixes the rest. Linear sources: "
         + "; ".join(f"{k}: {v}" for k, v in notes.items()) + ".\n\n"
-        "| structure | modes | RMS [mm] | mode 1 only [mm] | direct form [mm] | linear ROM [mm] | target | rank |\n"
-        "|---|---|---|---|---|---|---|---|\n" + "\n".join(lines) + "\n"
+        "| structure | modes | RMS, general form [mm] | potential form [mm] | direct form [mm] | mode 1 only [mm] | "
+        "linear ROM [mm] | best straight line [mm] | target | rank |\n"
+        "|---|---|---|---|---|---|---|---|---|---|\n" + "\n".join(lines) + "\n"
         + ("".join(f"\n- {r}" for r in recovery) + "\n" if recovery else "")
     )
     return out

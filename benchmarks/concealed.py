@@ -1,0 +1,183 @@
+"""Concealed-effect benchmark for the discrepancy diagnosis (issue 8).
+
+Synthetic stand-in recordings: random modal structures (1-4 modes, one more
+DOF than modes), a truth = the given linear model + ONE extra force law (each
+reserved name, at a random DOF, random size) or nothing (controls), noise
+0.5-2 %, stepped-amplitude + broadband training recordings and a held-out
+stepped recording.  The diagnosis is not told which.  Reported: confusion
+matrix, top-1 share, located DOF, parameter errors, validation NRMSE
+before/after, and the share of false alarms on the controls.
+
+Peer: the SINDy-style proposal alone (sparse regression of the Masri-Caughey
+restoring force at the DOF it locates), i.e. an equation-error verdict without
+refitting through the simulation -- run in the same process on the same cases.
+
+    python benchmarks/concealed.py [--quick] [--cases-per-law N] [--controls N]
+
+Writes benchmarks/results/concealed.json (or concealed_quick.json with --quick).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import platform
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+import identification  # noqa: E402
+from identification import _diagnosis_views as views  # noqa: E402
+import rom  # noqa: E402
+
+LAWS = identification.FITTED_LAWS
+
+
+def peer_sindy(case):
+    """Equation-error verdict: restoring force at the DOF with the largest explained share -> SINDy."""
+    t0 = time.perf_counter()
+    rec = case["train"][0]
+    model = case["model"]
+    y = np.column_stack([rec.outputs[d] for d in model.dofs])
+    rf = views.restoring_force(model, y, rec.force_matrix(model.dofs), rec.dt)
+    dof = max(rf, key=lambda d: rf[d]["explained"])
+    prop = views.sindy_proposal(rf[dof])
+    # the peer's own significance rule: restoring-force RMS above 3x that implied by the noise floor
+    name = prop[0][0] if prop else "none"
+    return name, dof, time.perf_counter() - t0
+
+
+def speed_check(args):
+    """A 60 000-sample recording (3 modes, 4 DOFs) against the whole library; target < 300 s on 2 cores."""
+    case = identification.concealed_case(77, "coulomb_friction", n_modes=3, n_samples=60000, single=True)
+    print(f"speed check: {case['train'][0].t.size} samples, {case['model'].n_dofs} DOFs, "
+          f"{case['n_modes']} modes, {len(LAWS)} laws; concealed coulomb_friction at {case['dof']}", flush=True)
+    t0 = time.perf_counter()
+    diag = identification.diagnose(case["train"], case["validation"], case["model"], synthetic=True)
+    secs = time.perf_counter() - t0
+    print(f"named {diag.named}; {secs:.1f} s (target < 300 s)")
+    out = {"benchmark": "concealed-speed", "data": "synthetic stand-in recording",
+           "samples": int(case["train"][0].t.size), "seconds": secs, "target_seconds": 300, "named": diag.named,
+           "expected": "coulomb_friction", "timings": diag.timings, "ratios": {},
+           "load_average": os.getloadavg(),
+           "machine": {"platform": platform.platform(), "cpu_count": os.cpu_count()}}
+    path = Path(__file__).parent / "results" / "concealed_speed.json"
+    rom.atomic_write_text(path, json.dumps(out, indent=1) + "\n", overwrite=True)
+    print(f"wrote {path}")
+    return 0
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--quick", action="store_true", help="one case per law + 2 controls, 2-mode systems, short records")
+    ap.add_argument("--cases-per-law", type=int, default=None)
+    ap.add_argument("--controls", type=int, default=None)
+    ap.add_argument("--samples", type=int, default=None)
+    ap.add_argument("--out", default=None)
+    ap.add_argument("--speed", action="store_true",
+                    help="only the speed check: one 60 000-sample recording against the whole library")
+    args = ap.parse_args(argv)
+    if args.speed:
+        return speed_check(args)
+    per_law = args.cases_per_law or (1 if args.quick else 2)
+    n_controls = args.controls if args.controls is not None else (2 if args.quick else 6)
+    n_samples = args.samples or (3000 if args.quick else 4000)
+    cases = []
+    seed = 1000
+    for law in LAWS:
+        for _ in range(per_law):
+            cases.append((law, seed))
+            seed += 1
+    for _ in range(n_controls):
+        cases.append(("none", seed))
+        seed += 1
+    rows = []
+    t_all = time.perf_counter()
+    for i, (law, s) in enumerate(cases, 1):
+        case = identification.concealed_case(s, law, n_modes=2 if args.quick else None, n_samples=n_samples)
+        t0 = time.perf_counter()
+        try:
+            diag = identification.diagnose(case["train"], case["validation"], case["model"], progress=None,
+                                           synthetic=True)
+            err = None
+        except Exception as exc:  # a failing case is reported, the sweep goes on
+            diag, err = None, f"{type(exc).__name__}: {exc}"
+        ours_s = time.perf_counter() - t0
+        peer_name, peer_dof, peer_s = peer_sindy(case)
+        row = {"law": law, "seed": s, "n_modes": case["n_modes"], "n_dofs": case["model"].n_dofs,
+               "noise": case["noise"], "dof": case["dof"], "truth": case["parameters"], "seconds": ours_s,
+               "peer_named": peer_name, "peer_dof": peer_dof, "peer_seconds": peer_s, "error": err}
+        if diag is not None:
+            top = diag.missing_physics[0] if diag.missing_physics else None
+            row.update(named=diag.named, named_dof=top.dof if top else None,
+                       parameters=top.parameters if top else {},
+                       nrmse_before=diag.baseline_fit.nrmse_validation, nrmse_after=diag.augmented_fit.nrmse_validation,
+                       noise_floor=diag.noise_floor)
+            if top and top.name == law and law != "none":
+                row["parameter_rel_error"] = {k: abs(top.parameters[k] - v) / abs(v) for k, v in case["parameters"].items()}
+        else:
+            row.update(named="error", named_dof=None, parameters={}, nrmse_before=None, nrmse_after=None)
+        rows.append(row)
+        ok = "ok " if row["named"] == law else "MISS"
+        print(f"[{i:2d}/{len(cases)}] {ok} truth {law:<20s} at {case['dof']!s:<7s} -> {row['named']:<20s} "
+              f"at {row['named_dof']!s:<7s} NRMSE {row['nrmse_before'] or float('nan'):.3g} -> "
+              f"{row['nrmse_after'] or float('nan'):.3g}  ({ours_s:.1f} s; peer says {peer_name})", flush=True)
+    total = time.perf_counter() - t_all
+
+    names = list(LAWS) + ["none"]
+    confusion = {t: {p: 0 for p in names + ["error"]} for t in names}
+    for r in rows:
+        confusion[r["law"]][r["named"] if r["named"] in names else "error"] += 1
+    effect = [r for r in rows if r["law"] != "none"]
+    controls = [r for r in rows if r["law"] == "none"]
+    right = [r for r in effect if r["named"] == r["law"]]
+    dof_cases = [r for r in right if r["n_modes"] >= 2]
+    halved = [r for r in effect if r["nrmse_after"] is not None and r["nrmse_after"] <= 0.5 * r["nrmse_before"]]
+    peer_right = [r for r in effect if r["peer_named"] == r["law"]]
+    par_err = [e for r in right for e in r.get("parameter_rel_error", {}).values()]
+    ours_time = float(np.mean([r["seconds"] for r in rows]))
+    peer_time = float(np.mean([r["peer_seconds"] for r in rows]))
+    summary = {
+        "top1_share": len(right) / max(1, len(effect)),
+        "target_top1_share": 0.9,
+        "located_dof_share": (sum(r["named_dof"] == r["dof"] for r in dof_cases) / len(dof_cases)) if dof_cases else None,
+        "halved_share": len(halved) / max(1, len(effect)),
+        "false_alarms": sum(r["named"] != "none" for r in controls),
+        "n_controls": len(controls),
+        "median_parameter_rel_error": float(np.median(par_err)) if par_err else None,
+        "peer_sindy_top1_share": len(peer_right) / max(1, len(effect)),
+        "median_nrmse_before": float(np.median([r["nrmse_before"] for r in effect if r["nrmse_before"] is not None])),
+        "median_nrmse_after": float(np.median([r["nrmse_after"] for r in effect if r["nrmse_after"] is not None])),
+    }
+    print("\nconfusion matrix (rows: truth, columns: named)")
+    short = {n: n.split("_")[0][:6] + ("_" + n.split("_")[1][:3] if "_" in n else "") for n in names}
+    print(" " * 22 + " ".join(f"{short[n]:>10s}" for n in names))
+    for t in names:
+        print(f"{t:<22s}" + " ".join(f"{confusion[t][p]:>10d}" for p in names))
+    for k, v in summary.items():
+        print(f"{k:<30s} {v}")
+    print(f"total {total:.1f} s")
+    out = {
+        "benchmark": "concealed",
+        "data": "synthetic stand-in recordings (random modal structures with one concealed effect)",
+        "quick": bool(args.quick),
+        "ratios": {"sindy_equation_error": peer_time / ours_time},
+        "summary": summary,
+        "confusion": confusion,
+        "cases": rows,
+        "seconds_total": total,
+        "machine": {"platform": platform.platform(), "cpu_count": os.cpu_count(), "python": platform.python_version()},
+    }
+    path = Path(args.out) if args.out else Path(__file__).parent / "results" / ("concealed_quick.json" if args.quick else "concealed.json")
+    rom.atomic_write_text(path, json.dumps(out, indent=1, default=float) + "\n", overwrite=True)
+    print(f"wrote {path}")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,110 @@
+"""Figures of the flight and gust studies in the layout of seed 001, Figs. 16-22 (STAND-IN data).
+
+``plot_flight_state``: altitude, pitch angle, angle of attack (Figs. 16-18);
+``plot_wing_loads``: wing lift, drag, pitch moment and wingtip vertical
+response (Figs. 19-22), each for several variants (nonlinear / linear wing
+ROM, rigid wing) overlaid; ``plot_gust_envelope``: peak root bending moment,
+wingtip deflection and load factor against gust gradient length.
+Titles say that aircraft, tables and wing are stand-ins.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+STANDIN = "stand-in UAV, aero tables and wing ROM (synthetic)"
+
+
+def _fig(n):
+    import matplotlib
+
+    matplotlib.use("Agg", force=False)
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(n, 1, figsize=(9, 2.3 * n), sharex=True)
+    return fig, np.atleast_1d(axes)
+
+
+def _landed_mask(res):
+    t = np.asarray(res.t)
+    td = np.asarray(res.touchdown)
+    end = td[0] if bool(np.asarray(res.landed)) else t[-1]
+    return t <= end + 1e-9
+
+
+def plot_flight_state(results: dict):
+    """Figs. 16-18: altitude, pitch, angle of attack vs time for each variant."""
+    fig, ax = _fig(3)
+    for label, res in results.items():
+        m = _landed_mask(res)
+        t = np.asarray(res.t)[m]
+        rb = np.asarray(res.rb)[m]
+        ax[0].plot(t, rb[:, 1], label=label, lw=1)
+        ax[1].plot(t, np.degrees(rb[:, 4]), lw=1)
+        ax[2].plot(t, np.degrees(np.asarray(res.alpha)[m]), lw=1)
+    ax[0].set_ylabel("altitude (m)")
+    ax[1].set_ylabel("pitch angle (deg)")
+    ax[2].set_ylabel("angle of attack (deg)")
+    ax[2].set_xlabel("time (s)")
+    ax[0].legend(loc="upper right", fontsize=8)
+    ax[0].set_title(f"Mission (cf. seed 001 Figs. 16-18) -- {STANDIN}", fontsize=9)
+    for a in ax:
+        a.grid(alpha=0.3)
+    fig.tight_layout()
+    return fig
+
+
+def plot_wing_loads(results: dict):
+    """Figs. 19-22: lift, drag, pitch moment of the (half-)wing and wingtip vertical displacement."""
+    fig, ax = _fig(4)
+    for label, res in results.items():
+        m = _landed_mask(res)
+        t = np.asarray(res.t)[m]
+        ax[0].plot(t, np.asarray(res.wing_lift)[m], label=label, lw=0.8)
+        ax[1].plot(t, np.asarray(res.wing_drag)[m], lw=0.8)
+        ax[2].plot(t, np.asarray(res.wing_moment)[m], lw=0.8)
+        ax[3].plot(t, 1e3 * np.asarray(res.tip_z)[m], lw=0.8)
+    ax[0].axhline(800.0, color="k", ls=":", lw=0.8)
+    ax[0].text(0.01, 0.9, "800 N: onset of nonlinear deformation (seed)", transform=ax[0].transAxes, fontsize=7)
+    ax[0].set_ylabel("wing lift (N)")
+    ax[1].set_ylabel("wing drag (N)")
+    ax[2].set_ylabel("pitch moment (N m)")
+    ax[3].set_ylabel("wingtip z (mm)")
+    ax[3].set_xlabel("time (s)")
+    ax[0].legend(loc="upper right", fontsize=8)
+    ax[0].set_title(f"Composite wing in flight (cf. seed 001 Figs. 19-22) -- {STANDIN}", fontsize=9)
+    for a in ax:
+        a.grid(alpha=0.3)
+    fig.tight_layout()
+    return fig
+
+
+def plot_gust_envelope(sweep: dict):
+    """Peak root moment, tip deflection and load factor vs gradient length, per speed (largest amplitude solid)."""
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(1, 3, figsize=(13, 3.8))
+    L = np.asarray(sweep["gradient_length_m"])
+    A = np.asarray(sweep["amplitude"])
+    V = np.asarray(sweep["speed_m_s"])
+    amps = np.unique(A)
+    for j, v in enumerate(np.unique(V)):
+        color = f"C{j}"
+        for a in amps:
+            m = (V == v) & (A == a)
+            order = np.argsort(L[m])
+            style = "-" if a == amps.max() else ":"
+            lab = f"{v:.0f} m/s" if a == amps.max() else None
+            ax[0].plot(L[m][order], np.asarray(sweep["max_root_moment_nm"])[m][order], style, color=color, label=lab)
+            ax[1].plot(L[m][order], 1e3 * np.asarray(sweep["max_tip_deflection_m"])[m][order], style, color=color)
+            ax[2].plot(L[m][order], np.asarray(sweep["max_load_factor"])[m][order], style, color=color)
+    ax[0].set_ylabel("peak root bending moment (N m)")
+    ax[1].set_ylabel("peak wingtip deflection (mm)")
+    ax[2].set_ylabel("peak load factor")
+    for a in ax:
+        a.set_xlabel("gust gradient H (m)")
+        a.grid(alpha=0.3)
+    ax[0].legend(fontsize=8, title=f"solid: amplitude {amps.max():g} x U_ds", title_fontsize=7)
+    fig.suptitle(f"1-cosine gust envelope (CS-25.341 form), level flight -- {STANDIN}", fontsize=9)
+    fig.tight_layout()
+    return fig

@@ -1,0 +1,54 @@
+"""``python -m rom diagnose``: locate a model-recording mismatch, name the missing physics, repair the model."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+HELP = ("diagnose where a model and recordings differ, which physics is missing (named, with parameters), "
+        "and write the repaired model")
+
+
+def add_arguments(p):
+    p.add_argument("--model", default=None, help="modal-rom/1 JSON (omit: a linear baseline is identified from the recordings)")
+    p.add_argument("--recording", action="append", required=True, help="training recording CSV (repeatable)")
+    p.add_argument("--validate", action="append", default=[], help="held-out recording CSV (repeatable)")
+    p.add_argument("--out", required=True, help="output folder: diagnosis.json, report.md, figures, augmented.json")
+    p.add_argument("--laws", nargs="*", default=None, help="candidate laws (default: the whole library)")
+    p.add_argument("--synthetic", action="store_true", help="label outputs as synthetic stand-in data")
+    p.add_argument("--overwrite", action="store_true", help="replace existing output files")
+
+
+FILES = ("diagnosis.json", "report.md", "augmented.json", "residual.png", "residual_spectrum.png",
+         "restoring_force.png", "before_after.png")
+
+
+def run(args) -> int:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    import identification
+    import rom
+
+    out = Path(args.out)
+    for name in FILES:
+        rom._files.check_writable(out / name, args.overwrite)
+    model = rom.load_model(args.model) if args.model else None
+    recs = [rom.read_recording(p) for p in args.recording]
+    val = [rom.read_recording(p) for p in args.validate]
+    synthetic = args.synthetic or any("synthetic" in c.lower() for r in recs + val for c in r.comments)
+    kw = {} if args.laws is None else {"laws": tuple(args.laws)}
+    diag = identification.diagnose(recs, val or None, model, synthetic=synthetic, **kw)
+    out.mkdir(parents=True, exist_ok=True)
+    rom.atomic_write_text(out / "diagnosis.json", json.dumps(diag.to_dict(), indent=1) + "\n", args.overwrite)
+    rom.atomic_write_text(out / "report.md", diag.report(), args.overwrite)
+    rom.save_augmented(out / "augmented.json", diag.augmented, overwrite=args.overwrite)
+    for name, fig in diag.plots().items():
+        rom.save_figure(fig, out / f"{name}.png", overwrite=args.overwrite)
+        plt.close(fig)
+    print(f"missing physics: {diag.named}" + (f" at {diag.missing_physics[0].dof}" if diag.missing_physics else ""))
+    print(f"validation NRMSE {diag.baseline_fit.nrmse_validation:.4g} -> {diag.augmented_fit.nrmse_validation:.4g}")
+    print(f"wrote {out}/diagnosis.json, report.md, augmented.json and figures")
+    return 0

@@ -1,0 +1,62 @@
+"""Stage: batched discrete 1-cosine gust encounters in level flight (CS-25.341 form; stand-in aircraft)."""
+
+from __future__ import annotations
+
+import numpy as np
+
+TITLE = "Gusts: 1-cosine encounters batched over gradient length, amplitude and speed (stand-in aircraft)"
+
+
+def run(ctx) -> dict:
+    from rom.cli import gust
+
+    wing = ctx.artifacts.get("wing_rom")
+    source = "identified wing ROM" if wing is not None else "stand-in wing ROM"
+    if wing is not None:
+        import rom
+
+        try:
+            rom.aero.check_wing_model(wing)
+        except ValueError as exc:
+            ctx.log(f"wing_rom artefact unusable ({exc}); using the stand-in")
+            wing, source = None, "stand-in wing ROM"
+    if ctx.quick:
+        lengths, amps, speeds, dt = np.linspace(9.0, 107.0, 4), (0.5, 1.0), (90.0, 130.0), 0.01
+    else:
+        lengths, amps, speeds, dt = gust.DEFAULT_LENGTHS, gust.DEFAULT_AMPLITUDES, gust.DEFAULT_SPEEDS, 0.005
+    res, summary = gust.sweep(wing, lengths, amps, speeds, dt=dt, log=ctx.log)
+    fallback = ""
+    if wing is not None and summary["failed_cases"]:
+        fallback = (f"With the identified wing ROM {len(summary['failed_cases'])} of {summary['cases']} cases failed "
+                    f"(coupling not converged: the wing diverges; see the flight stage). The numbers below are from "
+                    f"the stand-in wing ROM; the identified-ROM sweep is in gust_identified/.\n\n")
+        ctx.log("identified wing ROM failed in gusts; sweeping with the stand-in wing ROM for the summary")
+        gust.write_outputs(ctx.out / "gust_identified", res, summary, overwrite=True)
+        res, summary = gust.sweep(None, lengths, amps, speeds, dt=dt, log=ctx.log)
+        source = "stand-in wing ROM (fallback, see above)"
+    gust.write_outputs(ctx.out / "gust", res, summary, overwrite=True)
+    c = summary["critical_case"]
+    ctx.report.append(
+        f"\n## {TITLE}\n\n{fallback}"
+        f"Wing: {source}; gust U = U_ds/2 (1 - cos(pi s/H)), U_ds = U_ref F_g (H/107)^(1/6) (CS-25.341(a)), "
+        f"level flight at {summary['altitude_m']:.0f} m, stick fixed, step {summary['dt_s']} s"
+        f"{' (quick mode: 16 cases, coarser step)' if ctx.quick else ''}.\n\n"
+        "| quantity | value | target |\n|---|---|---|\n"
+        f"| cases in one vmap | {summary['cases']} | >= 256 (full run) |\n"
+        f"| failed cases | {len(summary['failed_cases'])} | 0 |\n"
+        f"| max root bending moment (N m) | {summary['max_root_moment_nm']:.0f} | - |\n"
+        f"| max tip deflection (mm) | {summary['max_tip_deflection_mm']:.1f} | - |\n"
+        f"| load factor range | {summary['min_load_factor']:.2f} .. {summary['max_load_factor']:.2f} | - |\n"
+        f"| max coupling iterations | {summary['max_coupling_iterations']} | converged |\n\n"
+        f"Critical case: H = {c['gradient_length_m']:.1f} m, {c['amplitude']:g} x U_ds "
+        f"({c['gust_velocity_m_s']:.1f} m/s TAS) at {c['speed_m_s']:.0f} m/s. Figure: gust/gust_envelope.png.\n"
+    )
+    return {"composite_wing": {"gust": {
+        "cases": summary["cases"],
+        "max_root_moment_nm": summary["max_root_moment_nm"],
+        "max_tip_deflection_mm": summary["max_tip_deflection_mm"],
+        "max_load_factor": summary["max_load_factor"],
+        "failed_cases": len(summary["failed_cases"]),
+        "wing": source,
+        "source": "stand-in",
+    }}}

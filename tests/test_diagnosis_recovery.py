@@ -1,0 +1,71 @@
+"""Each candidate law recovers its own parameters from its own synthetic data; `none` on clean linear data.
+
+All cases share array shapes, so the fit is compiled once for the module.
+"""
+
+import json
+
+import numpy as np
+import pytest
+
+import identification
+import rom
+
+N = 1600  # stepped training record; broadband train and stepped validation are N/2
+TOL = {"coulomb_friction": 0.1, "bilinear_stiffness": 0.1}
+
+
+def _case(law, seed=11, noise=0.005):
+    return identification.concealed_case(seed, law, n_modes=2, n_samples=N, noise=noise)
+
+
+# One law runs by default (the fit compiles once, ~10-20 s); every law with -m slow.
+LAW_PARAMS = [pytest.param(law, marks=() if law == "cubic_stiffness" else pytest.mark.slow)
+              for law in identification.FITTED_LAWS]
+
+
+@pytest.mark.parametrize("law", LAW_PARAMS)
+def test_law_recovers_its_parameters(law):
+    case = _case(law)
+    diag = identification.diagnose(case["train"], case["validation"], case["model"], laws=(law,), progress=None,
+                                   synthetic=True)
+    assert diag.named == law
+    top = diag.missing_physics[0]
+    assert top.dof == case["dof"]
+    for name, true in case["parameters"].items():
+        assert top.parameters[name] == pytest.approx(true, rel=TOL.get(law, 0.03)), name
+    assert diag.augmented_fit.nrmse_validation < 0.5 * diag.baseline_fit.nrmse_validation
+
+
+def test_none_on_clean_linear_data_and_cli(tmp_path):
+    case = _case("none", seed=12)
+    diag = identification.diagnose(case["train"], case["validation"], case["model"], progress=None, synthetic=True)
+    assert diag.named == "none"
+    assert diag.missing_physics == []
+    assert not diag.mismatch["significant"]
+    # the baseline is the truth: its misfit is the noise floor
+    assert diag.baseline_fit.nrmse_train == pytest.approx(diag.noise_floor, rel=0.15)
+
+    # same data through the CLI
+    paths = []
+    for i, rec in enumerate(case["train"] + case["validation"]):
+        paths.append(rom.write_recording(tmp_path / f"r{i}.csv", rec))
+    rom.save_model(tmp_path / "model.json", case["model"])
+    from rom.cli import main
+
+    out = tmp_path / "out"
+    rc = main(["diagnose", "--model", str(tmp_path / "model.json"), "--recording", str(paths[0]),
+               "--recording", str(paths[1]), "--validate", str(paths[2]), "--out", str(out)])
+    assert rc == 0
+    d = json.loads((out / "diagnosis.json").read_text())
+    assert d["format"] == "diagnosis/1"
+    for key in ("baseline", "noise_floor", "mismatch", "missing_physics", "augmented"):
+        assert key in d
+    assert set(d["mismatch"]) >= {"significant", "dof", "windows_s", "bands_hz", "amplitude_range", "summary"}
+    assert d["missing_physics"] == []
+    assert rom.load_augmented(out / "augmented.json").extra_forces == ()
+    assert (out / "report.md").read_text().count("synthetic") >= 1
+    for fig in ("residual.png", "residual_spectrum.png", "restoring_force.png", "before_after.png"):
+        assert (out / fig).stat().st_size > 1000
+    assert main(["diagnose", "--model", str(tmp_path / "model.json"), "--recording", str(paths[0]),
+                 "--validate", str(paths[2]), "--out", str(out)]) == 2  # exists, no --overwrite

@@ -1,0 +1,46 @@
+"""``python -m rom drop``: JSON results and figures, case files, overwrite protection."""
+
+import json
+import subprocess
+import sys
+
+import pytest
+
+import rom
+
+
+def _run(*args):
+    return subprocess.run([sys.executable, "-m", "rom", "drop", *args], capture_output=True, text=True, timeout=600)
+
+
+@pytest.mark.slow
+def test_cli_drop_writes_results_and_figures(tmp_path):
+    model = tmp_path / "gear.json"
+    rom.save_model(model, rom.synthetic_gear_rom())
+    cases = tmp_path / "cases.csv"
+    cases.write_text("name,mass_kg,height_m,attitude_deg\nlow,110,0.15,0\ntilted,120,0.2,8\n")
+    out = tmp_path / "out"
+    p = _run("--model", str(model), "--cases", str(cases), "--out", str(out), "--duration", "0.2", "--dt", "2e-4")
+    assert p.returncode == 0, p.stderr
+    data = json.loads((out / "drop_results.json").read_text())
+    assert set(data["cases"]) == {"low", "tilted"}
+    low = data["cases"]["low"]
+    assert low["succeeded"] and low["peak_tire_force_n"] > 110 * 9.80665
+    assert low["energy_balance_error_pct"] < 1.0
+    assert len(low["histories"]["t"]) == len(low["histories"]["tire_normal_force"]) > 10
+    assert any("validity" in w for w in data["warnings"])
+    for kind in ("mass", "tire", "energy"):
+        assert (out / f"drop_low_{kind}.png").stat().st_size > 1000
+    # Existing outputs are kept unless --overwrite.
+    p2 = _run("--model", str(model), "--case", "A", "--out", str(out), "--duration", "0.2", "--dt", "2e-4")
+    assert p2.returncode != 0 and "exists" in p2.stderr
+
+
+def test_cli_drop_rejects_unknown_case_columns(tmp_path):
+    model = tmp_path / "gear.json"
+    rom.save_model(model, rom.synthetic_gear_rom())
+    cases = tmp_path / "cases.csv"
+    cases.write_text("name,mass_kg,height_m,aoa\nX,110,0.15,0\n")
+    p = _run("--model", str(model), "--cases", str(cases), "--out", str(tmp_path / "o"))
+    assert p.returncode != 0
+    assert "unknown column" in p.stderr and "aoa" in p.stderr
