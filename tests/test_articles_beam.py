@@ -65,12 +65,14 @@ def test_large_deflection_cantilever_matches_elastica(load, vertical, horizontal
 
 
 @pytest.mark.slow
-def test_mesh_convergence_of_frequencies_and_static_tip():
-    errs, tips = [], []
+def test_mesh_convergence_of_bending_frequencies():
+    errs = []
     for n in (2, 4, 8):
         model = cantilever(n)
-        f = np.sort(np.asarray(_modes(model, 12)[0]))
-        f_soft = f[[0, 2]] / (2 * np.pi)  # modes 1 and 3 are the soft-plane bending modes 1, 2 here
+        omega, phi = (np.asarray(a) for a in _modes(model, 12))
+        shapes = phi.reshape(-1, 6, 12)
+        z_fraction = (shapes[:, 2] ** 2).sum(0) / (shapes[:, :3] ** 2).sum((0, 1))
+        f_soft = np.sort(omega[z_fraction > 0.9]) / (2 * np.pi)  # bending modes in the soft (z) plane
         errs.append(abs(f_soft[1] / (EB[1] ** 2 / (2 * np.pi)) - 1))
     assert errs[0] > errs[1] > errs[2]
     assert errs[2] < 2e-3

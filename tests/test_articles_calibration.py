@@ -18,7 +18,7 @@ def _build(params, n=4):
     return BeamModel(jnp.asarray(nodes), jnp.asarray(frames), s, jnp.zeros(n + 1), jnp.zeros((n + 1, 3)))
 
 
-def _problem(true, start):
+def _problem(true, start, dummy_targets=False):
     names = ("EI", "m", "beta")
     pattern = np.zeros(24)
     pattern[-4] = -1.0
@@ -28,7 +28,7 @@ def _problem(true, start):
                                target_frequencies_hz=jnp.ones(2), static_loads_n=loads,
                                target_static_mm=jnp.zeros(4), static_pattern=jnp.asarray(pattern),
                                static_dof=20, static_sign=-1.0)
-    f, d, _ = probe.predict(probe.theta0)
+    f, d, _ = (jnp.ones(2), jnp.ones(4), None) if dummy_targets else probe.predict(probe.theta0)
     return CalibrationProblem(name="probe", parameter_names=names, build=_build,
                               theta0=jnp.log(jnp.array([start[k] for k in names])), target_frequencies_hz=f,
                               static_loads_n=loads, target_static_mm=d, static_pattern=jnp.asarray(pattern),
@@ -49,7 +49,7 @@ def test_calibration_recovers_known_parameters():
 
 
 def test_calibration_bad_start_raises():
-    problem = _problem({"EI": 2.0, "m": 0.7, "beta": 3.0}, {"EI": 2.0, "m": 0.7, "beta": 3.0})
+    problem = _problem({"EI": 2.0, "m": 0.7, "beta": 3.0}, {"EI": 2.0, "m": 0.7, "beta": 3.0}, dummy_targets=True)
     with pytest.raises(ValueError, match="theta0"):
         identification.calibrate_article(problem, theta0=np.zeros(2))
     with pytest.raises(ValueError, match="method"):

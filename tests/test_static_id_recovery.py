@@ -108,3 +108,11 @@ def test_modes_subset_and_terms(case):
         identification.fit_static_direct(model.linear(), test, modes=[5])
     with pytest.raises(ValueError, match="terms"):
         identification.fit_static_direct(model.linear(), test, terms=("quartic",))
+
+
+@pytest.mark.slow
+def test_optimistix_levenberg_marquardt_gives_the_same_fit(case):
+    model, a, b, forces, test = case
+    fit = identification.fit_static_output_error(model.linear(), test, optimizer="optimistix")
+    assert fit.solver["result"] == "successful" and fit.solver["optimizer"] == "optimistix"
+    assert _rel(fit.model.quadratic, a) < 1e-6 and _rel(fit.model.cubic, b) < 1e-6
