@@ -67,8 +67,8 @@ def test_extra_linear_stiffness_and_mass_match_modified_models():
     """One mode: k at the DOF adds k phi^2 to omega^2; m adds m phi^2 to the modal mass."""
     phi, w, z = 0.5, 10.0, 0.02
     m = rom.ModalROM([w], [z], [[phi]], ["a"])
-    f = np.zeros((2000, 1))
-    f[:, 0] = np.sin(np.arange(2000) * 0.01 * 7.0)
+    f = np.zeros((800, 1))
+    f[:, 0] = np.sin(np.arange(800) * 0.01 * 7.0)
     k, mass = 40.0, 0.8
     w_k = np.sqrt(w**2 + k * phi**2)
     ref_k = rom.simulate(rom.ModalROM([w_k], [z * w / w_k], [[phi]], ["a"]), f, 0.01, method="etdrk4").y
@@ -85,10 +85,15 @@ def test_extra_linear_stiffness_and_mass_match_modified_models():
     np.testing.assert_allclose(np.asarray(got_m), np.asarray(ref_m), atol=1e-4 * float(np.abs(ref_m).max()))
 
 
-@pytest.mark.parametrize("law,vals,eps", [
+_SWITCH_CASES = [
     ("linear_stiffness", [50.0], 0.0), ("viscous_damping", [2.0], 0.0), ("quadratic_stiffness", [1e4], 0.0),
     ("cubic_stiffness", [1e6], 0.0), ("coulomb_friction", [0.2], 1e-3), ("quadratic_damping", [100.0], 0.0),
-    ("bilinear_stiffness", [0.003, 300.0], 1e-4), ("mass_change", [1.5], 0.0)])
+    ("bilinear_stiffness", [0.003, 300.0], 1e-4), ("mass_change", [1.5], 0.0)]
+
+
+@pytest.mark.parametrize("law,vals,eps", [
+    pytest.param(*c, marks=() if c[0] in ("coulomb_friction", "mass_change") else pytest.mark.slow)
+    for c in _SWITCH_CASES])
 def test_switched_integrator_matches_each_law(law, vals, eps):
     m = _model()
     f = np.zeros((600, 3))

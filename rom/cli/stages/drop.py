@@ -57,6 +57,22 @@ def run(ctx) -> dict:
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
         res = rom.drop_test(model, cases, settings=settings)
+        failed = [n for n in cases if not np.isfinite(drop_summary(res[n], cases[n])["peak_tire_force_n"])]
+        if failed and article is not None:
+            # The static test reaches 1 kN; the drops load the gear several times harder, where a
+            # ROM fitted to Table 2 alone can leave its range and diverge (reported, not hidden).
+            from rom._drop_full import article_drop_rom
+
+            ctx.log(f"drop: the {source} failed in case(s) {failed} (outside its 1 kN static-test range); "
+                    "falling back to the drop-range ROM of the virtual article")
+            ctx.report.append(
+                f"\n*Drop*: the {source} diverged in case(s) {', '.join(failed)} -- the drop loads are "
+                "several times the 1 kN of Table 2, outside the range it was identified on; the results "
+                "below use the drop-range ROM of the virtual article (synthetic stand-in) instead.\n")
+            model = article_drop_rom(article, nonlinear=not ctx.quick, use_step=False)
+            model = model.with_meta(**participation_from_article(article, model))
+            source = f"ROM of the virtual article ({model.meta.get('kind', 'modes')}; synthetic stand-in; fallback)"
+            res = rom.drop_test(model, cases, settings=settings)
     notes = sorted({str(w.message) for w in caught})
     for n in notes:
         ctx.log(f"drop: {n[:300]}")
