@@ -2,8 +2,9 @@
 
 Each notebook is executed with nbclient in a temporary working directory and
 prints one ``NOTEBOOK_RESULT {json}`` line at its end; the assertions check
-its physics, not just that it ran.  Marked slow: each takes ~1-2 minutes on
-the 2-core CI machine (the diagnosis fit and the coupled drop model compile).
+its physics, not just that it ran.  Not marked slow so that CI (``pytest -q``)
+runs them: ~40 s (sweep) and ~70 s (diagnosis) on the loaded 2-core machine,
+mostly XLA compilation of the diagnosis fit and of the coupled drop model.
 """
 
 import json
@@ -40,7 +41,6 @@ def _execute(name, tmp_path, monkeypatch):
     return json.loads(lines[-1][len(MARKER):]), images
 
 
-@pytest.mark.slow
 def test_discrepancy_diagnosis_notebook_names_the_concealed_effect(tmp_path, monkeypatch):
     before = {p.name for p in NOTEBOOKS.parent.iterdir()}
     res, images = _execute("03_discrepancy_diagnosis.ipynb", tmp_path, monkeypatch)
@@ -53,13 +53,14 @@ def test_discrepancy_diagnosis_notebook_names_the_concealed_effect(tmp_path, mon
     assert {p.name for p in NOTEBOOKS.parent.iterdir()} == before  # nothing written into the repo
 
 
-@pytest.mark.slow
 def test_uncertainty_sweep_notebook_statistics_are_sane(tmp_path, monkeypatch):
     before = {p.name for p in NOTEBOOKS.parent.iterdir()}
     res, images = _execute("04_uncertainty_sweep.ipynb", tmp_path, monkeypatch)
     s = res["sdof_stand_in"]
     assert s["cases"] >= 1000 and s["failed"] == 0
     assert s["p99_peak_load_n"] > s["mean_peak_load_n"] > 0
+    # small, nearly linear scatter: the mean peak load stays within 2 % of the nominal case's
+    assert abs(s["mean_peak_load_n"] / s["nominal_peak_load_n"] - 1) < 0.02
     assert 0.0 < s["exceedance_1p1_nominal"] < 0.5
     # the release height drives the impact velocity: it must rank first by Sobol total index and tornado
     assert s["top_sobol_total"] == "height" == s["tornado_top"]
