@@ -16,10 +16,7 @@ STANDIN = "stand-in UAV, aero tables and wing ROM (synthetic)"
 
 
 def _fig(n):
-    import matplotlib
-
-    matplotlib.use("Agg", force=False)
-    import matplotlib.pyplot as plt
+    import matplotlib.pyplot as plt  # the caller's backend (inline in notebooks, Agg headless)
 
     fig, axes = plt.subplots(n, 1, figsize=(9, 2.3 * n), sharex=True)
     return fig, np.atleast_1d(axes)

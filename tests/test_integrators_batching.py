@@ -5,6 +5,7 @@ import subprocess
 import sys
 import textwrap
 
+import jax
 import jax.numpy as jnp
 import numpy as np
 
@@ -64,7 +65,12 @@ def test_batch_native_cases_on_trailing_axis_equal_single_runs():
     for solver in (itg.CacciolaMuscolino(), itg.ETDRK4()):
         sol = itg.integrate(rom.ROMTerm(batched), solver, loads=loads, q0=q0, dt_save=5e-4, substeps=2)
         assert sol.q.shape == (120, l, b) and sol.converged.shape == (120, b)
+
+        @jax.jit
+        def single(scale, lds, q):
+            mi = eqx.tree_at(lambda x: x.cubic, m, m.cubic * scale)
+            return itg.integrate(rom.ROMTerm(mi), solver, loads=lds, q0=q, dt_save=5e-4, substeps=2).q
+
         for i in range(b):
-            mi = eqx.tree_at(lambda x: x.cubic, m, m.cubic * scales[i])
-            one = itg.integrate(rom.ROMTerm(mi), solver, loads=loads[..., i], q0=q0[:, i], dt_save=5e-4, substeps=2)
-            np.testing.assert_allclose(np.asarray(sol.q[..., i]), np.asarray(one.q), rtol=1e-11, atol=1e-17)
+            one = single(scales[i], loads[..., i], q0[:, i])
+            np.testing.assert_allclose(np.asarray(sol.q[..., i]), np.asarray(one), rtol=1e-11, atol=1e-17)

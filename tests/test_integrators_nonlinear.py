@@ -90,10 +90,12 @@ def test_vmap_equals_python_loop():
 
     scales = jnp.linspace(0.5, 1.5, 5)
     batched = jax.jit(jax.vmap(run))(forces, scales)
+    single = jax.jit(run)  # one compilation for the whole loop
     for i in range(5):
-        np.testing.assert_allclose(np.asarray(batched[i]), np.asarray(run(forces[i], scales[i])), rtol=1e-12, atol=1e-18)
+        np.testing.assert_allclose(np.asarray(batched[i]), np.asarray(single(forces[i], scales[i])), rtol=1e-12, atol=1e-18)
     sharded = rom.simulate_many(model, forces, 1e-4, substeps=2).y
-    looped = np.stack([np.asarray(rom.simulate(model, forces[i], 1e-4, substeps=2).y) for i in range(5)])
+    one = jax.jit(lambda f: rom.simulate(model, f, 1e-4, substeps=2).y)
+    looped = np.stack([np.asarray(one(forces[i])) for i in range(5)])
     np.testing.assert_allclose(np.asarray(sharded), looped, rtol=1e-12, atol=1e-18)
 
 
