@@ -483,33 +483,6 @@ class DropResult(eqx.Module):
         return self.result == itg.RESULTS.successful
 
 
-def _solve_small(a, b):
-    """Solve a x = b for a small dense a by unrolled Gaussian elimination without pivoting.
-
-    The coupled step matrix is close to the (positive-definite) mass matrix [[1, L/M], [L, A]],
-    so no pivoting is needed; unrolled, the solve vectorises over a batch, where LAPACK's
-    per-matrix calls dominate the step cost on CPU.  A singular matrix gives inf/NaN, which
-    the step reports as a failure.
-    """
-    n = a.shape[-1]
-    a = [[a[i, j] for j in range(n)] for i in range(n)]
-    b = [b[i] for i in range(n)]
-    for k in range(n):
-        inv = 1.0 / a[k][k]
-        for i in range(k + 1, n):
-            f = a[i][k] * inv
-            for j in range(k + 1, n):
-                a[i][j] = a[i][j] - f * a[k][j]
-            b[i] = b[i] - f * b[k]
-    x = [None] * n
-    for i in reversed(range(n)):
-        acc = b[i]
-        for j in range(i + 1, n):
-            acc = acc - a[i][j] * x[j]
-        x[i] = acc / a[i][i]
-    return jnp.stack(x)
-
-
 def _system(rig: DropRig, case: DropCase, settings: DropSettings, lift_force: bool = True):
     """Constants P, the step equations (predict, contact, residual, jacobian) and the touchdown state."""
     dtype = rig.omega.dtype
@@ -622,7 +595,7 @@ def _scan_steps(rig: DropRig, case: DropCase, settings: DropSettings, record: bo
             y, it, _, _ = c
             r = residual(y, s_state, s_P)
             jac = jacobian(y, s_state, s_P)
-            dy = _solve_small(jac, r)
+            dy = itg.solve_small(jac, r)
             y = y - dy
             done = jnp.linalg.norm(dy) <= rtol * (jnp.linalg.norm(y) + s_P["g"])
             return y, it + 1, done, jac
@@ -635,7 +608,7 @@ def _scan_steps(rig: DropRig, case: DropCase, settings: DropSettings, record: bo
         # tolerance of y*, so its error in the derivative is of the order of the tolerance).
         jac = jax.lax.stop_gradient(jac)
         r_star = residual(y_star, state, P)
-        y = y_star - _solve_small(jac, r_star)
+        y = y_star - itg.solve_small(jac, r_star)
         res = jnp.linalg.norm(jax.lax.stop_gradient(r_star))
         return y, iters, conv & jnp.all(jnp.isfinite(y)), res
 
