@@ -98,10 +98,12 @@ T_OUT = np.arange(N_OUT) * DT_OUT
 
 # ------------------------------------------------------------------ ours
 def batched_model(model, cubic_factors):
-    """The model with one cubic coefficient set per case on a trailing axis."""
+    """The model with one cubic coefficient set per case on a trailing axis (a scalar factor: shared)."""
     import equinox as eqx
 
-    return eqx.tree_at(lambda m: m.cubic, model, model.cubic[..., None] * cubic_factors)
+    factors = jnp.asarray(cubic_factors)
+    return eqx.tree_at(lambda m: m.cubic, model, model.cubic * factors if factors.ndim == 0
+                       else model.cubic[..., None] * factors)
 
 
 def ours_response(model, solver, substeps, amps, cfs, dtype, checkpoint=False):
@@ -117,12 +119,17 @@ def ours_response(model, solver, substeps, amps, cfs, dtype, checkpoint=False):
     return jnp.einsum("tlb,l->tb", sol.q, phi)
 
 
-def ours_fn(model, solver, substeps, dtype):
+CHUNK = 256  # cases per pass on each device: per-case state and coefficients stay in cache
+
+
+def ours_fn(model, solver, substeps, dtype, per_case_cubic=True):
     def run(cases, shared):
         amps, cfs = cases
+        if not per_case_cubic:
+            cfs = jnp.ones((), dtype)
         return ours_response(model, solver, substeps, amps, cfs, dtype)
 
-    sharded = itg.shard_cases(run)
+    sharded = itg.shard_cases(run, chunk=CHUNK)
     return lambda params, _=None: sharded(params, None).T
 
 
@@ -236,14 +243,21 @@ def time_batches(fn, model, batches, cap_s=90.0):
 
 
 def flops_per_case_step(model, mean_iterations, method):
-    """Analytic flop estimate of one step for one case (documented formula)."""
+    """Analytic flop estimate of one step for one case (documented formula).
+
+    Cacciola-Muscolino: per Jacobian (one per Newton iteration) the fused
+    force-and-Jacobian contraction (quadratic Hessian times q, folded cubic
+    tensor times the m(m+1)/2 products) and one small solve; plus one force
+    from the monomials and one more solve for the differentiable update.
+    """
     l, m = model.n_modes, model.n_nonlinear
     linear = 14 * l
-    dense_eval = 2 * m**4 + 3 * m**3 + 6 * m**2  # fused force+Jacobian contraction
+    n_pairs = rom.n_quadratic(m)
+    dense_eval = 2 * m**3 + 2 * m * m * n_pairs + n_pairs + 4 * m * m  # force + Jacobian
     mono_eval = 2 * m * (rom.n_quadratic(m) + rom.n_cubic(m)) + 3 * rom.n_cubic(m)
     if method == "cacciola-muscolino":
         solve = (2 * m**3) // 3 + 2 * m**2
-        return linear + 3 * mono_eval + mean_iterations * (dense_eval + solve + 4 * m) + solve
+        return linear + mono_eval + mean_iterations * (dense_eval + solve + 4 * m) + solve + 2 * m * m
     return 2 * linear + 4 * mono_eval + 30 * l  # etdrk4: 4 force evaluations, 2 propagations
 
 
@@ -324,10 +338,47 @@ def run_workload(stiff: bool, batches, quick: bool):
                          times={b: {"seconds": found[1] * b, "extrapolated_from_cases": n_sc} for b in batches})
         results["methods"][label] = entry
 
+    cm_setting = results["methods"]["ours_cacciola_muscolino"].get("setting")
+    if cm_setting:
+        results["methods"]["ours_cacciola_muscolino"]["mean_newton_iterations"] = newton_iterations(model, cm_setting, 64)
+
+    # step throughput at the largest batch: cases differing in load only (one
+    # shared model), and in load and cubic coefficients (the workload above)
+    if not stiff and results["methods"]["ours_cacciola_muscolino"].get("setting"):
+        results["throughput"] = throughput(model, results, max(batches))
+
     # gradient cost: jax.grad of a scalar of the response w.r.t. all ROM coefficients
     setting = results["methods"]["ours_cacciola_muscolino"]["setting"] or cm_ladder[-1]
     results["grad_over_forward"] = grad_cost(model, setting, batch=64 if not quick else 16)
     return model, results
+
+
+def newton_iterations(model, substeps, batch):
+    """Mean Jacobian evaluations per step of our CM step on the benchmark cases."""
+    amps, cfs = case_params(batch)
+    m = batched_model(model, cfs)
+    phi = m.phi[0]
+    sol = itg.integrate(rom.ROMTerm(m), itg.CacciolaMuscolino(), load_fn=lambda t, a: phi[:, None] * (pulse(t) * amps)[None],
+                        n_save=N_OUT, dt_save=DT_OUT, substeps=substeps, throw=False, checkpoint=False)
+    # per save interval the maximum over its substeps: an upper bound of the per-step mean
+    return float(np.mean(np.asarray(sol.newton_iterations)[1:]))
+
+
+def throughput(model, results, batch):
+    out = {"batch": batch, "chunk": CHUNK, "dtype": "float64"}
+    for label, solver in (("cacciola_muscolino", itg.CacciolaMuscolino()), ("etdrk4", itg.ETDRK4())):
+        setting = results["methods"][f"ours_{label}"].get("setting")
+        if setting is None:
+            continue
+        steps = (N_OUT - 1) * setting
+        for kind, per_case in (("shared_model", False), ("per_case_cubic", True)):
+            fn = ours_fn(model, solver, setting, jnp.float64, per_case_cubic=per_case)
+            params = case_params(batch)
+            jax.block_until_ready(fn(params))
+            secs = best_time(lambda: jax.block_until_ready(fn(params)), repeats=2)
+            out[f"{label}_{kind}"] = {"seconds": secs, "case_steps_per_s": batch * steps / secs}
+            print(f"  throughput {label} {kind}: {batch * steps / secs / 1e6:.2f} M case-steps/s")
+    return out
 
 
 def grad_cost(model, substeps, batch):
@@ -375,7 +426,7 @@ def summarise(name, model, res, batches, peak):
     cm = res["methods"]["ours_cacciola_muscolino"]
     cm_steps = n_steps_out * cm["setting"] if cm.get("setting") else None
     cm_rate = bmax * cm_steps / cm["times"][bmax]["seconds"] if cm.get("times") else None
-    flops = flops_per_case_step(model, 2.0, "cacciola-muscolino")
+    flops = flops_per_case_step(model, cm.get("mean_newton_iterations", 1.0), "cacciola-muscolino")
     return {
         "best_ours": best_ours_label,
         "best_diffrax": d_label,
@@ -415,6 +466,10 @@ def main():
     }
     out["grad_over_forward"] = {k: out["workloads"][k]["grad_over_forward"]["ratio"] for k in ("stiff", "nonstiff")}
     out["case_steps_per_s"] = {k: summaries[k]["cm_case_steps_per_s"] for k in summaries}
+    tp = out["workloads"]["nonstiff"].get("throughput", {})
+    if "cacciola_muscolino_shared_model" in tp:
+        out["case_steps_per_s"]["nonstiff_shared_model"] = tp["cacciola_muscolino_shared_model"]["case_steps_per_s"]
+        out["case_steps_per_s"]["target_nonstiff"] = 10e6
     out["rows"] = all_rows
     print()
     print_table(all_rows, ["workload", "method", "setting", "error", "B", "seconds", "Mcase_steps_per_s"])

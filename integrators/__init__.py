@@ -24,7 +24,7 @@ _jax.config.update("jax_enable_x64", True)
 from ._host import host_device_count_hint  # noqa: E402
 from ._integrate import integrate  # noqa: E402
 from ._linalg import solve_small  # noqa: E402
-from ._parallel import shard_batch, shard_cases, sharded_vmap  # noqa: E402
+from ._parallel import in_chunks, shard_batch, shard_cases, sharded_vmap  # noqa: E402
 from ._results import RESULTS  # noqa: E402
 from ._solution import Solution  # noqa: E402
 from ._solver import AbstractModalSolver, CacciolaMuscolino, ETDRK4, StepStats  # noqa: E402
@@ -49,6 +49,7 @@ __all__ = [
     "host_device_count_hint",
     "integrate",
     "shard_batch",
+    "in_chunks",
     "shard_cases",
     "solve_small",
     "sharded_vmap",

@@ -119,7 +119,7 @@ def integrate(
     n_intervals = n_total - 1
 
     def substep(carry, i, t_start, p_start, p_end):
-        q, v = carry
+        q, v, state = carry
         if load_fn is None:
             def p_of_t(t):
                 frac = (t - t_start) / dt_save_arr
@@ -127,13 +127,13 @@ def integrate(
         else:
             def p_of_t(t):
                 return jnp.asarray(load_fn(t, args), dtype)
-        q1, v1, stats = solver.step_with_load(
-            term, coeffs, t_start + i.astype(dtype) * dt, dt, q, v, p_of_t, args
+        q1, v1, stats, state = solver.step_with_load(
+            term, coeffs, t_start + i.astype(dtype) * dt, dt, q, v, p_of_t, args, state
         )
-        return (q1, v1), stats
+        return (q1, v1, state), stats
 
     if checkpoint:
-        policy = jax.checkpoint_policies.save_only_these_names("newton_solution")
+        policy = jax.checkpoint_policies.save_only_these_names("newton_solution", "newton_jacobian")
         substep = jax.checkpoint(substep, policy=policy)
 
     def interval(carry, xs):
@@ -144,7 +144,7 @@ def integrate(
         )
         if progress:
             progress_callback(k, n_intervals)
-        q, v = carry
+        q, v, _ = carry
         ok = jnp.all(stats.converged, axis=0)
         finite = jnp.all(jnp.isfinite(q), axis=0) & jnp.all(jnp.isfinite(v), axis=0)
         out = (q, v, jnp.max(stats.iterations, axis=0), ok, jnp.max(stats.residual, axis=0), finite)
@@ -156,7 +156,8 @@ def integrate(
     else:
         empty = jnp.zeros((n_intervals, 0), dtype)
         xs = (ks, empty, empty)
-    _, (qs, vs, its, conv, res, finite) = jax.lax.scan(interval, (q0, v0), xs)
+    state0 = solver.init_state(term, t0, q0, args)
+    _, (qs, vs, its, conv, res, finite) = jax.lax.scan(interval, (q0, v0, state0), xs)
     qs = jnp.concatenate([q0[None], qs])
     vs = jnp.concatenate([v0[None], vs])
     its = jnp.concatenate([jnp.zeros((1,) + batch, its.dtype), its])

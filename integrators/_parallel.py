@@ -69,17 +69,52 @@ def sharded_vmap(fn, devices=None):
     return run
 
 
-def shard_cases(fn, devices=None):
+def _pad_last(tree, pad):
+    return jax.tree.map(lambda x: jnp.concatenate([x, jnp.repeat(x[..., -1:], pad, axis=-1)], axis=-1), tree)
+
+
+def in_chunks(fn, chunk: int):
+    """``fn(cases, shared)`` run on slices of at most ``chunk`` cases, one after another.
+
+    Cases on the last axis, as in :func:`shard_cases`.  A time-stepping loop
+    touches every case's state and coefficients each step; with a chunk whose
+    working set fits the CPU cache (a few hundred cases for small ROMs) the
+    whole run is faster than one pass over a large batch.  Results equal the
+    unchunked ones (each case is computed independently).
+    """
+    if not (isinstance(chunk, (int, np.integer)) and chunk >= 1):
+        raise ValueError(f"chunk must be a positive integer number of cases, got {chunk!r}")
+
+    def run(cases, shared=None):
+        n = {x.shape[-1] for x in jax.tree.leaves(cases)}.pop()
+        if n <= chunk:
+            return fn(cases, shared)
+        pad = (-n) % chunk
+        padded = _pad_last(cases, pad) if pad else cases
+        n_chunks = (n + pad) // chunk
+        stacked = jax.tree.map(lambda x: jnp.moveaxis(x.reshape(x.shape[:-1] + (n_chunks, chunk)), -2, 0), padded)
+        out = jax.lax.map(lambda c: fn(c, shared), stacked)
+        merged = jax.tree.map(lambda y: jnp.moveaxis(y, 0, -2).reshape(y.shape[1:-1] + (n_chunks * chunk,)), out)
+        return jax.tree.map(lambda y: y[..., :n], merged) if pad else merged
+
+    return run
+
+
+def shard_cases(fn, devices=None, chunk: int | None = None):
     """Return ``g(cases, shared)`` running a batch-native ``fn`` split over devices.
 
     ``fn(cases, shared)`` takes a pytree whose array leaves carry the cases on
     their LAST axis (the layout of batch-native :func:`integrators.integrate`)
     and returns a pytree of the same kind.  The case axis is padded to a
     multiple of the device count (copies of the last case) and trimmed again.
+    With ``chunk``, each device works through its cases ``chunk`` at a time
+    (:func:`in_chunks`).
     """
     mesh = _mesh(devices)
     n_dev = mesh.devices.size
     compiled = {}
+    if chunk is not None:
+        fn = in_chunks(fn, chunk)
 
     def spec(x):
         return P(*([None] * (x.ndim - 1) + ["batch"]))
@@ -107,7 +142,7 @@ def shard_cases(fn, devices=None):
         n = sizes.pop()
         pad = (-n) % n_dev
         if pad:
-            cases = jax.tree.map(lambda x: jnp.concatenate([x, jnp.repeat(x[..., -1:], pad, axis=-1)], axis=-1), cases)
+            cases = _pad_last(cases, pad)
         out = mapped_for(cases, shared)(cases, shared)
         return jax.tree.map(lambda x: x[..., :n], out) if pad else out
 

@@ -67,7 +67,7 @@ def monomial_jacobian(q, degree: int):
         others = jnp.ones(idx.shape[0], q.dtype)
         for c2 in range(degree):
             if c2 != c:
-                others = others * q[idx[:, c2]]
+                others = others * _rows(q, idx[:, c2])
         jac = jac + jnp.asarray(sel[c], q.dtype) * others[:, None]
     return jac
 
@@ -153,12 +153,21 @@ def _dot_modes(jac, q):
     return jnp.sum(jac * q[None], axis=1)
 
 
+def _rows(q, indices):
+    """q[indices] along the leading axis as stacked slices, not a gather.
+
+    Static slices transpose to pads (reverse mode stays elementwise), where a
+    gather would transpose to a scatter-add, which is slow on a CPU.
+    """
+    return jnp.stack([q[int(i)] for i in indices])
+
+
 def monomials_first(q, degree: int):
     """Monomials of degree ``degree`` along the leading (mode) axis: (n, *batch)."""
     idx = monomial_indices(q.shape[0], degree)
-    out = q[idx[:, 0]]
+    out = _rows(q, idx[:, 0])
     for c in range(1, degree):
-        out = out * q[idx[:, c]]
+        out = out * _rows(q, idx[:, c])
     return out
 
 
@@ -183,7 +192,7 @@ def monomial_jacobian_first(q, degree: int):
         others = jnp.ones((idx.shape[0],) + q.shape[1:], q.dtype)
         for c2 in range(degree):
             if c2 != c:
-                others = others * q[idx[:, c2]]
+                others = others * _rows(q, idx[:, c2])
         jac = jac + jnp.asarray(sel[c], q.dtype).reshape(sel[c].shape + extra) * others[:, None]
     return jac
 
@@ -231,18 +240,36 @@ def jacobian_tensors(a, b, l: int):
     return ja, jb
 
 
-def gamma_and_jacobian_dense(ja, jb, q):
-    """(gamma(q), d gamma/dq) for q (m, *batch) from :func:`jacobian_tensors`."""
+def pair_reduced_cubic(jb):
+    """Fold JB's symmetric last pair of axes onto the unique products q_k q_m (k <= m).
+
+    JB (m, m, m, m, *batch) -> (m, m, m(m+1)/2, *batch) so the cubic Jacobian is
+    one contraction with the m(m+1)/2 distinct quadratic monomials instead of
+    all m^2 products (about half the work, and half the data per case).
+    """
+    m = jb.shape[0]
+    pairs = monomial_indices(m, 2)
+    weight = np.where(pairs[:, 0] == pairs[:, 1], 1.0, 2.0)
+    folded = jb[:, :, pairs[:, 0], pairs[:, 1]]
+    return folded * jnp.asarray(weight, jb.dtype).reshape((1, 1, -1) + (1,) * (jb.ndim - 4))
+
+
+def gamma_and_jacobian_dense(ja, jb_pairs, q):
+    """(gamma(q), d gamma/dq) for q (m, *batch).
+
+    ``ja`` from :func:`jacobian_tensors`, ``jb_pairs`` its cubic tensor folded by
+    :func:`pair_reduced_cubic`.  Euler's theorem gives the force from the two
+    homogeneous Jacobians: gamma = (J_quad / 2 + J_cub / 3) q.
+    """
     m = q.shape[0]
     jac = jnp.zeros((m, m) + q.shape[1:], q.dtype)
-    force = jnp.zeros_like(q)
+    weighted = jnp.zeros((m, m) + q.shape[1:], q.dtype)
     if ja is not None:
         jq = _contract(ja, q, 3)
         jac = jac + jq
-        force = force + 0.5 * _dot_modes(jq, q)
-    if jb is not None:
-        qq = q[:, None] * q[None, :]
-        jc = _contract(jb, qq, 4, n_contract=2)
+        weighted = weighted + 0.5 * jq
+    if jb_pairs is not None:
+        jc = _contract(jb_pairs, monomials_first(q, 2), 3)
         jac = jac + jc
-        force = force + _dot_modes(jc, q) / 3.0
-    return force, jac
+        weighted = weighted + jc / 3.0
+    return _dot_modes(weighted, q), jac

@@ -31,7 +31,8 @@ class ROMTerm(itg.AbstractModalTerm):
     def __init__(self, model: ModalROM):
         self.model = model
         if not model.is_linear and model.n_nonlinear <= poly.DENSE_MAX_MODES:
-            self.ja, self.jb = model.jacobian_tensors()
+            self.ja, jb = model.jacobian_tensors()
+            self.jb = None if jb is None else poly.pair_reduced_cubic(jb)
         else:
             self.ja = self.jb = None
 

@@ -32,7 +32,9 @@ class AbstractModalSolver(eqx.Module):
     ``init`` builds the per-mode step coefficients once for a step size (they
     depend on omega, zeta and dt only).  ``step_with_load`` advances (q, v) from
     t0 to t0 + dt under a known modal load ``load_fn(t)``; ``step`` is the same
-    for a load linear between p0 (at t0) and p1 (at t0 + dt).
+    for a load linear between p0 (at t0) and p1 (at t0 + dt).  A solver may
+    carry a small ``state`` from step to step (``init_state``), e.g. the force
+    at the end of the step, which the next step would otherwise recompute.
     """
 
     order: ClassVar[int]
@@ -46,15 +48,19 @@ class AbstractModalSolver(eqx.Module):
         (0 for a single case); unbatched omega/zeta get singleton axes there.
         """
 
-    @abc.abstractmethod
-    def step_with_load(self, term: AbstractModalTerm, coeffs, t0, dt, q0, v0, load_fn, args):
-        """Return (q1, v1, StepStats)."""
+    def init_state(self, term: AbstractModalTerm, t0, q0, args) -> Any:
+        """What a step hands to the next (e.g. the force at its end point); None by default."""
+        return None
 
-    def step(self, term, coeffs, t0, dt, q0, v0, p0, p1, args):
+    @abc.abstractmethod
+    def step_with_load(self, term: AbstractModalTerm, coeffs, t0, dt, q0, v0, load_fn, args, state=None):
+        """Return (q1, v1, StepStats, state1); ``state`` is what ``init_state`` or the previous step gave."""
+
+    def step(self, term, coeffs, t0, dt, q0, v0, p0, p1, args, state=None):
         """One step under a load linear between p0 and p1."""
 
         def load_fn(t):
             frac = (t - t0) / dt
             return p0 + frac * (p1 - p0)
 
-        return self.step_with_load(term, coeffs, t0, dt, q0, v0, load_fn, args)
+        return self.step_with_load(term, coeffs, t0, dt, q0, v0, load_fn, args, state)

@@ -29,14 +29,25 @@ from ._base import AbstractModalSolver, StepStats, expand_modes
 class CacciolaMuscolino(AbstractModalSolver):
     """Transition-matrix step (seed eqs. 25-37); Newton on the implicit part.
 
-    Newton stops when ||dq||_2 <= atol + rtol ||q||_2 (eq. 37 on the update) or
-    after ``max_iterations``; the implicit-differentiation correction below is
-    one more Newton update, so the returned q1 is accurate to about rtol^2.  The returned q1 is differentiated implicitly
-    (one Newton correction with the converged Jacobian), never through the
-    iterations, so reverse mode stores nothing per iteration.
+    The implicit unknown q1 solves R(q) = q - b - g1 f(t1, q) = 0.  Newton
+    starts from the explicit predictor (the force frozen at t0) with the
+    Jacobian J there, and every update after the first is made with that J
+    (for the small g1 of a step, the simplified iteration contracts by
+    ~|g1 (J(q1) - J)| per update).  The step has converged when an update is
+    small, ||dq||_2 <= atol + rtol ||q||_2 (eq. 37 on the update); that update
+    is still applied.
+
+    Fast path: one Jacobian, one update, and one differentiable update whose
+    size is the convergence test -- one force-and-Jacobian and one force
+    evaluation per step, which is all a smooth response needs.  Cases that
+    fail the test continue with full Newton (``max_iterations`` Jacobians at
+    most), and only then.  The last update is differentiated implicitly
+    (-J^-1 dR/dparams, J held fixed), never through the iterations.  The force
+    at (t1, q1) follows from the last evaluation (f + J_f dq, exact to the
+    square of that small update) and is handed to the next step.
     """
 
-    rtol: float = 1e-10
+    rtol: float = 1e-8
     atol: float = 1e-14
     max_iterations: int = 20
 
@@ -58,17 +69,22 @@ class CacciolaMuscolino(AbstractModalSolver):
         g0 = cols[..., 0] - g1  # Gamma0 e2
         return theta, g0, g1
 
-    def step_with_load(self, term, coeffs, t0, dt, q0, v0, load_fn, args):
+    def init_state(self, term, t0, q0, args):
+        # The force at the start of the step; each step returns the one at its end.
+        return None if term.is_linear else term.force(t0, q0, args)
+
+    def step_with_load(self, term, coeffs, t0, dt, q0, v0, load_fn, args, state=None):
         theta, g0, g1 = coeffs
         t1 = t0 + dt
         p0, p1 = load_fn(t0), load_fn(t1)
-        n0 = p0 + term.force(t0, q0, args)
+        batch = q0.shape[1:]
+        f0 = None if term.is_linear else (term.force(t0, q0, args) if state is None else state)
+        n0 = p0 if f0 is None else p0 + f0
         base_q = theta[..., 0, 0] * q0 + theta[..., 0, 1] * v0 + g0[..., 0] * n0 + g1[..., 0] * p1
         base_v = theta[..., 1, 0] * q0 + theta[..., 1, 1] * v0 + g0[..., 1] * n0 + g1[..., 1] * p1
-        batch = q0.shape[1:]
         if term.is_linear:
             stats = StepStats(jnp.zeros(batch, jnp.int32), jnp.ones(batch, bool), jnp.zeros(batch, q0.dtype))
-            return base_q, base_v, stats
+            return base_q, base_v, stats, None
 
         # Only the modes the force acts on are implicit unknowns; the others are
         # already final in base_q (their force is zero by the term's contract).
@@ -77,53 +93,91 @@ class CacciolaMuscolino(AbstractModalSolver):
         n = idx.size
         eye = jnp.eye(n, dtype=q0.dtype).reshape((n, n) + (1,) * len(batch))
         g1q = g1[..., 0]
+        # A tolerance below the working precision could never be met (float32 runs).
+        rtol = max(self.rtol, 8 * float(jnp.finfo(q0.dtype).eps))
+
+        contiguous = sub is not None and np.array_equal(idx, np.arange(idx[0], idx[0] + n))
+        lo, hi = (int(idx[0]), int(idx[0]) + n) if contiguous else (0, 0)
+
+        def part(x):
+            # the implicit modes' rows; slices (not gathers) when they are contiguous
+            if sub is None:
+                return x
+            return x[lo:hi] if contiguous else x[idx]
 
         def full_q(q_sub, bq):
-            return q_sub if sub is None else bq.at[idx].set(q_sub)
+            if sub is None:
+                return q_sub
+            return jnp.concatenate([bq[:lo], q_sub, bq[hi:]]) if contiguous else bq.at[idx].set(q_sub)
 
-        def residual_and_jacobian(q_sub, bq, gq, trm):
+        def force(q_sub, bq, trm):
+            return part(trm.force(t1, full_q(q_sub, bq), args))
+
+        def force_and_jacobian(q_sub, bq, trm):
             f, j = trm.force_and_jacobian(t1, full_q(q_sub, bq), args)
-            if sub is not None:
-                f, j = f[idx], j[np.ix_(idx, idx)]
-            return q_sub - bq[idx] - gq[idx] * f, eye - gq[idx][:, None] * j
+            if sub is None:
+                return f, j
+            return part(f), (j[lo:hi, lo:hi] if contiguous else j[np.ix_(idx, idx)])
 
-        def residual(q_sub, bq, gq, trm):
-            return q_sub - bq[idx] - gq[idx] * trm.force(t1, full_q(q_sub, bq), args)[idx]
+        def newton_update(q_sub, bq, gq, f, j_force):
+            """(dq, R) with R(q) = q - b - g1 f(q), dR/dq = I - g1 J_f."""
+            r = q_sub - part(bq) - part(gq) * f
+            return solve_small(eye - part(gq)[:, None] * j_force, r), r
 
         def norm(x):
             return jnp.sqrt(jnp.sum(x * x, axis=0))
 
+        def small(dq, q):
+            return norm(dq) <= self.atol + rtol * norm(q)
+
+        def implicit_update(q_sub, j_force):
+            # Differentiable: derivative -J^-1 dR/dparams at fixed q_sub and J.
+            f = force(q_sub, base_q, term)
+            dq, r = newton_update(q_sub, base_q, g1q, f, j_force)
+            return q_sub - dq, f - jnp.sum(j_force * dq[None], axis=1), small(dq, q_sub - dq), r
+
         # Newton on frozen inputs: no derivative flows through the iterations.
         s_bq, s_gq, s_term = jax.lax.stop_gradient((base_q, g1q, term))
-        guess = (s_bq + s_gq * jax.lax.stop_gradient(n0 - p0))[idx]
-        # A tolerance below the working precision could never be met (float32 runs).
-        rtol = max(self.rtol, 8 * float(jnp.finfo(q0.dtype).eps))
+        guess = part(s_bq + s_gq * jax.lax.stop_gradient(f0))
+        f_g, j_g = force_and_jacobian(guess, s_bq, s_term)
+        # Reverse mode needs J again (transposed solve): keep it rather than re-evaluate it.
+        j_g = checkpoint_name(j_g, "newton_jacobian")
+        q_a = guess - newton_update(guess, s_bq, s_gq, f_g, j_g)[0]
+        q_a = checkpoint_name(q_a, "newton_solution")
+        q1_sub, f1_sub, converged, r = implicit_update(q_a, j_g)
 
-        def cond(carry):
-            _, _, it, done = carry
-            return jnp.any((it < self.max_iterations) & ~done)
+        def more_newton(_):
+            def cond(carry):
+                _, _, it, done = carry
+                return jnp.any((it < self.max_iterations) & ~done)
 
-        def body(carry):
-            q, j_prev, it, done = carry
-            r, j = residual_and_jacobian(q, s_bq, s_gq, s_term)
-            dq = solve_small(j, r)
-            active = (it < self.max_iterations) & ~done
-            # cases that have converged keep their iterate (as vmap would)
-            q = jnp.where(active, q - dq, q)
-            j = jnp.where(active, j, j_prev)
-            done = done | (active & (norm(dq) <= self.atol + rtol * norm(q)))
-            return q, j, it + active.astype(jnp.int32), done
+            def body(carry):
+                q, j_prev, it, done = carry
+                f, j = force_and_jacobian(q, s_bq, s_term)
+                dq, _ = newton_update(q, s_bq, s_gq, f, j)
+                active = (it < self.max_iterations) & ~done
+                q_new = q - dq
+                # converged cases keep their iterate and Jacobian (as vmap would)
+                return (jnp.where(active, q_new, q), jnp.where(active, j, j_prev), it + active,
+                        done | (active & small(dq, q_new)))
 
-        init = (guess, jnp.broadcast_to(eye, (n, n) + batch), jnp.zeros(batch, jnp.int32), jnp.zeros(batch, bool))
-        q_star, j_last, iterations, converged = jax.lax.while_loop(cond, body, init)
-        q_star = checkpoint_name(q_star, "newton_solution")
-        # Implicit function theorem: one Newton correction whose derivative is
-        # -J^-1 dR/dparams (J from the last iteration, within the tolerance of
-        # the converged one); at the solution it leaves the value unchanged.
-        j_star = jax.lax.stop_gradient(j_last)
-        r_star = residual(q_star, base_q, g1q, term)
-        q1 = full_q(q_star - solve_small(j_star, r_star), base_q)
-        res_norm = norm(jax.lax.stop_gradient(r_star))
+            start = jax.lax.stop_gradient(q1_sub)
+            q_star, j_star, its, done = jax.lax.while_loop(
+                cond, body, (start, j_g, jnp.ones(batch, jnp.int32), converged))
+            q_star = checkpoint_name(q_star, "newton_solution")
+            q_b, f_b, conv_b, r_b = implicit_update(q_star, jax.lax.stop_gradient(j_star))
+            pick = converged  # cases that were done keep the fast-path result bit for bit
+            return (jnp.where(pick, q1_sub, q_b), jnp.where(pick, f1_sub, f_b), its,
+                    done & (pick | conv_b), jnp.where(pick, r, r_b))
+
+        def fast(_):
+            return q1_sub, f1_sub, jnp.ones(batch, jnp.int32), converged, r
+
+        q1_sub, f1_sub, iterations, converged, r = jax.lax.cond(
+            jnp.all(converged), fast, more_newton, None)
+        q1 = full_q(q1_sub, base_q)
+        f1 = full_q(f1_sub, jnp.zeros_like(q0))
+        res_norm = norm(jax.lax.stop_gradient(r))
         converged = converged & jnp.all(jnp.isfinite(q1), axis=0)
-        v1 = base_v + g1[..., 1] * term.force(t1, q1, args)
-        return q1, v1, StepStats(iterations, converged, res_norm)
+        v1 = base_v + g1[..., 1] * f1
+        return q1, v1, StepStats(iterations, converged, res_norm), f1

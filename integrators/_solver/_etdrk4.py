@@ -35,7 +35,7 @@ class ETDRK4(AbstractModalSolver):
         b4 = 4.0 * phi3 - phi2
         return full, half, c_half, b1, b2, b4
 
-    def step_with_load(self, term, coeffs, t0, dt, q0, v0, load_fn, args):
+    def step_with_load(self, term, coeffs, t0, dt, q0, v0, load_fn, args, state=None):
         full, half, c_half, b1, b2, b4 = coeffs
         t_mid = t0 + 0.5 * dt
         p0, p_mid, p1 = load_fn(t0), load_fn(t_mid), load_fn(t0 + dt)
@@ -58,4 +58,4 @@ class ETDRK4(AbstractModalSolver):
         v1 = fv + b1[..., 1] * n_u + b2[..., 1] * n_ab + b4[..., 1] * n_c
         batch = q0.shape[1:]
         ok = jnp.all(jnp.isfinite(q1), axis=0)
-        return q1, v1, StepStats(jnp.zeros(batch, jnp.int32), ok, jnp.zeros(batch, q0.dtype))
+        return q1, v1, StepStats(jnp.zeros(batch, jnp.int32), ok, jnp.zeros(batch, q0.dtype)), None
