@@ -58,13 +58,24 @@ def speed_check(args):
     print(f"speed check: {case['train'][0].t.size} samples, {case['model'].n_dofs} DOFs, "
           f"{case['n_modes']} modes, {len(LAWS)} laws; concealed coulomb_friction at {case['dof']}", flush=True)
     t0 = time.perf_counter()
+    c0 = time.process_time()
     diag = identification.diagnose(case["train"], case["validation"], case["model"], synthetic=True)
     secs = time.perf_counter() - t0
-    print(f"named {diag.named}; {secs:.1f} s (target < 300 s)")
+    cpu = time.process_time() - c0
+    top = diag.missing_physics[0] if diag.missing_physics else None
+    print(f"named {diag.named}" + (f" at {top.dof} {top.parameters} (truth {case['dof']} {case['parameters']})"
+                                   if top else "") + f"; {secs:.1f} s wall, {cpu:.1f} s CPU (target < 300 s)")
     out = {"benchmark": "concealed-speed", "data": "synthetic stand-in recording",
-           "samples": int(case["train"][0].t.size), "seconds": secs, "target_seconds": 300, "named": diag.named,
-           "expected": "coulomb_friction", "timings": diag.timings, "ratios": {},
+           "samples": int(case["train"][0].t.size), "seconds": secs, "cpu_seconds": cpu, "target_seconds": 300,
+           "named": diag.named, "expected": "coulomb_friction", "named_dof": top.dof if top else None,
+           "expected_dof": case["dof"], "parameters": top.parameters if top else {},
+           "truth_parameters": case["parameters"],
+           "nrmse_validation_before": diag.baseline_fit.nrmse_validation,
+           "nrmse_validation_after": diag.augmented_fit.nrmse_validation,
+           "timings": diag.timings, "ratios": {},
            "load_average": os.getloadavg(),
+           "note": "wall and process CPU (user+sys of this process, all threads) for diagnose() alone; the "
+                   "machine is shared, so the CPU time is the better estimate of an idle-machine wall time",
            "machine": {"platform": platform.platform(), "cpu_count": os.cpu_count()}}
     path = Path(__file__).parent / "results" / "concealed_speed.json"
     rom.atomic_write_text(path, json.dumps(out, indent=1) + "\n", overwrite=True)
@@ -79,27 +90,52 @@ def main(argv=None):
     ap.add_argument("--controls", type=int, default=None)
     ap.add_argument("--samples", type=int, default=None)
     ap.add_argument("--out", default=None)
+    ap.add_argument("--spread-dofs", action="store_true",
+                    help="put the r-th case of each law at DOF number r + (law number) instead of a random DOF")
     ap.add_argument("--speed", action="store_true",
                     help="only the speed check: one 60 000-sample recording against the whole library")
+    ap.add_argument("--resummarise", metavar="JSON", default=None,
+                    help="recompute the summary of an existing results file from its cases (no diagnosis run)")
     args = ap.parse_args(argv)
     if args.speed:
         return speed_check(args)
+    if args.resummarise:
+        old = json.loads(Path(args.resummarise).read_text())
+        for k, v in old.get("settings", {}).items():
+            setattr(args, k, v)
+        args.quick, args.out = old.get("quick", False), args.resummarise
+        summary, _, path = _write(args, old["cases"], old.get("cases_planned", len(old["cases"])),
+                                  old["seconds_total"], final=old.get("complete", True))
+        for k, v in summary.items():
+            print(f"{k:<30s} {v}")
+        print(f"rewrote {path}")
+        return 0
     per_law = args.cases_per_law or (1 if args.quick else 2)
     n_controls = args.controls if args.controls is not None else (2 if args.quick else 6)
     n_samples = args.samples or (3000 if args.quick else 4000)
     cases = []
     seed = 1000
-    for law in LAWS:
-        for _ in range(per_law):
-            cases.append((law, seed))
+    for j, law in enumerate(LAWS):
+        for r in range(per_law):
+            cases.append((law, seed, r + j if args.spread_dofs else None))
             seed += 1
     for _ in range(n_controls):
-        cases.append(("none", seed))
+        cases.append(("none", seed, None))
         seed += 1
+    # run round by round (every law, then some controls), so a run cut short still covers every law
+    effect = [c for c in cases if c[0] != "none"]
+    ctrl = [c for c in cases if c[0] == "none"]
+    order = []
+    for r in range(per_law):
+        order += effect[r::per_law]
+        order += ctrl[r * n_controls // per_law:(r + 1) * n_controls // per_law]
+    cases = order + [c for c in ctrl if c not in order]
+    args.cases_per_law, args.controls, args.samples = per_law, n_controls, n_samples
     rows = []
     t_all = time.perf_counter()
-    for i, (law, s) in enumerate(cases, 1):
-        case = identification.concealed_case(s, law, n_modes=2 if args.quick else None, n_samples=n_samples)
+    for i, (law, s, dof_index) in enumerate(cases, 1):
+        case = identification.concealed_case(s, law, n_modes=2 if args.quick else None, n_samples=n_samples,
+                                             dof_index=dof_index)
         t0 = time.perf_counter()
         try:
             diag = identification.diagnose(case["train"], case["validation"], case["model"], progress=None,
@@ -124,11 +160,27 @@ def main(argv=None):
             row.update(named="error", named_dof=None, parameters={}, nrmse_before=None, nrmse_after=None)
         rows.append(row)
         ok = "ok " if row["named"] == law else "MISS"
+        _write(args, rows, len(cases), time.perf_counter() - t_all, final=False)
         print(f"[{i:2d}/{len(cases)}] {ok} truth {law:<20s} at {case['dof']!s:<7s} -> {row['named']:<20s} "
               f"at {row['named_dof']!s:<7s} NRMSE {row['nrmse_before'] or float('nan'):.3g} -> "
               f"{row['nrmse_after'] or float('nan'):.3g}  ({ours_s:.1f} s; peer says {peer_name})", flush=True)
     total = time.perf_counter() - t_all
+    summary, confusion, path = _write(args, rows, len(cases), total, final=True)
+    names = list(LAWS) + ["none"]
+    print("\nconfusion matrix (rows: truth, columns: named)")
+    short = {n: n.split("_")[0][:6] + ("_" + n.split("_")[1][:3] if "_" in n else "") for n in names}
+    print(" " * 22 + " ".join(f"{short[n]:>10s}" for n in names))
+    for t in names:
+        print(f"{t:<22s}" + " ".join(f"{confusion[t][p]:>10d}" for p in names))
+    for k, v in summary.items():
+        print(f"{k:<30s} {v}")
+    print(f"total {total:.1f} s")
+    print(f"wrote {path}")
+    return 0
 
+
+def _write(args, rows, n_cases, total, final):
+    """Summary of the cases so far -> JSON (rewritten after every case, so a cut-off run still reports)."""
     names = list(LAWS) + ["none"]
     confusion = {t: {p: 0 for p in names + ["error"]} for t in names}
     for r in rows:
@@ -138,45 +190,54 @@ def main(argv=None):
     right = [r for r in effect if r["named"] == r["law"]]
     dof_cases = [r for r in right if r["n_modes"] >= 2]
     halved = [r for r in effect if r["nrmse_after"] is not None and r["nrmse_after"] <= 0.5 * r["nrmse_before"]]
+    # where the baseline misfit is under twice the noise floor, halving it is impossible: count those apart
+    noise_limited = [r for r in effect if r not in halved and r["nrmse_after"] is not None
+                     and r.get("noise_floor") and r["nrmse_before"] < 2 * r["noise_floor"]
+                     and r["nrmse_after"] <= 1.25 * r["noise_floor"]]
     peer_right = [r for r in effect if r["peer_named"] == r["law"]]
     par_err = [e for r in right for e in r.get("parameter_rel_error", {}).values()]
     ours_time = float(np.mean([r["seconds"] for r in rows]))
     peer_time = float(np.mean([r["peer_seconds"] for r in rows]))
+    before = [r["nrmse_before"] for r in effect if r["nrmse_before"] is not None]
+    after = [r["nrmse_after"] for r in effect if r["nrmse_after"] is not None]
     summary = {
+        "n_cases": len(rows),
+        "n_effect_cases": len(effect),
         "top1_share": len(right) / max(1, len(effect)),
         "target_top1_share": 0.9,
         "located_dof_share": (sum(r["named_dof"] == r["dof"] for r in dof_cases) / len(dof_cases)) if dof_cases else None,
         "halved_share": len(halved) / max(1, len(effect)),
+        "halved_or_noise_limited_share": (len(halved) + len(noise_limited)) / max(1, len(effect)),
         "false_alarms": sum(r["named"] != "none" for r in controls),
         "n_controls": len(controls),
+        "errors": sum(r["error"] is not None for r in rows),
         "median_parameter_rel_error": float(np.median(par_err)) if par_err else None,
+        "max_parameter_rel_error": float(np.max(par_err)) if par_err else None,
         "peer_sindy_top1_share": len(peer_right) / max(1, len(effect)),
-        "median_nrmse_before": float(np.median([r["nrmse_before"] for r in effect if r["nrmse_before"] is not None])),
-        "median_nrmse_after": float(np.median([r["nrmse_after"] for r in effect if r["nrmse_after"] is not None])),
+        "median_nrmse_before": float(np.median(before)) if before else None,
+        "median_nrmse_after": float(np.median(after)) if after else None,
+        "modes_covered": sorted({int(r["n_modes"]) for r in rows}),
+        "noise_range": [float(min(r["noise"] for r in rows)), float(max(r["noise"] for r in rows))],
     }
-    print("\nconfusion matrix (rows: truth, columns: named)")
-    short = {n: n.split("_")[0][:6] + ("_" + n.split("_")[1][:3] if "_" in n else "") for n in names}
-    print(" " * 22 + " ".join(f"{short[n]:>10s}" for n in names))
-    for t in names:
-        print(f"{t:<22s}" + " ".join(f"{confusion[t][p]:>10d}" for p in names))
-    for k, v in summary.items():
-        print(f"{k:<30s} {v}")
-    print(f"total {total:.1f} s")
     out = {
         "benchmark": "concealed",
         "data": "synthetic stand-in recordings (random modal structures with one concealed effect)",
         "quick": bool(args.quick),
+        "complete": bool(final),
+        "cases_planned": n_cases,
+        "settings": {"cases_per_law": args.cases_per_law, "controls": args.controls, "samples": args.samples,
+                     "spread_dofs": bool(getattr(args, "spread_dofs", False))},
         "ratios": {"sindy_equation_error": peer_time / ours_time},
         "summary": summary,
         "confusion": confusion,
         "cases": rows,
         "seconds_total": total,
+        "load_average": os.getloadavg(),
         "machine": {"platform": platform.platform(), "cpu_count": os.cpu_count(), "python": platform.python_version()},
     }
     path = Path(args.out) if args.out else Path(__file__).parent / "results" / ("concealed_quick.json" if args.quick else "concealed.json")
     rom.atomic_write_text(path, json.dumps(out, indent=1, default=float) + "\n", overwrite=True)
-    print(f"wrote {path}")
-    return 0
+    return summary, confusion, path
 
 
 if __name__ == "__main__":

@@ -167,7 +167,7 @@ def _integrate_jit(omega, zeta, model, laws, values, rows, smoothing, loads, dt,
 
 
 def integrate_switched(omega, zeta, gamma_fn, law_names, law_index, values, row, eps, loads, dt_save,
-                       substeps: int = 1, restart=None):
+                       substeps: int = 1, restart=None, q_start=None, v_start=None):
     """One extra force whose law is chosen by a traced index into ``law_names``.
 
     ``values`` is padded to the longest parameter vector; ``mass_change`` is the
@@ -175,7 +175,9 @@ def integrate_switched(omega, zeta, gamma_fn, law_names, law_index, values, row,
     function then serves every law, DOF and starting point of a diagnosis
     (vmap over ``law_index``, ``values``, ``row``, ``eps``).  ``restart`` (T,)
     bool marks samples where a new recording starts from rest, so several
-    recordings run in one scan.
+    recordings run in one scan; ``q_start``/``v_start`` (T, l), if given, are
+    the modal states to start from there instead of rest (segments cut from
+    the middle of a recording, sample 0 included).
     """
     dtype = omega.dtype
     n_modes = omega.shape[0]
@@ -222,19 +224,29 @@ def integrate_switched(omega, zeta, gamma_fn, law_names, law_index, values, row,
         return (fq + b1[:, 0] * n_u + b2[:, 0] * nab + b4[:, 0] * n_c,
                 fv + b1[:, 1] * n_u + b2[:, 1] * nab + b4[:, 1] * n_c)
 
-    def interval(carry, xs):
-        q, v = carry
-        pa, pb, fresh = xs
-        for i in range(substeps):
-            q, v = step(q, v, pa + (i / substeps) * (pb - pa), pa + ((i + 1) / substeps) * (pb - pa))
-        q = jnp.where(fresh, 0.0, q)
-        v = jnp.where(fresh, 0.0, v)
-        return (q, v), q
-
     z = jnp.zeros(n_modes, dtype)
     restart = jnp.zeros(loads.shape[0], bool) if restart is None else restart
-    _, qs = jax.lax.scan(interval, (z, z), (loads[:-1], loads[1:], restart[1:]))
-    return jnp.concatenate([z[None], qs])
+    started = q_start is not None or v_start is not None
+
+    def interval(carry, xs):
+        q, v = carry
+        pa, pb, fresh = xs[:3]
+        for i in range(substeps):
+            q, v = step(q, v, pa + (i / substeps) * (pb - pa), pa + ((i + 1) / substeps) * (pb - pa))
+        q = jnp.where(fresh, xs[3] if started else 0.0, q)
+        v = jnp.where(fresh, xs[4] if started else 0.0, v)
+        return (q, v), q
+
+    if started:
+        q_start = jnp.zeros_like(loads) if q_start is None else jnp.asarray(q_start, dtype)
+        v_start = jnp.zeros_like(loads) if v_start is None else jnp.asarray(v_start, dtype)
+        q_first, v_first = q_start[0], v_start[0]
+        xs = (loads[:-1], loads[1:], restart[1:], q_start[1:], v_start[1:])
+    else:
+        q_first = v_first = z
+        xs = (loads[:-1], loads[1:], restart[1:])
+    _, qs = jax.lax.scan(interval, (q_first, v_first), xs)
+    return jnp.concatenate([q_first[None], qs])
 
 
 _FEATURE_OF = {"linear_stiffness": 0, "viscous_damping": 1, "quadratic_stiffness": 2, "cubic_stiffness": 3,

@@ -15,6 +15,10 @@
 4. Every candidate law at every DOF fitted as an augmented model by
    Levenberg-Marquardt THROUGH the simulation (whitened output error), ranked
    by the error on held-out (validation) recordings, with BIC as the tie-break.
+   Long records (more than 2 x ``screen_samples``) are screened and refined on
+   segments spread over them (each started from the baseline's state there,
+   corrected by a least-squares fit of the free response), then the best pairs
+   are polished on the full records, from which every reported number comes.
 5. The verdict: a candidate is reported only if the baseline misfit is above
    the noise floor AND the refitted simulation removes a clear share of it on
    held-out data AND BIC prefers it; otherwise "nothing significant is missing".
@@ -275,6 +279,8 @@ def diagnose(
     screen_steps: int = 12,
     refine_steps: int = 30,
     n_refine: int | None = None,
+    screen_samples: int = 12000,
+    polish_steps: int = 8,
     substeps: int = 1,
     progress=print,
     synthetic: bool = False,
@@ -292,6 +298,11 @@ def diagnose(
         refit_linear: refit omega, zeta together with each candidate (default:
             only for an identified baseline).
         progress: a callable for progress lines (one per candidate law), or None.
+        screen_samples: training records longer in all than twice this are
+            screened and refined on this many samples (segments spread over the
+            records, see ``segment_problem``); the best (law, DOF) pairs are then
+            polished on the full records (``polish_steps`` LM steps) and every
+            reported number comes from the full records.
     """
     say = progress or (lambda *_: None)
     th = thresholds or Thresholds()
@@ -371,6 +382,16 @@ def diagnose(
         y_sim = [np.asarray(r.y) for r in base_resp]
     else:
         model_b = model
+    # long records: screen and refine on segments, polish on the full records
+    screen_problem = cand.segment_problem(problem, [np.asarray(r.q) for r in base_resp],
+                                          [np.asarray(r.v) for r in base_resp], budget=screen_samples)
+    if screen_problem is None:
+        screen_problem, screen_fitter = problem, fitter
+    else:
+        screen_fitter = cand.BatchFitter(screen_problem, n_lanes=fitter.n_lanes)
+        say(f"  screening on {len(screen_problem.y_train)} segments, {screen_problem.n_train_samples} of "
+            f"{problem.n_train_samples} samples; the best pairs are polished on the full records")
+    n_screen = screen_problem.n_train
     excess = base_fit.chi2_train / n_train
     say(f"  baseline: NRMSE train {base_fit.nrmse_train:.4g}, validation {base_fit.nrmse_validation:.4g}; "
         f"misfit {excess:.3g} x noise variance")
@@ -402,7 +423,7 @@ def diagnose(
     for law in laws:
         t0 = time.perf_counter()
         lanes = cand.lanes_for(problem, law, dofs)
-        th_, m_, ok_, st_ = fitter.fit(lanes, screen_steps)
+        th_, m_, ok_, st_ = screen_fitter.fit(lanes, screen_steps)
         best = {}
         for i, ln in enumerate(lanes):
             c2 = m_[i, 0] if np.isfinite(m_[i, 0]) else np.inf
@@ -414,17 +435,23 @@ def diagnose(
             continue
         bd = min(best, key=lambda d: best[d][0])
         say(f"  candidate {law:<20s} screened at {len(dofs)} DOFs x {len(lanes) // len(dofs)} starts: best "
-            f"{bd} misfit {best[bd][0] / n_train:.4g} x noise ({time.perf_counter() - t0:.1f} s)")
+            f"{bd} misfit {best[bd][0] / n_screen:.4g} x noise ({time.perf_counter() - t0:.1f} s)")
     # refine the most promising (law, DOF) pairs from their screened optimum
     screened.sort(key=lambda t: t[0])
     n_refine = fitter.n_lanes if n_refine is None else n_refine
     refine = screened[:n_refine]
     t0 = time.perf_counter()
     lanes = [dict(ln, theta=np.asarray(th_i)) for _, ln, th_i in refine]
-    th_, m_, ok_, st_ = fitter.fit(lanes, refine_steps)
+    th_, m_, ok_, st_ = screen_fitter.fit(lanes, refine_steps)
+    if screen_fitter is not fitter:
+        say(f"  refined the best {len(lanes)} (law, DOF) pairs on the segments ({time.perf_counter() - t0:.1f} s)")
+        t0 = time.perf_counter()
+        lanes = [dict(ln, theta=np.asarray(th_i)) for ln, th_i in zip(lanes, th_)]
+        th_, m_, ok_, st_ = fitter.fit(lanes, polish_steps)
     for i, ln in enumerate(lanes):
         all_fits.append(cand.candidate_from_lane(problem, ln, th_[i], m_[i], ok_[i], st_[i]))
-    say(f"  refined the best {len(lanes)} (law, DOF) pairs ({time.perf_counter() - t0:.1f} s)")
+    say(f"  refined the best {len(lanes)} (law, DOF) pairs{' on the full records' if screen_fitter is not fitter else ''} "
+        f"({time.perf_counter() - t0:.1f} s)")
     timings["candidates"] = round(time.perf_counter() - t_c, 2)
 
     # -- ranking and verdict -------------------------------------------------------------

@@ -2,9 +2,11 @@
 
 For one law, every candidate DOF and several starting points form one batch:
 the output-error least-squares problem (residuals whitened by the per-channel
-noise floor) is solved by Levenberg-Marquardt (:func:`levenberg_marquardt`,
-forward-mode Jacobian: few parameters, many residuals) under ``jax.vmap``,
-jitted once per law.  Parameters are fitted in dimensionless form, physical = scale x
+noise floor) is solved by Levenberg-Marquardt (:func:`identification._least_squares.levenberg_marquardt`,
+forward-mode Jacobian: few parameters, many residuals) under ``jax.vmap``.
+The law is a traced index (:class:`BatchFitter`), so one compiled fit serves
+every law, DOF and start of a problem's shapes.  Long records are screened on
+segments cut from them (:func:`segment_problem`).  Parameters are fitted in dimensionless form, physical = scale x
 transform(theta), with scales from the DOF's static stiffness, modal mass and
 response amplitude so one tolerance suits every structure; the transforms keep
 physically signed quantities positive (friction force, gap, contact stiffness,
@@ -25,7 +27,8 @@ import numpy as np
 
 import rom
 
-from ._augmented import integrate_augmented
+from ._augmented import integrate_augmented  # noqa: F401  (re-exported for older callers)
+from ._least_squares import levenberg_marquardt
 
 FITTED_LAWS = ("linear_stiffness", "viscous_damping", "quadratic_stiffness", "cubic_stiffness",
                "coulomb_friction", "quadratic_damping", "bilinear_stiffness", "mass_change")
@@ -72,58 +75,6 @@ def _starts(law) -> np.ndarray:
     raise ValueError(law)
 
 
-def levenberg_marquardt(fn, theta0, args, max_steps: int = 40, rtol: float = 1e-7):
-    """Small dense Levenberg-Marquardt for few parameters and many residuals.
-
-    Forward-mode Jacobian (one pass with p tangents), Marquardt scaling of the
-    normal equations, accept/reject with the damping divided by 3 / multiplied
-    by 4.  Stops when the relative decrease of the cost falls under ``rtol``
-    twice in a row (or after ``max_steps``).  Written for vmap: no
-    data-dependent Python control flow.  (``optimistix.LevenbergMarquardt``
-    does the same job but, batched under vmap on CPU, ran 5-30x slower here.)
-    Returns (theta, cost, converged, steps).
-    """
-    def cost_of(th):
-        r = fn(th, args)
-        return jnp.sum(r**2)
-
-    p = theta0.shape[0]
-
-    def both(x):
-        r = fn(x, args)
-        return r, r
-
-    def value_and_jac(th):
-        # one forward pass carries the primal and the p tangents (a single scan)
-        J, r = jax.jacfwd(both, has_aux=True)(th)
-        return r, J
-
-    def cond(state):
-        _, _, _, k, calm, _ = state
-        return (k < max_steps) & (calm < 2)
-
-    def body(state):
-        th, cost, lam, k, calm, _ = state
-        r, J = value_and_jac(th)
-        g = J.T @ r
-        H = J.T @ J
-        d = jnp.diag(H) + 1e-12 * (jnp.trace(H) / p + 1e-300)
-        step = -jnp.linalg.solve(H + lam * jnp.diag(d), g)
-        th_new = th + step
-        cost_new = cost_of(th_new)
-        ok = jnp.isfinite(cost_new) & (cost_new < cost)
-        rel = jnp.where(ok, (cost - cost_new) / jnp.maximum(cost, 1e-300), 0.0)
-        calm = jnp.where(ok & (rel < rtol), calm + 1, jnp.where(ok, 0, calm))
-        calm = jnp.where(lam > 1e10, 2, calm)
-        return (jnp.where(ok, th_new, th), jnp.where(ok, cost_new, cost),
-                jnp.where(ok, lam / 3.0, lam * 4.0), k + 1, calm, ok)
-
-    cost0 = cost_of(theta0)
-    state = (theta0, cost0, jnp.asarray(1e-3, theta0.dtype), jnp.asarray(0), jnp.asarray(0), jnp.asarray(True))
-    th, cost, lam, k, calm, _ = jax.lax.while_loop(cond, body, state)
-    return th, cost, calm >= 2, k
-
-
 @dataclass
 class FitProblem:
     """Training and validation data in the form the fits need (see :func:`prepare`)."""
@@ -139,10 +90,15 @@ class FitProblem:
     dof_scales: dict  # per DOF: k_eff, m_eff, c_eff, y_max, y_rms, v_max, v_rms
     refit_linear: bool = False
     substeps: int = 1
+    start_train: list | None = None  # per training record: (q0, v0) modal start, None = from rest
 
     @property
     def n_train(self) -> int:
         return int(sum(y.size for y in self.y_train))
+
+    @property
+    def n_train_samples(self) -> int:
+        return int(sum(y.shape[0] for y in self.y_train))
 
 
 def dof_scales(model, y_sim_list, v_sim_list):
@@ -201,20 +157,99 @@ def _problem_data(problem: FitProblem) -> dict:
     """The arrays of a problem (a pytree): the compiled fit is then reused for every problem of equal shapes."""
     m = problem.model
     return {"omega": m.omega, "zeta": m.zeta, "phi": m.phi, "quadratic": m.quadratic, "cubic": m.cubic,
-            **_joined("train", problem.loads_train, problem.y_train),
+            **_joined("train", problem.loads_train, problem.y_train, problem.start_train),
             **_joined("val", problem.loads_val, problem.y_val),
             "out_idx": jnp.asarray(problem.out_idx), "sigma": jnp.asarray(problem.sigma),
             "dt": jnp.asarray(problem.dt)}
 
 
-def _joined(which, loads, ys):
-    """Recordings joined in time, with a restart-from-rest flag at each start (one scan for all)."""
+def _joined(which, loads, ys, starts=None):
+    """Recordings joined in time, with a restart flag at each start (one scan for all).
+
+    ``starts``: per record (q0, v0) to restart from (else rest), as (T, l) arrays
+    that are zero except at the record starts."""
     if not ys:
         return {f"loads_{which}": None, f"y_{which}": None, f"restart_{which}": None}
     restart = np.concatenate([np.eye(1, y.shape[0], 0, dtype=bool)[0] for y in ys])
-    return {f"loads_{which}": jnp.concatenate([jnp.asarray(x) for x in loads]),
-            f"y_{which}": jnp.concatenate([jnp.asarray(y) for y in ys]),
-            f"restart_{which}": jnp.asarray(restart)}
+    out = {f"loads_{which}": jnp.concatenate([jnp.asarray(x) for x in loads]),
+           f"y_{which}": jnp.concatenate([jnp.asarray(y) for y in ys]),
+           f"restart_{which}": jnp.asarray(restart)}
+    if starts is not None:
+        n_modes = np.asarray(loads[0]).shape[1]
+        qs, vs = [], []
+        for y, st in zip(ys, starts):
+            q = np.zeros((y.shape[0], n_modes))
+            v = np.zeros((y.shape[0], n_modes))
+            if st is not None:
+                q[0], v[0] = st
+            qs.append(q)
+            vs.append(v)
+        out[f"q_start_{which}"] = jnp.asarray(np.concatenate(qs))
+        out[f"v_start_{which}"] = jnp.asarray(np.concatenate(vs))
+    return out
+
+
+def segment_problem(problem: FitProblem, q_base, v_base, budget: int = 12000, n_segments: int = 4,
+                    ) -> FitProblem | None:
+    """A shorter screening problem cut from long training records (None if they are short).
+
+    ``n_segments`` windows spread evenly over the records (so every amplitude
+    level of a stepped test is seen), ``budget`` samples in all; the first one
+    starts at t = 0 from rest like the record, every later one from the modal
+    state of the baseline free run there (``q_base``/``v_base``: its (T, l)
+    modal displacements and velocities per record) corrected by a least-squares
+    fit of the linear free response to the recorded output error over the first
+    two periods of the lowest mode.  No validation records: the screening only
+    ranks (law, DOF) pairs; they are refitted on the full records.
+    """
+    lengths = [y.shape[0] for y in problem.y_train]
+    total = sum(lengths)
+    if total <= 2 * budget:
+        return None
+    model = problem.model
+    n_modes = model.n_modes
+    counts = [max(1, int(round(n_segments * n / total))) for n in lengths]
+    seg_len = budget // sum(counts)
+    if seg_len < 64 * n_modes:
+        return None
+    omega, zeta = np.asarray(model.omega), np.asarray(model.zeta)
+    t_low = 2 * np.pi / float(np.min(omega))
+    window = int(min(seg_len, max(16 * n_modes, 2 * t_low / problem.dt)))
+    basis = _free_response_basis(model, problem.out_idx, problem.sigma, omega, zeta, problem.dt, window)
+    loads, ys, starts = [], [], []
+    for i, n in enumerate(lengths):
+        k = counts[i]
+        for j in range(k):
+            s = int(round(j * (n - seg_len) / max(1, k - 1))) if k > 1 else 0
+            loads.append(problem.loads_train[i][s:s + seg_len])
+            y_seg = np.asarray(problem.y_train[i][s:s + seg_len])
+            ys.append(y_seg)
+            if s == 0:
+                starts.append(None)
+                continue
+            q0 = np.asarray(q_base[i][s])
+            v0 = np.asarray(v_base[i][s])
+            err = (y_seg[:window] - np.asarray(q_base[i][s:s + window]) @ np.asarray(model.phi)[problem.out_idx].T)
+            delta = np.linalg.lstsq(basis, (err / problem.sigma).ravel(), rcond=1e-10)[0]
+            starts.append((q0 + delta[:n_modes], v0 + delta[n_modes:]))
+    return FitProblem(model, problem.dt, loads, ys, [], [], problem.out_idx, problem.sigma, problem.dof_scales,
+                      problem.refit_linear, problem.substeps, starts)
+
+
+def _free_response_basis(model, out_idx, sigma, omega, zeta, dt, window):
+    """(window * n_out, 2l) whitened outputs of the linear free response to unit q0_j / v0_j."""
+    import integrators as itg
+
+    a = np.asarray(itg.transition_matrix(jnp.asarray(omega), jnp.asarray(zeta), dt))  # (l, 2, 2)
+    n_modes = omega.size
+    powers = np.empty((window, n_modes, 2, 2))
+    powers[0] = np.eye(2)
+    for k in range(1, window):
+        powers[k] = np.einsum("lij,ljk->lik", a, powers[k - 1])
+    phi_out = np.asarray(model.phi)[out_idx] / np.asarray(sigma)[:, None]  # (n_out, l)
+    from_q = powers[:, :, 0, 0][:, None, :] * phi_out[None]  # (window, n_out, l)
+    from_v = powers[:, :, 0, 1][:, None, :] * phi_out[None]
+    return np.concatenate([from_q, from_v], axis=2).reshape(window * out_idx.size, 2 * n_modes)
 
 
 def _residual_from_data(data, which: str, refit_linear: bool, substeps: int):
@@ -235,7 +270,8 @@ def _residual_from_data(data, which: str, refit_linear: bool, substeps: int):
             om = om * jnp.exp(theta[P_MAX:P_MAX + l])
             ze = ze * jnp.exp(theta[P_MAX + l:P_MAX + 2 * l])
         q = integrate_switched(om, ze, model.gamma, SWITCH_LAWS, law_index, values, row, eps,
-                               data["loads_" + which], dt, substeps, data["restart_" + which])
+                               data["loads_" + which], dt, substeps, data["restart_" + which],
+                               data.get("q_start_" + which), data.get("v_start_" + which))
         r = (((q @ phi.T)[:, out_idx] - data["y_" + which]) * inv_sigma).ravel()
         return jnp.where(jnp.isfinite(r), r, 1e6)
 

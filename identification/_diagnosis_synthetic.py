@@ -79,13 +79,15 @@ def truth_smoothing(law: str, s: dict) -> float:
 
 
 def concealed_case(seed: int, law: str, n_modes: int | None = None, n_samples: int = 6000,
-                   noise: float | None = None, dof=None, parameters=None, single: bool = False):
+                   noise: float | None = None, dof=None, parameters=None, single: bool = False,
+                   dof_index: int | None = None):
     """One synthetic case: the given (linear) model, the truth with one effect, recordings.
 
     Returns a dict with ``model``, ``truth`` (AugmentedROM), ``train`` (stepped +
     broadband recordings), ``validation`` (a stepped recording), ``law``, ``dof``,
     ``parameters``, ``noise``.  ``law="none"`` makes a control (truth = model).
     ``single``: one stepped training recording and a quarter-length held-out one.
+    ``dof_index``: put the effect at ``model.dofs[dof_index % n_dofs]`` (else a random DOF).
     """
     if law != "none" and law not in FITTED_LAWS:
         raise ValueError(f"law must be 'none' or one of {FITTED_LAWS}, got {law!r}")
@@ -98,6 +100,8 @@ def concealed_case(seed: int, law: str, n_modes: int | None = None, n_samples: i
     if single:  # one training recording of n_samples, one held-out of n_samples / 4
         kinds = [("stepped", n_samples), ("stepped", n_samples // 4)]
     forces = [excitation(rng, model, n, dt, k) for k, n in kinds]
+    if dof is None and dof_index is not None:
+        dof = model.dofs[int(dof_index) % model.n_dofs]
     dof = dof or str(rng.choice(model.dofs))
     lin = [simulate_augmented(model, f, dt) for f in forces[:1]]
     scales = dof_scales(model, [np.asarray(r.y) for r in lin], [np.asarray(r.v @ model.phi.T) for r in lin])[dof]

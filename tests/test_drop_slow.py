@@ -123,21 +123,42 @@ def _has_article():
 @pytest.mark.skipif(not _has_article(), reason="virtual article (rom.articles) not available yet")
 @pytest.mark.slow
 def test_rom_against_full_order_article():
-    """ROM (direct static fit over the drop load range, 4 modes) vs the full-order FE article, same tire/mass.
+    """ROM (direct static fit over the drop load range on the three in-plane wheel modes, FE modes 1, 4, 7)
+    vs the full-order FE article with the same tire and mass (issue 6: peaks within 5 %).
 
-    Measured 2026-12-14: peak acceleration 9.8-10.4 %, peak tire force 7.1-7.5 % (issue target 5 %, NOT met:
-    the 4-mode polynomial ROM reproduces the article's static curve only to ~9 % at 5 kN).  This guards
-    against regressions at 12 %.
+    Measured 2026-12-14 (0.2 s, dt = 1e-4 s): peak acceleration 0.44 / 0.10 / 0.00 %, peak tire force
+    0.35 / 0.24 / 0.33 % (A / B / C).  Before (first four FE modes: only two in plane; no wheel moment in
+    the static test): 7-10 %.
     """
     from rom._drop_full import article_drop_rom, compare_with_full_order
     from rom.articles._landing_gear import landing_gear_article
 
     art = landing_gear_article()
-    out = compare_with_full_order(art, article_drop_rom(art, use_step=False), quick=True)
+    model = article_drop_rom(art)
+    assert model.meta["fe_modes"] == [0, 3, 6]
+    out = compare_with_full_order(art, model, quick=True)
     for k in "ABC":
         assert out[k]["full_order_succeeded"]
-        assert out[k]["peak_acceleration_error_pct"] < 12.0
-        assert out[k]["peak_tire_force_error_pct"] < 12.0
+        assert out[k]["peak_acceleration_error_pct"] < 5.0, (k, out[k]["peak_acceleration_error_pct"])
+        assert out[k]["peak_tire_force_error_pct"] < 5.0, (k, out[k]["peak_tire_force_error_pct"])
+        # measured well inside: guards the ROM quality against regressions
+        assert out[k]["peak_acceleration_error_pct"] < 1.5 and out[k]["peak_tire_force_error_pct"] < 1.5
+        assert out[k]["max_deflection_error_pct"] < 2.0
+
+
+def test_drop_range_static_test_design():
+    """The drop-range static test spans the drop's wheel loads: upward with inward and outward scrub up to
+    the friction limit, a wheel moment (third in-plane direction) and small downward loads."""
+    from rom._drop_full import drop_range_static_loads
+
+    loads = drop_range_static_loads(6000.0, 0.8, 50.0, n_amplitudes=6)
+    fy, fz, mx = loads.T
+    assert fz.max() == pytest.approx(6000.0) and fz.min() == pytest.approx(-1000.0)
+    up = fz > 0
+    assert np.max(fy[up] / fz[up]) == pytest.approx(0.8) and np.min(fy[up] / fz[up]) == pytest.approx(-0.8)
+    assert set(np.unique(np.sign(mx))) == {-1.0, 0.0, 1.0} and np.abs(mx).max() == pytest.approx(50.0)
+    # three independent load directions in the plane (so the three in-plane modes are all excited)
+    assert np.linalg.matrix_rank(loads / np.abs(loads).max(0)) == 3
 
 
 @pytest.mark.slow

@@ -116,3 +116,28 @@ def test_optimistix_levenberg_marquardt_gives_the_same_fit(case):
     fit = identification.fit_static_output_error(model.linear(), test, optimizer="optimistix")
     assert fit.solver["result"] == "successful" and fit.solver["optimizer"] == "optimistix"
     assert _rel(fit.model.quadratic, a) < 1e-6 and _rel(fit.model.cubic, b) < 1e-6
+
+
+@pytest.mark.slow
+def test_gear_article_static_test_is_reproduced_within_one_percent():
+    """Issue 5 recovery on the virtual gear article (full-order FE, synthetic stand-in): loads along
+    wheel:z, wheel:y and combined (so the cross terms are determined), output error started from the
+    direct estimate.  Measured 2026-12-14: 0.18 % (linear ROM: 3.2 %)."""
+    from rom.articles import landing_gear_article
+    from rom.cli.stages.static_identification import GEAR_DOFS, article_static_test
+
+    art = landing_gear_article()
+    test = article_static_test(art, GEAR_DOFS, {"wheel:z": 1000.0, "wheel:y": 300.0})
+    assert test.n_load_directions() == 2 and test.n_steps == 40
+    model = art.modal_rom(4, GEAR_DOFS)  # modes 2, 3 are out of plane: no wheel:y/z motion
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        fit = identification.fit_static_output_error(model, test, modes=[0, 3], regularisation=1e-10,
+                                                     initial="direct")
+    meas = test.displacement_matrix()
+    rel = np.max(np.abs(fit.predicted - meas) / np.max(np.abs(meas), axis=0))
+    rel_linear = np.max(np.abs(identification.solve_static(fit.model.linear(), test.force_matrix(model.dofs))
+                               @ np.asarray(fit.model.phi)[[model.dof_index(d) for d in test.measured_dofs]].T
+                               - meas) / np.max(np.abs(meas), axis=0))
+    assert rel < 0.01, rel  # acceptance: < 1 % over the tested range
+    assert rel_linear > 0.02  # the test is nonlinear enough for the check to mean something

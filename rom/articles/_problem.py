@@ -38,23 +38,42 @@ class CalibrationProblem(eqx.Module):
     freq_tol: float = eqx.field(static=True, default=0.01)
     static_tol_mm: float = eqx.field(static=True, default=0.3)
     prior_weight: float = eqx.field(static=True, default=0.0)
+    # Small-load slope of the static curve (mm/N) the article must reproduce (0 = not imposed), to within
+    # ``compliance_tol`` (relative).  Needed when the section's hardening law cannot follow the table's
+    # shape: a plain least-squares fit of the whole curve then trades the initial slope against the
+    # large-load points (see rom.articles._wing: the wing came out 3 % too soft at small loads).
+    initial_compliance_mm_per_n: float = eqx.field(static=True, default=0.0)
+    compliance_tol: float = eqx.field(static=True, default=0.002)
+    compliance_load_n: float = eqx.field(static=True, default=1.0)
 
     def params(self, theta) -> dict:
         return {k: jnp.exp(theta[i]) for i, k in enumerate(self.parameter_names)}
 
     def predict(self, theta):
         """(frequencies Hz of the first len(targets) modes, static curve mm at the published loads, converged)."""
+        freq, static, conv, _ = self._predict(theta)
+        return freq, static, conv
+
+    def _predict(self, theta):
+        """predict() plus the small-load compliance (mm/N, from a load of ``compliance_load_n``)."""
         model = self.build(self.params(theta))
         n = self.target_frequencies_hz.shape[0]
         omega, _ = natural_modes(model, n)
-        loads = self.static_loads_n[:, None] * self.static_pattern[None, :]
-        sol = solve_static(model, loads, substeps=1)
-        return omega / (2 * jnp.pi), 1e3 * self.static_sign * sol.u[:, self.static_dof], sol.converged
+        scale = jnp.concatenate([jnp.array([self.compliance_load_n]), self.static_loads_n])
+        sol = solve_static(model, scale[:, None] * self.static_pattern[None, :], substeps=1)
+        tip = 1e3 * self.static_sign * sol.u[:, self.static_dof]
+        return omega / (2 * jnp.pi), tip[1:], sol.converged[1:], tip[0] / self.compliance_load_n
+
+    def small_load_compliance(self, theta) -> float:
+        """Slope (mm/N) of the article's static curve at zero load (from ``compliance_load_n``)."""
+        return float(self._predict(theta)[3])
 
     def residuals(self, theta):
-        freq, static, _ = self.predict(theta)
+        freq, static, _, compliance = self._predict(theta)
         r = [(freq / self.target_frequencies_hz - 1.0) / self.freq_tol,
              (static - self.target_static_mm) / self.static_tol_mm]
+        if self.initial_compliance_mm_per_n:
+            r.append(jnp.atleast_1d((compliance / self.initial_compliance_mm_per_n - 1.0) / self.compliance_tol))
         if self.prior_weight:
             r.append(self.prior_weight * (theta - self.theta0))
         return jnp.concatenate(r)

@@ -163,4 +163,19 @@ def wing_calibration(n_elements: int = DEFAULT_ELEMENTS, initial=None, n_frequen
         target_frequencies_hz=jnp.array(data["modal_test"]["frequency_hz"][:n_frequencies]),
         static_loads_n=jnp.array(data["static_test"]["load_n"], float),
         target_static_mm=jnp.array(data["static_test"]["displacement_mm"]),
-        static_pattern=jnp.asarray(pattern), static_dof=6 * (n_elements - 1) + 2, static_sign=1.0)
+        static_pattern=jnp.asarray(pattern), static_dof=6 * (n_elements - 1) + 2, static_sign=1.0,
+        initial_compliance_mm_per_n=table3_initial_compliance())
+
+
+def table3_initial_compliance() -> float:
+    """Small-load slope of Table 3 (mm/N): x'(0) of a least-squares cubic x = c1 F + c2 F^2 + c3 F^3.
+
+    (0.08335 mm/N; the first point's secant is 0.08333.)  The calibration imposes it: the article's
+    hardening law (quartic curvature energy, a moment cubic in curvature) stiffens from zero only
+    quadratically, while Table 3's secant compliance falls from the first load step on, so a plain fit of
+    the whole curve made the article 3.2 % too soft at small loads, and every ROM identified from its
+    modes then had to stiffen from q = 0 to meet Table 3 (see identification.fit_static_dominant_mode)."""
+    data = seed_data("composite_wing")["static_test"]
+    f = np.asarray(data["load_n"], float)
+    x = np.asarray(data["displacement_mm"], float)
+    return float(np.linalg.lstsq(np.stack([f, f**2, f**3], 1), x, rcond=None)[0][0])

@@ -120,8 +120,15 @@ def run(ctx) -> dict:
                           json.dumps({"model_source": source, "warnings": notes, "cases": detail}, indent=1) + "\n",
                           overwrite=True)
 
+    design = ""
+    if "fe_modes" in model.meta and "static_test" in model.meta:
+        st = model.meta["static_test"]
+        design = (f" ROM modes: FE modes {[m + 1 for m in model.meta['fe_modes']]} (the in-plane wheel modes; "
+                  f"q = phi^-1 y at {', '.join(st['measured'])}); static test: {st['n_cases']} cases up to "
+                  f"{st['max_vertical_n']:g} N upward with lateral/vertical in +-{st['lateral_ratio']:g}, wheel "
+                  f"moment +-{st['max_moment_nm']:g} N m, small downward loads.")
     lines = [f"\n## {TITLE}\n",
-             f"Model: {source}. Tire: Table 3. Rig: vertical guide, equivalent mass, ROM carried by the mass "
+             f"Model: {source}.{design} Tire: Table 3. Rig: vertical guide, equivalent mass, ROM carried by the mass "
              f"(base excitation through modal participation), wheel mass/inertia at the wheel junction. "
              f"Scheme: transition-matrix ROM step + trapezoidal mass, coupled implicitly (order 2), dt = "
              f"{settings.dt:g} s, {settings.duration:g} s from touchdown.  The full-order reference is the "

@@ -12,36 +12,40 @@ TITLE = "Flight: 9-step UAV mission with fluid-structure coupling (seed 001 sect
 def run(ctx) -> dict:
     from rom.cli import flight
 
-    wing = ctx.artifacts.get("wing_rom")
-    source = "identified wing ROM (static-identification stage)" if wing is not None else "stand-in wing ROM (rom.aero.standin_wing_rom)"
-    if wing is not None:
-        import rom
+    from ._wing import run_with_wing
 
-        try:
-            rom.aero.check_wing_model(wing)
-        except ValueError as exc:
-            ctx.log(f"wing_rom artefact unusable for flight ({exc}); using the stand-in")
-            wing, source = None, "stand-in wing ROM (artefact lacked the load DOFs)"
-    results, summary, mission = flight.study(wing, quick=ctx.quick, log=ctx.log)
-    fallback = ""
-    if wing is not None and not flight.flown(summary["variants"]["nonlinear wing ROM"]):
-        v = summary["variants"]["nonlinear wing ROM"]
-        fallback = (f"The identified wing ROM did not fly the mission (coupling failure "
-                    f"{v['first_coupling_failure']}, landed={v['landed']}): its unidentified torsion/cubic "
-                    f"directions (the static test fixes only part of them) let the wing diverge at high dynamic "
-                    f"pressure. The numbers below are from the stand-in wing ROM instead; the failed run is in "
-                    f"flight_identified/flight_summary.json.\n\n")
-        ctx.log("identified wing ROM failed in flight; flying the stand-in wing ROM for the summary")
-        flight.write_outputs(ctx.out / "flight_identified", results, summary, overwrite=True)
-        ctx.artifacts["flight_summary_identified_wing"] = summary
-        results, summary, mission = flight.study(None, quick=ctx.quick, log=ctx.log)
-        source = "stand-in wing ROM (fallback, see above)"
+    def why(r):
+        v = r[1]["variants"]["nonlinear wing ROM"]
+        return f"coupling failure {v['first_coupling_failure']}, landed={v['landed']}, crashed={v['crashed']}"
+
+    run_ = run_with_wing(ctx, "mission", lambda wing: flight.study(wing, quick=ctx.quick, log=ctx.log),
+                         ok=lambda r: flight.flown(r[1]["variants"]["nonlinear wing ROM"]), why=why)
+    if run_.fell_back:
+        flight.write_outputs(ctx.out / "flight_identified", run_.failed[0], run_.failed[1], overwrite=True)
+        ctx.artifacts["flight_summary_identified_wing"] = run_.failed[1]
+    results, summary, mission = run_.result
+    summary = dict(summary, wing_source=run_.source, wing=run_.wing)  # "source" stays: the aircraft is a stand-in
+    fallback, source = run_.note, run_.wing
     flight.write_outputs(ctx.out / "flight", results, summary, overwrite=True)
     ctx.artifacts["flight_summary"] = summary
     nl = summary["variants"]["nonlinear wing ROM"]
     li = summary["variants"]["linear wing ROM"]
     rg = summary["variants"]["rigid wing"]
     cmp_ = summary["nonlinear_vs_linear"]
+    validity = (ctx.artifacts["wing_rom"].meta.get("validity") or {}) if run_.source == "identified" else {}
+    tested = validity.get("y_max", {}).get("tip:z")
+    tested_load = sum(validity.get("load_max", {}).values()) or None
+    range_note = ""
+    if tested is not None and nl["max_tip_deflection_mm"] is not None:
+        ratio = nl["max_tip_deflection_mm"] / (1e3 * tested)
+        range_note = (f" The identified ROM's static test reached {1e3 * tested:.1f} mm at the tip"
+                      + (f" under {tested_load:.0f} N" if tested_load else "")
+                      + f"; the flight peaks at {nl['max_tip_deflection_mm']:.1f} mm ({ratio:.2f}x)"
+                      + (f" and {nl['max_lift_n']:.0f} N half-wing lift ({nl['max_lift_n'] / tested_load:.2f}x)"
+                         if tested_load and nl["max_lift_n"] is not None else "")
+                      + (": beyond the tested range the identified polynomial is an extrapolation (see the "
+                         "static-identification section for how far its tip curve keeps rising)."
+                         if ratio > 1 or (tested_load and (nl["max_lift_n"] or 0) > tested_load) else "."))
     ctx.report.append(
         f"\n## {TITLE}\n\n{fallback}"
         f"Wing: {source}. Aircraft, aero tables (NACA 4415 section model + stall + lifting line) and autopilot are "
@@ -59,7 +63,7 @@ def run(ctx) -> dict:
         f"{_f(cmp_['lift_below_800n']['max_tip_difference_mm'], '.1f')} mm while the wing lift is below 800 N and by up to "
         f"{_f(cmp_['lift_above_800n']['max_tip_difference_mm'], '.1f')} mm above it (seed: nonlinear deformation from ~800 N); "
         f"at the peak lift {_f(cmp_['at_peak_lift']['lift_n'], '.0f')} N the tip is at {_f(cmp_['at_peak_lift']['tip_nonlinear_mm'], '.1f')} mm "
-        f"(nonlinear) vs {_f(cmp_['at_peak_lift']['tip_linear_mm'], '.1f')} mm (linear).\n"
+        f"(nonlinear) vs {_f(cmp_['at_peak_lift']['tip_linear_mm'], '.1f')} mm (linear).{range_note}\n"
     )
     return {"composite_wing": {"mission": {
         "altitude_hold_error_m": nl["altitude_hold_error_m"],
@@ -68,6 +72,8 @@ def run(ctx) -> dict:
         "max_tip_deflection_mm": nl["max_tip_deflection_mm"],
         "landed": nl["landed"],
         "max_coupling_iterations": nl["max_coupling_iterations"],
+        "coupling_converged_every_step": nl["coupling_converged_every_step"],
         "wing": source,
-        "source": "stand-in",
+        "source": run_.source,
+        "fallback": run_.fell_back,
     }}}

@@ -10,30 +10,29 @@ TITLE = "Gusts: 1-cosine encounters batched over gradient length, amplitude and 
 def run(ctx) -> dict:
     from rom.cli import gust
 
-    wing = ctx.artifacts.get("wing_rom")
-    source = "identified wing ROM" if wing is not None else "stand-in wing ROM"
-    if wing is not None:
-        import rom
+    from ._wing import run_with_wing
 
-        try:
-            rom.aero.check_wing_model(wing)
-        except ValueError as exc:
-            ctx.log(f"wing_rom artefact unusable ({exc}); using the stand-in")
-            wing, source = None, "stand-in wing ROM"
     if ctx.quick:
         lengths, amps, speeds, dt = np.linspace(9.0, 107.0, 4), (0.5, 1.0), (90.0, 130.0), 0.01
     else:
         lengths, amps, speeds, dt = gust.DEFAULT_LENGTHS, gust.DEFAULT_AMPLITUDES, gust.DEFAULT_SPEEDS, 0.005
-    res, summary = gust.sweep(wing, lengths, amps, speeds, dt=dt, log=ctx.log)
-    fallback = ""
-    if wing is not None and summary["failed_cases"]:
-        fallback = (f"With the identified wing ROM {len(summary['failed_cases'])} of {summary['cases']} cases failed "
-                    f"(coupling not converged: the wing diverges; see the flight stage). The numbers below are from "
-                    f"the stand-in wing ROM; the identified-ROM sweep is in gust_identified/.\n\n")
-        ctx.log("identified wing ROM failed in gusts; sweeping with the stand-in wing ROM for the summary")
-        gust.write_outputs(ctx.out / "gust_identified", res, summary, overwrite=True)
-        res, summary = gust.sweep(None, lengths, amps, speeds, dt=dt, log=ctx.log)
-        source = "stand-in wing ROM (fallback, see above)"
+
+    def study(wing):
+        try:
+            return gust.sweep(wing, lengths, amps, speeds, dt=dt, log=ctx.log)
+        except RuntimeError as exc:  # every case failed: reported as a failed sweep, not raised
+            if wing is None:
+                raise
+            return None, {"error": str(exc)}
+
+    run_ = run_with_wing(ctx, "gust sweep", study, ok=lambda r: "error" not in r[1] and not r[1]["failed_cases"],
+                         why=lambda r: r[1].get("error") or f"{len(r[1]['failed_cases'])} of {r[1]['cases']} "
+                                                             "cases did not converge")
+    if run_.fell_back and run_.failed[0] is not None:
+        gust.write_outputs(ctx.out / "gust_identified", *run_.failed, overwrite=True)
+    res, summary = run_.result
+    summary = dict(summary, wing_source=run_.source, wing=run_.wing)  # "source" stays: the aircraft is a stand-in
+    fallback, source = run_.note, run_.wing
     gust.write_outputs(ctx.out / "gust", res, summary, overwrite=True)
     c = summary["critical_case"]
     ctx.report.append(
@@ -58,5 +57,6 @@ def run(ctx) -> dict:
         "max_load_factor": summary["max_load_factor"],
         "failed_cases": len(summary["failed_cases"]),
         "wing": source,
-        "source": "stand-in",
+        "source": run_.source,
+        "fallback": run_.fell_back,
     }}}

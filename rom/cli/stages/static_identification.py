@@ -10,6 +10,16 @@ papers' direct form for comparison); with one measured point and one load
 direction only a few coefficient combinations are determined, which the
 identifiability report says, and a small zero-mean prior fixes the rest.
 
+The wing ROM (``ctx.artifacts["wing_rom"]``, flown by the flight and gust
+stages) is modes 1-4 at ``tip:z`` and the six load areas, fitted with
+:func:`identification.fit_static_dominant_mode`: the papers' general form and
+output-error estimator with a structural prior (only powers of the dominant
+coordinate q1, in the rows of the modes the test load drives; mode 1 kept
+linear when its own terms would soften it).  The unstructured fit of all 120
+coefficients matches Table 3 more closely but softens mode 1 beyond the table
+and has spurious equilibria, so it diverges in flight (full run: shown for
+comparison).
+
 Stand-in linear ROMs (the papers publish no mode shapes):
 
 * landing gear: modes 1-4 of seed 000 Table 1 (34.09, 78.52, 84.0, 137.81 Hz)
@@ -35,6 +45,8 @@ TITLE = "Static identification: quadratic/cubic modal stiffness from Table 2 (ge
 GEAR_DOFS = ("wheel:z", "wheel:y")
 WING_AREAS = tuple(f"area{k}:z" for k in range(1, 7))
 WING_DOFS = ("tip:z", "tip:ry") + WING_AREAS
+FLIGHT_DOFS = ("tip:z",) + WING_AREAS  # what the flight coupling reads and loads (the modal test has no rotations)
+WING_MODES = 4  # modes 1-4 of seed 001 Table 2, those the virtual article is calibrated to
 TARGET_MM = {"landing_gear": 0.33, "composite_wing": 0.26}
 PUBLISHED_LINEAR_MM = {"landing_gear": 0.43, "composite_wing": 2.9}
 STAND_IN = "synthetic stand-in"
@@ -166,31 +178,113 @@ def _linear_models(ctx):
     if gear is None:
         gear = landing_gear_stand_in(4)
         notes["landing_gear"] = "stand-in ROM (Table 1 frequencies, Table 2 compliance)"
-    wing = ctx.artifacts.get("wing_identified_linear")
-    if wing is not None:
-        wing = wing.linear()
-        notes["composite_wing"] = "linear ROM identified by the modal-identification stage"
-    else:
-        art = _article(ctx, "wing_article", "wing_article")
-        try:
-            wing = art.modal_rom(4, list(WING_DOFS)) if art is not None else None
-            notes["composite_wing"] = "exact modes of the virtual wing article (stand-in)"
-        except Exception as exc:  # noqa: BLE001
-            ctx.log(f"wing article unusable ({exc}); using the stand-in ROM")
-            wing = None
-    if wing is None:
-        wing = wing_stand_in(4)
-        notes["composite_wing"] = "stand-in ROM (Table 2 frequencies, beam shapes, Table 3 compliance)"
+    wing, notes["composite_wing"] = wing_flight_linear(ctx)
     return gear, wing, notes
 
 
-def fit_published(model, test, quick=False, regularisation=1e-6):
+def _first_modes(model, dofs, n_modes, meta):
+    """Modes 1..n_modes (by frequency) of ``model`` at ``dofs``."""
+    import rom
+
+    order = np.argsort(np.asarray(model.omega))[:n_modes]
+    rows = [model.dof_index(d) for d in dofs]
+    return rom.ModalROM(np.asarray(model.omega)[order], np.asarray(model.zeta)[order],
+                        np.asarray(model.phi)[np.ix_(rows, order)], dofs, meta=meta)
+
+
+def wing_flight_linear(ctx):
+    """(linear wing ROM at FLIGHT_DOFS with modes 1-4, note): from the modal-identification stage, else the
+    virtual article's exact modes, else the stand-in."""
+    ident = ctx.artifacts.get("wing_identified_linear")
+    if ident is not None and ident.n_modes >= WING_MODES and all(d in ident.dofs for d in FLIGHT_DOFS):
+        note = "modes 1-4 identified by the modal-identification stage (virtual modal test of the stand-in article)"
+        return _first_modes(ident, FLIGHT_DOFS, WING_MODES, dict(ident.meta, source=note)), note
+    art = _article(ctx, "wing_article", "wing_article")
+    if art is not None:
+        try:
+            note = "exact modes 1-4 of the virtual wing article (stand-in)"
+            return _first_modes(art.modal_rom(WING_MODES, list(FLIGHT_DOFS)), FLIGHT_DOFS, WING_MODES,
+                                {"source": note}), note
+        except Exception as exc:  # noqa: BLE001 - the stand-in below is the documented fallback
+            ctx.log(f"wing article unusable ({exc}); using the stand-in ROM")
+    note = "stand-in ROM (Table 2 frequencies, beam shapes, Table 3 compliance)"
+    return _first_modes(wing_stand_in(WING_MODES), FLIGHT_DOFS, WING_MODES, {"source": f"{STAND_IN}: {note}"}), note
+
+
+def identify_wing(model, test, quick=False):
+    """The delivered wing ROM: output-error fit of Table 3 with the dominant-mode structural prior.
+
+    Returns (StructuredFit, comparison fits, warnings).  The comparison fits (full run only) are the
+    unstructured papers' general form with a weak prior on all 120 coefficients (fits Table 3 more
+    closely but is not stable outside it: see the report), the papers' direct form and mode 1 alone.
+    """
+    import identification
+
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        structured = identification.fit_static_dominant_mode(model, test, max_steps=60)
+    # (the potential form is left out: on this test its Levenberg-Marquardt stalls near the linear ROM)
+    fits, more = ({}, []) if quick else fit_published(model, test, quick=False, kinds=("direct", "mode1"))
+    return structured, fits, [str(w.message) for w in caught] + more
+
+
+def unique_equilibrium_check(model, test, factor=3.0, n=61):
+    """Static equilibria along the test's load direction from 0 to ``factor`` x its largest load.
+
+    Returns (all converged, load multiple up to which the measured displacement still increases,
+    displacement there in m).  Flight and gust loads exceed the test, so this says how far the
+    identified polynomial can be trusted beyond it.
+    """
+    import identification
+
+    f = test.force_matrix(model.dofs)
+    k = int(np.argmax(np.abs(f).sum(axis=1)))
+    mult = np.linspace(0.0, factor, n)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        q, info = identification.solve_static(model, mult[:, None] * f[k][None, :], throw=False, return_info=True)
+    y = np.asarray(q) @ np.asarray(model.phi)[model.dof_index(test.measured_dofs[0])]
+    y = y * np.sign(np.sum(test.displacement_matrix()[:, 0]))
+    down = np.flatnonzero(np.diff(y) <= 0)
+    j = int(down[0]) if down.size else n - 1
+    return bool(np.all(np.asarray(info["converged"]))), float(mult[j]), float(y[j])
+
+
+def _wing_note(structured, model, ok, mono, y_max) -> str:
+    """Report text: why the delivered wing ROM has the structure it has."""
+    st = structured.structure
+    d = st.dominant + 1
+    others = ", ".join(str(m + 1) for m in st.driven if m != st.dominant)
+    text = (f"Wing ROM delivered to flight/gust: modes 1-{model.n_modes} at {', '.join(FLIGHT_DOFS)}; the test drives "
+            f"modes {[m + 1 for m in st.driven]} (linear shares "
+            f"{', '.join(f'{st.shares[m]:.3g}' for m in st.driven)} of the tip displacement), so only the pure "
+            f"q{d}^2, q{d}^3 terms of these rows are free and every other coefficient is fixed at zero by the prior "
+            "(the test says nothing about them). ")
+    rej = structured.rejected
+    if rej:
+        b = rej.get(f"b[{d}](q{d}*q{d}*q{d})", float("nan"))
+        text += (f"With mode {d}'s own terms free the optimum softens that mode (b = {b:.3g}, RMS "
+                 f"{rej['rms_mm']:.3f} mm): a limit point beyond the test -- the same softening makes the "
+                 "unstructured fit diverge in flight and gusts (spurious trim at ~0.3 m tip deflection). So mode "
+                 f"{d} is kept linear and the stiffening of Table 3 is carried by the load-dependent shape (mode "
+                 f"{others} driven by q{d}^2, q{d}^3): a one-way cascade with one equilibrium for every load and "
+                 "a bounded free response. ")
+    text += (f"Free coefficients: {', '.join(f'{k} = {v:.4g}' for k, v in structured.coefficients.items())}. "
+             f"Static equilibria from 0 to 3x the largest test load: all converged {ok}; the tip displacement "
+             f"grows up to {mono:.2f}x the test load ({y_max * 1e3:.0f} mm)"
+             + (" and falls beyond it: the polynomial shape term is an extrapolation there (the flight section "
+                "compares the flight's peak tip deflection with the tested range)." if mono < 3.0 else "."))
+    return text
+
+
+def fit_published(model, test, quick=False, regularisation=1e-6, kinds=("conservative", "direct", "mode1")):
     """Fits of a published table; warnings collected, not emitted.
 
     Delivered ROM: the papers' general form (output error) with all modes.
     The full run adds the conservative (potential) form -- it cannot inject
     energy in long simulations but, with the virtual articles' modes, fits
-    the tables less well -- the papers' direct form and mode 1 alone.
+    the tables less well -- the papers' direct form and mode 1 alone
+    (``kinds``: which of these three the full run adds).
     """
     import identification
 
@@ -200,10 +294,12 @@ def fit_published(model, test, quick=False, regularisation=1e-6):
         # quick (CI) runs stop Levenberg-Marquardt earlier; the last steps only polish the fit
         fits["general"] = identification.fit_static_output_error(model, test, regularisation=regularisation,
                                                                  max_steps=60 if quick else 200)
-        if not quick:
+        if not quick and "conservative" in kinds:
             fits["conservative"] = identification.fit_static_output_error(model, test, regularisation=regularisation,
                                                                           conservative=True)
+        if not quick and "direct" in kinds:
             fits["direct"] = identification.fit_static_direct(model, test, regularisation=regularisation)
+        if not quick and "mode1" in kinds:
             fits["mode1"] = identification.fit_static_output_error(model, test, modes=[0])
     return fits, [str(w.message) for w in caught]
 
@@ -216,37 +312,51 @@ def _best_linear_rms(test) -> float:
     return float(np.sqrt(np.mean((c * f - x) ** 2)))
 
 
+def article_static_test(art, dofs, load_scales, n_steps: int = 5):
+    """A virtual static test of an article over the load plane spanned by ``load_scales`` {dof: N}.
+
+    Ramps (monotonic, from zero, so the full-order solver follows one branch) along each loaded DOF
+    alone, both signs, and -- for two loaded DOFs -- along the four combined directions (+-, +-): the
+    cross terms of the polynomial are only determined when loads act together (with the axis ramps
+    alone the recovery of the gear stays at 2.5 %)."""
+    import identification
+
+    frac = np.arange(1, n_steps + 1) / n_steps
+    names = list(load_scales)
+    directions = [{d: sign * (1.0 if d == e else 0.0) for d in names} for e in names for sign in (1.0, -1.0)]
+    if len(names) == 2:
+        directions += [{names[0]: s0, names[1]: s1} for s0 in (1.0, -1.0) for s1 in (1.0, -1.0)]
+    loads = {d: [] for d in names}
+    disp = {d: [] for d in dofs}
+    for direction in directions:
+        ramp = {d: direction[d] * load_scales[d] * frac for d in names}
+        y = art.static_test(ramp)
+        for d in names:
+            loads[d].append(ramp[d])
+        for d in dofs:
+            disp[d].append(y[d])
+    return identification.StaticTest({d: np.concatenate(v) for d, v in loads.items()},
+                                     {d: np.concatenate(v) for d, v in disp.items()},
+                                     label="virtual article static test (synthetic stand-in)")
+
+
 def _recovery_check(ctx, art, model, dofs, load_scales):
     """Fit the article's own virtual static test and report the max relative displacement error.
 
-    Several load directions: each DOF in ``load_scales`` (N) is ramped from
-    zero to +scale and to -scale separately (monotonic ramps, so the
-    full-order solver continues along one branch)."""
+    Output error started from the direct estimate: from zero (the linear ROM) Levenberg-Marquardt
+    stops in a local minimum at ~3 % on the gear; from the direct estimate it reaches 0.2 %."""
     import identification
 
-    n = 3 if ctx.quick else 5
-    frac = np.arange(1, n + 1) / n
-    loads = {d: [] for d in load_scales}
-    disp = {d: [] for d in dofs}
-    for d, scale in load_scales.items():
-        for sign in (1.0, -1.0):
-            ramp = {dd: (sign * scale * frac if dd == d else np.zeros(n)) for dd in load_scales}
-            y = art.static_test(ramp)
-            for dd in load_scales:
-                loads[dd].append(ramp[dd])
-            for dd in dofs:
-                disp[dd].append(y[dd])
-    test = identification.StaticTest({d: np.concatenate(v) for d, v in loads.items()},
-                                     {d: np.concatenate(v) for d, v in disp.items()},
-                                     label="virtual article static test (synthetic)")
+    test = article_static_test(art, dofs, load_scales, n_steps=3 if ctx.quick else 5)
     # modes the loads and sensors do not see (e.g. the gear's out-of-plane modes) carry only undetermined terms
     phi = np.abs(np.asarray(model.phi)[[model.dof_index(d) for d in set(dofs) | set(load_scales)]])
     seen = [int(r) for r in np.flatnonzero(phi.max(0) > 1e-6 * phi.max())]
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
-        fit = identification.fit_static_output_error(model, test, modes=seen, regularisation=1e-10)
+        fit = identification.fit_static_output_error(model, test, modes=seen, regularisation=1e-10,
+                                                     initial="direct")
     meas = test.displacement_matrix()
-    rel = float(np.max(np.abs(fit.predicted - meas)) / np.max(np.abs(meas)))
+    rel = float(np.max(np.abs(fit.predicted - meas) / np.max(np.abs(meas), axis=0)))
     return fit, rel
 
 
@@ -262,21 +372,34 @@ def run(ctx):
         "composite_wing": (wing_lin, wing_table_test(), "tip:z", "wing_rom"),
     }
     out, lines = {}, []
+    wing_notes = []
     for name, (lin, test, dof, key) in cases.items():
-        fits, caught = fit_published(lin, test, quick=ctx.quick)
-        main = fits["general"]
-        ctx.log(f"{name}: RMS {main.rms * 1e3:.3f} mm ({main.model.n_modes} modes, general form), linear ROM "
+        structured = None
+        if name == "composite_wing":
+            structured, fits, caught = identify_wing(lin, test, quick=ctx.quick)
+            main, rms = structured.fit, structured.rms
+            fitted = structured.model
+            parameterisation = ("general (papers') form, output error, dominant-mode structural prior: modes "
+                                f"{[m + 1 for m in structured.structure.driven]} driven by q{structured.structure.dominant + 1}")
+        else:
+            fits, caught = fit_published(lin, test, quick=ctx.quick)
+            main = fits["general"]
+            rms, fitted = main.rms, main.model
+            parameterisation = "general (papers'), all modes"
+        ctx.log(f"{name}: RMS {rms * 1e3:.3f} mm ({fitted.n_modes} modes, {parameterisation}), linear ROM "
                 f"{main.rms_linear * 1e3:.3f} mm" + "".join(f", {k} {f.rms * 1e3:.3f} mm" for k, f in fits.items()
-                                                         if k != "general"))
-        model = main.model.with_meta(label=f"{name} nonlinear ROM identified from {test.label}; linear part: "
-                                           f"{notes[name]}")
+                                                         if f is not main))
+        model = fitted.with_meta(label=f"{name} nonlinear ROM identified from {test.label}; linear part: "
+                                       f"{notes[name]}")
         ctx.artifacts[key] = model
         rom.save_model(ctx.out / f"{name}_nonlinear_rom.json", model, overwrite=True)
         if "conservative" in fits:
             ctx.artifacts[key + "_conservative"] = fits["conservative"].model
             rom.save_model(ctx.out / f"{name}_nonlinear_rom_conservative.json", fits["conservative"].model,
                            overwrite=True)
-        extra = {f"{k} (RMS {f.rms * 1e3:.2f} mm)": f for k, f in fits.items() if k in ("conservative", "mode1")}
+        shown = ("conservative", "mode1") if structured is None else ("general", "mode1")
+        extra = {f"{k}{' (all terms, weak prior)' if k == 'general' else ''} (RMS {f.rms * 1e3:.2f} mm)": f
+                 for k, f in fits.items() if k in shown}
         fig = identification.plot_static_fit(
             main, dof=dof, extra=extra,
             title=f"{name.replace('_', ' ')}: {test.label}\nlinear part: {notes[name]}")
@@ -285,21 +408,33 @@ def run(ctx):
         idf = main.identifiability
         best_line = _best_linear_rms(test)
         out[name] = {
-            "static_rms_mm": main.rms * 1e3,
+            "static_rms_mm": rms * 1e3,
             "static_rms_mm_linear_rom": main.rms_linear * 1e3,
             "static_rms_mm_best_line": best_line * 1e3,
             "static_rms_target_mm": TARGET_MM[name],
-            "static_parameterisation": "general (papers'), all modes",
+            "static_parameterisation": parameterisation,
             "static_identifiability": {"rank": idf["rank"], "n_params": idf["n_params"],
                                        "n_data": idf["n_data"], "condition_number": idf["condition_number"]},
             "static_linear_source": notes[name],
         }
+        if structured is not None:
+            out[name]["static_structure"] = structured.summary()
+            ok, mono, y_max = unique_equilibrium_check(model, test)
+            out[name]["static_structure"]["equilibria_to_3x_test_load"] = {
+                "converged": ok, "tip_increases_up_to_x_test_load": mono, "tip_there_mm": y_max * 1e3}
+            wing_notes.append(_wing_note(structured, model, ok, mono, y_max))
+            if "general" in fits:
+                ok_g, mono_g, _ = unique_equilibrium_check(fits["general"].model, test)
+                out[name]["static_rms_mm_general_all_terms"] = fits["general"].rms * 1e3
+                wing_notes.append(f"Unstructured comparison (all 120 coefficients, weak prior): RMS "
+                                  f"{fits['general'].rms * 1e3:.3f} mm; equilibria to 3x the test load converged "
+                                  f"{ok_g}, tip grows up to {mono_g:.2f}x the test load; not used in flight.")
         for k in ("conservative", "direct", "mode1"):
             if k in fits:
                 out[name][f"static_rms_mm_{k}"] = fits[k].rms * 1e3
         cells = " | ".join(f"{fits[k].rms * 1e3:.3f}" if k in fits else "-" for k in ("conservative", "direct", "mode1"))
         lines.append(
-            f"| {name} | {main.model.n_modes} | {main.rms * 1e3:.3f} | {cells} | {main.rms_linear * 1e3:.2f} | "
+            f"| {name} | {model.n_modes} | {rms * 1e3:.3f} | {cells} | {main.rms_linear * 1e3:.2f} | "
             f"{best_line * 1e3:.2f} | <= {TARGET_MM[name]} (paper-like linear {PUBLISHED_LINEAR_MM[name]}) | "
             f"{idf['rank']} of {idf['n_params']} |"
         )
@@ -314,10 +449,10 @@ def run(ctx):
             fit, rel = _recovery_check(ctx, gear_art, gear_art.modal_rom(4, list(GEAR_DOFS)), list(GEAR_DOFS),
                                        {"wheel:z": 1000.0, "wheel:y": 300.0})
             out["landing_gear"]["static_recovery_rel_error"] = rel
-            recovery.append(f"landing-gear article (synthetic), ramps to +-1 kN along wheel:z and +-300 N along "
-                            f"wheel:y, modes {[m + 1 for m in fit.model.meta['identification']['static']['modes']]} "
+            recovery.append(f"landing-gear article (synthetic), ramps to +-1 kN along wheel:z, +-300 N along "
+                            f"wheel:y and both combined (4 diagonals), modes {[m + 1 for m in fit.model.meta['identification']['static']['modes']]} "
                             f"({fit.model.n_modes} of 4; the others have no wheel motion), general form: max relative "
-                            f"displacement error {100 * rel:.3g} % (target < 1 %); linear ROM RMS "
+                            f"displacement error {100 * rel:.3g} % (largest error / largest displacement, per DOF; target < 1 %); linear ROM RMS "
                             f"{fit.rms_linear * 1e3:.3g} mm, identified {fit.rms * 1e3:.3g} mm")
         except Exception as exc:  # noqa: BLE001 - reported, the stage goes on
             recovery.append(f"landing-gear article recovery check failed: {type(exc).__name__}: {exc}")
@@ -325,14 +460,16 @@ def run(ctx):
         "\n## Static identification (seed 000 Table 2, seed 001 Table 3)\n\n"
         "Output-error fit (implicit-differentiated Newton equilibria, Levenberg-Marquardt) of the quadratic and "
         "cubic modal stiffness to the published tables; linear part fixed from the modal stage. The delivered "
-        "ROM uses the papers' general form; the potential (energy-conserving) form, the papers' direct form "
-        "(q = phi^+ x) and mode 1 alone are shown beside it (full run only). One measured "
+        "ROMs use the papers' general form (the wing's with a structural prior, see below); the potential "
+        "(energy-conserving) form, the papers' direct form (q = phi^+ x) and mode 1 alone are shown beside them "
+        "(full run only). One measured "
         "point and one load direction determine only a few coefficient combinations (rank column); a small prior "
         "toward zero fixes the rest. Linear sources: "
         + "; ".join(f"{k}: {v}" for k, v in notes.items()) + ".\n\n"
-        "| structure | modes | RMS, general form [mm] | potential form [mm] | direct form [mm] | mode 1 only [mm] | "
+        "| structure | modes | RMS, delivered ROM [mm] | potential form [mm] | direct form [mm] | mode 1 only [mm] | "
         "linear ROM [mm] | best straight line [mm] | target | rank |\n"
         "|---|---|---|---|---|---|---|---|---|---|\n" + "\n".join(lines) + "\n"
         + ("".join(f"\n- {r}" for r in recovery) + "\n" if recovery else "")
+        + ("".join(f"\n- {r}" for r in wing_notes) + "\n" if wing_notes else "")
     )
     return out
