@@ -381,6 +381,28 @@ def throughput(model, results, batch):
     return out
 
 
+def throughput_only():
+    """Re-measure the throughput section alone (e.g. on a quiet machine) and merge it into the results."""
+    import json
+
+    model = workload(False)
+    ref = reference(model, 4)
+    results = {"methods": {}}
+    for label, solver, ladder in (("ours_cacciola_muscolino", itg.CacciolaMuscolino(), [1, 2, 4, 5, 10, 20, 40, 80]),
+                                  ("ours_etdrk4", itg.ETDRK4(), [1, 2, 4, 8, 16])):
+        setting, _, err, _ = choose(label, lambda s, sv=solver: ours_fn(model, sv, s, jnp.float64), ladder, ref, 4)
+        results["methods"][label] = {"setting": setting, "error": err}
+    tp = throughput(model, results, 4096)
+    tp["machine"] = machine()
+    path = Path(__file__).parent / "results" / "integrator.json"
+    out = json.loads(path.read_text()) if path.exists() else {"ratios": {}}
+    out.setdefault("workloads", {}).setdefault("nonstiff", {})["throughput"] = tp
+    out.setdefault("case_steps_per_s", {})["nonstiff_shared_model"] = tp["cacciola_muscolino_shared_model"]["case_steps_per_s"]
+    out["case_steps_per_s"]["nonstiff_per_case_cubic"] = tp["cacciola_muscolino_per_case_cubic"]["case_steps_per_s"]
+    out["case_steps_per_s"]["target_nonstiff"] = 10e6
+    print("wrote", write_results("integrator", out))
+
+
 def grad_cost(model, substeps, batch):
     """Cost of jax.grad of a scalar of the response w.r.t. all ROM coefficients."""
     amps, cfs = case_params(batch)
@@ -442,7 +464,12 @@ def summarise(name, model, res, batches, peak):
 def main():
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--quick", action="store_true", help="B = 1, 64 only (smoke run)")
+    parser.add_argument("--throughput", action="store_true",
+                        help="only re-measure the non-stiff step throughput at B = 4096 (settings from the "
+                             "accuracy ladder) and update that part of results/integrator.json")
     args = parser.parse_args()
+    if args.throughput:
+        return throughput_only()
     batches = [1, 64] if args.quick else [1, 64, 1024, 4096]
     peak = matmul_peak_gflops()
     print(f"float64 1024^2 matmul peak: {peak:.2f} GFLOP/s on {len(jax.devices())} device(s)")
@@ -469,6 +496,7 @@ def main():
     tp = out["workloads"]["nonstiff"].get("throughput", {})
     if "cacciola_muscolino_shared_model" in tp:
         out["case_steps_per_s"]["nonstiff_shared_model"] = tp["cacciola_muscolino_shared_model"]["case_steps_per_s"]
+        out["case_steps_per_s"]["nonstiff_per_case_cubic"] = tp["cacciola_muscolino_per_case_cubic"]["case_steps_per_s"]
         out["case_steps_per_s"]["target_nonstiff"] = 10e6
     out["rows"] = all_rows
     print()
