@@ -12,9 +12,13 @@ Peer: the SINDy-style proposal alone (sparse regression of the Masri-Caughey
 restoring force at the DOF it locates), i.e. an equation-error verdict without
 refitting through the simulation -- run in the same process on the same cases.
 
-    python benchmarks/concealed.py [--quick] [--cases-per-law N] [--controls N]
+    python benchmarks/concealed.py [--quick] [--cases-per-law N] [--controls N] [--spread-dofs]
+    python benchmarks/concealed.py --speed          # 60 000 samples against the whole library
+    python benchmarks/concealed.py --resummarise FILE.json
 
-Writes benchmarks/results/concealed.json (or concealed_quick.json with --quick).
+Writes benchmarks/results/concealed.json (or concealed_quick.json with --quick),
+rewritten after every case (``complete`` false until the run ends).  The
+committed results: ``--cases-per-law 3 --controls 8 --spread-dofs``.
 """
 
 from __future__ import annotations
@@ -195,7 +199,9 @@ def _write(args, rows, n_cases, total, final):
                      and r.get("noise_floor") and r["nrmse_before"] < 2 * r["noise_floor"]
                      and r["nrmse_after"] <= 1.25 * r["noise_floor"]]
     peer_right = [r for r in effect if r["peer_named"] == r["law"]]
-    par_err = [e for r in right for e in r.get("parameter_rel_error", {}).values()]
+    # parameter errors where the DOF is right too (a single mode cannot tell which DOF carries a rank-one
+    # mass or stiffness: only m phi_d^2 is identified, so a right law at another DOF has other numbers)
+    par_err = [e for r in right if r["named_dof"] == r["dof"] for e in r.get("parameter_rel_error", {}).values()]
     ours_time = float(np.mean([r["seconds"] for r in rows]))
     peer_time = float(np.mean([r["peer_seconds"] for r in rows]))
     before = [r["nrmse_before"] for r in effect if r["nrmse_before"] is not None]
@@ -206,6 +212,8 @@ def _write(args, rows, n_cases, total, final):
         "top1_share": len(right) / max(1, len(effect)),
         "target_top1_share": 0.9,
         "located_dof_share": (sum(r["named_dof"] == r["dof"] for r in dof_cases) / len(dof_cases)) if dof_cases else None,
+        "located_dof_share_1_mode": (sum(r["named_dof"] == r["dof"] for r in right if r["n_modes"] == 1)
+                                     / max(1, sum(r["n_modes"] == 1 for r in right))),
         "halved_share": len(halved) / max(1, len(effect)),
         "halved_or_noise_limited_share": (len(halved) + len(noise_limited)) / max(1, len(effect)),
         "false_alarms": sum(r["named"] != "none" for r in controls),
