@@ -11,7 +11,7 @@ from ._modal_identification import ModalResult, identify_modal  # noqa: E402
 from ._uff import read_uff_frf, write_uff_frf, write_uff_modes  # noqa: E402
 from ._modal_plots import plot_frf_fit, plot_mac, plot_stabilisation  # noqa: E402
 from ._static_plots import plot_static_fit  # noqa: E402
-from ._static_structure import DominantModeStructure, StructuredFit, dominant_mode_structure, fit_static_dominant_mode  # noqa: E402,F401
+from ._static_structure import DominantModeStructure, StructuredFit, dominant_mode_structure, fit_static_dominant_mode, fit_static_monotone_cascade  # noqa: E402,F401
 
 from ._calibration import CalibrationResult, calibrate_article, levenberg_marquardt  # noqa: E402,F401
 from ._augmented import AugmentedResponse, simulate_augmented  # noqa: E402,F401

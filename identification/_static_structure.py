@@ -33,15 +33,23 @@ to reproduce the same curve) the dominant mode is kept linear and the fit is
 repeated: the hardening of the measured curve is then carried by the
 load-dependent shape (the q_d-driven driven modes).
 
-Limitation: the shape terms are polynomials in q_d, so the measured
-displacement they produce eventually turns over far outside the test (for
-the wing's Table 3 fit the tip grows up to ~1.4x the largest test load);
-``rom.check_validity`` and the model's ``meta["validity"]`` say when a
-simulation leaves the tested range.
+Limitation of the free fit: the shape terms are polynomials in q_d, so the
+measured displacement they produce eventually turns over outside the test (for
+the wing's Table 3 fit the tip grows only up to ~1.35x the largest test load).
+:func:`fit_static_monotone_cascade` fits the same cascade with the dominant
+mode's self-terms free (kept monotone by its parameterisation) and a penalty on
+any decrease of the measured displacement up to a chosen multiple of the
+largest test load; the wing's stage delivers that fit.  It meets Table 3 only
+because the virtual article's linear compliance equals Table 3's small-load
+slope (rom.articles._wing.wing_calibration imposes it): with the earlier 3 %
+too-soft article the fit had to stiffen from q = 0, which no monotone form
+could do within 0.26 mm.  ``rom.check_validity`` and ``meta["validity"]`` still
+say when a simulation leaves the tested range.
 """
 
 from __future__ import annotations
 
+import dataclasses
 import warnings
 from dataclasses import dataclass
 import numpy as np
@@ -170,6 +178,7 @@ class StructuredFit:
     monotone: bool
     rejected: dict | None
     coefficients: dict
+    unconstrained: dict | None = None  # fit_static_monotone_cascade: the same fit without the monotone penalty
 
     def summary(self) -> dict:
         s = self.structure
@@ -181,6 +190,7 @@ class StructuredFit:
             "dominant_mode_linear": s.dominant not in s.free_quadratic,
             "rejected_fit": self.rejected,
             "rms_mm": self.rms * 1e3,
+            "unconstrained_fit": self.unconstrained,
         }
 
 
@@ -241,3 +251,134 @@ def fit_static_dominant_mode(model: rom.ModalROM, test: StaticTest, *, threshold
     rms = float(np.sqrt(np.mean(err**2)))
     full = full.with_meta(validity=validity_range(full, q=q, forces=forces, label=test.label or "static test"))
     return StructuredFit(full, fit, rms, structure, monotone, rejected, coeffs)
+
+
+def fit_static_monotone_cascade(model: rom.ModalROM, test: StaticTest, *, monotone_factor: float = 3.0,
+                                n_check: int = 41, weight: float = 1e3, threshold: float = 0.01,
+                                extrapolate_like_dominant: bool = False,
+                                structure: DominantModeStructure | None = None) -> StructuredFit:
+    """Dominant-mode cascade (a_d q_d^2 + b_d q_d^3 in the dominant row, a_r q_d^2 + b_r q_d^3 in each driven
+    row) fitted by output error with the measured displacement kept monotone in the load up to
+    ``monotone_factor`` x the largest test load.
+
+    :func:`fit_static_dominant_mode` fits the same coefficients without that constraint; on the wing's
+    Table 3 its shape terms (polynomials in q_d feeding the driven modes) make the tip deflection turn
+    over at 1.35x the largest test load.  Here the tangent compliance dy/dF along the test direction is
+    evaluated at ``n_check`` loads from 0 to ``monotone_factor`` x the largest and every negative value is
+    penalised with ``weight`` (relative to one linear step, to the data residuals in m): an exterior-penalty output-error
+    fit (scipy's trust-region least squares on the few free coefficients), the equilibria solved
+    exactly (the dominant mode's monotone cubic by Newton from the linear guess, the driven modes
+    explicit); the slope is the difference between neighbouring check loads.  With
+    ``extrapolate_like_dominant`` the tip must also grow beyond the largest test load at least
+    as fast as the dominant-mode-only fit's (q_d^2, q_d^3 in its own row, the start of the fit): the
+    shape terms explain the tested curve but may not stiffen the extrapolation further, so the tip lies
+    between that plain hardening law's and the linear ROM's (off by default: on Table 3 it leaves the
+    shape terms at zero, RMS 0.32 mm, above the 0.26 mm target).  The dominant mode's monotonicity
+    (b >= 0, a^2 < 3 w^2 b) is kept by the
+    parameterisation b = e^s, a = sqrt(3 w^2 b) tanh(t).  The result is re-solved with
+    :func:`identification.solve_static` for the reported RMS.
+    """
+    from scipy.optimize import least_squares
+
+    test.check_dofs(model.dofs)
+    if len(test.measured_dofs) != 1 or test.n_load_directions() != 1:
+        raise ValueError("fit_static_monotone_cascade needs a test with one measured DOF and one load direction, "
+                         f"got {list(test.measured_dofs)} and {test.n_load_directions()} direction(s)")
+    reference = fit_static_dominant_mode(model, test, threshold=threshold, structure=structure)
+    structure = reference.structure
+    if structure.dominant not in structure.free_cubic:
+        structure = dominant_mode_structure(model, test, threshold)
+    lin = model.linear()
+    d = structure.dominant
+    others = [r for r in structure.driven if r != d]
+    forces = test.force_matrix(lin.dofs)
+    phi = np.asarray(lin.phi)
+    w2 = np.asarray(lin.omega) ** 2
+    rows = [lin.dof_index(m) for m in test.measured_dofs]
+    row = rows[0]
+    x = test.displacement_matrix()[:, 0]
+    k = int(np.argmax(np.abs(forces).sum(axis=1)))
+    modal = forces @ phi  # (n, l)
+    mult = np.linspace(0.0, monotone_factor, n_check)[1:]
+    check = mult[:, None] * (forces[k] @ phi)[None, :]
+    floor = np.zeros(mult.size)  # least tip increment per check step (set below beyond the test)
+    sign = np.sign(np.sum(x))
+    scale_q = np.max(np.abs(modal[:, d])) / w2[d]
+
+    def coeffs(p):
+        b = np.exp(p[0]) * w2[d] / scale_q**2
+        a = np.sqrt(3 * w2[d] * b) * np.tanh(p[1])
+        shape = p[2:].reshape(len(others), 2) * w2[others][:, None] / np.array([scale_q, scale_q**2])
+        return a, b, shape
+
+    def equilibrium(p, g):
+        a, b, shape = coeffs(p)
+        q1 = g[:, d] / w2[d]
+        for _ in range(60):
+            r = w2[d] * q1 + a * q1**2 + b * q1**3 - g[:, d]
+            q1 = q1 - r / (w2[d] + 2 * a * q1 + 3 * b * q1**2)
+        q = g / w2[None, :]
+        q[:, d] = q1
+        dq = np.zeros_like(q)  # dq/dF along g (per unit of g)
+        dq1 = 1.0 / (w2[d] + 2 * a * q1 + 3 * b * q1**2)
+        for i, r_ in enumerate(others):
+            q[:, r_] = (g[:, r_] - shape[i, 0] * q1**2 - shape[i, 1] * q1**3) / w2[r_]
+        return q, q1, dq1, shape
+
+    def residuals(p, weight):
+        q, _, _, _ = equilibrium(p, modal)
+        data = q @ phi[row] - x
+        yc = equilibrium(p, check)[0] @ phi[row]
+        lin_step = abs(check[0] / w2) @ np.abs(phi[row])  # scale of one step of the check grid
+        bad = np.minimum((sign * np.diff(np.concatenate([[0.0], yc])) - floor) / lin_step, 0.0)
+        return np.concatenate([data, weight * abs(x).max() * bad])
+
+    # Start from the best dominant-mode-only fit (shape terms zero: monotone up to far beyond the test
+    # when the dominant mode hardens moderately), then free the shape terms with the penalty on.
+    n_shape = 2 * len(others)
+    best = None
+    for p0 in ([np.log(1e-2), 0.0], [np.log(1e-1), 0.5], [np.log(1.0), 0.9], [np.log(1e-3), -0.5]):
+        r = least_squares(lambda p: residuals(np.concatenate([p, np.zeros(n_shape)]), weight), p0)
+        if best is None or r.cost < best.cost:
+            best = r
+    start = np.concatenate([best.x, np.zeros(n_shape)])
+    if extrapolate_like_dominant:
+        # beyond the test the tip may not stiffen faster than the dominant-mode-only hardening fit: the
+        # shape terms explain the tested curve, the extrapolation stays with the plain hardening law
+        y_ref = sign * (equilibrium(start, check)[0] @ phi[row])
+        floor = np.where(mult > 1.0 + 1e-12, np.diff(np.concatenate([[0.0], y_ref])), 0.0)
+    best = least_squares(lambda p: residuals(p, weight), start)
+    a, b, shape = coeffs(best.x)
+    l = lin.n_modes
+    qa = np.zeros((l, poly.n_quadratic(l)))
+    cb = np.zeros((l, poly.n_cubic(l)))
+    kq, kc = _monomial_position(l, (d, d)), _monomial_position(l, (d, d, d))
+    qa[d, kq], cb[d, kc] = a, b
+    names = {f"a[{d + 1}](q{d + 1}*q{d + 1})": float(a), f"b[{d + 1}](q{d + 1}*q{d + 1}*q{d + 1})": float(b)}
+    for i, r_ in enumerate(others):
+        qa[r_, kq], cb[r_, kc] = shape[i]
+        names[f"a[{r_ + 1}](q{d + 1}*q{d + 1})"] = float(shape[i, 0])
+        names[f"b[{r_ + 1}](q{d + 1}*q{d + 1}*q{d + 1})"] = float(shape[i, 1])
+    meta = dict(reference.model.meta)
+    meta["static_structure"] = {"kind": "dominant-mode cascade, monotone output-error fit",
+                                "dominant_mode": d + 1, "driven_modes": [r + 1 for r in structure.driven],
+                                "free": list(names), "monotone_up_to_load_factor": float(monotone_factor),
+                                "dominant_mode_monotone": True}
+    full = rom.ModalROM(lin.omega, lin.zeta, lin.phi, lin.dofs, qa, cb, meta=meta)
+    q = np.asarray(solve_static(full, forces))
+    pred = q @ phi[rows].T
+    rms = float(np.sqrt(np.mean((pred - test.displacement_matrix()) ** 2)))
+    full = full.with_meta(validity=validity_range(full, q=q, forces=forces, label=test.label or "static test"))
+    # the unconstrained fit of the same coefficients, for the report (its tip turns over where it does)
+    unconstrained = dict(reference.coefficients, rms_mm=reference.rms * 1e3)
+    n = len(names)
+    fit = dataclasses.replace(
+        reference.fit, model=full, method="output-error, monotone penalty", rms=rms,
+        rms_per_dof={dof: float(np.sqrt(np.mean((pred[:, i] - test.displacement_matrix()[:, i]) ** 2)))
+                     for i, dof in enumerate(test.measured_dofs)},
+        predicted=pred, q=q, names=tuple(names), theta=np.array(list(names.values())),
+        standard_errors=np.full(n, np.nan), covariance=np.full((n, n), np.nan),
+        solver={"result": "scipy least_squares (trf)", "status": int(best.status), "nfev": int(best.nfev),
+                "penalty_cost": float(0.5 * np.sum(residuals(best.x, weight)[x.size:] ** 2))})
+    return StructuredFit(full, fit, rms, structure, dominant_mode_is_monotone(full, structure), None, names,
+                         unconstrained=unconstrained)

@@ -54,3 +54,20 @@ def test_calibration_bad_start_raises():
         identification.calibrate_article(problem, theta0=np.zeros(2))
     with pytest.raises(ValueError, match="method"):
         identification.calibrate_article(problem, method="simplex")
+
+
+@pytest.mark.slow  # compiles the beam static solve (~20-60 s on the shared machine)
+def test_imposed_small_load_compliance_is_a_residual():
+    # the wing calibration imposes Table 3's initial slope: one extra residual, zero when the article's
+    # small-load slope equals the target, (ratio - 1) / compliance_tol otherwise
+    import dataclasses
+
+    true = {"EI": 2.0, "m": 0.7, "beta": 3.0}
+    problem = _problem(true, true)
+    c = problem.small_load_compliance(problem.theta0)
+    assert c > 0
+    imposed = dataclasses.replace(problem, initial_compliance_mm_per_n=c)
+    r0, r1 = problem.residuals(problem.theta0), imposed.residuals(imposed.theta0)
+    assert r1.shape[0] == r0.shape[0] + 1 and abs(float(r1[-1])) < 1e-9
+    off = dataclasses.replace(problem, initial_compliance_mm_per_n=1.01 * c)
+    assert float(off.residuals(off.theta0)[-1]) == pytest.approx((1 / 1.01 - 1) / off.compliance_tol, rel=1e-6)

@@ -51,7 +51,11 @@ def test_wing_static_curve_hardens_like_table_3(wing):
     y = wing.static_test(wing_area_loads(loads))
     d = 1e3 * y["tip:z"]
     pub = np.asarray(st["displacement_mm"])
-    assert np.sqrt(np.mean((d - pub) ** 2)) < 0.6
+    # 0.705 mm: the calibration imposes Table 3's small-load slope, which the article's cubic-moment
+    # hardening then cannot follow as closely over the whole curve (0.46 mm without it)
+    assert np.sqrt(np.mean((d - pub) ** 2)) < 0.75
+    small = 1e3 * wing.static_test(wing_area_loads(np.array([1.0])))["tip:z"][0]
+    assert small == pytest.approx(0.08335, rel=2e-3)  # Table 3's initial slope (mm/N)
     secant_first, secant_last = d[0] / loads[0], d[-1] / loads[-1]
     assert secant_last < 0.85 * secant_first  # hardening like the table (0.80)
 

@@ -16,14 +16,15 @@ from rom.cli.stages import static_identification as stage
 
 @pytest.fixture(scope="module")
 def identified():
-    """Modes 1-4 of the virtual wing article at tip:z + the six areas, Table 3 fitted with the structural prior."""
+    """Modes 1-4 of the virtual wing article at tip:z + the six areas, Table 3 fitted with the structural prior
+    and the tip deflection kept monotone (what the static-identification stage delivers)."""
     ctx = Context(out=Path("."), quick=True)
     lin, note = stage.wing_flight_linear(ctx)
     assert "article" in note and lin.dofs == stage.FLIGHT_DOFS and lin.n_modes == 4
     test = stage.wing_table_test()
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
-        fit = identification.fit_static_dominant_mode(lin, test)
+        fit = identification.fit_static_monotone_cascade(lin, test, monotone_factor=stage.MONOTONE_FACTOR)
     return lin, test, fit
 
 
@@ -33,16 +34,31 @@ def test_structured_fit_meets_table_3_and_is_stable(identified):
     assert fit.fit.rms_linear > 5e-3
     s = fit.structure
     assert s.dominant == 0 and s.driven == (0, 3)  # first bending carries the tip, mode 4 the shape change
-    # the free first fit softens the dominant mode (b1 < 0: a limit point beyond the test) and is rejected
-    assert fit.rejected is not None and fit.rejected["b[1](q1*q1*q1)"] < 0
-    assert fit.monotone and set(fit.coefficients) == {"a[4](q1*q1)", "b[4](q1*q1*q1)"}
-    # every other coefficient is exactly zero: a one-way cascade q1 -> q4, the other modes linear
+    # the article is calibrated with Table 3's small-load slope (0.08335 mm/N): modes 1-4 within 0.6 %
+    f = test.force_matrix(lin.dofs)
+    phi, w2 = np.asarray(lin.phi), np.asarray(lin.omega) ** 2
+    compliance = (f[0] @ phi / w2) @ phi[0] / test.total_load[0]
+    assert compliance == pytest.approx(0.08335e-3, rel=6e-3)
+    # without the monotone penalty the same coefficients fit closer but the tip turns over (~1.35x)
+    assert fit.unconstrained is not None and fit.unconstrained["rms_mm"] < 1e3 * fit.rms
+    assert fit.monotone and set(fit.coefficients) == {"a[1](q1*q1)", "b[1](q1*q1*q1)", "a[4](q1*q1)",
+                                                      "b[4](q1*q1*q1)"}
+    d = fit.coefficients
+    assert d["b[1](q1*q1*q1)"] > 0 and d["a[1](q1*q1)"] ** 2 < 3 * w2[0] * d["b[1](q1*q1*q1)"]
+    # a one-way cascade q1 -> q4, the other modes linear
     a, b = np.asarray(fit.model.quadratic), np.asarray(fit.model.cubic)
-    assert np.count_nonzero(a) == 1 and np.count_nonzero(b) == 1
-    assert np.count_nonzero(a[:3]) == 0 and np.count_nonzero(b[:3]) == 0
-    # one converged equilibrium branch from zero to 3x the largest test load
-    ok, grows_to, _ = stage.unique_equilibrium_check(fit.model, test)
-    assert ok and grows_to > 1.2
+    assert np.count_nonzero(a) == 2 and np.count_nonzero(b) == 2
+    assert np.count_nonzero(a[1:3]) == 0 and np.count_nonzero(b[1:3]) == 0
+    # one converged equilibrium branch from zero to 3x the largest test load, the tip rising all the way
+    ok, grows_to, _ = stage.unique_equilibrium_check(fit.model, test, factor=3.0, n=121)
+    assert ok and grows_to == 3.0
+    # beyond the test the tip lies between the linear ROM's and the test-range hardening's: at the
+    # mission's peak lift (~1.48x the largest test load) and at 3x
+    k = int(np.argmax(test.total_load))
+    for mult in (1.48, 3.0):
+        q = np.asarray(identification.solve_static(fit.model, mult * f[k][None, :]))[0]
+        tip, lin_tip = q @ phi[0], mult * (f[k] @ phi / w2) @ phi[0]
+        assert test.displacement_matrix()[k, 0] < tip < lin_tip
     # the delivered ROM re-solved on the table gives the reported RMS
     q = identification.solve_static(fit.model, test.force_matrix(fit.model.dofs))
     tip = np.asarray(q) @ np.asarray(fit.model.phi)[fit.model.dof_index("tip:z")]
@@ -109,7 +125,7 @@ def test_identified_wing_flies_the_quick_mission_and_gusts(identified, tmp_path)
     assert m["landed"] and m["coupling_converged_every_step"]
     assert m["altitude_hold_error_m"] <= 20.0 and m["speed_hold_error_m_s"] <= 3.0
     assert 1000.0 < m["max_lift_n"] < 2000.0
-    # the stiffening wing deflects less than its linear part (quick mission: ~85 vs ~160 mm)
+    # the stiffening wing deflects less than its linear part (quick mission: ~100 vs ~155 mm)
     li = ctx.artifacts["flight_summary"]["variants"]["linear wing ROM"]
     assert 40.0 < m["max_tip_deflection_mm"] < li["max_tip_deflection_mm"]
     g = gust.run(ctx)["composite_wing"]["gust"]
@@ -118,15 +134,15 @@ def test_identified_wing_flies_the_quick_mission_and_gusts(identified, tmp_path)
 
 
 @pytest.mark.slow
-def test_unstructured_fit_of_table_3_has_a_spurious_trim(identified):
+def test_unstructured_fit_of_table_3_fails_beyond_the_test(identified):
     # why the structural prior: all 120 general-form coefficients with a weak prior fit Table 3 more
-    # closely but trim on a second equilibrium far outside the test
+    # closely but lose the equilibrium branch / turn the tip over well before 3x the test load.  (With
+    # the article's earlier too-soft linear part it also trimmed on a spurious far equilibrium; since
+    # the article starts at Table 3's slope its trim is the normal one.)
     lin, test, fit = identified
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         loose = identification.fit_static_output_error(lin, test, regularisation=1e-6, max_steps=60)
     assert loose.rms < fit.rms
-    fs = rom.flight_system(loose.model)
-    tr = jax.tree.map(np.asarray, rom.trim(fs, 100.0, 1000.0))
-    tip = float(fs.tip_deflection(tr.qw))
-    assert not (bool(tr.converged) and tip < 0.1)
+    ok, grows_to, _ = stage.unique_equilibrium_check(loose.model, test, factor=3.0, n=121)
+    assert not ok or grows_to < 2.0

@@ -68,3 +68,40 @@ def test_monotone_rule_and_bad_input():
         assert identification._static_structure.dominant_mode_is_monotone(_truth(a1, b1, 0, 0), st) == ok
     with pytest.raises(ValueError, match="threshold"):
         identification.dominant_mode_structure(_truth(0, 0, 0, 0), _test_of(_truth(0, 0, 0, 0)), threshold=1.5)
+
+
+def _tip_along(model, test, factor, n=121):
+    f = test.force_matrix(model.dofs)
+    k = int(np.argmax(np.abs(f).sum(axis=1)))
+    q = np.asarray(identification.solve_static(model, np.linspace(0, factor, n)[:, None] * f[k][None, :]))
+    return q @ np.asarray(model.phi)[model.dof_index("tip:z")]
+
+
+def test_monotone_cascade_recovers_a_monotone_truth_and_repairs_a_turning_one():
+    truth = _truth(150.0, 4.0e4, 300.0, -2.0e4)
+    test = _test_of(truth)
+    assert np.all(np.diff(_tip_along(truth, test, 3.0)) > 0)  # this truth's tip rises up to 3x the test
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        fit = identification.fit_static_monotone_cascade(truth.linear(), test, monotone_factor=3.0)
+    want = {"a[1](q1*q1)": 150.0, "b[1](q1*q1*q1)": 4.0e4, "a[2](q1*q1)": 300.0, "b[2](q1*q1*q1)": -2.0e4}
+    for k, v in want.items():  # the penalty is inactive: the plain output-error optimum
+        assert fit.coefficients[k] == pytest.approx(v, rel=2e-2), (k, fit.coefficients)
+    # a shape term that turns the tip over at ~2x the test load: the fit keeps it rising up to 3x
+    turning = _truth(0.0, 1.0e3, 0.0, 3.0e5)
+    test = _test_of(turning)
+    y = _tip_along(turning, test, 3.0)
+    assert np.any(np.diff(y) < 0)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        fit = identification.fit_static_monotone_cascade(turning.linear(), test, monotone_factor=3.0)
+    assert fit.monotone and np.all(np.diff(_tip_along(fit.model, test, 3.0)) > -1e-9 * np.max(np.abs(y)))
+    assert fit.unconstrained["rms_mm"] <= 1e3 * fit.rms
+
+
+def test_monotone_cascade_bad_input():
+    truth = _truth(0.0, 0.0, 0.0, 0.0)
+    load = np.linspace(10.0, 100.0, 5)
+    two = identification.StaticTest.from_distribution(load, {"a:z": 1.0}, {"tip:z": 1e-3 * load, "b:z": 1e-3 * load})
+    with pytest.raises(ValueError, match="one measured DOF"):
+        identification.fit_static_monotone_cascade(truth, two)

@@ -43,7 +43,7 @@ class CalibrationProblem(eqx.Module):
     # shape: a plain least-squares fit of the whole curve then trades the initial slope against the
     # large-load points (see rom.articles._wing: the wing came out 3 % too soft at small loads).
     initial_compliance_mm_per_n: float = eqx.field(static=True, default=0.0)
-    compliance_tol: float = eqx.field(static=True, default=0.002)
+    compliance_tol: float = eqx.field(static=True, default=0.001)
     compliance_load_n: float = eqx.field(static=True, default=1.0)
 
     def params(self, theta) -> dict:

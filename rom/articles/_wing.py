@@ -19,6 +19,12 @@ beta kappa^2), i.e. a bending moment EI kappa (1 + beta kappa^2) that
 hardens with curvature (as a sandwich spar whose foam core and skins
 stiffen progressively, or a test rig that restrains the wing).  This is a
 modelling choice to reproduce the published curve, not a derived mechanism.
+That law stiffens only quadratically in the load from zero, while Table 3's
+secant compliance falls from the first step on, so the calibration imposes
+Table 3's small-load slope (0.08335 mm/N) and fits the rest as well as it can
+(article RMS 0.71 mm): a ROM identified from the article's modes must start
+from the table's compliance, or its fit has to stiffen from q = 0 (see
+``wing_calibration``).
 
 Load areas.  The six static-test areas (seed Fig. 9, root to tip) are equal
 span strips; each load acts at the node at the centre of its strip.  The
@@ -47,9 +53,15 @@ SENSOR_STATIONS = (0.25, 0.5, 0.75, 1.0, 1.25, 1.5)  # m; a leading- and a trail
 SENSOR_CHORD = (0.10, 0.80)  # fraction of chord of the two sensors
 MASS_EXPONENT = 2.0
 PARAMETER_NAMES = ("EI_flap", "EI_lag", "GJ", "mass_per_length", "gyration_ratio", "stiffness_exponent", "beta")
-# Result of identification.calibrate_article(wing_calibration(12)) (the reproduce stage reruns it).
-CALIBRATED = {"EI_flap": 5329.8855, "EI_lag": 63919.886, "GJ": 1741.2195, "mass_per_length": 0.67355839,
-              "gyration_ratio": 0.25734245, "stiffness_exponent": 3.9913275, "beta": 50.599772}
+# Result of identification.calibrate_article(wing_calibration(12), max_steps=20) (the reproduce stage reruns
+# it), Table 3's small-load slope imposed: tip compliance 0.08339 vs 0.08335 mm/N, Table 2 modes 1-4
+# +0.48 / 0.00 / 0.00 / -0.49 %, article Table 3 RMS 0.705 mm.
+CALIBRATED = {"EI_flap": 5592.8163, "EI_lag": 66732.296, "GJ": 1782.1058, "mass_per_length": 0.69483975,
+              "gyration_ratio": 0.25437326, "stiffness_exponent": 4.0654464, "beta": 39.539161}
+# The plain fit of the whole curve (wing_calibration(impose_initial_slope=False)), kept for comparison:
+# modes 1/4 +0.23 / -0.23 %, article RMS ~0.46 mm, but a small-load tip compliance 3.7 % above Table 3's.
+CALIBRATED_PLAIN_FIT = {"EI_flap": 5329.8855, "EI_lag": 63919.886, "GJ": 1741.2195, "mass_per_length": 0.67355839,
+                        "gyration_ratio": 0.25734245, "stiffness_exponent": 3.9913275, "beta": 50.599772}
 INITIAL = dict(CALIBRATED)
 DEFAULT_ELEMENTS = 12
 
@@ -146,8 +158,16 @@ def area_loads(total_load_n) -> dict:
     return {f"area{i + 1}:z": f * total for i, f in enumerate(LOAD_FRACTIONS)}
 
 
-def wing_calibration(n_elements: int = DEFAULT_ELEMENTS, initial=None, n_frequencies: int = 4):
-    """Calibration problem: modes 1..n_frequencies of Table 2 and the tip curve of Table 3."""
+def wing_calibration(n_elements: int = DEFAULT_ELEMENTS, initial=None, n_frequencies: int = 4,
+                     impose_initial_slope: bool = True):
+    """Calibration problem: modes 1..n_frequencies of Table 2 and the tip curve of Table 3.
+
+    ``impose_initial_slope``: also match Table 3's small-load slope (:func:`table3_initial_compliance`)
+    to 0.1 % (the default).  Without it the plain fit leaves the article's linear tip compliance 3.7 % (FE) / 3.2 %
+    (modes 1-4) above that slope, because the quartic curvature-energy hardening cannot follow Table 3's
+    shape; ROMs built from the article's modes then have to stiffen from q = 0.  With it the modes
+    1-4 ROM's compliance is 0.0830 mm/N (0.5 % below: truncation), frequencies stay within 0.5 %.
+    """
     from ._problem import CalibrationProblem
 
     _check_mesh(n_elements)
@@ -164,7 +184,7 @@ def wing_calibration(n_elements: int = DEFAULT_ELEMENTS, initial=None, n_frequen
         static_loads_n=jnp.array(data["static_test"]["load_n"], float),
         target_static_mm=jnp.array(data["static_test"]["displacement_mm"]),
         static_pattern=jnp.asarray(pattern), static_dof=6 * (n_elements - 1) + 2, static_sign=1.0,
-        initial_compliance_mm_per_n=table3_initial_compliance())
+        initial_compliance_mm_per_n=table3_initial_compliance() if impose_initial_slope else 0.0)
 
 
 def table3_initial_compliance() -> float:

@@ -43,7 +43,10 @@ def run(ctx) -> dict:
         ("composite_wing", "wing_article", wing_mod, wing_mod.wing_calibration,
          wing_mod.wing_article, wing_mod.DEFAULT_ELEMENTS),
     ):
-        problem, result, article = _calibrate(ctx, key, problem_fn, article_fn, pmod.CALIBRATED, n_el, steps,
+        # the wing's imposed small-load slope (rom.articles._wing.wing_calibration) makes its problem
+        # stiffer: 6 steps leave mode 1 1.2 % off in the quick run, 10 bring it to 0.5 %
+        n_steps = max(steps, 10) if key == "composite_wing" else steps
+        problem, result, article = _calibrate(ctx, key, problem_fn, article_fn, pmod.CALIBRATED, n_el, n_steps,
                                               0.3 if quick else 1.0)
         ctx.artifacts[art_key] = article
         published = article.published

@@ -12,12 +12,15 @@ identifiability report says, and a small zero-mean prior fixes the rest.
 
 The wing ROM (``ctx.artifacts["wing_rom"]``, flown by the flight and gust
 stages) is modes 1-4 at ``tip:z`` and the six load areas, fitted with
-:func:`identification.fit_static_dominant_mode`: the papers' general form and
+:func:`identification.fit_static_monotone_cascade`: the papers' general form and
 output-error estimator with a structural prior (only powers of the dominant
-coordinate q1, in the rows of the modes the test load drives; mode 1 kept
-linear when its own terms would soften it).  The unstructured fit of all 120
-coefficients matches Table 3 more closely but softens mode 1 beyond the table
-and has spurious equilibria, so it diverges in flight (full run: shown for
+coordinate q1, in the rows of the modes the test load drives: q1^2, q1^3 in
+modes 1 and 4), mode 1's restoring force monotone, and the tip deflection
+kept rising up to MONOTONE_FACTOR x the largest test load.  The linear part
+starts at Table 3's small-load slope because the virtual article is
+calibrated with it imposed.  The unstructured fit of all 120 coefficients
+matches Table 3 more closely but softens mode 1 beyond the table and has
+spurious equilibria, so it diverges in flight (full run: shown for
 comparison).
 
 Stand-in linear ROMs (the papers publish no mode shapes):
@@ -50,6 +53,7 @@ WING_MODES = 4  # modes 1-4 of seed 001 Table 2, those the virtual article is ca
 TARGET_MM = {"landing_gear": 0.33, "composite_wing": 0.26}
 PUBLISHED_LINEAR_MM = {"landing_gear": 0.43, "composite_wing": 2.9}
 STAND_IN = "synthetic stand-in"
+MONOTONE_FACTOR = 3.3  # the wing's tip deflection must grow with the load up to this multiple of Table 3's largest
 
 
 def _small_load_compliance(name: str) -> float:
@@ -212,7 +216,9 @@ def wing_flight_linear(ctx):
 
 
 def identify_wing(model, test, quick=False):
-    """The delivered wing ROM: output-error fit of Table 3 with the dominant-mode structural prior.
+    """The delivered wing ROM: output-error fit of Table 3 with the dominant-mode structural prior, the tip
+    deflection kept monotone in the load up to MONOTONE_FACTOR x the largest test load
+    (:func:`identification.fit_static_monotone_cascade`).
 
     Returns (StructuredFit, comparison fits, warnings).  The comparison fits (full run only) are the
     unstructured papers' general form with a weak prior on all 120 coefficients (fits Table 3 more
@@ -222,7 +228,8 @@ def identify_wing(model, test, quick=False):
 
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
-        structured = identification.fit_static_dominant_mode(model, test, max_steps=60)
+        # monotone to 3.3x the largest test load (penalty), so the 3x check below has a margin
+        structured = identification.fit_static_monotone_cascade(model, test, monotone_factor=MONOTONE_FACTOR)
     # (the potential form is left out: on this test its Levenberg-Marquardt stalls near the linear ROM)
     fits, more = ({}, []) if quick else fit_published(model, test, quick=False, kinds=("direct", "mode1"))
     return structured, fits, [str(w.message) for w in caught] + more
@@ -260,15 +267,15 @@ def _wing_note(structured, model, ok, mono, y_max) -> str:
             f"{', '.join(f'{st.shares[m]:.3g}' for m in st.driven)} of the tip displacement), so only the pure "
             f"q{d}^2, q{d}^3 terms of these rows are free and every other coefficient is fixed at zero by the prior "
             "(the test says nothing about them). ")
-    rej = structured.rejected
-    if rej:
-        b = rej.get(f"b[{d}](q{d}*q{d}*q{d})", float("nan"))
-        text += (f"With mode {d}'s own terms free the optimum softens that mode (b = {b:.3g}, RMS "
-                 f"{rej['rms_mm']:.3f} mm): a limit point beyond the test -- the same softening makes the "
-                 "unstructured fit diverge in flight and gusts (spurious trim at ~0.3 m tip deflection). So mode "
-                 f"{d} is kept linear and the stiffening of Table 3 is carried by the load-dependent shape (mode "
-                 f"{others} driven by q{d}^2, q{d}^3): a one-way cascade with one equilibrium for every load and "
-                 "a bounded free response. ")
+    unc = structured.unconstrained
+    if unc:
+        text += (f"The same coefficients fitted without a constraint reach RMS {unc['rms_mm']:.3f} mm, but the "
+                 f"shape terms (mode {others} driven by q{d}^2, q{d}^3) then make the tip deflection turn over "
+                 "at ~1.35x the largest test load (a polynomial extrapolation, not physics); the delivered fit "
+                 f"penalises any decrease of the tip deflection up to {MONOTONE_FACTOR}x the largest test load "
+                 f"and keeps mode {d}'s own restoring force monotone (b >= 0, a^2 < 3 w^2 b). Its linear part "
+                 "starts from Table 3's small-load slope because the virtual article is calibrated with that "
+                 "slope imposed (rom.articles._wing.wing_calibration). ")
     text += (f"Free coefficients: {', '.join(f'{k} = {v:.4g}' for k, v in structured.coefficients.items())}. "
              f"Static equilibria from 0 to 3x the largest test load: all converged {ok}; the tip displacement "
              f"grows up to {mono:.2f}x the test load ({y_max * 1e3:.0f} mm)"
