@@ -3,8 +3,9 @@
 Case A of Table 4 run through :func:`rom.drop_peak_outputs` (the coupled
 gear-ROM / mass / tire drop model) with the coarse sweep settings
 (:data:`rom.sweep.DROP_SWEEP_SETTINGS`, 1 ms steps).  Gear model: the
-identified nonlinear ROM of the static-identification stage
-(``ctx.artifacts["landing_gear_rom"]``) when present, else the synthetic
+nonlinear ROM the earlier stages produced
+(``ctx.artifacts["drop_model"]``, the ROM the drop stage used, or else
+``ctx.artifacts["landing_gear_rom"]``) when present, else the synthetic
 stand-in gear (:func:`rom.synthetic_gear_rom`).  The input scatter is an
 ASSUMPTION (the papers give none): mass 3 % (normal), release height 10 %
 (lognormal), tire stiffness 10 % (normal), tire damping 25 % (lognormal),
@@ -98,9 +99,14 @@ def run(ctx) -> dict:
 
     n = 10_000
     chunk = 5000 if ctx.quick else 2048
-    model = ctx.artifacts.get("landing_gear_rom")
-    label = "identified gear ROM (static-identification stage)" if model is not None else \
-        "synthetic stand-in gear ROM (rom.synthetic_gear_rom)"
+    # The ROM the drop stage flew (it checks it against the full-order article), else the
+    # static-identification stage's Table-2 ROM.
+    model = ctx.artifacts.get("drop_model")
+    label = "gear ROM of the drop stage (compared with the full-order article there)"
+    if model is None:
+        model = ctx.artifacts.get("landing_gear_rom")
+        label = "identified gear ROM (static-identification stage)" if model is not None else \
+            "synthetic stand-in gear ROM (rom.synthetic_gear_rom)"
     if model is not None and "wheel:z" not in model.dofs:
         model, label = None, "synthetic stand-in gear ROM (rom.synthetic_gear_rom)"
     if ctx.quick:
