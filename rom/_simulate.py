@@ -165,8 +165,10 @@ def simulate_many(model: ModalROM, forces: Float[Array, "B T n"], dt: float, **k
     q = jnp.moveaxis(sol.q, -1, 0)  # (B, T, l)
     v = jnp.moveaxis(sol.v, -1, 0)
     per_case = lambda x: jnp.moveaxis(x, -1, 0)  # noqa: E731
+    # the save times carry no case axis: rebuild them rather than take the devices' concatenation
+    ts = jnp.asarray(kwargs.get("t0", 0.0), loads.dtype) + jnp.arange(loads.shape[0], dtype=loads.dtype) * dt
     sol = itg.Solution(
-        sol.ts, q, v, per_case(sol.newton_iterations), per_case(sol.converged), per_case(sol.residual),
+        ts, q, v, per_case(sol.newton_iterations), per_case(sol.converged), per_case(sol.residual),
         sol.result, sol.first_failure,
     )
-    return Response(sol.ts, q @ model.phi.T, q, v, sol)
+    return Response(ts, q @ model.phi.T, q, v, sol)

@@ -93,7 +93,9 @@ def test_vmap_equals_python_loop():
     single = jax.jit(run)  # one compilation for the whole loop
     for i in range(5):
         np.testing.assert_allclose(np.asarray(batched[i]), np.asarray(single(forces[i], scales[i])), rtol=1e-12, atol=1e-18)
-    sharded = rom.simulate_many(model, forces, 1e-4, substeps=2).y
+    many = rom.simulate_many(model, forces, 1e-4, substeps=2)
+    np.testing.assert_allclose(np.asarray(many.t), np.arange(200) * 1e-4, rtol=0, atol=1e-15)
+    sharded = many.y
     one = jax.jit(lambda f: rom.simulate(model, f, 1e-4, substeps=2).y)
     looped = np.stack([np.asarray(one(forces[i])) for i in range(5)])
     np.testing.assert_allclose(np.asarray(sharded), looped, rtol=1e-12, atol=1e-18)
