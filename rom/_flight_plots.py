@@ -29,6 +29,18 @@ def _landed_mask(res):
     return t <= end + 1e-9
 
 
+def _label_histories(fig, ax, ylabels, title):
+    """Shared finish of the stacked time-history panels: labels, legend, title, grid."""
+    for a, label in zip(ax, ylabels):
+        a.set_ylabel(label)
+        a.grid(alpha=0.3)
+    ax[-1].set_xlabel("time (s)")
+    ax[0].legend(loc="upper right", fontsize=8)
+    ax[0].set_title(title, fontsize=9)
+    fig.tight_layout()
+    return fig
+
+
 def plot_flight_state(results: dict):
     """Figs. 16-18: altitude, pitch, angle of attack vs time for each variant."""
     fig, ax = _fig(3)
@@ -39,16 +51,8 @@ def plot_flight_state(results: dict):
         ax[0].plot(t, rb[:, 1], label=label, lw=1)
         ax[1].plot(t, np.degrees(rb[:, 4]), lw=1)
         ax[2].plot(t, np.degrees(np.asarray(res.alpha)[m]), lw=1)
-    ax[0].set_ylabel("altitude (m)")
-    ax[1].set_ylabel("pitch angle (deg)")
-    ax[2].set_ylabel("angle of attack (deg)")
-    ax[2].set_xlabel("time (s)")
-    ax[0].legend(loc="upper right", fontsize=8)
-    ax[0].set_title(f"Mission (cf. seed 001 Figs. 16-18) -- {STANDIN}", fontsize=9)
-    for a in ax:
-        a.grid(alpha=0.3)
-    fig.tight_layout()
-    return fig
+    return _label_histories(fig, ax, ["altitude (m)", "pitch angle (deg)", "angle of attack (deg)"],
+                            f"Mission (cf. seed 001 Figs. 16-18) -- {STANDIN}")
 
 
 def plot_wing_loads(results: dict):
@@ -63,17 +67,8 @@ def plot_wing_loads(results: dict):
         ax[3].plot(t, 1e3 * np.asarray(res.tip_z)[m], lw=0.8)
     ax[0].axhline(800.0, color="k", ls=":", lw=0.8)
     ax[0].text(0.01, 0.9, "800 N: onset of nonlinear deformation (seed)", transform=ax[0].transAxes, fontsize=7)
-    ax[0].set_ylabel("wing lift (N)")
-    ax[1].set_ylabel("wing drag (N)")
-    ax[2].set_ylabel("pitch moment (N m)")
-    ax[3].set_ylabel("wingtip z (mm)")
-    ax[3].set_xlabel("time (s)")
-    ax[0].legend(loc="upper right", fontsize=8)
-    ax[0].set_title(f"Composite wing in flight (cf. seed 001 Figs. 19-22) -- {STANDIN}", fontsize=9)
-    for a in ax:
-        a.grid(alpha=0.3)
-    fig.tight_layout()
-    return fig
+    return _label_histories(fig, ax, ["wing lift (N)", "wing drag (N)", "pitch moment (N m)", "wingtip z (mm)"],
+                            f"Composite wing in flight (cf. seed 001 Figs. 19-22) -- {STANDIN}")
 
 
 def plot_gust_envelope(sweep: dict):

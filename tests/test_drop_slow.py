@@ -11,6 +11,7 @@ import pytest
 
 import rom
 from rom._drop import _system
+from _drop_closed_form import closed_form_peak  # noqa: E402
 
 # One short setting for most tests (each distinct setting compiles once).
 FAST = rom.DropSettings(duration=0.2, dt=1e-4, save_every=5)
@@ -29,20 +30,6 @@ def rig(model):
 peak_fn = jax.jit(lambda rig, case: rom.drop_peak_outputs(rig, case, FAST))
 
 
-
-def _closed_form_peak(m, k, c, g, v0):
-    """Peak tire force of m x'' + c x' + k x = m g, x(0) = 0, x'(0) = v0 (x: penetration), F = k x + c x'."""
-    wn = np.sqrt(k / m)
-    z = c / (2 * np.sqrt(k * m))
-    wd = wn * np.sqrt(1 - z**2)
-    xs = m * g / k
-    t = np.linspace(0, np.pi / wd, 2_000_001)
-    a = -xs
-    b = (v0 + z * wn * a) / wd
-    env = np.exp(-z * wn * t)
-    x = xs + env * (a * np.cos(wd * t) + b * np.sin(wd * t))
-    xd = env * ((-z * wn * a + wd * b) * np.cos(wd * t) + (-z * wn * b - wd * a) * np.sin(wd * t))
-    return np.max(k * x + c * xd)
 
 @pytest.mark.slow
 def test_gradients_match_central_differences(rig):
@@ -203,7 +190,7 @@ def test_linear_rigid_gear_matches_closed_form_impact(model):
     case = rom.PAPER_DROP_CASES["B"]
     out = peak_fn(rigid, case)
     m_tot = 131.0 + float(rigid.gear_mass) + 1.5
-    ref = _closed_form_peak(m_tot, 75000.0, 175.0, 9.80665, np.sqrt(2 * 9.80665 * 0.46))
+    ref = closed_form_peak(m_tot, 75000.0, 175.0, 9.80665, np.sqrt(2 * 9.80665 * 0.46))
     assert float(out["peak_tire_force_n"]) == pytest.approx(ref, rel=2e-4)
     # ... and a very stiff linear gear tends to it.
     stiff = eqx.tree_at(lambda r: r.omega, lin, lin.omega * 30.0)
