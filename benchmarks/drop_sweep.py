@@ -1,15 +1,18 @@
 """Benchmark: 4096 drop cases (sampled mass, height, attitude, tire and ROM parameters), 0.5 s each.
 
-Ours: one jit/vmap call of ``rom.drop_peak_outputs`` (transition-matrix ROM step + trapezoidal
-mass, coupled Newton) at a fixed step.  Peer: scipy ``solve_ivp`` looping over the cases on the
-same equations (first-order form, constant mass matrix inverted once per case), with the loosest
-tolerance from a ladder that reaches our accuracy.  Accuracy = max relative error of the peak
-tire force against a reference (our scheme at dt / 8) on a few cases, for both.  scipy is timed
-on a subset and scaled to all cases (the per-case cost does not depend on the batch).
+Ours: ``rom.drop_peak_outputs`` on the whole batch (batch-native: the cases on the arrays' last
+axis; transition-matrix ROM step + trapezoidal mass, coupled Newton), split over the host devices
+(``integrators.sharded_vmap(..., batched=True, chunk=128)``).  Peer: scipy ``solve_ivp`` looping
+over the cases on the same equations (first-order form, constant mass matrix inverted once per
+case).  Same accuracy: every method runs at the cheapest setting of its ladder (our step dt,
+scipy's rtol) whose max relative error of the peak tire force on a few cases is at most
+``--target`` (default 1e-4, as in benchmarks/integrator.py), against a reference (scipy DOP853 at
+rtol 1e-11; our scheme at dt = 1e-5 agrees with it to about 1e-8).  scipy is timed on a subset and
+scaled to all cases (its per-case cost does not depend on the batch).
 
 Synthetic stand-in gear ROM (``rom.synthetic_gear_rom``).  Writes benchmarks/results/drop_sweep.json.
 
-    python benchmarks/drop_sweep.py [--cases 4096] [--scipy-cases 8] [--dt 1e-4] [--method RK45]
+    python benchmarks/drop_sweep.py [--cases 4096] [--scipy-cases 8] [--target 1e-4] [--method RK45]
 """
 
 from __future__ import annotations
@@ -21,12 +24,13 @@ import platform
 import time
 from pathlib import Path
 
+import integrators as itg  # first: sets up one XLA host device per core before jax is imported
+import rom
+from rom import _polynomial as poly
+
 import jax
 import jax.numpy as jnp
 import numpy as np
-
-import rom
-from rom import _polynomial as poly
 
 
 def sample(n, seed=0):
@@ -109,12 +113,21 @@ def scipy_case(rig, case, duration, rtol, method, t_eval, g=9.80665):
 
 
 # ----------------------------------------------------------------------------- main
+DT_LADDER = (2e-3, 1.6e-3, 1.25e-3, 1e-3, 8e-4, 6.4e-4, 5e-4, 4e-4, 3.2e-4, 2.5e-4, 2e-4, 1.6e-4, 1.25e-4, 1e-4)
+RTOL_LADDER = (1e-2, 3e-3, 1e-3, 3e-4, 1e-4, 1e-5, 1e-6, 1e-7, 1e-8, 1e-9)
+CHUNK = 128
+
+
+def ours_runner(settings):
+    return itg.sharded_vmap(lambda b, _: rom.drop_peak_outputs(b[0], b[1], settings), batched=True, chunk=CHUNK)
+
+
 def main(argv=None):
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--cases", type=int, default=4096)
     p.add_argument("--scipy-cases", type=int, default=8, help="cases timed with scipy (scaled to --cases)")
     p.add_argument("--accuracy-cases", type=int, default=4)
-    p.add_argument("--dt", type=float, default=1e-4)
+    p.add_argument("--target", type=float, default=1e-4, help="max relative peak-force error for every method")
     p.add_argument("--duration", type=float, default=0.5)
     p.add_argument("--rtol", type=float, default=1e-9, help="our Newton tolerance (accuracy is measured anyway)")
     p.add_argument("--method", default="RK45", help="scipy solve_ivp method (RK45, DOP853, LSODA, Radau)")
@@ -122,35 +135,46 @@ def main(argv=None):
     args = p.parse_args(argv)
 
     rigs, cases = sample(args.cases)
-    settings = rom.DropSettings(duration=args.duration, dt=args.dt, save_every=1, rtol=args.rtol)
-    fn = jax.jit(jax.vmap(lambda r, c: rom.drop_peak_outputs(r, c, settings)))
+    n_acc = args.accuracy_cases
+    sub = lambda tree, n: jax.tree.map(lambda x: x[:n], tree)  # noqa: E731
+    t_ref = np.arange(0.0, args.duration, 1e-5)
+    ref = np.array([scipy_case(take(rigs, i), take(cases, i), args.duration, 1e-11, "DOP853", t_ref)[0]
+                    for i in range(n_acc)])
 
+    # Our step: the largest dt of the ladder that reaches the target.
+    ours_ladder, dt = [], None
+    for dt_try in DT_LADDER:
+        s_try = rom.DropSettings(duration=args.duration, dt=dt_try, save_every=1, rtol=args.rtol)
+        peak = np.asarray(jax.jit(lambda r, c: rom.drop_peak_outputs(r, c, s_try))(
+            sub(rigs, n_acc), sub(cases, n_acc))["peak_tire_force_n"])
+        err = float(np.max(np.abs(peak - ref) / ref))
+        ours_ladder.append({"dt": dt_try, "max_rel_error": err})
+        if err <= args.target:
+            dt, ours_err = dt_try, err
+            break
+    if dt is None:
+        dt, ours_err = DT_LADDER[-1], ours_ladder[-1]["max_rel_error"]
+    settings = rom.DropSettings(duration=args.duration, dt=dt, save_every=1, rtol=args.rtol)
+    run = ours_runner(settings)
     t0 = time.perf_counter()
-    compiled = fn.lower(rigs, cases).compile()  # compile once, ahead of the timed run
+    jax.block_until_ready(run((rigs, cases)))  # compile (and a first run)
     t_first = time.perf_counter() - t0
     t0 = time.perf_counter()
-    out = jax.block_until_ready(compiled(rigs, cases))
+    out = jax.block_until_ready(run((rigs, cases)))
     t_ours = time.perf_counter() - t0
     failed = int(np.sum(np.asarray(out["failed"])))
 
-    # Accuracy of both against a fine reference (our scheme at dt / 8) on a few cases.
-    n_acc = args.accuracy_cases
-    fine = rom.DropSettings(duration=args.duration, dt=args.dt / 8, save_every=1, rtol=1e-11)
-    sub = lambda tree, n: jax.tree.map(lambda x: x[:n], tree)  # noqa: E731
-    ref = np.asarray(jax.jit(jax.vmap(lambda r, c: rom.drop_peak_outputs(r, c, fine)))(
-        sub(rigs, n_acc), sub(cases, n_acc))["peak_tire_force_n"])
-    ours_err = float(np.max(np.abs(np.asarray(out["peak_tire_force_n"][:n_acc]) - ref) / ref))
-
-    t_eval = np.arange(0.0, args.duration, args.dt / 8)
+    # scipy: the loosest tolerance of the ladder that reaches the target.
+    t_eval = np.arange(0.0, args.duration, dt / 8)
     chosen = None
     ladder = []
-    for rtol in (1e-3, 1e-4, 1e-5, 1e-6, 1e-7, 1e-8, 1e-9):
+    for rtol in RTOL_LADDER:
         errs = []
         for i in range(n_acc):
             peak, _ = scipy_case(take(rigs, i), take(cases, i), args.duration, rtol, args.method, t_eval)
             errs.append(abs(peak - ref[i]) / ref[i])
         ladder.append({"rtol": rtol, "max_rel_error": float(max(errs))})
-        if max(errs) <= ours_err:
+        if max(errs) <= args.target:
             chosen = rtol
             break
     if chosen is None:
@@ -164,16 +188,20 @@ def main(argv=None):
     t_scipy_per_case = (time.perf_counter() - t0) / n_sc
     t_scipy = t_scipy_per_case * args.cases
     ratio = t_scipy / t_ours
+    steps = int(round(args.duration / dt))
 
     result = {
         "benchmark": "drop_sweep",
         "note": "synthetic stand-in gear ROM; scipy timed on a subset and scaled per case",
         "cases": args.cases,
         "duration_s": args.duration,
-        "dt_s": args.dt,
+        "target_max_rel_error": args.target,
+        "reference": "scipy DOP853 rtol 1e-11 (peak over a 10 us grid)",
         "newton_rtol": args.rtol,
-        "ours": {"seconds": t_ours, "compile_seconds": t_first, "cases_per_s": args.cases / t_ours,
-                 "failed_cases": failed, "peak_force_max_rel_error": ours_err},
+        "ours": {"dt_s": dt, "steps": steps, "ladder": ours_ladder, "seconds": t_ours,
+                 "compile_and_first_run_seconds": t_first, "cases_per_s": args.cases / t_ours,
+                 "case_steps_per_s": args.cases * steps / t_ours, "devices": len(jax.local_devices()),
+                 "chunk": CHUNK, "failed_cases": failed, "peak_force_max_rel_error": ours_err},
         "scipy": {"method": args.method, "rtol": chosen, "ladder": ladder, "timed_cases": n_sc,
                   "seconds_per_case": t_scipy_per_case, "seconds_all_cases_est": t_scipy,
                   "cases_per_s": 1.0 / t_scipy_per_case, "mean_rhs_evaluations": nfev / n_sc},
@@ -182,14 +210,14 @@ def main(argv=None):
                     "jax_backend": jax.default_backend(), "devices": [str(d) for d in jax.devices()],
                     "load_average": os.getloadavg() if hasattr(os, "getloadavg") else None},
     }
-    print(f"{'':10s} {'cases/s':>12s} {'s (all cases)':>14s} {'peak-force err':>15s}")
-    print(f"{'ours':10s} {args.cases / t_ours:12.1f} {t_ours:14.2f} {ours_err:15.2e}")
+    print(f"{'':10s} {'cases/s':>12s} {'s (all cases)':>14s} {'peak-force err':>15s}  setting")
+    print(f"{'ours':10s} {args.cases / t_ours:12.1f} {t_ours:14.2f} {ours_err:15.2e}  dt {dt:g} s ({steps} steps)")
     print(f"{'scipy':10s} {1 / t_scipy_per_case:12.2f} {t_scipy:14.1f} "
-          f"{[x for x in ladder if x['rtol'] == chosen][0]['max_rel_error']:15.2e}  ({args.method}, rtol {chosen:g})")
+          f"{[x for x in ladder if x['rtol'] == chosen][0]['max_rel_error']:15.2e}  {args.method}, rtol {chosen:g}")
     print(f"ratio scipy/ours: {ratio:.1f}x  (failed cases: {failed})")
     path = Path(args.out)
     path.parent.mkdir(parents=True, exist_ok=True)
-    path.write_text(json.dumps(result, indent=2) + "\n")
+    rom.atomic_write_text(path, json.dumps(result, indent=2) + "\n", overwrite=True)
     print(f"wrote {path}")
     return result
 

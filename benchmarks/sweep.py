@@ -18,7 +18,7 @@ shapes, participation, tire -- and every distribution parameter) by
 seconds per case over the forward sweep's: ``grad_over_forward`` (target <= 4).
 
 Memory: ``peak_memory_mb`` (``resource.getrusage``) after the 10^5 sweep, and a 10^6-case sweep
-of the analytic SDOF drop stand-in streamed through the same runner (``million_*``).
+of the same drop streamed through the same runner to disk (``million``).
 
     python benchmarks/sweep.py [--cases 100000] [--chunk 4096] [--scipy-cases 16] [--no-million]
 """
@@ -36,11 +36,11 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
+import rom  # noqa: E402  (first: sets up one XLA host device per core before jax is imported)
+from rom import sweep  # noqa: E402
+
 import jax  # noqa: E402
 import numpy as np  # noqa: E402
-
-import rom  # noqa: E402
-from rom import sweep  # noqa: E402
 
 from _common import machine, print_table, write_results  # noqa: E402
 
@@ -76,7 +76,7 @@ def main(argv=None):
     p.add_argument("--scipy-cases", type=int, default=16)
     p.add_argument("--accuracy-cases", type=int, default=4)
     p.add_argument("--method", default="RK45")
-    p.add_argument("--no-million", action="store_true", help="skip the 10^6-case memory run of the SDOF stand-in")
+    p.add_argument("--no-million", action="store_true", help="skip the 10^6-case memory run")
     args = p.parse_args(argv)
 
     settings = rom.DropSettings(**sweep.DROP_SWEEP_SETTINGS)
@@ -131,16 +131,16 @@ def main(argv=None):
     grad_over_forward = grad_per_case * ours_rate
     n_rom_params = sum(int(np.size(x)) for x in jax.tree.leaves(g["grad_mean"]["base"]["rig"]))
 
-    # -- memory: 10^6 SDOF stand-in cases streamed through the same runner
+    # -- memory: 10^6 drop cases (the same coupled ROM drop) streamed through the same runner
     million = None
     if not args.no_million:
-        sd = {"mass": sweep.Normal(cv=0.03), "height": sweep.LogNormal(cv=0.1), "tire_stiffness": sweep.Normal(cv=0.1),
-              "tire_damping": sweep.LogNormal(cv=0.25), "gear_stiffness": sweep.Normal(cv=0.05)}
-        with tempfile.TemporaryDirectory() as tmp:
-            r6 = sweep.run_sweep(sweep.sdof_drop_outputs, sweep.sdof_drop_base(), sd, 10**6, ["peak_load_n"], 65536,
-                                 out_dir=tmp, progress=True, scenario_name="sdof stand-in 1e6")
+        with tempfile.TemporaryDirectory() as tmp, warnings.catch_warnings():
+            warnings.simplefilter("ignore", RuntimeWarning)
+            r6 = sweep.run_sweep(fn, base, DISTS, 10**6, [OUTPUT], 4 * args.chunk, out_dir=tmp, progress=True,
+                                 scenario_name="drop A benchmark 1e6")
         million = {"cases": r6.n, "seconds": r6.seconds, "cases_per_second": r6.cases_per_second,
-                   "peak_memory_mb": r6.peak_memory_mb, "p99_peak_load_n": r6.statistics("peak_load_n", percentiles=(99,))["percentiles"]["p99"]}
+                   "failed": r6.n_failed, "peak_memory_mb": r6.peak_memory_mb,
+                   "p99_peak_tire_force_n": r6.statistics(OUTPUT, percentiles=(99,))["percentiles"]["p99"]}
 
     rows = [
         {"who": "ours (run_sweep)", "cases/s": ours_rate, "seconds (all cases)": t_ours, "max rel err": ours_err},
@@ -151,7 +151,8 @@ def main(argv=None):
     print(f"ratio scipy_pool/ours: {ratio:.1f}x (target >= 100); grad/forward per case: {grad_over_forward:.2f} "
           f"(target <= 4); peak memory {mem_drop:.0f} MiB; failed {res.n_failed}")
     if million:
-        print(f"10^6 SDOF stand-in cases: {million['seconds']:.1f} s, peak memory {million['peak_memory_mb']:.0f} MiB")
+        print(f"10^6 drop cases: {million['seconds']:.1f} s, peak memory {million['peak_memory_mb']:.0f} MiB, "
+              f"failed {million['failed']}")
     payload = {
         "benchmark": "sweep",
         "note": "synthetic stand-in gear ROM (rom.synthetic_gear_rom), drop case A with assumed scatter; scipy timed on "

@@ -23,9 +23,9 @@ _jax.config.update("jax_enable_x64", True)
 
 from ._host import host_device_count_hint  # noqa: E402
 from ._integrate import integrate  # noqa: E402
-from ._linalg import solve_small  # noqa: E402
+from ._linalg import solve_small, sum_axis  # noqa: E402
 from ._parallel import in_chunks, shard_batch, shard_cases, sharded_vmap  # noqa: E402
-from ._results import RESULTS  # noqa: E402
+from ._results import RESULTS, where_results  # noqa: E402
 from ._solution import Solution  # noqa: E402
 from ._solver import AbstractModalSolver, CacciolaMuscolino, ETDRK4, StepStats  # noqa: E402
 from ._term import AbstractModalTerm, LinearModalTerm, ModalTerm  # noqa: E402
@@ -41,6 +41,7 @@ __all__ = [
     "LinearModalTerm",
     "ModalTerm",
     "RESULTS",
+    "where_results",
     "SOLVERS",
     "Solution",
     "StepStats",
@@ -52,6 +53,7 @@ __all__ = [
     "in_chunks",
     "shard_cases",
     "solve_small",
+    "sum_axis",
     "sharded_vmap",
     "system_matrix",
     "transition_matrix",

@@ -10,7 +10,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from ._progress import progress_callback
-from ._results import RESULTS
+from ._results import RESULTS, where_results
 from ._solution import Solution
 from ._solver import AbstractModalSolver, CacciolaMuscolino
 from ._term import AbstractModalTerm
@@ -40,9 +40,7 @@ def _check_inputs(term, q0, v0, loads, dt_save, substeps, batch):
             raise ValueError(f"{name} contains NaN or inf")
 
 
-def _where(pred, a, b):
-    """Elementwise choice between two RESULTS items (one result per case)."""
-    return jax.tree.map(lambda x, y: jnp.where(pred, x, y), a, b)
+_where = where_results
 
 
 def integrate(
@@ -116,6 +114,9 @@ def integrate(
     dt = dt_save_arr / substeps
     t0 = jnp.asarray(t0, dtype)
     coeffs = solver.init(term, dt, len(batch))
+    import os
+    if os.environ.get("CM_BCAST") and batch:
+        coeffs = jax.tree.map(lambda c: jnp.broadcast_to(c, c.shape[:1] + batch + c.shape[1 + len(batch):]) if c.ndim > len(batch) else c, coeffs)
     n_intervals = n_total - 1
 
     def substep(carry, i, t_start, p_start, p_end):

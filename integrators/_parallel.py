@@ -35,15 +35,32 @@ def _batch_size(tree) -> int:
     return sizes.pop()
 
 
-def sharded_vmap(fn, devices=None):
+def sharded_vmap(fn, devices=None, *, batched: bool = False, chunk: int | None = None):
     """Return ``g(batched, shared)`` = ``vmap(fn, (0, None))`` split over devices.
 
     ``batched`` is a pytree whose array leaves carry a leading batch axis;
-    ``shared`` is passed unbatched to every case.
+    ``shared`` is passed unbatched to every case.  ``batched=True`` says ``fn``
+    already maps over the leading axis (a batch-native function): it is called on
+    each device's whole slice instead of being vmapped.  ``chunk``: each device
+    works through its slice ``chunk`` cases at a time (``lax.map``), which keeps a
+    time-stepping loop's working set in the CPU cache.
     """
     mesh = _mesh(devices)
     n_dev = mesh.devices.size
-    inner = jax.vmap(fn, in_axes=(0, None))
+    if chunk is not None and not (isinstance(chunk, (int, np.integer)) and chunk >= 1):
+        raise ValueError(f"chunk must be a positive integer number of cases, got {chunk!r}")
+    per_slice = fn if batched else jax.vmap(fn, in_axes=(0, None))
+
+    def inner(b, s):
+        n = _batch_size(b)
+        if chunk is None or n <= chunk:
+            return per_slice(b, s)
+        pad = (-n) % chunk
+        if pad:
+            b = jax.tree.map(lambda x: jnp.concatenate([x, jnp.repeat(x[-1:], pad, axis=0)]), b)
+        stacked = jax.tree.map(lambda x: x.reshape((-1, chunk) + x.shape[1:]), b)
+        out = jax.lax.map(lambda c: per_slice(c, s), stacked)
+        return jax.tree.map(lambda y: y.reshape((-1,) + y.shape[2:])[:n], out)
 
     @partial(jax.jit)
     def run_padded(batched, shared):

@@ -1,6 +1,8 @@
 """Outcome of an integration, carried out of ``jit`` as data (never as NaN)."""
 
 import equinox as eqx
+import jax
+import jax.numpy as jnp
 
 
 class RESULTS(eqx.Enumeration):
@@ -12,3 +14,8 @@ class RESULTS(eqx.Enumeration):
         "tolerance within max_newton_iterations."
     )
     nonfinite_state = "The state became NaN or infinite."
+
+
+def where_results(pred, a: RESULTS, b: RESULTS) -> RESULTS:
+    """Elementwise choice between two RESULTS items (one result per case; ``pred`` may be an array)."""
+    return jax.tree.map(lambda x, y: jnp.where(pred, x, y), a, b)

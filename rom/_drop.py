@@ -81,6 +81,7 @@ import equinox as eqx
 import jax
 import jax.numpy as jnp
 import numpy as np
+from jax.ad_checkpoint import checkpoint_name
 from jaxtyping import Array, Float
 
 import integrators as itg
@@ -112,9 +113,9 @@ def smooth_max(x, temperature, axis=-1):
 def _lse_update(state, x, temperature):
     """Online log-sum-exp: state (m, s) with smooth_max = m + T log s."""
     m, s = state
-    m_new = jnp.maximum(m, x)
-    s_new = s * jnp.exp((m - m_new) / temperature) + jnp.exp((x - m_new) / temperature)
-    return m_new, s_new
+    d = (x - m) / temperature
+    e = jnp.exp(-jnp.abs(d))  # one exponential: rescale s when x is the new maximum
+    return jnp.maximum(m, x), jnp.where(d <= 0, s + e, s * e + 1.0)
 
 
 def _lse_value(state, temperature):
@@ -250,30 +251,26 @@ def read_cases(path) -> list[DropCase]:
 
 
 # ----------------------------------------------------------------------------- the rig
-def _polynomial_jacobian_unrolled(q, terms):
-    """sum over (degree, coefficients) of coefficients @ d monomials / dq, written out product by product."""
-    l = q.shape[0]
-    out = jnp.zeros((l, l), q.dtype)
-    for degree, coef in terms:
-        if coef is None:
-            continue
-        idx = poly.monomial_indices(l, degree)
-        cols = []
-        for i in range(l):
-            col = jnp.zeros(l, q.dtype)
-            for n_row, comb in enumerate(idx.tolist()):
-                count = comb.count(i)
-                if count == 0:
-                    continue
-                rest = list(comb)
-                rest.remove(i)
-                value = q[rest[0]]
-                for j in rest[1:]:
-                    value = value * q[j]
-                col = col + coef[:, n_row] * (count * value)
-            cols.append(col)
-        out = out + jnp.stack(cols, axis=1)
-    return out
+# Batch layout: inside the time stepping every array carries the modal/structural axes FIRST and
+# the cases' batch axes LAST (a single case has none).  Every operation is then elementwise and
+# contiguous over the cases, which XLA vectorises far better than the batch-first layout of vmap
+# (a vmapped step of this size ran at about a tenth of the speed).
+def _dot(a, b):
+    """sum_i a[i, ...] b[i, ...] (modal dot product, batch axes last)."""
+    return itg.sum_axis(a * b, 0)
+
+
+def _matvec(m, x):
+    """sum_j m[i, j, ...] x[j, ...]."""
+    return itg.sum_axis(m * x[None], 1)
+
+
+def _outer(a, b):
+    return a[:, None] * b[None, :]
+
+
+def _eye(n, dtype, n_batch):
+    return jnp.eye(n, dtype=dtype).reshape((n, n) + (1,) * n_batch)
 
 
 class DropRig(eqx.Module):
@@ -359,25 +356,14 @@ class DropRig(eqx.Module):
     def n_modes(self) -> int:
         return self.omega.shape[-1]
 
+    # The methods below take q (l, *batch) and work on a rig whose leaves are unbatched or carry
+    # the cases on TRAILING axes (the stepping layout, see _to_stepping_layout).
     def gamma(self, q):
-        out = jnp.zeros_like(q)
-        if self.quadratic is not None:
-            out = out + self.quadratic @ poly.monomials(q, 2)
-        if self.cubic is not None:
-            out = out + self.cubic @ poly.monomials(q, 3)
-        return out
+        return poly.gamma_first(self.quadratic, self.cubic, q)
 
     def gamma_jacobian(self, q):
-        """d gamma / d q; for few modes by explicit products (vectorises far better under vmap)."""
-        l = q.shape[0]
-        if l <= 6:
-            return _polynomial_jacobian_unrolled(q, ((2, self.quadratic), (3, self.cubic)))
-        jac = jnp.zeros((q.shape[0], q.shape[0]), q.dtype)
-        if self.quadratic is not None:
-            jac = jac + self.quadratic @ poly.monomial_jacobian(q, 2)
-        if self.cubic is not None:
-            jac = jac + self.cubic @ poly.monomial_jacobian(q, 3)
-        return jac
+        """d gamma / d q, (l, l, *batch)."""
+        return poly.gamma_jacobian_first(self.quadratic, self.cubic, q)
 
     def linear(self) -> "DropRig":
         """The same rig with gamma = 0."""
@@ -395,11 +381,12 @@ class DropRig(eqx.Module):
         return w_x, py, w_z, gamma_z
 
     def mass_matrix(self):
-        """A = I + wheel mass and inertia contributions (l, l)."""
+        """A = I + wheel mass and inertia contributions (l, l, *batch)."""
         ws, rs, t = self.wheel_shapes, self.rotation_shapes, self.tire
-        a = jnp.eye(self.n_modes, dtype=self.omega.dtype) + t.mass * ws.T @ ws
-        inertia = jnp.stack([t.inertia_xx, t.inertia_xx, t.inertia_zz])
-        return a + (rs.T * inertia) @ rs
+        l = ws.shape[1]
+        inertia = (t.inertia_xx, t.inertia_xx, t.inertia_zz)
+        a = _eye(l, ws.dtype, ws.ndim - 2) + t.mass * sum(_outer(ws[k], ws[k]) for k in range(3))
+        return a + sum(inertia[k] * _outer(rs[k], rs[k]) for k in range(3))
 
 
 class DropSettings(eqx.Module):
@@ -483,134 +470,234 @@ class DropResult(eqx.Module):
         return self.result == itg.RESULTS.successful
 
 
+_RIG_CORE_NDIM = {"omega": 1, "zeta": 1, "quadratic": 2, "cubic": 2, "wheel_shapes": 2, "rotation_shapes": 2,
+                  "participation": 2, "gear_mass": 0}
+
+
+# ----------------------------------------------------------------------------- batch layout
+def _leaf_core_ndims(rig: DropRig, case: DropCase):
+    """(rig, case) trees of each leaf's unbatched rank (tire and case leaves are scalars)."""
+    cores = {k: (None if getattr(rig, k) is None else v) for k, v in _RIG_CORE_NDIM.items()}
+    rig_cores = DropRig(**{k: cores[k] for k in ("omega", "zeta", "quadratic", "cubic", "wheel_shapes",
+                                                  "rotation_shapes", "participation", "gear_mass")},
+                        tire=jax.tree.map(lambda _: 0, rig.tire))
+    return rig_cores, jax.tree.map(lambda _: 0, case)
+
+
+def _batch_size(rig: DropRig, case: DropCase) -> Optional[int]:
+    """The cases' leading batch size (None when unbatched); every batched leaf must agree."""
+    sizes = set()
+    for tree, cores in zip((rig, case), _leaf_core_ndims(rig, case)):
+        for x, core in zip(jax.tree.leaves(tree), jax.tree.leaves(cores)):
+            extra = jnp.ndim(x) - core
+            if extra > 1:
+                raise ValueError(f"drop rig/case leaves may carry one leading batch axis, got shape {jnp.shape(x)}")
+            if extra == 1:
+                sizes.add(jnp.shape(x)[0])
+    if len(sizes) > 1:
+        raise ValueError(f"the batched rig and case leaves disagree on the number of cases: {sorted(sizes)}")
+    return sizes.pop() if sizes else None
+
+
+def _to_stepping_layout(rig: DropRig, case: DropCase):
+    """Leading case axis -> trailing (unbatched leaves get a trailing axis of length 1 that broadcasts)."""
+    def move(x, core):
+        x = jnp.asarray(x)
+        return jnp.moveaxis(x, 0, -1) if x.ndim > core else x[..., None]
+
+    rig_cores, case_cores = _leaf_core_ndims(rig, case)
+    return jax.tree.map(move, rig, rig_cores), jax.tree.map(move, case, case_cores)
+
+
+
 def _system(rig: DropRig, case: DropCase, settings: DropSettings, lift_force: bool = True):
-    """Constants P, the step equations (predict, contact, residual, jacobian) and the touchdown state."""
+    """Constants P, the step equations (predict, contact, residual, jacobian) and the touchdown state.
+
+    Leaves unbatched (one case) or with the cases on trailing axes; every array of the
+    step then has the shape (structure..., *batch).
+    """
     dtype = rig.omega.dtype
     g = jnp.asarray(settings.g, dtype)
     dt = jnp.asarray(settings.dt, dtype)
-    l = rig.n_modes
-    w_x, w_y, w_z, gamma_z = rig.global_vectors(case.attitude_deg)
+    l = rig.omega.shape[0]
+    rig_cores, case_cores = _leaf_core_ndims(rig, case)
+    batch = jnp.broadcast_shapes(*(jnp.shape(x)[c:] for tree, cores in ((rig, rig_cores), (case, case_cores))
+                                   for x, c in zip(jax.tree.leaves(tree), jax.tree.leaves(cores))))
+    n_batch = len(batch)
+    w_x, w_y, w_z, gamma_z = (jnp.broadcast_to(x, (l,) + batch) for x in rig.global_vectors(case.attitude_deg))
     a_mat = rig.mass_matrix()
     omega, zeta = rig.omega, rig.zeta
     theta = itg.transition_matrix(omega, zeta, dt)
     cols = itg.forcing_columns(omega, zeta, dt, 2)
     g1 = cols[..., 1]
+    g0 = cols[..., 0] - g1
+    g1q, g1v = g1[..., 0], g1[..., 1]
+    c_modal, omega2 = 2.0 * zeta * omega, omega**2
+    eye = _eye(l, dtype, n_batch)
+    a_minus_i = a_mat - eye
+    m_total = case.mass + rig.gear_mass + rig.tire.mass
+    coupling = gamma_z + rig.tire.mass * w_z
+    d_qdd = 1.0 - c_modal * g1v - omega2 * g1q  # d q''_1 / d N_1 per mode
     # Everything the step equations depend on, as one pytree: Newton iterates on a
     # stop-gradient copy, the implicit correction sees the live one.
     P = dict(
-        rig=rig, w_x=w_x, w_y=w_y, w_z=w_z, a_mat=a_mat, a_minus_i=a_mat - jnp.eye(l, dtype=dtype),
-        coupling=gamma_z + rig.tire.mass * w_z, m_total=case.mass + rig.gear_mass + rig.tire.mass,
+        tire=rig.tire, quadratic=rig.quadratic, cubic=rig.cubic,
+        w_x=w_x, w_y=w_y, w_z=w_z, a_mat=a_mat, a_minus_i=a_minus_i, coupling=coupling, m_total=m_total,
         lift=case.lift_factor * case.mass * g if lift_force else jnp.zeros((), dtype),
-        c_modal=2.0 * zeta * omega, omega2=omega**2, theta=theta, g0=cols[..., 0] - g1, g1=g1,
+        c_modal=c_modal, omega2=omega2, theta=theta, g0=g0, g1=g1, d_qdd=d_qdd,
+        block_linear=eye + a_minus_i * d_qdd[None], top_linear=coupling * d_qdd / m_total,
         v_fwd=case.forward_speed, g=g, dt=dt,
     )
     v0 = jnp.sqrt(2.0 * g * case.height)
 
     def contact(P, z, zd, q, v):
-        tau = -(z + P["w_z"] @ q)
-        tau_dot = -(zd + P["w_z"] @ v)
-        fn = P["rig"].tire.normal_force(tau, tau_dot)
-        fl = P["rig"].tire.lateral_force(P["w_y"] @ v, P["v_fwd"] + P["w_x"] @ v, fn)
+        tau = -(z + _dot(P["w_z"], q))
+        tau_dot = -(zd + _dot(P["w_z"], v))
+        fn = P["tire"].normal_force(tau, tau_dot)
+        fl = P["tire"].lateral_force(_dot(P["w_y"], v), P["v_fwd"] + _dot(P["w_x"], v), fn)
         return tau, fn, fl
 
     def predict(P, state, y):
         z0, zd0, az0, q0, vq0, n0 = state
         th, g0, g1, dt = P["theta"], P["g0"], P["g1"], P["dt"]
         az1, n1 = y[0], y[1:]
-        q1 = th[:, 0, 0] * q0 + th[:, 0, 1] * vq0 + g0[:, 0] * n0 + g1[:, 0] * n1
-        v1 = th[:, 1, 0] * q0 + th[:, 1, 1] * vq0 + g0[:, 1] * n0 + g1[:, 1] * n1
+        q1 = th[..., 0, 0] * q0 + th[..., 0, 1] * vq0 + g0[..., 0] * n0 + g1[..., 0] * n1
+        v1 = th[..., 1, 0] * q0 + th[..., 1, 1] * vq0 + g0[..., 1] * n0 + g1[..., 1] * n1
         z1 = z0 + dt * zd0 + 0.25 * dt**2 * (az0 + az1)
         zd1 = zd0 + 0.5 * dt * (az0 + az1)
         qdd1 = n1 - P["c_modal"] * v1 - P["omega2"] * q1
         return z1, zd1, q1, v1, qdd1
 
-    def residual(y, state, P):
+    def assemble(P, y, qdd1, fn, fl, gam):
         az1, n1 = y[0], y[1:]
-        z1, zd1, q1, v1, qdd1 = predict(P, state, y)
-        _, fn, fl = contact(P, z1, zd1, q1, v1)
         m_total, coupling = P["m_total"], P["coupling"]
-        r_z = (m_total * (az1 + P["g"]) - P["lift"] + coupling @ qdd1 - fn) / m_total
-        rhs = (-P["rig"].gamma(q1) - coupling * (az1 + P["g"]) - P["a_minus_i"] @ qdd1
+        r_z = (m_total * (az1 + P["g"]) - P["lift"] + _dot(coupling, qdd1) - fn) / m_total
+        rhs = (-gam - coupling * (az1 + P["g"]) - _matvec(P["a_minus_i"], qdd1)
                + P["w_z"] * fn + P["w_y"] * fl)
         return jnp.concatenate([r_z[None], n1 - rhs])
 
-    def jacobian(y, state, P):
-        """dR/dy in closed form (the structure of predict/contact; checked against jacfwd in the tests)."""
+    def residual(y, state, P):
         z1, zd1, q1, v1, qdd1 = predict(P, state, y)
-        tire = P["rig"].tire
-        tau, tau_dot = -(z1 + P["w_z"] @ q1), -(zd1 + P["w_z"] @ v1)
-        fn, (k_f, c_f) = jax.value_and_grad(tire.normal_force, argnums=(0, 1))(tau, tau_dot)
-        v_lat, v_long = P["w_y"] @ v1, P["v_fwd"] + P["w_x"] @ v1
-        l_v, l_x, l_n = jax.jacfwd(tire.lateral_force, argnums=(0, 1, 2))(v_lat, v_long, fn)
-        g1q, g1v, dt = P["g1"][:, 0], P["g1"][:, 1], P["dt"]
-        d_qdd = 1.0 - P["c_modal"] * g1v - P["omega2"] * g1q
+        _, fn, fl = contact(P, z1, zd1, q1, v1)
+        return assemble(P, y, qdd1, fn, fl, poly.gamma_first(P["quadratic"], P["cubic"], q1))
+
+    def residual_and_jacobian(y, state, P):
+        """R(y) and dR/dy in closed form (the structure of predict/contact; checked against jacfwd)."""
+        z1, zd1, q1, v1, qdd1 = predict(P, state, y)
+        tire = P["tire"]
+        tau, tau_dot = -(z1 + _dot(P["w_z"], q1)), -(zd1 + _dot(P["w_z"], v1))
+        one = jnp.ones_like(tau)
+        fn = tire.normal_force(tau, tau_dot)
+        k_f, c_f = tire.normal_force_partials(tau, tau_dot)
+        # The lateral law is elementwise: forward-mode tangents of ones are its partial derivatives.
+        v_lat, v_long = _dot(P["w_y"], v1), P["v_fwd"] + _dot(P["w_x"], v1)
+        lateral = tire.lateral_force
+        fl, l_v = jax.jvp(lambda a: lateral(a, v_long, fn), (v_lat,), (one,))
+        l_x = jax.jvp(lambda b: lateral(v_lat, b, fn), (v_long,), (one,))[1]
+        l_n = jax.jvp(lambda c: lateral(v_lat, v_long, c), (fn,), (one,))[1]
+        gam, gam_jac = poly.gamma_and_jacobian_terms(P["quadratic"], P["cubic"], q1)
+        res = assemble(P, y, qdd1, fn, fl, gam)
+        g1q, g1v, dt = P["g1"][..., 0], P["g1"][..., 1], P["dt"]
         dfn_da = -(k_f * 0.25 * dt**2 + c_f * 0.5 * dt)
         dfn_dn = -(k_f * g1q + c_f * g1v) * P["w_z"]
         dfl_dn = (l_v * P["w_y"] + l_x * P["w_x"]) * g1v + l_n * dfn_dn
         dfl_da = l_n * dfn_da
         m_total, coupling = P["m_total"], P["coupling"]
-        top = jnp.concatenate([(1.0 - dfn_da / m_total)[None], (coupling * d_qdd - dfn_dn) / m_total])
+        top = jnp.concatenate([(1.0 - dfn_da / m_total)[None], P["top_linear"] - dfn_dn / m_total])
         left = coupling - P["w_z"] * dfn_da - P["w_y"] * dfl_da
-        block = (jnp.eye(q1.shape[0], dtype=q1.dtype) + P["rig"].gamma_jacobian(q1) * g1q[None, :]
-                 + P["a_minus_i"] * d_qdd[None, :] - jnp.outer(P["w_z"], dfn_dn) - jnp.outer(P["w_y"], dfl_dn))
-        return jnp.concatenate([top[None], jnp.concatenate([left[:, None], block], axis=1)])
+        block = (P["block_linear"] + gam_jac * g1q[None] - _outer(P["w_z"], dfn_dn) - _outer(P["w_y"], dfl_dn))
+        jac = jnp.concatenate([top[None], jnp.concatenate([left[:, None], block], axis=1)])
+        return res, jac
+
+    def jacobian(y, state, P):
+        return residual_and_jacobian(y, state, P)[1]
 
     # Initial accelerations at touchdown (state known, accelerations from the mass matrix).
-    q_init = jnp.zeros(l, dtype)
-    z_init, zd_init = jnp.zeros((), dtype), -v0
-    tau0, fn0, fl0 = contact(P, z_init, zd_init, q_init, q_init)
-    m_total, coupling = P["m_total"], P["coupling"]
-    big_m = jnp.concatenate([jnp.concatenate([m_total[None], coupling])[None],
-                             jnp.concatenate([coupling[:, None], a_mat], axis=1)])
+    zeros = jnp.zeros(batch, dtype)
+    q_init = jnp.zeros((l,) + batch, dtype)
+    z_init, zd_init = zeros, jnp.broadcast_to(-v0, batch)
+    # Touchdown: tau = 0 with the tire entering, so the force is the right limit (the damper acts at once).
+    tau0 = zeros
+    fn0 = jnp.broadcast_to(rig.tire.touchdown_force(v0), batch)
+    fl0 = rig.tire.lateral_force(_dot(w_y, q_init), case.forward_speed + _dot(w_x, q_init), fn0)
+    big_m = jnp.concatenate([jnp.concatenate([jnp.broadcast_to(m_total, batch)[None], coupling])[None],
+                             jnp.concatenate([coupling[:, None], jnp.broadcast_to(a_mat, (l, l) + batch)], axis=1)])
     rhs0 = jnp.concatenate([(-m_total * g + P["lift"] + fn0)[None],
-                            -coupling * g - rig.gamma(q_init) + w_z * fn0 + w_y * fl0])
-    acc0 = jnp.linalg.solve(big_m, rhs0)
-    az_init, n_init = acc0[0], acc0[1:]  # N = q'' at q = q' = 0
+                            -coupling * g + w_z * fn0 + w_y * fl0])
+    acc0 = itg.solve_small(big_m, jnp.broadcast_to(rhs0, (l + 1,) + batch))
+    az_init, n_init = acc0[0], acc0[1:]  # N = q'' at q = q' = 0 (gamma(0) = 0)
     state0 = (z_init, zd_init, az_init, q_init, q_init, n_init)
-    return dict(P=P, predict=predict, contact=contact, residual=residual, jacobian=jacobian, state0=state0,
-                forces0=(tau0, fn0, fl0), v0=v0)
+    return dict(P=P, predict=predict, contact=contact, residual=residual, jacobian=jacobian,
+                residual_and_jacobian=residual_and_jacobian, state0=state0, forces0=(tau0, fn0, fl0), v0=v0,
+                batch=batch)
+
+
+def _norm(x):
+    return jnp.sqrt(itg.sum_axis(x * x, 0))
 
 
 def _scan_steps(rig: DropRig, case: DropCase, settings: DropSettings, record: bool, lift_force: bool = True):
-    """The coupled integration of one case (unbatched); returns carry, saved histories and constants."""
+    """The coupled integration (one case, or cases on trailing axes); carry, saved histories, constants."""
     sysd = _system(rig, case, settings, lift_force)
-    P, predict, contact, residual, jacobian = (sysd[k] for k in ("P", "predict", "contact", "residual", "jacobian"))
-    state0, (tau0, fn0, fl0), v0 = sysd["state0"], sysd["forces0"], sysd["v0"]
+    P, predict, contact, residual = (sysd[k] for k in ("P", "predict", "contact", "residual"))
+    residual_and_jacobian = sysd["residual_and_jacobian"]
+    state0, (tau0, fn0, fl0), v0, batch = sysd["state0"], sysd["forces0"], sysd["v0"], sysd["batch"]
     z_init, zd_init, az_init, q_init, _, n_init = state0
     dtype = rig.omega.dtype
-    g, dt = P["g"], P["dt"]
+    g = P["g"]
     w_y, w_z, a_mat = P["w_y"], P["w_z"], P["a_mat"]
     m_total, coupling = P["m_total"], P["coupling"]
-    rtol = settings.rtol
+    rtol = max(settings.rtol, 8 * float(jnp.finfo(dtype).eps))
+    max_it = settings.max_iterations
+
+    def small(dy, y):
+        return _norm(dy) <= rtol * (_norm(y) + g)
+
+    def implicit_update(y, jac, state, P):
+        """One Newton update at frozen y and J, differentiable in the state and parameters: the
+        implicit-function-theorem derivative -J^-1 dR/dparams (J within the tolerance of J(y*))."""
+        r = residual(y, state, P)
+        dy = itg.solve_small(jac, r)
+        return y - dy, small(dy, y - dy), r
 
     def solve(state, y_prev, P):
         s_state, s_P, y_prev = jax.lax.stop_gradient((state, P, y_prev))
         y_now = jnp.concatenate([s_state[2][None], s_state[5]])
-        y_guess = 2.0 * y_now - y_prev  # linear extrapolation: one Newton iteration fewer
+        guess = 2.0 * y_now - y_prev  # linear extrapolation of the accelerations
+        r_g, j_g = residual_and_jacobian(guess, s_state, s_P)
+        j_g = checkpoint_name(j_g, "drop_newton_jacobian")
+        y_a = checkpoint_name(guess - itg.solve_small(j_g, r_g), "drop_newton_solution")
+        # Fast path: the update at y_a with J(guess) is both the convergence test and the
+        # differentiable last step (the Jacobian changes by O(dt^2) terms within a step).
+        y1, conv, r1 = implicit_update(y_a, j_g, state, P)
 
-        def cond(c):
-            return (c[1] < settings.max_iterations) & ~c[2]
+        def more_newton(_):
+            def cond(c):
+                return jnp.any((c[2] < max_it) & ~c[3])
 
-        def body(c):
-            y, it, _, _ = c
-            r = residual(y, s_state, s_P)
-            jac = jacobian(y, s_state, s_P)
-            dy = itg.solve_small(jac, r)
-            y = y - dy
-            done = jnp.linalg.norm(dy) <= rtol * (jnp.linalg.norm(y) + s_P["g"])
-            return y, it + 1, done, jac
+            def body(c):
+                y, j_prev, it, done = c
+                r, j = residual_and_jacobian(y, s_state, s_P)
+                dy = itg.solve_small(j, r)
+                active = (it < max_it) & ~done
+                y_new = y - dy
+                return (jnp.where(active, y_new, y), jnp.where(active, j, j_prev), it + active,
+                        done | (active & small(dy, y_new)))
 
-        n_y = y_guess.shape[0]
-        y_star, iters, conv, jac = jax.lax.while_loop(
-            cond, body, (y_guess, jnp.array(0, jnp.int32), jnp.array(False), jnp.eye(n_y, dtype=y_guess.dtype)))
-        y_star = jax.lax.stop_gradient(y_star)
-        # Implicit function theorem with the last iteration's Jacobian (evaluated within the
-        # tolerance of y*, so its error in the derivative is of the order of the tolerance).
-        jac = jax.lax.stop_gradient(jac)
-        r_star = residual(y_star, state, P)
-        y = y_star - itg.solve_small(jac, r_star)
-        res = jnp.linalg.norm(jax.lax.stop_gradient(r_star))
-        return y, iters, conv & jnp.all(jnp.isfinite(y)), res
+            start = jax.lax.stop_gradient(y1)
+            y_star, j_star, its, done = jax.lax.while_loop(
+                cond, body, (start, j_g, jnp.full(batch, 2, jnp.int32), conv))
+            y_star = checkpoint_name(y_star, "drop_newton_solution")
+            y_b, conv_b, r_b = implicit_update(y_star, jax.lax.stop_gradient(j_star), state, P)
+            pick = conv  # cases done on the fast path keep its result bit for bit
+            return jnp.where(pick, y1, y_b), its, done & (pick | conv_b), jnp.where(pick, r1, r_b)
+
+        def fast(_):
+            return y1, jnp.full(batch, 2, jnp.int32), conv, r1
+
+        y, iters, conv, r = jax.lax.cond(jnp.all(conv), fast, more_newton, None)
+        res = _norm(jax.lax.stop_gradient(r))
+        return y, iters, conv & jnp.all(jnp.isfinite(y), axis=0), res
 
     temp = settings.temperature
     temps = {"tire_force": temp * case.mass * g, "acceleration": temp * g, "deflection": temp * 0.01}
@@ -618,18 +705,19 @@ def _scan_steps(rig: DropRig, case: DropCase, settings: DropSettings, record: bo
     def step(carry, P):
         (state, forces, energy, peaks, lse, flags, y_prev) = carry
         z0, zd0, az0, q0, vq0, n0 = state
-        tau0, fn0, fl0 = forces
+        tau0, fn0, fl0, gam0 = forces
         y, iters, conv, res = solve(state, y_prev, P)
         z1, zd1, q1, v1, _ = predict(P, state, y)
         az1, n1 = y[0], y[1:]
         tau1, fn1, fl1 = contact(P, z1, zd1, q1, v1)
+        gam1 = poly.gamma_first(P["quadratic"], P["cubic"], q1)
         e_tire, e_lat, e_damp, e_gamma = energy
-        c_modal, dt_, gam = P["c_modal"], P["dt"], P["rig"].gamma
+        c_modal, dt_ = P["c_modal"], P["dt"]
         e_tire = e_tire + 0.5 * (fn0 + fn1) * (tau1 - tau0)
-        e_lat = e_lat - 0.5 * (fl0 + fl1) * (P["w_y"] @ (q1 - q0))
-        e_damp = e_damp + 0.5 * dt_ * (vq0 @ (c_modal * vq0) + v1 @ (c_modal * v1))
-        e_gamma = e_gamma + 0.5 * (gam(q0) + gam(q1)) @ (q1 - q0)
-        defl = P["w_z"] @ q1
+        e_lat = e_lat - 0.5 * (fl0 + fl1) * _dot(P["w_y"], q1 - q0)
+        e_damp = e_damp + 0.5 * dt_ * (_dot(vq0, c_modal * vq0) + _dot(v1, c_modal * v1))
+        e_gamma = e_gamma + 0.5 * _dot(gam0 + gam1, q1 - q0)
+        defl = _dot(P["w_z"], q1)
         peaks = {"tire_force": jnp.maximum(peaks["tire_force"], fn1),
                  "acceleration": jnp.maximum(peaks["acceleration"], az1),
                  "deflection": jnp.maximum(peaks["deflection"], defl),
@@ -638,21 +726,22 @@ def _scan_steps(rig: DropRig, case: DropCase, settings: DropSettings, record: bo
                "acceleration": _lse_update(lse["acceleration"], az1, temps["acceleration"]),
                "deflection": _lse_update(lse["deflection"], defl, temps["deflection"])}
         it_max, res_max, ok, first, k = flags
-        finite = jnp.all(jnp.isfinite(q1)) & jnp.isfinite(z1)
+        finite = jnp.all(jnp.isfinite(q1), axis=0) & jnp.isfinite(z1)
         good = conv & finite
         first = jnp.where((first < 0) & ~good, k, first)
         flags = (jnp.maximum(it_max, iters), jnp.maximum(res_max, res), ok & good, first, k + 1)
-        return ((z1, zd1, az1, q1, v1, n1), (tau1, fn1, fl1), (e_tire, e_lat, e_damp, e_gamma), peaks, lse,
+        return ((z1, zd1, az1, q1, v1, n1), (tau1, fn1, fl1, gam1), (e_tire, e_lat, e_damp, e_gamma), peaks, lse,
                 flags, jnp.concatenate([az0[None], n0]))
 
     def energies(state, forces, energy):
         z, zd, az, q, v, n = state
-        kinetic = 0.5 * (m_total * zd**2 + 2.0 * zd * (coupling @ v) + v @ (a_mat @ v))
-        potential = g * (m_total * z + coupling @ q) - P["lift"] * z
-        strain = 0.5 * jnp.sum(P["omega2"] * q**2) + energy[3]
+        kinetic = 0.5 * (m_total * zd**2 + 2.0 * zd * _dot(coupling, v) + _dot(v, _matvec(a_mat, v)))
+        potential = g * (m_total * z + _dot(coupling, q)) - P["lift"] * z
+        strain = 0.5 * _dot(P["omega2"], q**2) + energy[3]
         return kinetic, potential, strain
 
-    step_ckpt = jax.checkpoint(step)
+    policy = jax.checkpoint_policies.save_only_these_names("drop_newton_solution", "drop_newton_jacobian")
+    step_ckpt = jax.checkpoint(step, policy=policy)
 
     def save_block(carry, _):
         carry, _ = jax.lax.scan(lambda c, _: (step_ckpt(c, P), None), carry, None, length=settings.save_every)
@@ -661,25 +750,26 @@ def _scan_steps(rig: DropRig, case: DropCase, settings: DropSettings, record: bo
         state, forces, energy = carry[:3]
         z, zd, az, q, v, _ = state
         kin, pot, strain = energies(state, forces, energy)
-        out = (z, zd, az, forces[1], forces[2], w_z @ q, z + w_z @ q, w_y @ q, q,
+        out = (z, zd, az, forces[1], forces[2], _dot(w_z, q), z + _dot(w_z, q), _dot(w_y, q), q,
                kin, pot, strain, energy[0], energy[1], energy[2])
         return carry, out
 
-    zero = jnp.zeros((), dtype)
-    neg = jnp.asarray(-1e30, dtype)
+    zero = jnp.zeros(batch, dtype)
+    neg = jnp.full(batch, -1e30, dtype)
     carry0 = (
         state0,
-        (tau0, fn0, fl0),
+        (tau0, fn0, fl0, jnp.zeros_like(q_init)),
         (zero, zero, zero, zero),
         {"tire_force": fn0, "acceleration": az_init, "deflection": zero, "stroke": zero},
         {k: (neg, zero) for k in ("tire_force", "acceleration", "deflection")},
-        (jnp.array(0, jnp.int32), zero, jnp.array(True), jnp.array(-1, jnp.int32), jnp.array(0, jnp.int32)),
+        (jnp.zeros(batch, jnp.int32), zero, jnp.ones(batch, bool), jnp.full(batch, -1, jnp.int32),
+         jnp.array(0, jnp.int32)),
         jnp.concatenate([az_init[None], n_init]),
     )
     carry, hist = jax.lax.scan(save_block, carry0, None, length=settings.n_saves)
     kin0, pot0, strain0 = energies(state0, carry0[1], carry0[2])
     info = dict(m_total=m_total, v0=v0, e0=kin0 + pot0 + strain0, temps=temps, tire_k=rig.tire.vertical_stiffness,
-                initial=(state0, (tau0, fn0, fl0)), energies=energies)
+                initial=(state0, (tau0, fn0, fl0)), energies=energies, batch=batch)
     return carry, hist, info
 
 
@@ -714,49 +804,56 @@ def _summarise(carry, hist, info, case: DropCase, settings: DropSettings, record
     if record:
         (z, zd, az, fn, fl, defl, wz, wy, q, k_h, p_h, s_h, et_h, el_h, ed_h) = hist
         total = k_h + p_h + s_h + et_h + el_h + ed_h
-        err = jnp.max(jnp.abs(total - info["e0"])) / scale
+        err = jnp.max(jnp.abs(total - info["e0"]), axis=0) / scale
         peak["energy_balance_error"] = err
-        after = jnp.arange(z.shape[0]) > jnp.argmin(z)
-        peak["rebound_height"] = jnp.max(jnp.where(after, z, -jnp.inf)) - jnp.min(z)
-        peak["rebound_velocity"] = jnp.max(zd)
+        steps = jnp.arange(z.shape[0]).reshape((-1,) + (1,) * (z.ndim - 1))
+        after = steps > jnp.argmin(z, axis=0)
+        peak["rebound_height"] = jnp.max(jnp.where(after, z, -jnp.inf), axis=0) - jnp.min(z, axis=0)
+        peak["rebound_velocity"] = jnp.max(zd, axis=0)
         energy_hist = {"kinetic": k_h, "potential": p_h, "strain": s_h, "tire_absorbed": et_h,
                        "lateral_absorbed": el_h, "damping_dissipated": ed_h, "total": total}
     else:
         peak["energy_balance_error"] = jnp.abs(peak["energy_balance_error_end"])
     it_max, res_max, ok, first, _ = flags
-    result = itg.RESULTS.where(ok, itg.RESULTS.successful, itg.RESULTS.newton_not_converged)
+    result = itg.where_results(ok, itg.RESULTS.successful, itg.RESULTS.newton_not_converged)
     return peak, energy_hist, result, it_max, res_max, first
 
 
 def _drop_one(rig: DropRig, case: DropCase, settings: DropSettings, record: bool = True,
               lift_force: bool = True) -> DropResult:
+    """One case, or cases on trailing axes (every leaf of the result then ends with the batch axes)."""
     carry, hist, info = _scan_steps(rig, case, settings, record, lift_force)
     peak, energy_hist, result, it_max, res_max, first = _summarise(carry, hist, info, case, settings, record)
     dtype = rig.omega.dtype
+    batch = info["batch"]
+    full = lambda x: jnp.broadcast_to(jnp.asarray(x, dtype), batch)  # noqa: E731
+    l = rig.omega.shape[0]
     if record:
-        t = jnp.arange(1, settings.n_saves + 1, dtype=dtype) * settings.dt * settings.save_every
+        t = jnp.arange(0, settings.n_saves + 1, dtype=dtype) * settings.dt * settings.save_every
         (state0, forces0) = info["initial"]
         z0, zd0, az0, q0, v0q, _ = state0
         wx, wy, wz, _ = rig.global_vectors(case.attitude_deg)
         (z, zd, az, fn, fl, defl, wpos, ypos, q, *_rest) = hist
-        cat = lambda a, b: jnp.concatenate([jnp.asarray(a)[None], b])  # noqa: E731
+        cat = lambda a, b: jnp.concatenate([full(a)[None], b])  # noqa: E731
         kin0, pot0, str0 = info["energies"](state0, forces0, (0.0, 0.0, 0.0, 0.0))
         energy0 = {"kinetic": kin0, "potential": pot0, "strain": str0, "tire_absorbed": 0.0,
                    "lateral_absorbed": 0.0, "damping_dissipated": 0.0, "total": info["e0"]}
-        energy_hist = {k: cat(jnp.asarray(energy0[k], dtype), v) for k, v in energy_hist.items()}
-        hist_out = dict(t=cat(jnp.zeros((), dtype), t), mass_displacement=cat(z0, z), mass_velocity=cat(zd0, zd),
+        energy_hist = {k: cat(energy0[k], v) for k, v in energy_hist.items()}
+        hist_out = dict(t=jnp.broadcast_to(t.reshape(t.shape + (1,) * len(batch)), t.shape + batch),
+                        mass_displacement=cat(z0, z), mass_velocity=cat(zd0, zd),
                         mass_acceleration=cat(az0, az), tire_normal_force=cat(forces0[1], fn),
-                        tire_lateral_force=cat(forces0[2], fl), gear_deflection=cat(wz @ q0, defl),
-                        wheel_vertical_position=cat(z0 + wz @ q0, wpos), wheel_lateral_position=cat(wy @ q0, ypos),
-                        q=jnp.concatenate([q0[None], q]))
+                        tire_lateral_force=cat(forces0[2], fl), gear_deflection=cat(_dot(wz, q0), defl),
+                        wheel_vertical_position=cat(z0 + _dot(wz, q0), wpos),
+                        wheel_lateral_position=cat(_dot(wy, q0), ypos), q=jnp.concatenate([q0[None], q]))
     else:
-        empty = jnp.zeros((0,), dtype)
+        empty = jnp.zeros((0,) + batch, dtype)
         hist_out = dict(t=empty, mass_displacement=empty, mass_velocity=empty, mass_acceleration=empty,
                         tire_normal_force=empty, tire_lateral_force=empty, gear_deflection=empty,
                         wheel_vertical_position=empty, wheel_lateral_position=empty,
-                        q=jnp.zeros((0, rig.n_modes), dtype))
-    return DropResult(**hist_out, energy=energy_hist, peaks=peak, contact_velocity=info["v0"], result=result,
-                      newton_iterations=it_max, residual=res_max, first_failure=first, g=settings.g)
+                        q=jnp.zeros((0, l) + batch, dtype))
+    peak = {k: full(v) for k, v in peak.items()}
+    return DropResult(**hist_out, energy=energy_hist, peaks=peak, contact_velocity=full(info["v0"]),
+                      result=result, newton_iterations=it_max, residual=res_max, first_failure=first, g=settings.g)
 
 
 def _effective_mass_case(rig, case, settings):
@@ -782,13 +879,13 @@ _run_jit = eqx.filter_jit(_run)
 
 
 def _batched(rig, case, settings, record):
-    """vmap over whatever leading axes the case and the rig leaves carry (rig batched if omega is 2-D)."""
-    rig_axis = 0 if rig.omega.ndim == 2 else None
-    case_axis = 0 if jnp.ndim(case.mass) == 1 else None
-    if rig_axis is None and case_axis is None:
+    """One run for all cases: leading case axes (on any rig or case leaf) moved to trailing for the
+    stepping and back to leading on the result (same results as vmap over the cases)."""
+    if _batch_size(rig, case) is None:
         return _run(rig, case, settings, record)
-    rig_axes = jax.tree.map(lambda x: 0 if rig_axis == 0 else None, rig)
-    return jax.vmap(lambda r, c: _run(r, c, settings, record), in_axes=(rig_axes, case_axis))(rig, case)
+    rig_t, case_t = _to_stepping_layout(rig, case)
+    res = _run(rig_t, case_t, settings, record)
+    return jax.tree.map(lambda x: jnp.moveaxis(x, -1, 0), res)
 
 
 _batched_jit = eqx.filter_jit(_batched)
@@ -926,10 +1023,13 @@ def check_drop_validity(model: ModalROM, result: DropResult, warn: bool = True) 
 
 # ----------------------------------------------------------------------------- sweep API
 def drop_peak_outputs(params: DropRig, case: DropCase, settings: Optional[DropSettings] = None) -> dict:
-    """Scalar peak outputs of one drop, jit/vmap/grad-able (no histories kept).
+    """Scalar peak outputs of one drop or a batch of drops, jit/vmap/grad-able (no histories kept).
 
     ``params`` is a :class:`DropRig` pytree (:func:`default_drop_params` gives the
-    documented default), ``case`` a :class:`DropCase`.  Returns peak_tire_force_n,
+    documented default), ``case`` a :class:`DropCase`.  Any leaf of either may carry a
+    leading case axis (the same length for all that do): the batch then runs as one
+    batch-native integration (cases on the arrays' last axis, several times faster
+    than ``vmap`` over single cases, which also works) and every output has that axis.  Returns peak_tire_force_n,
     peak_acceleration_g, max_deflection_m, stroke_m (exact peaks over all steps),
     their ``*_smooth`` log-sum-exp versions (temperature ``settings.temperature``
     x M g / g / 0.01 m), energy_dissipated_j, energy_balance_error, and
@@ -937,7 +1037,7 @@ def drop_peak_outputs(params: DropRig, case: DropCase, settings: Optional[DropSe
     not to be trusted), newton_iterations.
     """
     settings = settings or DropSettings()
-    res = _run(params, case, settings, record=False)
+    res = _batched(params, case, settings, record=False)
     p = res.peaks
     g = settings.g
     return {

@@ -106,15 +106,16 @@ def _full_one(article, tire, m_g, c_g, sel, rig, case, settings, rtol, max_itera
     big_m = jnp.concatenate([jnp.concatenate([m_total[None], coupling])[None],
                              jnp.concatenate([coupling[:, None], m_g + m_wheel], axis=1)])
 
-    def forces(x, v):
+    def forces(x, v, touchdown=False):
         tau = -(x[0] + e_vert @ x[1:])
         tau_dot = -(v[0] + e_vert @ v[1:])
-        fn = tire.normal_force(tau, tau_dot)
+        # At touchdown (tau = 0, entering) the force is the law's right limit (see Tire.touchdown_force).
+        fn = tire.touchdown_force(tau_dot) if touchdown else tire.normal_force(tau, tau_dot)
         fl = tire.lateral_force(e_lat @ v[1:], case["forward_speed"] + e_long @ v[1:], fn)
         return tau, fn, fl
 
-    def external(x, v):
-        _, fn, fl = forces(x, v)
+    def external(x, v, touchdown=False):
+        _, fn, fl = forces(x, v, touchdown)
         top = -m_total * g + lift + fn
         rest = -g * coupling + e_vert * fn + e_lat * fl
         return jnp.concatenate([top[None], rest])
@@ -133,7 +134,7 @@ def _full_one(article, tire, m_g, c_g, sel, rig, case, settings, rtol, max_itera
 
     v_init = jnp.zeros(n + 1).at[0].set(-jnp.sqrt(2 * g * case["height"]))
     x_init = jnp.zeros(n + 1)
-    a_init = jnp.linalg.solve(big_m, external(x_init, v_init) - internal(x_init, v_init))
+    a_init = jnp.linalg.solve(big_m, external(x_init, v_init, touchdown=True) - internal(x_init, v_init))
 
     def step(carry, _):
         x0, v0, a0 = carry
@@ -175,7 +176,7 @@ def _full_one(article, tire, m_g, c_g, sel, rig, case, settings, rtol, max_itera
         return carry, (last, stats)
 
     _, (hist, stats) = jax.lax.scan(block, (x_init, v_init, a_init), None, length=settings.n_saves)
-    _, fn0, fl0 = forces(x_init, v_init)
+    _, fn0, fl0 = forces(x_init, v_init, touchdown=True)
     return hist, stats, (v_init[0], a_init[0], fn0, fl0)
 
 

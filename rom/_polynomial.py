@@ -18,6 +18,8 @@ from functools import lru_cache
 import jax.numpy as jnp
 import numpy as np
 
+from integrators._linalg import SUM_UNROLL_MAX, sum_axis
+
 
 def n_quadratic(l: int) -> int:
     return l * (l + 1) // 2
@@ -144,13 +146,17 @@ def _contract(coef, x, core: int, n_contract: int = 1):
     if coef.ndim == core:  # shared coefficients
         return jnp.tensordot(coef, x, axes=n_contract)
     lead = core - n_contract
-    expanded = x.reshape((1,) * lead + x.shape)
-    return jnp.sum(coef * expanded, axis=tuple(range(lead, core)))
+    contracted = coef.shape[lead:core]
+    if int(np.prod(contracted)) > SUM_UNROLL_MAX:
+        expanded = x.reshape((1,) * lead + x.shape)
+        return jnp.sum(coef * expanded, axis=tuple(range(lead, core)))
+    flat = coef.reshape(coef.shape[:lead] + (-1,) + coef.shape[core:])
+    return _contract_terms(flat, [x[idx] for idx in np.ndindex(*contracted)], lead + 1)
 
 
 def _dot_modes(jac, q):
     """sum_i jac[r, i, ...] q[i, ...] without a batched dot."""
-    return jnp.sum(jac * q[None], axis=1)
+    return sum_axis(jac * q[None], 1)
 
 
 def _rows(q, indices):
@@ -171,13 +177,86 @@ def monomials_first(q, degree: int):
     return out
 
 
+def _products(q, degree: int) -> dict:
+    """{index tuple: product} for every monomial of degree 1 .. ``degree`` of q (l, *batch)."""
+    l = q.shape[0]
+    out = {(i,): q[i] for i in range(l)}
+    for d in range(2, degree + 1):
+        for t in monomial_indices(l, d):
+            t = tuple(int(i) for i in t)
+            out[t] = out[t[:-1]] * out[(t[-1],)]
+    return out
+
+
+def monomial_terms(q, degree: int) -> list:
+    """The monomials of :func:`monomials_first` as a list of (*batch) arrays (no stacking).
+
+    Per-case coefficients are contracted against this list (:func:`_contract_terms`): a
+    chain of multiply-adds that XLA fuses into one loop, where stacking first
+    materialises the monomials every step.
+    """
+    prods = _products(q, degree)
+    return [prods[tuple(int(i) for i in t)] for t in monomial_indices(q.shape[0], degree)]
+
+
+def gamma_and_jacobian_terms(a, b, q):
+    """(gamma(q), d gamma/dq) for q (m, *batch) straight from a, b (either may be per case).
+
+    Each monomial contributes its coefficient column times its value to gamma and times
+    its partial derivatives (at most ``degree`` distinct ones) to the Jacobian's columns:
+    about the work of the dense tensors of :func:`jacobian_tensors`, reading only a and b.
+    """
+    m = q.shape[0]
+    prods = _products(q, 3 if b is not None else 2)
+    gam = jnp.zeros_like(q)
+    cols = [jnp.zeros_like(q) for _ in range(m)]
+    for degree, coef in ((2, a), (3, b)):
+        if coef is None:
+            continue
+        if coef.ndim == 2:  # shared by all cases: broadcast over q's batch axes
+            coef = coef.reshape(coef.shape + (1,) * (q.ndim - 1))
+        for n, t in enumerate(monomial_indices(m, degree)):
+            t = tuple(int(i) for i in t)
+            c = coef[:, n]
+            gam = gam + c * prods[t]
+            for i in sorted(set(t)):
+                rest = list(t)
+                rest.remove(i)
+                partial = prods[tuple(rest)] if len(rest) > 0 else 1.0
+                cols[i] = cols[i] + (t.count(i) * c) * partial
+    return gam, jnp.stack(cols, axis=1)
+
+
+def _contract_terms(coef, terms, core: int):
+    """sum_n coef[..., n, *batch] terms[n] over the last core axis of per-case coefficients.
+
+    A chain of multiply-adds of slices: one elementwise loop (see integrators.sum_axis).
+    """
+    lead = core - 1
+    n_batch = coef.ndim - core
+    out = None
+    for n, term in enumerate(terms):
+        c = coef[(slice(None),) * lead + (n,)]
+        n_extra = jnp.ndim(term) - n_batch  # the term's own structural axes (e.g. a Jacobian column)
+        c = c.reshape(c.shape[:lead] + (1,) * n_extra + c.shape[lead:])
+        part = c * term
+        out = part if out is None else out + part
+    return out
+
+
+def _contract_monomials(coef, q, degree: int, core: int):
+    if coef.ndim == core or len(monomial_indices(q.shape[0], degree)) > SUM_UNROLL_MAX:
+        return _contract(coef, monomials_first(q, degree), core)
+    return _contract_terms(coef, monomial_terms(q, degree), core)
+
+
 def gamma_first(a, b, q):
     """gamma(q) for q (m, *batch)."""
     out = jnp.zeros_like(q)
     if a is not None:
-        out = out + _contract(a, monomials_first(q, 2), 2)
+        out = out + _contract_monomials(a, q, 2, 2)
     if b is not None:
-        out = out + _contract(b, monomials_first(q, 3), 2)
+        out = out + _contract_monomials(b, q, 3, 2)
     return out
 
 
@@ -269,7 +348,7 @@ def gamma_and_jacobian_dense(ja, jb_pairs, q):
         jac = jac + jq
         weighted = weighted + 0.5 * jq
     if jb_pairs is not None:
-        jc = _contract(jb_pairs, monomials_first(q, 2), 3)
+        jc = _contract_monomials(jb_pairs, q, 2, 3)
         jac = jac + jc
         weighted = weighted + jc / 3.0
     return _dot_modes(weighted, q), jac

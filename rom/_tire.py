@@ -129,6 +129,31 @@ class Tire(eqx.Module):
         # The outer ramp's width in force units: K delta (the same delta in metres).
         return ramp(elastic + viscous, self.vertical_stiffness * d)
 
+    def touchdown_force(self, penetration_rate):
+        """F_n at the instant of touchdown (tau = 0+, entering at ``penetration_rate`` > 0).
+
+        The right limit of :meth:`normal_force`: the exact law's damper acts at once
+        (C dtau/dt), the smooth surrogate starts from zero.  A time step that starts at
+        touchdown needs this value, not F_n(0) = 0: treating the jump as a ramp over
+        the first step makes the whole response first-order accurate in dt.
+        """
+        exact = jnp.maximum(self.vertical_damping * penetration_rate, 0.0)
+        return jnp.where(self.smoothing > 0, jnp.zeros_like(exact), exact)
+
+    def normal_force_partials(self, penetration, penetration_rate):
+        """(dF_n/dtau, dF_n/dtau_dot) of :meth:`normal_force`, in closed form (for Newton Jacobians).
+
+        Written with the ramp's width w (w -> 0 gives the exact law: ramp' = gate =
+        [x > 0]); meant for frozen (stop-gradient) Jacobians, not to be differentiated.
+        """
+        k, c = self.vertical_stiffness, self.vertical_damping
+        w = jnp.maximum(self.smoothing, 1e-300)
+        gate_tau = jnp.clip(penetration / w, 0.0, 1.0)  # = ramp'(tau) = gate(tau)
+        gate_slope = jnp.where((penetration > 0) & (penetration < w), 1.0 / w, 0.0)
+        raw = k * ramp(penetration, self.smoothing) + c * penetration_rate * gate_tau
+        outer = jnp.clip(raw / jnp.maximum(k * w, 1e-300), 0.0, 1.0)
+        return outer * (k * gate_tau + c * penetration_rate * gate_slope), outer * c * gate_tau
+
     def slip_angle_deg(self, lateral_velocity, longitudinal_velocity):
         """Regularised slip angle in degrees (module docstring)."""
         v_long = jnp.sqrt(longitudinal_velocity**2 + self.slip_velocity_ref**2)

@@ -104,9 +104,13 @@ def test_validity_guard_warns_beyond_the_static_test(model, batch):
 
 
 def test_closed_form_jacobian_matches_autodiff(model):
-    rig = rom.DropRig.from_model(model)
-    case = rom.DropCase(125.0, 0.3, 12.0, forward_speed=2.0)
+    base = rom.DropRig.from_model(model)
     rng = np.random.default_rng(0)
+    # general (non-conservative) quadratic and cubic terms: every cross term of the Jacobian
+    rig = rom.DropRig(base.omega, base.zeta, jnp.asarray(rng.standard_normal((4, 10)) * 1e7),
+                      jnp.asarray(rng.standard_normal((4, 20)) * 1e9), base.wheel_shapes, base.rotation_shapes,
+                      base.participation, base.gear_mass, base.tire)
+    case = rom.DropCase(125.0, 0.3, 12.0, forward_speed=2.0)
 
     @jax.jit
     def both(y, q, v):
@@ -142,3 +146,41 @@ def test_bad_input_is_rejected(model, tmp_path):
     assert [c.name for c in cases] == ["X", "Y"] and float(cases[1].attitude_deg) == -5.0
     with pytest.raises(ValueError, match="unknown drop case"):
         rom.drop_test(model, "D")
+
+
+def test_batch_native_run_equals_single_cases(model):
+    """Leading case axes on any rig/case leaf run as one batch (cases on the last axis inside):
+    the same numbers as single runs, for a batched case with a shared rig and vice versa."""
+    rig = rom.DropRig.from_model(model)
+    short = rom.DropSettings(duration=0.05, dt=2e-4, save_every=5)
+    cases = rom.stack_cases([rom.PAPER_DROP_CASES[k] for k in "ABC"])
+    stiff = [1.0, 1.2, 0.8]
+    rigs = jax.tree.map(lambda *xs: jnp.stack(xs), *[
+        eqx.tree_at(lambda r: r.tire.vertical_stiffness, rig, rig.tire.vertical_stiffness * s) for s in stiff])
+    peaks = jax.jit(lambda r, c: rom.drop_peak_outputs(r, c, short))
+    by_case = peaks(rig, cases)
+    by_rig = peaks(rigs, rom.PAPER_DROP_CASES["B"])
+    for i, k in enumerate("ABC"):
+        one = peaks(rig, rom.PAPER_DROP_CASES[k])
+        other = peaks(jax.tree.map(lambda x: x[i], rigs), rom.PAPER_DROP_CASES["B"])
+        for name in ("peak_tire_force_n", "peak_acceleration_g", "max_deflection_m", "energy_balance_error"):
+            assert float(by_case[name][i]) == pytest.approx(float(one[name]), rel=1e-12, abs=1e-15)
+            assert float(by_rig[name][i]) == pytest.approx(float(other[name]), rel=1e-12, abs=1e-15)
+    hist = rom.drop_test(rig, cases, settings=short)
+    assert hist.mass_displacement.shape == (3, short.n_saves + 1) and hist.q.shape == (3, short.n_saves + 1, 4)
+
+
+def test_scheme_is_second_order_from_touchdown(model):
+    """The tire's damper acts from the instant of touchdown (right-limit force): the coupled scheme
+    keeps its second order (starting from F_n(0) = 0 made the peaks first order in dt)."""
+    rig = rom.DropRig.from_model(model)
+    case = rom.PAPER_DROP_CASES["C"]
+
+    def peak(dt):
+        s = rom.DropSettings(duration=0.1, dt=dt, save_every=1, rtol=1e-12)
+        return float(jax.jit(lambda r, c: rom.drop_peak_outputs(r, c, s))(rig, case)["peak_tire_force_n"])
+
+    ref = peak(2.5e-5)
+    errs = [abs(peak(dt) - ref) for dt in (8e-4, 4e-4, 2e-4)]
+    orders = np.log2(np.array(errs[:-1]) / np.array(errs[1:]))
+    assert np.all(orders > 1.7), (errs, orders)

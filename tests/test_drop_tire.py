@@ -73,3 +73,19 @@ def test_bad_tire_parameters():
         rom.Tire(vertical_stiffness=-1.0)
     with pytest.raises(ValueError, match="slip_velocity_ref"):
         rom.Tire(slip_velocity_ref=0.0)
+
+
+@pytest.mark.parametrize("smoothing", [0.0, 2e-4])
+def test_closed_form_partials_and_touchdown_limit(smoothing):
+    t = rom.Tire.paper(smoothing=smoothing)
+    rng = np.random.default_rng(1)
+    tau = jnp.asarray(np.concatenate([rng.uniform(-0.01, 0.02, 200), rng.uniform(0, 4e-4, 50)]))
+    rate = jnp.asarray(rng.uniform(-3, 3, 250))
+    k, c = jax.jit(lambda a, b: t.normal_force_partials(a, b))(tau, rate)
+    grad = jax.jit(jax.vmap(jax.grad(lambda a, b: t.normal_force(a, b), argnums=(0, 1))))(tau, rate)
+    np.testing.assert_allclose(np.asarray(k), np.asarray(grad[0]), rtol=1e-12, atol=1e-9)
+    np.testing.assert_allclose(np.asarray(c), np.asarray(grad[1]), rtol=1e-12, atol=1e-9)
+    # Touchdown: the right limit tau -> 0+ of the law (the exact damper acts at once).
+    f0 = float(t.touchdown_force(jnp.asarray(3.0)))
+    assert f0 == pytest.approx(float(t.normal_force(jnp.asarray(1e-12), jnp.asarray(3.0))), abs=1e-6)
+    assert f0 == (175.0 * 3.0 if smoothing == 0 else 0.0)

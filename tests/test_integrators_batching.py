@@ -22,6 +22,17 @@ def test_sharded_vmap_pads_odd_batches_and_matches_vmap():
     np.testing.assert_allclose(np.asarray(out), np.sin(np.arange(7.0)) * 2.0, rtol=1e-15)
 
 
+def test_sharded_vmap_of_a_batch_native_function_in_chunks():
+    def batch_fn(b, s):  # maps over the leading axis itself
+        return {"y": jnp.cumsum(b["x"], axis=1) * s, "n": b["x"].shape[0] + 0 * b["x"][:, 0]}
+
+    xs = {"x": jnp.arange(33.0 * 3).reshape(33, 3)}
+    out = itg.sharded_vmap(batch_fn, batched=True, chunk=8)(xs, 2.0)
+    np.testing.assert_array_equal(np.asarray(out["y"]), np.cumsum(np.arange(99.0).reshape(33, 3), axis=1) * 2)
+    # the function saw slices of at most 8 cases (chunks padded with the last case and trimmed)
+    assert np.all(np.asarray(out["n"]) <= 8) and out["y"].shape == (33, 3)
+
+
 def test_sharded_simulation_on_four_host_devices_equals_unsharded():
     code = textwrap.dedent(
         """

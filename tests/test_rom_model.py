@@ -138,3 +138,21 @@ def test_dense_force_and_jacobian_equal_monomial_form():
     f, j = term.force_and_jacobian(0.0, q, None)
     np.testing.assert_allclose(np.asarray(f), -np.asarray(m.gamma(q)), rtol=1e-12)
     np.testing.assert_allclose(np.asarray(j), -np.asarray(m.gamma_jacobian(q)), rtol=1e-12, atol=1e-13)
+
+
+def test_mode_first_polynomial_forms_agree_with_autodiff_for_shared_and_per_case_coefficients():
+    from rom import _polynomial as poly
+
+    rng = np.random.default_rng(3)
+    l, batch = 3, 5
+    a = rng.standard_normal((l, poly.n_quadratic(l)))
+    b = rng.standard_normal((l, poly.n_cubic(l)))
+    q = jnp.asarray(rng.standard_normal((l, batch)))
+    ref = np.stack([np.asarray(rom.ModalROM(np.ones(l), np.zeros(l), np.eye(l), ("x", "y", "z"), a, b)
+                               .gamma_jacobian(q[:, i])) for i in range(batch)], axis=-1)
+    per_case = (jnp.asarray(np.repeat(a[..., None], batch, -1)), jnp.asarray(np.repeat(b[..., None], batch, -1)))
+    for coef in ((jnp.asarray(a), jnp.asarray(b)), per_case):
+        gam, jac = poly.gamma_and_jacobian_terms(*coef, q)
+        np.testing.assert_allclose(np.asarray(jac), ref, rtol=1e-12, atol=1e-12)
+        np.testing.assert_allclose(np.asarray(gam), np.asarray(poly.gamma_first(*coef, q)), rtol=1e-12, atol=1e-12)
+        np.testing.assert_allclose(np.asarray(poly.gamma_jacobian_first(*coef, q)), ref, rtol=1e-12, atol=1e-12)

@@ -76,11 +76,29 @@ def _cache_key(scenario_fn, space, outputs, chunk_size, devices):
             _structure(space.distributions), tuple(outputs), int(chunk_size), tuple(d.id for d in devices))
 
 
+def batched_scenario(scenario_fn: Callable) -> Callable:
+    """The scenario as a function of a batch of parameter pytrees (leading case axis on every leaf).
+
+    A scenario marked ``scenario_fn.batch_native = True`` already takes such batches (and
+    runs them faster than ``vmap`` over single cases would: e.g. the drop, whose time
+    stepping keeps the cases on the arrays' last axis); any other is vmapped.
+    """
+    return scenario_fn if getattr(scenario_fn, "batch_native", False) else jax.vmap(scenario_fn)
+
+
+def case_parameters(space: ParameterSpace, u, distributions, base):
+    """(parameter pytrees, sampled values) of unit rows u (B, dim), both with a leading case axis."""
+    x = jax.vmap(lambda row: space.transform(distributions, row))(u)
+    return jax.vmap(lambda xx: space.insert(base, xx))(x), x
+
+
 class CaseEvaluator:
     """u rows (B, dim) -> outputs, failed flags and sampled values, B split over devices.
 
     Rows are padded to a fixed ``chunk_size`` (copies of the last row, then
-    trimmed) so every chunk reuses one compiled program.
+    trimmed) so every chunk reuses one compiled program.  Each device runs its
+    share ``scenario_fn.preferred_chunk`` cases at a time when the scenario names
+    one (a cache-sized batch for time-stepping scenarios).
     """
 
     def __init__(self, scenario_fn: Callable, space: ParameterSpace, outputs: Optional[Sequence[str]],
@@ -115,18 +133,20 @@ class CaseEvaluator:
         # asking for other scalar outputs of the same scenario reuse the compiled batch.
         names = sorted(set(outputs) | {k for k in available if tuple(probe[k].shape) == ()})
 
-        def case(u, shared):
-            dists, base = shared
-            x = space.transform(dists, u)
-            out = scenario_fn(space.insert(base, x))
+        run_batch = batched_scenario(scenario_fn)
+
+        def cases(u, shared):
+            params, x = case_parameters(space, u, *shared)
+            out = run_batch(params)
             res = {k: jnp.asarray(out[k], jnp.float64) for k in names}
-            flag = jnp.asarray(out.get("failed", False), bool).reshape(())
+            flag = jnp.broadcast_to(jnp.asarray(out.get("failed", False), bool), (u.shape[0],))
             return res, flag, x
 
         key = _cache_key(scenario_fn, space, names, self.chunk_size, self.devices)
         run = _COMPILED.get(key) if key is not None else None
         if run is None:
-            run = itg.sharded_vmap(case, self.devices)
+            run = itg.sharded_vmap(cases, self.devices, batched=True,
+                                   chunk=getattr(scenario_fn, "preferred_chunk", None))
             if key is not None:
                 if len(_COMPILED) >= 32:
                     _COMPILED.pop(next(iter(_COMPILED)))

@@ -215,6 +215,10 @@ def drop_scenario(model=None, case="A", settings=None, tire=None):
     def drop(params):
         return _drop.drop_peak_outputs(params["rig"], params["case"], settings)
 
+    # drop_peak_outputs takes a batch as it is (cases on the arrays' last axis inside): the sweep
+    # runner hands it whole chunks instead of vmapping single cases, 128 cases at a time per device.
+    drop.batch_native = True
+    drop.preferred_chunk = 128
     return drop, {"rig": rig, "case": case}
 
 

@@ -33,7 +33,7 @@ import numpy as np
 import integrators as itg
 
 from ._distributions import ParameterSpace, UnitSampler
-from ._runner import CaseEvaluator, _bar
+from ._runner import CaseEvaluator, _bar, batched_scenario, case_parameters
 
 
 def _output_fn(scenario_fn, output):
@@ -56,38 +56,52 @@ def statistic_gradient(scenario_fn, base, distributions: dict, n: int, output: s
     """
     t0 = time.perf_counter()
     space = ParameterSpace(base, distributions)
-    f_out = _output_fn(scenario_fn, output)
     dyn_base, static_base = eqx.partition(space.base, eqx.is_inexact_array)
     dyn_dist, static_dist = eqx.partition(space.distributions, eqx.is_inexact_array)
 
-    def case(u, shared):
-        dd, db = shared
+    run_batch = batched_scenario(scenario_fn)
 
-        def f(dd, db):
-            dists = eqx.combine(dd, static_dist)
-            params = space.insert(eqx.combine(db, static_base), space.transform(dists, u))
-            val, bad = f_out(params)
-            return jnp.where(bad, 0.0, val), (val, bad)
+    def to_params(dd, db, u):
+        return case_parameters(space, u, eqx.combine(dd, static_dist), eqx.combine(db, static_base))[0]
 
-        (_, (val, bad)), grads = jax.value_and_grad(f, argnums=(0, 1), has_aux=True)(dd, db)
-        bad = bad | ~jnp.isfinite(val)
-        for g in jax.tree.leaves(grads):
-            bad = bad | ~jnp.all(jnp.isfinite(g))
-        grads = jax.tree.map(lambda g: jnp.where(bad, 0.0, g), grads)
-        return jnp.where(bad, 0.0, val), bad, grads
+    def cases(u, shared):
+        # One reverse pass for the whole batch, taken w.r.t. each case's own parameters (a batched
+        # pytree): every case's gradient stays separate, so a failed case or a non-finite
+        # gradient is dropped without touching the others.
+        def values(params):
+            out = run_batch(params)
+            if output not in out:
+                raise ValueError(f"output {output!r} is not produced by the scenario; it gives "
+                                 f"{sorted(k for k in out if k != 'failed')}")
+            failed = jnp.broadcast_to(jnp.asarray(out.get("failed", False), bool), (u.shape[0],))
+            return out[output], failed
+
+        params = to_params(*shared, u)
+        dyn_params, static_params = eqx.partition(params, eqx.is_inexact_array)
+        val, pull, failed = jax.vjp(lambda dp: values(eqx.combine(dp, static_params)), dyn_params, has_aux=True)
+        (g_case,) = pull(jnp.ones_like(val))
+        bad = failed | ~jnp.isfinite(val)
+        for g in jax.tree.leaves(g_case):
+            bad = bad | ~jnp.all(jnp.isfinite(g.reshape(g.shape[0], -1)), axis=1)
+        g_case = jax.tree.map(lambda g: jnp.where(bad.reshape((-1,) + (1,) * (g.ndim - 1)), 0.0, g), g_case)
+        return jnp.where(bad, 0.0, val), bad, g_case
 
     devices = list(jax.local_devices() if devices is None else devices)
     chunk = int(-(-int(chunk_size) // len(devices)) * len(devices))
-    run = itg.sharded_vmap(case, devices)
+    run = itg.sharded_vmap(cases, devices, batched=True, chunk=getattr(scenario_fn, "preferred_chunk", None))
 
     @jax.jit
-    def reduce(val, bad, grads, m):
+    def to_shared(u, weights, g_case, shared):
+        # sum_i weights_i (d params_i / d shared)^T g_i: the pull-back of the per-case gradients
+        _, pull = jax.vjp(lambda dd, db: eqx.partition(to_params(dd, db, u), eqx.is_inexact_array)[0], *shared)
+        return pull(jax.tree.map(lambda g: g * weights.reshape((-1,) + (1,) * (g.ndim - 1)), g_case))
+
+    @jax.jit
+    def reduce(val, bad, m):
         ok = (~bad) & (jnp.arange(val.shape[0]) < m)
         w = ok.astype(val.dtype)
         v = val * w
-        g1 = jax.tree.map(lambda g: jnp.tensordot(w, g, 1), grads)
-        g2 = jax.tree.map(lambda g: jnp.tensordot(v, g, 1), grads)
-        return jnp.sum(w), jnp.sum(v), jnp.sum(v * v), g1, g2
+        return jnp.sum(w), jnp.sum(v), jnp.sum(v * v), w, v
 
     units = UnitSampler(sampler, space.dim, n, seed)
     s0 = s1 = s2 = 0.0
@@ -100,8 +114,11 @@ def statistic_gradient(scenario_fn, base, distributions: dict, n: int, output: s
         u = units.rows(a, b)
         if b - a < chunk:
             u = np.concatenate([u, np.repeat(u[-1:], chunk - (b - a), axis=0)])
-        val, bad, grads = run(jnp.asarray(u), (dyn_dist, dyn_base))
-        c0, c1, c2, g1, g2 = reduce(val, bad, grads, b - a)
+        u = jnp.asarray(u)
+        val, bad, g_case = run(u, (dyn_dist, dyn_base))
+        c0, c1, c2, w, v = reduce(val, bad, b - a)
+        g1 = to_shared(u, w, g_case, (dyn_dist, dyn_base))
+        g2 = to_shared(u, v, g_case, (dyn_dist, dyn_base))
         s0, s1, s2 = s0 + float(c0), s1 + float(c1), s2 + float(c2)
         G1 = g1 if G1 is None else jax.tree.map(jnp.add, G1, g1)
         G2 = g2 if G2 is None else jax.tree.map(jnp.add, G2, g2)

@@ -57,15 +57,6 @@ SDOF_SCATTER = {
 SDOF_LABEL = "analytic SDOF drop stand-in (rom.sweep.sdof_drop_outputs; quick run)"
 
 
-def cpu_safe_devices():
-    """One CPU device for the coupled drop model: with 2 forced host devices its 2048-case chunks were
-    seen to hang in XLA (all threads idle in futex waits) on this 2-core machine; GPUs: all of them."""
-    import jax
-
-    devs = jax.local_devices()
-    return devs[:1] if devs[0].platform == "cpu" else devs
-
-
 def _sweep(ctx, model, label, n, chunk):
     from rom import sweep
 
@@ -77,7 +68,7 @@ def _sweep(ctx, model, label, n, chunk):
         fn, base = sweep.drop_scenario(model, "A")
         dists = distributions()
         outputs = OUTPUTS
-    devices = cpu_safe_devices() if label != SDOF_LABEL else None
+    devices = None  # every local device (the drop scenario runs batch-native chunks on each)
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always", RuntimeWarning)
         res = sweep.run_sweep(fn, base, dists, n, outputs, chunk, out_dir=ctx.out / "uncertainty_chunks",
