@@ -141,3 +141,37 @@ def test_gear_article_static_test_is_reproduced_within_one_percent():
                                - meas) / np.max(np.abs(meas), axis=0))
     assert rel < 0.01, rel  # acceptance: < 1 % over the tested range
     assert rel_linear > 0.02  # the test is nonlinear enough for the check to mean something
+
+
+def test_wing_article_static_test_is_reproduced_within_one_percent():
+    """Issue 5 recovery on the virtual composite-wing article (full-order FE with the calibrated hardening,
+    synthetic stand-in): ramps of the Table 3 distribution to +-1080 N and of 900 N on area6 and on area4
+    alone, tip:z and area1..6:z measured, flap bending modes 1-3 (article modes 1, 4, 7), general form,
+    output error from the direct estimate.  Measured 2026-12-14: 0.39 % (linear ROM RMS 32 mm)."""
+    from rom.articles import wing_article
+    from rom.cli.stages.static_identification import WING_RECOVERY_DOFS, wing_recovery_check
+
+    art = wing_article()
+    fit, rel, _ = wing_recovery_check(art, compare_flight_basis=False)
+    test = fit.test
+    assert test.n_load_directions() == 3 and test.n_steps == 30
+    assert fit.model.meta["identification"]["static"]["modes"] == [0, 3, 6]  # the three flap bending modes
+    idf = fit.identifiability
+    assert idf["rank"] == idf["n_params"] == 48 and all(idf["determined"])  # the test determines the fit
+    assert rel < 0.01, rel  # acceptance: < 1 % over the tested range
+    meas = test.displacement_matrix()
+    assert np.max(np.abs(meas[:, list(WING_RECOVERY_DOFS).index("tip:z")])) > 0.15  # 11 % of the span
+    # the test is strongly nonlinear: the linear ROM is off by a fifth of the largest displacement
+    assert fit.rms_linear > 0.15 * np.max(np.abs(meas))
+
+
+@pytest.mark.slow
+def test_wing_flight_basis_cannot_hold_the_static_deflection():
+    """Root cause of the 1.8 % of the four-mode check: modes 1-4 contain only two flap bending modes; the
+    article's static deflection needs the third (modal truncation), whatever the fit does."""
+    from rom.articles import wing_article
+    from rom.cli.stages.static_identification import wing_recovery_check
+
+    fit, rel, flight = wing_recovery_check(wing_article())
+    assert flight["modes"] == [1, 4]
+    assert flight["rel_error"] > 0.015 > 0.01 > rel

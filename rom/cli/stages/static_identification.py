@@ -23,6 +23,15 @@ matches Table 3 more closely but softens mode 1 beyond the table and has
 spurious equilibria, so it diverges in flight (full run: shown for
 comparison).
 
+Recovery checks (issue 5, full run): each article's own virtual static test is
+fitted with its exact modes and the general form (:func:`recovery_fit`); the
+largest displacement error per DOF is reported against the < 1 % target
+(``landing_gear.static_recovery_rel_error``, ``composite_wing.static_recovery_rel_error``,
+fractions).  The wing's check keeps flap bending modes 1-3 (article modes 1, 4,
+7) and loads three distributions (:func:`wing_recovery_patterns`): with modes
+1-4 (two flap modes) the article's static deflection is out of reach by modal
+truncation, not by the cubic's order or the optimiser.
+
 Stand-in linear ROMs (the papers publish no mode shapes):
 
 * landing gear: modes 1-4 of seed 000 Table 1 (34.09, 78.52, 84.0, 137.81 Hz)
@@ -39,6 +48,7 @@ Stand-in linear ROMs (the papers publish no mode shapes):
 
 from __future__ import annotations
 
+import time
 import warnings
 
 import numpy as np
@@ -319,44 +329,104 @@ def _best_linear_rms(test) -> float:
     return float(np.sqrt(np.mean((c * f - x) ** 2)))
 
 
-def article_static_test(art, dofs, load_scales, n_steps: int = 5):
-    """A virtual static test of an article over the load plane spanned by ``load_scales`` {dof: N}.
+def article_static_test(art, dofs, load_scales=None, n_steps: int = 5, patterns=None, substeps: int = 2,
+                        label: str = "virtual article static test (synthetic stand-in)"):
+    """A virtual static test of an article: ramps (monotonic, from zero, so the full-order solver follows one
+    branch) of given load patterns, each in both signs.
 
-    Ramps (monotonic, from zero, so the full-order solver follows one branch) along each loaded DOF
-    alone, both signs, and -- for two loaded DOFs -- along the four combined directions (+-, +-): the
-    cross terms of the polynomial are only determined when loads act together (with the axis ramps
-    alone the recovery of the gear stays at 2.5 %)."""
+    ``load_scales`` {dof: N}: ramps along each loaded DOF alone and -- for two loaded DOFs -- along the four
+    combined directions (+-, +-): the cross terms of the polynomial are only determined when loads act
+    together (with the axis ramps alone the recovery of the gear stays at 2.5 %).  ``patterns``: instead,
+    a sequence of full-scale load distributions {dof: N} (e.g. :func:`wing_recovery_patterns`).
+    ``substeps``: load increments per step of the full-order Newton (``VirtualArticle.static_test``; it
+    retries with 4x more where one fails)."""
     import identification
 
+    if (load_scales is None) == (patterns is None):
+        raise ValueError("give exactly one of load_scales ({dof: N}) or patterns (sequence of {dof: N})")
     frac = np.arange(1, n_steps + 1) / n_steps
-    names = list(load_scales)
-    directions = [{d: sign * (1.0 if d == e else 0.0) for d in names} for e in names for sign in (1.0, -1.0)]
-    if len(names) == 2:
-        directions += [{names[0]: s0, names[1]: s1} for s0 in (1.0, -1.0) for s1 in (1.0, -1.0)]
+    if patterns is None:
+        names = list(load_scales)
+        directions = [{d: sign * (1.0 if d == e else 0.0) * load_scales[d] for d in names}
+                      for e in names for sign in (1.0, -1.0)]
+        if len(names) == 2:
+            directions += [{names[0]: s0 * load_scales[names[0]], names[1]: s1 * load_scales[names[1]]}
+                           for s0 in (1.0, -1.0) for s1 in (1.0, -1.0)]
+    else:
+        names = sorted({d for pat in patterns for d in pat}, key=lambda d: art.dof_names.index(d))
+        directions = [{d: sign * float(pat.get(d, 0.0)) for d in names} for pat in patterns for sign in (1.0, -1.0)]
     loads = {d: [] for d in names}
     disp = {d: [] for d in dofs}
     for direction in directions:
-        ramp = {d: direction[d] * load_scales[d] * frac for d in names}
-        y = art.static_test(ramp)
+        ramp = {d: direction[d] * frac for d in names}
+        y = _article_static_response(art, ramp, dofs, substeps)
         for d in names:
             loads[d].append(ramp[d])
         for d in dofs:
             disp[d].append(y[d])
     return identification.StaticTest({d: np.concatenate(v) for d, v in loads.items()},
                                      {d: np.concatenate(v) for d, v in disp.items()},
-                                     label="virtual article static test (synthetic stand-in)")
+                                     label=label)
 
 
-def _recovery_check(ctx, art, model, dofs, load_scales):
-    """Fit the article's own virtual static test and report the max relative displacement error.
+def _article_static_response(art, ramp, dofs, substeps):
+    """{dof: displacement} of the article's full-order static test.  Translations at beam nodes are read
+    straight from the solution (exact, and it skips compiling ``static_test``'s output map over all of the
+    article's named DOFs); anything else goes through ``VirtualArticle.static_test``."""
+    try:
+        idx = [art.dof_index(d) for d in dofs]
+    except ValueError:  # a point offset from the beam axis
+        idx = None
+    if idx is None or any(d.rsplit(":", 1)[1] not in ("x", "y", "z") for d in dofs):
+        y = art.static_test(ramp, substeps=substeps)
+        return {d: y[d] for d in dofs}
+    for n_sub in (substeps, 4 * substeps):  # the retry of VirtualArticle.static_test
+        sol, _ = art.static_solution(ramp, n_sub)
+        if bool(np.all(np.asarray(sol.converged))):
+            u = np.asarray(sol.u)
+            return {d: u[:, i] for d, i in zip(dofs, idx)}
+    bad = np.flatnonzero(~np.asarray(sol.converged))
+    raise RuntimeError(f"{art.name}: static Newton did not converge at load steps {bad.tolist()}")
+
+
+def wing_recovery_patterns() -> list:
+    """The wing article's virtual static test (STAND-IN): three load distributions, each ramped both ways.
+
+    The Table 3 distribution (stand-in area shares) to Table 3's largest total load (1080 N), and 900 N
+    alone on area6 (tip-heavy) and on area4 (mid-span): three independent patterns for the three flap
+    bending modes the check's ROM keeps, so its 48 coefficients are determined (rank 48 of 48).  Tip
+    deflection up to 170 mm (11 % of the span; Table 3 reaches 72 mm).  Point loads on the inboard
+    areas are left out: their local static deflection needs modes far above the ROM's band (a linear
+    truncation error of 5 % at area1 for a load on area3 with the first 8 modes), which no polynomial
+    in the kept modes can supply."""
+    import rom
+
+    largest = float(np.max(rom.seed_data("composite_wing")["static_test"]["load_n"]))
+    share = wing_load_distribution()
+    return [{d: largest * s for d, s in share.items()}, {"area6:z": 900.0}, {"area4:z": 900.0}]
+
+
+WING_RECOVERY_DOFS = ("tip:z",) + WING_AREAS
+WING_RECOVERY_MODES = 8  # the article's first 8 modes (to ~404 Hz): flap bending 1-3 are modes 1, 4, 7
+
+
+def _recovery_check(ctx, art, model, dofs, load_scales=None, patterns=None, n_steps=None, substeps=2):
+    """Fit the article's own virtual static test and report the max relative displacement error."""
+    steps = n_steps if n_steps is not None else (3 if ctx.quick else 5)
+    test = article_static_test(art, dofs, load_scales, n_steps=steps, patterns=patterns, substeps=substeps)
+    return recovery_fit(model, test)
+
+
+def recovery_fit(model, test):
+    """(fit, max over DOFs of largest |error| / largest |displacement|) of the general form to ``test``.
 
     Output error started from the direct estimate: from zero (the linear ROM) Levenberg-Marquardt
-    stops in a local minimum at ~3 % on the gear; from the direct estimate it reaches 0.2 %."""
+    stops in a local minimum at ~3 % on the gear; from the direct estimate it reaches 0.2 %.  Modes the
+    loads and sensors do not see (the gear's out-of-plane modes, the wing's in-plane and torsion modes)
+    are left out: they would carry only undetermined terms."""
     import identification
 
-    test = article_static_test(art, dofs, load_scales, n_steps=3 if ctx.quick else 5)
-    # modes the loads and sensors do not see (e.g. the gear's out-of-plane modes) carry only undetermined terms
-    phi = np.abs(np.asarray(model.phi)[[model.dof_index(d) for d in set(dofs) | set(load_scales)]])
+    phi = np.abs(np.asarray(model.phi)[[model.dof_index(d) for d in set(test.measured_dofs) | set(test.load_dofs)]])
     seen = [int(r) for r in np.flatnonzero(phi.max(0) > 1e-6 * phi.max())]
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
@@ -365,6 +435,27 @@ def _recovery_check(ctx, art, model, dofs, load_scales):
     meas = test.displacement_matrix()
     rel = float(np.max(np.abs(fit.predicted - meas) / np.max(np.abs(meas), axis=0)))
     return fit, rel
+
+
+def wing_recovery_check(art, compare_flight_basis=True):
+    """Issue 5 recovery on the wing article's virtual static test (:func:`wing_recovery_patterns`, five
+    steps per ramp): (fit, max relative error, flight-basis comparison {"rel_error", "modes"} or None).
+
+    The ROM keeps the article's flap bending modes 1-3 (modes 1, 4, 7 of its first WING_RECOVERY_MODES;
+    the others have no z motion on the load axis).  Modes 1-4 alone -- the flight ROM's basis, two flap
+    modes -- stop at 1.8 % on the two-pattern test (Table 3 distribution + area6) whatever the start or
+    step budget, and at 1.5 % on a quarter of its range: the static deflection needs the third flap mode
+    (linear truncation at the inboard areas 1-7 % with two flap modes, 0.1-3 % with three; the hardening
+    moves curvature toward the root).  ``compare_flight_basis`` also fits that basis to show it."""
+    test = article_static_test(art, WING_RECOVERY_DOFS, n_steps=5, patterns=wing_recovery_patterns(), substeps=1,
+                               label="wing article virtual static test (synthetic stand-in)")
+    fit, rel = recovery_fit(art.modal_rom(WING_RECOVERY_MODES, list(WING_RECOVERY_DOFS)), test)
+    flight_basis = None
+    if compare_flight_basis:
+        fit4, rel4 = recovery_fit(art.modal_rom(WING_MODES, list(WING_RECOVERY_DOFS)), test)
+        kept = fit4.model.meta["identification"]["static"]["modes"]
+        flight_basis = {"rel_error": rel4, "modes": [m + 1 for m in kept]}
+    return fit, rel, flight_basis
 
 
 def run(ctx):
@@ -463,6 +554,43 @@ def run(ctx):
                             f"{fit.rms_linear * 1e3:.3g} mm, identified {fit.rms * 1e3:.3g} mm")
         except Exception as exc:  # noqa: BLE001 - reported, the stage goes on
             recovery.append(f"landing-gear article recovery check failed: {type(exc).__name__}: {exc}")
+    wing_art = _article(ctx, "wing_article", "wing_article")
+    if wing_art is not None and ctx.quick:
+        recovery.append("recovery check on the wing article's virtual static test: full run only "
+                        "(tests/test_static_id_recovery.py runs it by default)")
+    elif wing_art is not None:
+        try:
+            started = time.perf_counter()
+            # the flight-basis comparison (modes 1-4: ~7 % on this test) would add ~10 s of compilation;
+            # tests/test_static_id_recovery.py (slow) keeps it
+            fit, rel, flight_basis = wing_recovery_check(wing_art, compare_flight_basis=False)
+            ctx.log(f"composite_wing: article recovery check {100 * rel:.3g} % (target < 1 %), "
+                    f"{time.perf_counter() - started:.1f} s")
+            out["composite_wing"]["static_recovery_rel_error"] = rel
+            idf = fit.identifiability
+            text = (f"composite-wing article (synthetic), ramps (5 steps, both signs) of the Table 3 distribution "
+                    f"to +-1080 N, of 900 N on area6 alone and on area4 alone; tip:z and area1..6:z measured; "
+                    f"modes {[m + 1 for m in fit.model.meta['identification']['static']['modes']]} of the "
+                    f"article's first {WING_RECOVERY_MODES} (flap bending 1-3; the others have no z motion), "
+                    f"general form ({idf['rank']} of {idf['n_params']} coefficients determined): max relative "
+                    f"displacement error {100 * rel:.3g} % (largest error / largest displacement, per DOF; "
+                    f"target < 1 %); linear ROM RMS {fit.rms_linear * 1e3:.3g} mm, identified "
+                    f"{fit.rms * 1e3:.3g} mm, tip deflection up to "
+                    f"{1e3 * np.max(np.abs(fit.test.displacements['tip:z'])):.0f} mm")
+            if flight_basis is not None:
+                out["composite_wing"]["static_recovery_rel_error_flight_modes"] = flight_basis["rel_error"]
+                text += (f". The flight ROM's basis (modes 1-{WING_MODES}, of which {flight_basis['modes']} "
+                         f"bend flapwise) reaches only {100 * flight_basis['rel_error']:.3g} % on the same test: "
+                         "two flap modes cannot hold the static deflection (modal truncation, not the "
+                         "polynomial order or the optimiser)")
+            else:
+                text += (f". The flight ROM's basis (modes 1-{WING_MODES}: flap bending 1-2 only) cannot hold this "
+                         "static deflection: modal truncation (not the polynomial order or the optimiser) leaves it "
+                         "above 1 % (measured 7.3 % on this test, 1.8 % on the Table 3 distribution + area6 alone: "
+                         "tests/test_static_id_recovery.py, slow)")
+            recovery.append(text)
+        except Exception as exc:  # noqa: BLE001 - reported, the stage goes on
+            recovery.append(f"composite-wing article recovery check failed: {type(exc).__name__}: {exc}")
     ctx.report.append(
         "\n## Static identification (seed 000 Table 2, seed 001 Table 3)\n\n"
         "Output-error fit (implicit-differentiated Newton equilibria, Levenberg-Marquardt) of the quadratic and "
