@@ -88,6 +88,7 @@ import integrators as itg
 
 from . import _polynomial as poly
 from ._data import seed_data
+from ._extra_forces import AugmentedROM, ExtraForce
 from ._model import ModalROM
 from ._tire import Tire
 
@@ -286,6 +287,10 @@ class DropRig(eqx.Module):
         participation: Gamma_x, Gamma_y, Gamma_z = Phi_full^T M_g r (3, l), kg^0.5.
         gear_mass: m_g, kg (moves with the mass as a rigid body besides the modal part).
         tire: the :class:`rom.Tire` (also the wheel's mass and inertia).
+        extra_forces: extra force laws of the gear (:class:`rom.ExtraForce`, e.g. a bump stop
+            found by :func:`identification.diagnose`), acting at their DOFs on the modal equations
+            (``mass_change`` as added mass).
+        extra_shapes: phi at those DOFs (e, l); None without extra forces.
     """
 
     omega: Float[Array, " l"]
@@ -297,18 +302,30 @@ class DropRig(eqx.Module):
     participation: Float[Array, "3 l"]
     gear_mass: Float[Array, ""]
     tire: Tire
+    extra_forces: tuple = ()
+    extra_shapes: Optional[Float[Array, "e l"]] = None
 
     @classmethod
     def from_model(cls, model: ModalROM, tire: Optional[Tire] = None, *, participation=None,
-                   gear_mass=None, warn: bool = True) -> "DropRig":
+                   gear_mass=None, extra_forces: Sequence[ExtraForce] = (), warn: bool = True) -> "DropRig":
         """The rig for a gear ROM with (at least) the wheel-junction DOF ``wheel:z``.
 
         ``participation``: mapping axis -> (l,) Gamma (keys "x", "y", "z") or a
         (3, l) array; default ``model.meta["participation_<axis>"]``.  ``gear_mass``
-        (kg) default ``model.meta["gear_mass_kg"]``.
+        (kg) default ``model.meta["gear_mass_kg"]``.  ``model`` may be a
+        :class:`rom.AugmentedROM` (its extra forces join ``extra_forces``).
         """
+        if isinstance(model, AugmentedROM):
+            extra_forces = tuple(model.extra_forces) + tuple(extra_forces)
+            model = model.model
         if not isinstance(model, ModalROM):
-            raise TypeError(f"model must be a rom.ModalROM, got {type(model).__name__}")
+            raise TypeError(f"model must be a rom.ModalROM or rom.AugmentedROM, got {type(model).__name__}")
+        extra_forces = tuple(extra_forces)
+        for f in extra_forces:
+            if not isinstance(f, ExtraForce):
+                raise TypeError(f"extra_forces must be rom.ExtraForce items, got {type(f).__name__}")
+            if f.dof not in model.dofs:
+                raise ValueError(f"extra force {f.law!r} acts at {f.dof!r}, which is not a model DOF {list(model.dofs)}")
         if "wheel:z" not in model.dofs:
             raise ValueError(
                 f"the drop model needs the wheel-junction DOF 'wheel:z' (vertical, where the tire acts); "
@@ -349,8 +366,9 @@ class DropRig(eqx.Module):
                 gear_mass = float(np.sum(np.asarray(part[2]) ** 2))
         if _is_number(gear_mass) and not float(gear_mass) >= 0:
             raise ValueError(f"gear_mass must be >= 0 kg, got {gear_mass!r}")
+        shapes = jnp.stack([model.phi[model.dof_index(f.dof)] for f in extra_forces]) if extra_forces else None
         return cls(model.omega, model.zeta, model.quadratic, model.cubic, jnp.stack(rows), jnp.stack(rot),
-                   part, jnp.asarray(gear_mass, dtype), Tire.paper() if tire is None else tire)
+                   part, jnp.asarray(gear_mass, dtype), Tire.paper() if tire is None else tire, extra_forces, shapes)
 
     @property
     def n_modes(self) -> int:
@@ -368,7 +386,7 @@ class DropRig(eqx.Module):
     def linear(self) -> "DropRig":
         """The same rig with gamma = 0."""
         return DropRig(self.omega, self.zeta, None, None, self.wheel_shapes, self.rotation_shapes,
-                       self.participation, self.gear_mass, self.tire)
+                       self.participation, self.gear_mass, self.tire, self.extra_forces, self.extra_shapes)
 
     def global_vectors(self, attitude_deg):
         """w_X, w_Y, w_Z (wheel motion per modal coordinate, global axes) and Gamma_Z for a pitch attitude."""
@@ -381,11 +399,14 @@ class DropRig(eqx.Module):
         return w_x, py, w_z, gamma_z
 
     def mass_matrix(self):
-        """A = I + wheel mass and inertia contributions (l, l, *batch)."""
+        """A = I + wheel mass and inertia contributions (+ added masses of extra forces), (l, l, *batch)."""
         ws, rs, t = self.wheel_shapes, self.rotation_shapes, self.tire
         l = ws.shape[1]
         inertia = (t.inertia_xx, t.inertia_xx, t.inertia_zz)
         a = _eye(l, ws.dtype, ws.ndim - 2) + t.mass * sum(_outer(ws[k], ws[k]) for k in range(3))
+        for k, f in enumerate(self.extra_forces):
+            if f.spec.added_mass_index is not None:
+                a = a + f.added_mass * _outer(self.extra_shapes[k], self.extra_shapes[k])
         return a + sum(inertia[k] * _outer(rs[k], rs[k]) for k in range(3))
 
 
@@ -478,9 +499,9 @@ _RIG_CORE_NDIM = {"omega": 1, "zeta": 1, "quadratic": 2, "cubic": 2, "wheel_shap
 def _leaf_core_ndims(rig: DropRig, case: DropCase):
     """(rig, case) trees of each leaf's unbatched rank (tire and case leaves are scalars)."""
     cores = {k: (None if getattr(rig, k) is None else v) for k, v in _RIG_CORE_NDIM.items()}
-    rig_cores = DropRig(**{k: cores[k] for k in ("omega", "zeta", "quadratic", "cubic", "wheel_shapes",
-                                                  "rotation_shapes", "participation", "gear_mass")},
-                        tire=jax.tree.map(lambda _: 0, rig.tire))
+    rig_cores = DropRig(**cores, tire=jax.tree.map(lambda _: 0, rig.tire),
+                        extra_forces=jax.tree.map(lambda _: 1, rig.extra_forces),  # parameter vectors
+                        extra_shapes=None if rig.extra_shapes is None else 2)
     return rig_cores, jax.tree.map(lambda _: 0, case)
 
 
@@ -538,6 +559,7 @@ def _system(rig: DropRig, case: DropCase, settings: DropSettings, lift_force: bo
     m_total = case.mass + rig.gear_mass + rig.tire.mass
     coupling = gamma_z + rig.tire.mass * w_z
     d_qdd = 1.0 - c_modal * g1v - omega2 * g1q  # d q''_1 / d N_1 per mode
+    phi_e = [jnp.broadcast_to(rig.extra_shapes[k], (l,) + batch) for k in range(len(rig.extra_forces))]
     # Everything the step equations depend on, as one pytree: Newton iterates on a
     # stop-gradient copy, the implicit correction sees the live one.
     P = dict(
@@ -547,6 +569,7 @@ def _system(rig: DropRig, case: DropCase, settings: DropSettings, lift_force: bo
         c_modal=c_modal, omega2=omega2, theta=theta, g0=g0, g1=g1, d_qdd=d_qdd,
         block_linear=eye + a_minus_i * d_qdd[None], top_linear=coupling * d_qdd / m_total,
         v_fwd=case.forward_speed, g=g, dt=dt,
+        extra_forces=rig.extra_forces, phi_e=phi_e, dt_mass=[_dot(ph, ph) * dt for ph in phi_e],
     )
     v0 = jnp.sqrt(2.0 * g * case.height)
 
@@ -568,18 +591,35 @@ def _system(rig: DropRig, case: DropCase, settings: DropSettings, lift_force: bo
         qdd1 = n1 - P["c_modal"] * v1 - P["omega2"] * q1
         return z1, zd1, q1, v1, qdd1
 
-    def assemble(P, y, qdd1, fn, fl, gam):
+    def extra(P, q, v, partials=False):
+        """Modal force of the extra force laws, each law's force and displacement (and partials)."""
+        modal, forces, disp, slopes = jnp.zeros_like(q), [], [], []
+        for f, ph, dm in zip(P["extra_forces"], P["phi_e"], P["dt_mass"]):
+            y_e, v_e = _dot(ph, q), _dot(ph, v)
+            if partials:  # the laws are elementwise: tangents of ones give the partial derivatives
+                f_e, f_y = jax.jvp(lambda a: f.force(a, v_e, dm), (y_e,), (jnp.ones_like(y_e),))
+                f_v = jax.jvp(lambda b: f.force(y_e, b, dm), (v_e,), (jnp.ones_like(v_e),))[1]
+                slopes.append((f_y, f_v))
+            else:
+                f_e = f.force(y_e, v_e, dm)
+            modal = modal + ph * f_e
+            forces.append(f_e)
+            disp.append(y_e)
+        return modal, forces, disp, slopes
+
+    def assemble(P, y, qdd1, fn, fl, gam, f_extra):
         az1, n1 = y[0], y[1:]
         m_total, coupling = P["m_total"], P["coupling"]
         r_z = (m_total * (az1 + P["g"]) - P["lift"] + _dot(coupling, qdd1) - fn) / m_total
         rhs = (-gam - coupling * (az1 + P["g"]) - _matvec(P["a_minus_i"], qdd1)
-               + P["w_z"] * fn + P["w_y"] * fl)
+               + P["w_z"] * fn + P["w_y"] * fl + f_extra)
         return jnp.concatenate([r_z[None], n1 - rhs])
 
     def residual(y, state, P):
         z1, zd1, q1, v1, qdd1 = predict(P, state, y)
         _, fn, fl = contact(P, z1, zd1, q1, v1)
-        return assemble(P, y, qdd1, fn, fl, poly.gamma_first(P["quadratic"], P["cubic"], q1))
+        gam = poly.gamma_first(P["quadratic"], P["cubic"], q1)
+        return assemble(P, y, qdd1, fn, fl, gam, extra(P, q1, v1)[0])
 
     def residual_and_jacobian(y, state, P):
         """R(y) and dR/dy in closed form (the structure of predict/contact; checked against jacfwd)."""
@@ -596,7 +636,8 @@ def _system(rig: DropRig, case: DropCase, settings: DropSettings, lift_force: bo
         l_x = jax.jvp(lambda b: lateral(v_lat, b, fn), (v_long,), (one,))[1]
         l_n = jax.jvp(lambda c: lateral(v_lat, v_long, c), (fn,), (one,))[1]
         gam, gam_jac = poly.gamma_and_jacobian_terms(P["quadratic"], P["cubic"], q1)
-        res = assemble(P, y, qdd1, fn, fl, gam)
+        f_extra, _, _, slopes = extra(P, q1, v1, partials=True)
+        res = assemble(P, y, qdd1, fn, fl, gam, f_extra)
         g1q, g1v, dt = P["g1"][..., 0], P["g1"][..., 1], P["dt"]
         dfn_da = -(k_f * 0.25 * dt**2 + c_f * 0.5 * dt)
         dfn_dn = -(k_f * g1q + c_f * g1v) * P["w_z"]
@@ -606,6 +647,8 @@ def _system(rig: DropRig, case: DropCase, settings: DropSettings, lift_force: bo
         top = jnp.concatenate([(1.0 - dfn_da / m_total)[None], P["top_linear"] - dfn_dn / m_total])
         left = coupling - P["w_z"] * dfn_da - P["w_y"] * dfl_da
         block = (P["block_linear"] + gam_jac * g1q[None] - _outer(P["w_z"], dfn_dn) - _outer(P["w_y"], dfl_dn))
+        for ph, (f_y, f_v) in zip(P["phi_e"], slopes):
+            block = block - _outer(ph, (f_y * g1q + f_v * g1v) * ph)
         jac = jnp.concatenate([top[None], jnp.concatenate([left[:, None], block], axis=1)])
         return res, jac
 
@@ -622,14 +665,15 @@ def _system(rig: DropRig, case: DropCase, settings: DropSettings, lift_force: bo
     fl0 = rig.tire.lateral_force(_dot(w_y, q_init), case.forward_speed + _dot(w_x, q_init), fn0)
     big_m = jnp.concatenate([jnp.concatenate([jnp.broadcast_to(m_total, batch)[None], coupling])[None],
                              jnp.concatenate([coupling[:, None], jnp.broadcast_to(a_mat, (l, l) + batch)], axis=1)])
+    f_extra0, fs0, _, _ = extra(P, q_init, q_init)
     rhs0 = jnp.concatenate([(-m_total * g + P["lift"] + fn0)[None],
-                            -coupling * g + w_z * fn0 + w_y * fl0])
+                            -coupling * g + w_z * fn0 + w_y * fl0 + f_extra0])
     acc0 = itg.solve_small(big_m, jnp.broadcast_to(rhs0, (l + 1,) + batch))
     az_init, n_init = acc0[0], acc0[1:]  # N = q'' at q = q' = 0 (gamma(0) = 0)
     state0 = (z_init, zd_init, az_init, q_init, q_init, n_init)
     return dict(P=P, predict=predict, contact=contact, residual=residual, jacobian=jacobian,
-                residual_and_jacobian=residual_and_jacobian, state0=state0, forces0=(tau0, fn0, fl0), v0=v0,
-                batch=batch)
+                residual_and_jacobian=residual_and_jacobian, extra=extra, state0=state0,
+                forces0=(tau0, fn0, fl0), extra0=fs0, v0=v0, batch=batch)
 
 
 def _norm(x):
@@ -640,7 +684,7 @@ def _scan_steps(rig: DropRig, case: DropCase, settings: DropSettings, record: bo
     """The coupled integration (one case, or cases on trailing axes); carry, saved histories, constants."""
     sysd = _system(rig, case, settings, lift_force)
     P, predict, contact, residual = (sysd[k] for k in ("P", "predict", "contact", "residual"))
-    residual_and_jacobian = sysd["residual_and_jacobian"]
+    residual_and_jacobian, extra = sysd["residual_and_jacobian"], sysd["extra"]
     state0, (tau0, fn0, fl0), v0, batch = sysd["state0"], sysd["forces0"], sysd["v0"], sysd["batch"]
     z_init, zd_init, az_init, q_init, _, n_init = state0
     dtype = rig.omega.dtype
@@ -705,13 +749,16 @@ def _scan_steps(rig: DropRig, case: DropCase, settings: DropSettings, record: bo
     def step(carry, P):
         (state, forces, energy, peaks, lse, flags, y_prev) = carry
         z0, zd0, az0, q0, vq0, n0 = state
-        tau0, fn0, fl0, gam0 = forces
+        tau0, fn0, fl0, gam0, fe0 = forces
         y, iters, conv, res = solve(state, y_prev, P)
         z1, zd1, q1, v1, _ = predict(P, state, y)
         az1, n1 = y[0], y[1:]
         tau1, fn1, fl1 = contact(P, z1, zd1, q1, v1)
         gam1 = poly.gamma_first(P["quadratic"], P["cubic"], q1)
-        e_tire, e_lat, e_damp, e_gamma = energy
+        _, fe1, ye1, _ = extra(P, q1, v1)
+        e_tire, e_lat, e_damp, e_gamma, e_extra = energy
+        for ph, f0_, f1_, y1_ in zip(P["phi_e"], fe0, fe1, ye1):  # work taken by the extra forces
+            e_extra = e_extra - 0.5 * (f0_ + f1_) * (y1_ - _dot(ph, q0))
         c_modal, dt_ = P["c_modal"], P["dt"]
         e_tire = e_tire + 0.5 * (fn0 + fn1) * (tau1 - tau0)
         e_lat = e_lat - 0.5 * (fl0 + fl1) * _dot(P["w_y"], q1 - q0)
@@ -730,8 +777,8 @@ def _scan_steps(rig: DropRig, case: DropCase, settings: DropSettings, record: bo
         good = conv & finite
         first = jnp.where((first < 0) & ~good, k, first)
         flags = (jnp.maximum(it_max, iters), jnp.maximum(res_max, res), ok & good, first, k + 1)
-        return ((z1, zd1, az1, q1, v1, n1), (tau1, fn1, fl1, gam1), (e_tire, e_lat, e_damp, e_gamma), peaks, lse,
-                flags, jnp.concatenate([az0[None], n0]))
+        return ((z1, zd1, az1, q1, v1, n1), (tau1, fn1, fl1, gam1, fe1), (e_tire, e_lat, e_damp, e_gamma, e_extra),
+                peaks, lse, flags, jnp.concatenate([az0[None], n0]))
 
     def energies(state, forces, energy):
         z, zd, az, q, v, n = state
@@ -751,15 +798,15 @@ def _scan_steps(rig: DropRig, case: DropCase, settings: DropSettings, record: bo
         z, zd, az, q, v, _ = state
         kin, pot, strain = energies(state, forces, energy)
         out = (z, zd, az, forces[1], forces[2], _dot(w_z, q), z + _dot(w_z, q), _dot(w_y, q), q,
-               kin, pot, strain, energy[0], energy[1], energy[2])
+               kin, pot, strain, energy[0], energy[1], energy[2], energy[4])
         return carry, out
 
     zero = jnp.zeros(batch, dtype)
     neg = jnp.full(batch, -1e30, dtype)
     carry0 = (
         state0,
-        (tau0, fn0, fl0, jnp.zeros_like(q_init)),
-        (zero, zero, zero, zero),
+        (tau0, fn0, fl0, jnp.zeros_like(q_init), sysd["extra0"]),
+        (zero, zero, zero, zero, zero),
         {"tire_force": fn0, "acceleration": az_init, "deflection": zero, "stroke": zero},
         {k: (neg, zero) for k in ("tire_force", "acceleration", "deflection")},
         (jnp.zeros(batch, jnp.int32), zero, jnp.ones(batch, bool), jnp.full(batch, -1, jnp.int32),
@@ -779,10 +826,10 @@ def _summarise(carry, hist, info, case: DropCase, settings: DropSettings, record
     stroke = peaks["stroke"]
     g = settings.g
     kin, pot, strain = info["energies"](state, forces, energy)
-    e_tire, e_lat, e_damp, e_gamma = energy
+    e_tire, e_lat, e_damp, e_gamma, e_extra = energy
     tau_end, fn_end = forces[0], forces[1]
     stored_tire = 0.5 * info["tire_k"] * jnp.where(fn_end > 0, jnp.maximum(tau_end, 0.0), 0.0) ** 2
-    total_end = kin + pot + strain + e_tire + e_lat + e_damp
+    total_end = kin + pot + strain + e_tire + e_lat + e_damp + e_extra
     scale = info["m_total"] * g * (case.height + stroke)
     peak = {
         "tire_force": peaks["tire_force"],
@@ -797,13 +844,14 @@ def _summarise(carry, hist, info, case: DropCase, settings: DropSettings, record
         "energy_dissipated": e_tire - stored_tire + e_lat + e_damp,
         "energy_dissipated_damping": e_damp,
         "energy_dissipated_lateral": e_lat,
+        "energy_extra_forces": e_extra,
         "energy_initial": info["e0"],
         "energy_balance_error_end": (total_end - info["e0"]) / scale,
     }
     energy_hist = {}
     if record:
-        (z, zd, az, fn, fl, defl, wz, wy, q, k_h, p_h, s_h, et_h, el_h, ed_h) = hist
-        total = k_h + p_h + s_h + et_h + el_h + ed_h
+        (z, zd, az, fn, fl, defl, wz, wy, q, k_h, p_h, s_h, et_h, el_h, ed_h, ex_h) = hist
+        total = k_h + p_h + s_h + et_h + el_h + ed_h + ex_h
         err = jnp.max(jnp.abs(total - info["e0"]), axis=0) / scale
         peak["energy_balance_error"] = err
         steps = jnp.arange(z.shape[0]).reshape((-1,) + (1,) * (z.ndim - 1))
@@ -811,7 +859,7 @@ def _summarise(carry, hist, info, case: DropCase, settings: DropSettings, record
         peak["rebound_height"] = jnp.max(jnp.where(after, z, -jnp.inf), axis=0) - jnp.min(z, axis=0)
         peak["rebound_velocity"] = jnp.max(zd, axis=0)
         energy_hist = {"kinetic": k_h, "potential": p_h, "strain": s_h, "tire_absorbed": et_h,
-                       "lateral_absorbed": el_h, "damping_dissipated": ed_h, "total": total}
+                       "lateral_absorbed": el_h, "damping_dissipated": ed_h, "extra_absorbed": ex_h, "total": total}
     else:
         peak["energy_balance_error"] = jnp.abs(peak["energy_balance_error_end"])
     it_max, res_max, ok, first, _ = flags
@@ -835,9 +883,9 @@ def _drop_one(rig: DropRig, case: DropCase, settings: DropSettings, record: bool
         wx, wy, wz, _ = rig.global_vectors(case.attitude_deg)
         (z, zd, az, fn, fl, defl, wpos, ypos, q, *_rest) = hist
         cat = lambda a, b: jnp.concatenate([full(a)[None], b])  # noqa: E731
-        kin0, pot0, str0 = info["energies"](state0, forces0, (0.0, 0.0, 0.0, 0.0))
+        kin0, pot0, str0 = info["energies"](state0, forces0, (0.0, 0.0, 0.0, 0.0, 0.0))
         energy0 = {"kinetic": kin0, "potential": pot0, "strain": str0, "tire_absorbed": 0.0,
-                   "lateral_absorbed": 0.0, "damping_dissipated": 0.0, "total": info["e0"]}
+                   "lateral_absorbed": 0.0, "damping_dissipated": 0.0, "extra_absorbed": 0.0, "total": info["e0"]}
         energy_hist = {k: cat(energy0[k], v) for k, v in energy_hist.items()}
         hist_out = dict(t=jnp.broadcast_to(t.reshape(t.shape + (1,) * len(batch)), t.shape + batch),
                         mass_displacement=cat(z0, z), mass_velocity=cat(zd0, zd),
@@ -892,11 +940,12 @@ _batched_jit = eqx.filter_jit(_batched)
 
 
 def drop_test(model, cases=None, tire: Optional[Tire] = None, *, settings: Optional[DropSettings] = None,
-              record: bool = True, participation=None, gear_mass=None, check: bool = True,
-              throw: bool = False, **setting_overrides):
+              record: bool = True, participation=None, gear_mass=None, extra_forces: Sequence[ExtraForce] = (),
+              check: bool = True, throw: bool = False, **setting_overrides):
     """Drop the gear ROM: one case, a sequence/dict of cases (batched in one jit/vmap call), or all of Table 4.
 
-    ``model``: a :class:`rom.ModalROM` with ``wheel:z`` (see :meth:`DropRig.from_model`) or a
+    ``model``: a :class:`rom.ModalROM` or :class:`rom.AugmentedROM` with ``wheel:z`` (see
+    :meth:`DropRig.from_model`; ``extra_forces`` adds force laws such as a bump stop) or a
     :class:`DropRig`; a rig whose leaves carry a leading axis (samples) is vmapped together with the
     cases (same batch size) or alone.  ``cases``: a DropCase, a name "A"/"B"/"C", a list of
     those, a dict name -> DropCase, or None (all three paper cases).  Returns a DropResult (batched
@@ -908,8 +957,8 @@ def drop_test(model, cases=None, tire: Optional[Tire] = None, *, settings: Optio
     settings = DropSettings(**setting_overrides) if settings is None else settings
     if not isinstance(settings, DropSettings):
         raise TypeError(f"settings must be a rom.DropSettings, got {type(settings).__name__}")
-    rig = model if isinstance(model, DropRig) else DropRig.from_model(model, tire, participation=participation,
-                                                                      gear_mass=gear_mass)
+    rig = model if isinstance(model, DropRig) else DropRig.from_model(
+        model, tire, participation=participation, gear_mass=gear_mass, extra_forces=extra_forces)
     if isinstance(model, DropRig) and tire is not None:
         rig = eqx.tree_at(lambda r: r.tire, rig, tire)
     named = None
@@ -931,8 +980,9 @@ def drop_test(model, cases=None, tire: Optional[Tire] = None, *, settings: Optio
     else:
         res = _batched_jit(rig, stack_cases(case_list), settings, record)
     _report_failures(res, throw)
-    if check and isinstance(model, ModalROM) and record:
-        check_drop_validity(model, res)
+    base_model = model.model if isinstance(model, AugmentedROM) else model
+    if check and isinstance(base_model, ModalROM) and record:
+        check_drop_validity(base_model, res)
     if named is not None:
         return {n: jax.tree.map(lambda x: x[i], res) for i, n in enumerate(named)}
     return res

@@ -184,3 +184,43 @@ def test_scheme_is_second_order_from_touchdown(model):
     errs = [abs(peak(dt) - ref) for dt in (8e-4, 4e-4, 2e-4)]
     orders = np.log2(np.array(errs[:-1]) / np.array(errs[1:]))
     assert np.all(orders > 1.7), (errs, orders)
+
+
+def test_extra_force_laws_enter_the_drop(model):
+    """A bump stop (and any other rom.ExtraForce law) acts on the drop's modal equations: its closed-form
+    Jacobian matches autodiff, it limits the deflection, and without damping the energy (its stored work
+    included) is conserved."""
+    gap = 0.06
+    bump = rom.ExtraForce("bilinear_stiffness", "wheel:z", gap=gap, k_contact=2.0e5)
+    damper = rom.ExtraForce("viscous_damping", "wheel:y", c=300.0)
+    rig = rom.DropRig.from_model(rom.AugmentedROM(model, [rom.ExtraForce("bilinear_stiffness", "wheel:z", gap=gap,
+                                                                         k_contact=2.0e5, smoothing=1e-3)]),
+                                 extra_forces=[damper])
+    case = rom.DropCase(131.0, 0.46, 5.0)
+    rng = np.random.default_rng(2)
+
+    @jax.jit
+    def both(y, q, v):
+        sysd = _system(rig, case, FAST)
+        state = list(sysd["state0"])
+        state[0], state[3], state[4] = jnp.asarray(-0.05), q, v
+        state = tuple(state)
+        return sysd["jacobian"](y, state, sysd["P"]), jax.jacfwd(sysd["residual"])(y, state, sysd["P"])
+
+    jac, ref = both(jnp.asarray(rng.normal(size=5) * 10), jnp.asarray([0.5, 0.01, -0.02, 0.01]),
+                    jnp.asarray(rng.normal(size=4) * 0.3))
+    np.testing.assert_allclose(jac, ref, rtol=1e-10, atol=1e-12)
+
+    base = rom.DropRig.from_model(model)
+    undamped = lambda r: eqx.tree_at(lambda x: (x.zeta, x.tire.vertical_damping, x.tire.lateral_stiffness_per_deg),  # noqa: E731
+                                     r, (jnp.zeros(4), jnp.asarray(0.0), jnp.asarray(0.0)))
+    short = rom.DropSettings(duration=0.15, dt=1e-4, save_every=5)
+    free = rom.drop_test(undamped(base), "B", settings=short, check=False)["B"]
+    stopped = rom.drop_test(undamped(rom.DropRig.from_model(model, extra_forces=[bump])), "B", settings=short,
+                            check=False)["B"]
+    assert float(free.max_deflection) > gap + 0.02  # the stop engages
+    assert float(stopped.max_deflection) < float(free.max_deflection) - 0.01
+    e = stopped.energy
+    assert float(jnp.max(e["extra_absorbed"])) > 1.0  # J stored in the stop at its peak
+    drift = float(jnp.max(jnp.abs(e["total"] - e["total"][0])) / e["total"][0])
+    assert drift < 1e-4, drift

@@ -3,7 +3,8 @@
 Executed with nbclient in a temporary working directory like notebooks 3-4
 (tests/test_notebooks_diag_sweep.py); the notebook prints one
 ``NOTEBOOK_RESULT {json}`` line and the assertions check its physics: the
-notebook's truth drop reproduces ``rom.drop_test``, the diagnosis names the
+truth drops (``rom.drop_test`` with the bump stop as an extra force law) close their energy
+balance, the diagnosis names the
 bump stop at the wheel with its gap and stiffness, the validation and a fresh
 drop fit improve, and the control (no hidden effect) is ``none``.  Not marked
 slow: ~1-2 min on the loaded 2-core machine, mostly XLA compilation.
@@ -17,7 +18,7 @@ from test_notebooks_diag_sweep import NOTEBOOKS, _execute
 def test_drop_diagnosis_notebook_finds_the_bump_stop(tmp_path, monkeypatch):
     before = {p.name for p in NOTEBOOKS.parent.iterdir()}
     res, images = _execute("05_drop_diagnosis.ipynb", tmp_path, monkeypatch)
-    assert res["truth_check_rel"] < 1e-3  # the notebook's coupled drop = rom.drop_test without the bump stop
+    assert res["truth_energy_balance"] < 1e-4  # of M g (h + stroke), the truth drop of case A
     b = res["bump"]
     assert b["named"] == b["law"] == "bilinear_stiffness"
     assert b["named_dof"] == b["dof"] == "wheel:z"
