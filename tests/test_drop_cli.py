@@ -31,6 +31,16 @@ def test_cli_drop_writes_results_and_figures(tmp_path):
     assert any("validity" in w for w in data["warnings"])
     for kind in ("mass", "tire", "energy"):
         assert (out / f"drop_low_{kind}.png").stat().st_size > 1000
+    # A model file with an extra force law (a bump stop, as `diagnose` writes it) keeps it in the drop.
+    stopped = tmp_path / "gear_bump.json"
+    bump = rom.ExtraForce("bilinear_stiffness", "wheel:z", gap=0.02, k_contact=2e5)
+    rom.save_augmented(stopped, rom.AugmentedROM(rom.synthetic_gear_rom(), [bump]))
+    p3 = _run("--model", str(stopped), "--cases", str(cases), "--out", str(tmp_path / "bump"), "--duration", "0.2",
+              "--dt", "2e-4")
+    assert p3.returncode == 0, p3.stderr
+    data3 = json.loads((tmp_path / "bump" / "drop_results.json").read_text())
+    assert data3["extra_forces"][0]["law"] == "bilinear_stiffness"
+    assert data3["cases"]["low"]["max_deflection_mm"] < low["max_deflection_mm"] - 1.0
     # Existing outputs are kept unless --overwrite.
     p2 = _run("--model", str(model), "--case", "A", "--out", str(out), "--duration", "0.2", "--dt", "2e-4")
     assert p2.returncode != 0 and "exists" in p2.stderr

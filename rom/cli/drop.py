@@ -29,7 +29,9 @@ def run(args) -> int:
     import rom
     from rom._drop import drop_summary, index_result
 
-    model = rom.load_model(args.model)
+    # a model written with extra force laws (e.g. a diagnosed bump stop) keeps them in the drop
+    augmented = rom.load_augmented(args.model)
+    model = augmented.model
     if args.cases:
         cases = rom.read_cases(args.cases)
     elif args.case == "all":
@@ -47,7 +49,7 @@ def run(args) -> int:
                                 effective_mass_rule=args.effective_mass_rule)
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
-        res = rom.drop_test(model, cases, settings=settings)
+        res = rom.drop_test(augmented if augmented.extra_forces else model, cases, settings=settings)
     notes = sorted({str(w.message) for w in caught})
     for n in notes:
         print(f"warning: {n}")
@@ -56,6 +58,7 @@ def run(args) -> int:
         "format": "drop-results/1",
         "model": str(args.model),
         "model_meta_stand_in": model.meta.get("stand_in"),
+        "extra_forces": [f.to_dict() for f in augmented.extra_forces],
         "settings": {"duration_s": settings.duration, "dt_s": settings.dt, "scheme":
                      "transition-matrix (Cacciola-Muscolino) for the ROM + trapezoidal rigid mass, coupled "
                      "implicitly by Newton; order 2", "effective_mass_rule": settings.effective_mass_rule},
