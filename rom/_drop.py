@@ -47,10 +47,17 @@ with the effective mass W_e = M (h + (1 - L) d) / (h + d) of CS-23.725(b)
 (d = total deflection from a first run) and no lift force, and reports the
 limit load factor n = n_j W_e / M + L.
 
+Extra force laws (:class:`rom.ExtraForce`, e.g. a bump stop that
+:func:`identification.diagnose` found) act on the modal equations at their DOFs,
+phi_e f_e(phi_e . q, phi_e . q'); ``mass_change`` adds m phi_e phi_e^T to A.  Their
+work enters the energy balance.
+
 Time stepping
 -------------
 Fixed step dt from touchdown (contact onset exact: the integration starts at
-tau = 0 with the contact velocity sqrt(2 g h)).  The ROM part uses the
+tau = 0 with the contact velocity sqrt(2 g h); the tire force there is the law's
+right limit, the damper's C sqrt(2 g h) -- starting from F_n(0) = 0 would smear
+that jump over the first step and make the whole response first order in dt).  The ROM part uses the
 transition-matrix step of :class:`integrators.CacciolaMuscolino` on
 q'' + 2 zeta w q' + w^2 q = N(t) where N collects everything else (gamma, the
 inertial coupling, gravity, tire): q1, q1' = Theta0 [q0, q0'] + Gamma0 e2 N0 +
@@ -64,7 +71,15 @@ equations of motion at t1 by Newton (Jacobian by forward-mode AD; convergence
 the implicit function theorem (one Newton correction with a frozen Jacobian),
 steps are rematerialised in reverse mode (``jax.checkpoint``).  A non-converged
 or non-finite step is flagged (``result``, iterations, residual, first failing
-step); the run and batched sweeps carry on.
+step); the run and batched sweeps carry on.  Newton: the Jacobian at the
+extrapolated guess, one update, then the update at that point is both the
+convergence test (eq. 37's criterion) and the differentiable last step; the cases
+that do not pass continue with full Newton iterations.
+
+Batches: a leading case axis on any rig or case leaf runs as ONE integration
+with the cases on the arrays' last axis (every step is elementwise over the
+cases, which XLA vectorises; vmap over single cases also works but runs the
+step several times slower).
 
 Outputs: histories at every ``save_every`` steps, exact and smooth peaks over
 all steps (:func:`smooth_max`), energies (trapezoidal work integrals of the
