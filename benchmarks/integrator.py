@@ -14,7 +14,12 @@ response against a diffrax Dopri8 (rtol 1e-12) reference is <= 1e-4; then it
 is timed at B = 1, 64, 1024, 4096.  scipy loops over cases; its time for large
 B is extrapolated from the cases it ran (stated in the output).
 
-    python benchmarks/integrator.py [--quick]
+    python benchmarks/integrator.py [--quick | --throughput | --grad-only [--grad-batches B ...]]
+
+grad_over_forward: jax.grad of sum(y^2) w.r.t. every ROM coefficient over the
+forward run, both through the chunked, sharded path of the timings above, at
+B = 64, 256, 1024, 4096 (by_batch); the headline value is B = 4096.
+``--grad-only`` re-measures just that and merges those keys into the results.
 
 writes benchmarks/results/integrator.json with ratios.{scipy, diffrax,
 scipy_nonstiff, diffrax_nonstiff} = peer time / our time at B = 4096, float64.
@@ -349,7 +354,7 @@ def run_workload(stiff: bool, batches, quick: bool):
 
     # gradient cost: jax.grad of a scalar of the response w.r.t. all ROM coefficients
     setting = results["methods"]["ours_cacciola_muscolino"]["setting"] or cm_ladder[-1]
-    results["grad_over_forward"] = grad_cost(model, setting, batch=64 if not quick else 16)
+    results["grad_over_forward"] = grad_cost(model, setting, (16, 64) if quick else GRAD_BATCHES)
     return model, results
 
 
@@ -403,21 +408,76 @@ def throughput_only():
     print("wrote", write_results("integrator", out))
 
 
-def grad_cost(model, substeps, batch):
-    """Cost of jax.grad of a scalar of the response w.r.t. all ROM coefficients."""
-    amps, cfs = case_params(batch)
+GRAD_BATCHES = (64, 256, 1024, 4096)
+GRAD_TARGET_BATCH = 4096  # the headline grad_over_forward, like the other targets
 
-    def loss(m):
-        y = ours_response(m, itg.CacciolaMuscolino(), substeps, amps, cfs, jnp.float64, checkpoint=True)
-        return jnp.sum(y**2)
 
-    fwd = jax.jit(loss)
-    grd = jax.jit(jax.grad(loss))
-    jax.block_until_ready(fwd(model))
-    jax.block_until_ready(grd(model))
-    t_f = best_time(lambda: jax.block_until_ready(fwd(model)), 2)
-    t_g = best_time(lambda: jax.block_until_ready(grd(model)), 2)
-    return {"batch": batch, "forward_s": t_f, "grad_s": t_g, "ratio": t_g / t_f}
+def grad_fns(model, substeps):
+    """(forward, gradient) of loss(model) = sum over cases and samples of y^2, on the benchmark's path.
+
+    Both run through ``shard_cases(chunk=CHUNK)`` (cases split over the devices, CHUNK at a time), the
+    path the forward timings use, with the model passed as the shared (replicated) argument so the
+    gradient is taken w.r.t. every ROM coefficient; the forward is the same function without the
+    reverse pass.  checkpoint=True (rematerialised steps), as a gradient run needs.
+    """
+
+    def run(cases, m):
+        amps, cfs = cases
+        return ours_response(m, itg.CacciolaMuscolino(), substeps, amps, cfs, jnp.float64, checkpoint=True)
+
+    sharded = itg.shard_cases(run, chunk=CHUNK)
+
+    def loss(m, cases):
+        return jnp.sum(sharded(cases, m) ** 2)
+
+    return jax.jit(loss), jax.jit(jax.grad(loss))
+
+
+def grad_cost(model, substeps, batches=GRAD_BATCHES):
+    """Cost of jax.grad of a scalar of the response w.r.t. all ROM coefficients, per batch size."""
+    fwd, grd = grad_fns(model, substeps)
+    out = {"path": f"shard_cases(chunk={CHUNK}) over {len(jax.devices())} device(s), forward and gradient alike",
+           "loss": "sum of y^2 over cases and samples; gradient w.r.t. every ROM coefficient (omega, zeta, phi, "
+                   "quadratic, cubic)", "substeps": substeps, "by_batch": {}}
+    for b in batches:
+        cases = case_params(b)
+        jax.block_until_ready(fwd(model, cases))
+        jax.block_until_ready(grd(model, cases))
+        t_f = best_time(lambda: jax.block_until_ready(fwd(model, cases)), 2)
+        t_g = best_time(lambda: jax.block_until_ready(grd(model, cases)), 2)
+        out["by_batch"][str(b)] = {"forward_s": t_f, "grad_s": t_g, "ratio": t_g / t_f}
+        print(f"  grad/forward B={b}: forward {t_f:.3f} s, grad {t_g:.3f} s, ratio {t_g / t_f:.2f}", flush=True)
+    head = str(GRAD_TARGET_BATCH) if str(GRAD_TARGET_BATCH) in out["by_batch"] else str(max(batches))
+    out.update(batch=int(head), ratio=out["by_batch"][head]["ratio"])
+    return out
+
+
+def grad_only(batches=GRAD_BATCHES):
+    """Re-measure grad_over_forward alone and merge only its keys into results/integrator.json."""
+    import json
+
+    path = Path(__file__).parent / "results" / "integrator.json"
+    out = json.loads(path.read_text()) if path.exists() else {"ratios": {}}
+    ladders = {"stiff": [1, 2, 4, 5, 10, 20, 40, 80], "nonstiff": [1, 2, 4, 5, 10, 20, 40, 80]}
+    ratios = {}
+    for stiff in (True, False):
+        name = "stiff" if stiff else "nonstiff"
+        model = workload(stiff)
+        setting = out.get("workloads", {}).get(name, {}).get("methods", {}).get("ours_cacciola_muscolino", {}).get("setting")
+        if setting is None:  # no earlier full run: find the setting as the full run does
+            setting, *_ = choose("ours_cacciola_muscolino", lambda s: ours_fn(model, itg.CacciolaMuscolino(), s,
+                                                                              jnp.float64), ladders[name],
+                                 reference(model, 4), 4)
+        print(f"=== {name}: CM at {setting} substeps")
+        res = grad_cost(model, setting, batches)
+        res["machine"] = machine()
+        out.setdefault("workloads", {}).setdefault(name, {})["grad_over_forward"] = res
+        ratios[name] = res["ratio"]
+    out["grad_over_forward"] = {**ratios, "batch": res["batch"], "target_max": 4.0}
+    out["grad_over_forward_by_batch"] = {k: {b: v["ratio"] for b, v in out["workloads"][k]["grad_over_forward"]["by_batch"].items()}
+                                         for k in ratios}
+    print("grad_over_forward:", out["grad_over_forward"])
+    print("wrote", write_results("integrator", out))
 
 
 def summarise(name, model, res, batches, peak):
@@ -467,9 +527,16 @@ def main():
     parser.add_argument("--throughput", action="store_true",
                         help="only re-measure the non-stiff step throughput at B = 4096 (settings from the "
                              "accuracy ladder) and update that part of results/integrator.json")
+    parser.add_argument("--grad-only", action="store_true",
+                        help="only re-measure grad_over_forward (B = 64, 256, 1024, 4096 on the chunked path; "
+                             "--grad-batches to change) and merge those keys into results/integrator.json")
+    parser.add_argument("--grad-batches", type=int, nargs="*", default=list(GRAD_BATCHES),
+                        help="batch sizes for --grad-only (default: %(default)s)")
     args = parser.parse_args()
     if args.throughput:
         return throughput_only()
+    if args.grad_only:
+        return grad_only(tuple(args.grad_batches))
     batches = [1, 64] if args.quick else [1, 64, 1024, 4096]
     peak = matmul_peak_gflops()
     print(f"float64 1024^2 matmul peak: {peak:.2f} GFLOP/s on {len(jax.devices())} device(s)")
@@ -492,6 +559,9 @@ def main():
         "scipy_nonstiff": summaries["nonstiff"]["ratio_scipy"],
     }
     out["grad_over_forward"] = {k: out["workloads"][k]["grad_over_forward"]["ratio"] for k in ("stiff", "nonstiff")}
+    out["grad_over_forward"].update(batch=out["workloads"]["stiff"]["grad_over_forward"]["batch"], target_max=4.0)
+    out["grad_over_forward_by_batch"] = {k: {b: v["ratio"] for b, v in out["workloads"][k]["grad_over_forward"]["by_batch"].items()}
+                                         for k in ("stiff", "nonstiff")}
     out["case_steps_per_s"] = {k: summaries[k]["cm_case_steps_per_s"] for k in summaries}
     tp = out["workloads"]["nonstiff"].get("throughput", {})
     if "cacciola_muscolino_shared_model" in tp:

@@ -114,9 +114,6 @@ def integrate(
     dt = dt_save_arr / substeps
     t0 = jnp.asarray(t0, dtype)
     coeffs = solver.init(term, dt, len(batch))
-    import os
-    if os.environ.get("CM_BCAST") and batch:
-        coeffs = jax.tree.map(lambda c: jnp.broadcast_to(c, c.shape[:1] + batch + c.shape[1 + len(batch):]) if c.ndim > len(batch) else c, coeffs)
     n_intervals = n_total - 1
 
     def substep(carry, i, t_start, p_start, p_end):

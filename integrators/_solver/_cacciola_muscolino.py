@@ -122,7 +122,10 @@ class CacciolaMuscolino(AbstractModalSolver):
         def newton_update(q_sub, bq, gq, f, j_force):
             """(dq, R) with R(q) = q - b - g1 f(q), dR/dq = I - g1 J_f."""
             r = q_sub - part(bq) - part(gq) * f
-            return solve_small(eye - part(gq)[:, None] * j_force, r), r
+            # The matrix is held fixed in derivatives (-J^-1 dR/dparams): its own sensitivity multiplies
+            # R, which vanishes at the solution, and differentiating the elimination w.r.t. g1 cost ~7 %
+            # of a gradient run.
+            return solve_small(jax.lax.stop_gradient(eye - part(gq)[:, None] * j_force), r), r
 
         def norm(x):
             return jnp.sqrt(jnp.sum(x * x, axis=0))

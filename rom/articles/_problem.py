@@ -69,14 +69,23 @@ class CalibrationProblem(eqx.Module):
         return float(self._predict(theta)[3])
 
     def residuals(self, theta):
-        freq, static, _, compliance = self._predict(theta)
+        return self.evaluate(theta)[0]
+
+    def evaluate(self, theta):
+        """(residuals, (frequencies Hz, static curve mm, converged, small-load compliance mm/N)) in one pass.
+
+        One traced function for the residuals and everything reported about them, so a calibration
+        compiles the FE model once (its Jacobian, with these as auxiliary outputs), not once per quantity.
+        """
+        prediction = self._predict(theta)
+        freq, static, _, compliance = prediction
         r = [(freq / self.target_frequencies_hz - 1.0) / self.freq_tol,
              (static - self.target_static_mm) / self.static_tol_mm]
         if self.initial_compliance_mm_per_n:
             r.append(jnp.atleast_1d((compliance / self.initial_compliance_mm_per_n - 1.0) / self.compliance_tol))
         if self.prior_weight:
             r.append(self.prior_weight * (theta - self.theta0))
-        return jnp.concatenate(r)
+        return jnp.concatenate(r), prediction
 
 
 def rms(a, b) -> float:

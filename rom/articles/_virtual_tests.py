@@ -182,7 +182,10 @@ class VirtualArticle(eqx.Module):
         """(omega rad/s (n,), mass-normalised phi (n_free, n)) of the linearised FE model."""
         if not isinstance(n_modes, (int, np.integer)) or not 1 <= n_modes <= self.n_free:
             raise ValueError(f"n_modes must be an integer in 1..{self.n_free}, got {n_modes!r}")
-        return _natural_modes_jit(self.model, int(n_modes))
+        # All modes from one compiled eigen-solution per mesh, sliced: a compile per distinct n_modes
+        # (frequencies_hz(8), modal_rom(4), modal_test -> all, ...) cost seconds each.
+        omega, phi = _natural_modes_jit(self.model, self.n_free)
+        return omega[:n_modes], phi[:, :n_modes]
 
     def frequencies_hz(self, n: int) -> np.ndarray:
         return np.asarray(self.modes(n)[0]) / (2 * np.pi)

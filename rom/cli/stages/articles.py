@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+from concurrent.futures import ThreadPoolExecutor
 
 import numpy as np
 
@@ -13,18 +14,19 @@ TITLE = "Virtual test articles (synthetic stand-ins) calibrated to the published
 _PERTURBATION = (1.03, 0.98, 1.02, 0.97, 1.02, 0.98, 1.01)
 
 
-def _calibrate(ctx, key, problem_fn, article_fn, calibrated, n_elements, max_steps, spread):
+def _calibrate(key, problem_fn, article_fn, calibrated, n_elements, max_steps, spread):
     from identification import calibrate_article
 
     start = {k: v * (1 + spread * (_PERTURBATION[i % len(_PERTURBATION)] - 1))
              for i, (k, v) in enumerate(calibrated.items())}
     problem = problem_fn(n_elements, initial=start)
     result = calibrate_article(problem, max_steps=max_steps)
-    ctx.log(f"{key}: calibration {result.message} in {result.steps} steps, cost {result.cost_initial:.3g} -> "
-            f"{result.cost:.3g}; frequency errors {np.round(result.frequency_error_pct, 2).tolist()} %, "
-            f"static RMS {result.static_rms_mm:.3f} mm")
+    message = (f"{key}: calibration {result.message} in {result.steps} steps, cost {result.cost_initial:.3g} -> "
+               f"{result.cost:.3g}; frequency errors {np.round(result.frequency_error_pct, 2).tolist()} %, "
+               f"static RMS {result.static_rms_mm:.3f} mm")
     article = article_fn(n_elements, params=result.params)
-    return problem, result, article
+    article.frequencies_hz(8)  # compiles the article's eigen-solution here, beside the other calibration
+    return problem, result, article, message
 
 
 def run(ctx) -> dict:
@@ -37,17 +39,26 @@ def run(ctx) -> dict:
     out: dict = {}
     report_json: dict = {"stand_in": True, "note": "virtual test articles are synthetic FE stand-ins, not measured"}
     figs = []
-    for key, art_key, pmod, problem_fn, article_fn, n_el in (
+    articles = (
         ("landing_gear", "landing_gear_article", gear_mod, gear_mod.landing_gear_calibration,
          gear_mod.landing_gear_article, gear_mod.DEFAULT_ELEMENTS),
         ("composite_wing", "wing_article", wing_mod, wing_mod.wing_calibration,
          wing_mod.wing_article, wing_mod.DEFAULT_ELEMENTS),
-    ):
+    )
+
+    def calibrate(key, pmod, problem_fn, article_fn, n_el):
         # the wing's imposed small-load slope (rom.articles._wing.wing_calibration) makes its problem
         # stiffer: 6 steps leave mode 1 1.2 % off in the quick run, 10 bring it to 0.5 %
         n_steps = max(steps, 10) if key == "composite_wing" else steps
-        problem, result, article = _calibrate(ctx, key, problem_fn, article_fn, pmod.CALIBRATED, n_el, n_steps,
-                                              0.3 if quick else 1.0)
+        return _calibrate(key, problem_fn, article_fn, pmod.CALIBRATED, n_el, n_steps, 0.3 if quick else 1.0)
+
+    # The two calibrations are independent and their time is mostly XLA compiling the FE Jacobians (one
+    # core each): run them side by side.  Same computations, same numbers as one after the other.
+    with ThreadPoolExecutor(max_workers=2) as pool:
+        futures = [pool.submit(calibrate, key, pmod, pfn, afn, n_el) for key, _, pmod, pfn, afn, n_el in articles]
+        calibrations = [f.result() for f in futures]
+    for (key, art_key, pmod, _, _, n_el), (problem, result, article, message) in zip(articles, calibrations):
+        ctx.log(message)
         ctx.artifacts[art_key] = article
         published = article.published
         n_cal = int(problem.target_frequencies_hz.shape[0])
