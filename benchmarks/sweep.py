@@ -106,7 +106,7 @@ def main(argv=None):
     with ctx.Pool(2) as pool:
         pool.map(_scipy_task, [(_numpy(params[0]["rig"]), _numpy(params[0]["case"]), 0.01, 1e-4, args.method, t_eval[:10])] * 2)
         ladder, chosen = [], None
-        for rtol in (1e-4, 1e-5, 1e-6, 1e-7, 1e-8, 1e-9):
+        for rtol in (1e-2, 3e-3, 1e-3, 3e-4, 1e-4, 1e-5, 1e-6, 1e-7, 1e-8, 1e-9):
             outs = pool.map(_scipy_task, [(_numpy(params[i]["rig"]), _numpy(params[i]["case"]), settings.duration, rtol,
                                            args.method, t_eval) for i in range(n_acc)])
             err = float(np.max(np.abs(np.array([o[0] for o in outs]) - ref) / ref))

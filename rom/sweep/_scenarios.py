@@ -182,12 +182,14 @@ class FreeScenario(eqx.Module):
 # ---------------------------------------------------------------------------
 # Scenarios of the other models (drop: issue 6, gust: issue 7), adapted to the sweep form.
 
-DROP_SWEEP_SETTINGS = dict(duration=0.15, dt=1e-3, save_every=10)
-"""Coarse drop settings for peak-load sweeps: 150 steps of 1 ms from touchdown.  On the synthetic
-gear the peak tire force differs from the default dt = 50 us by 0.05 % (cases A, B, C), far below
-the input scatter; the horizon covers the compression phase (the peak tire force of 512 LHS cases
-of A and B with 3-10 % mass/height/tire/frequency scatter equals that of a 0.2 s horizon exactly),
-not the rebound -- use longer settings for rebound or energy outputs."""
+DROP_SWEEP_SETTINGS = dict(duration=0.15, dt=1e-3, save_every=10, rtol=1e-8)
+"""Coarse drop settings for peak-load sweeps: 150 steps of 1 ms from touchdown.  The scheme is
+second order from touchdown: on the synthetic gear the peak tire force is within about 2e-5 of
+the dt -> 0 limit (benchmarks/sweep.py), far below the input scatter; the Newton tolerance 1e-8
+is far below that too (the default 1e-11 only costs extra iterations here).  The horizon covers
+the compression phase (the peak tire force of 512 LHS cases of A and B with 3-10 %
+mass/height/tire/frequency scatter equals that of a 0.2 s horizon exactly), not the rebound --
+use longer settings for rebound or energy outputs."""
 
 
 def drop_scenario(model=None, case="A", settings=None, tire=None):
@@ -216,9 +218,11 @@ def drop_scenario(model=None, case="A", settings=None, tire=None):
         return _drop.drop_peak_outputs(params["rig"], params["case"], settings)
 
     # drop_peak_outputs takes a batch as it is (cases on the arrays' last axis inside): the sweep
-    # runner hands it whole chunks instead of vmapping single cases, 128 cases at a time per device.
+    # runner hands it whole chunks instead of vmapping single cases, 64 cases at a time per device
+    # (a step where one case needs more Newton iterations costs the whole slice: small slices pay
+    # less; 64 was fastest of 32/64/128 on the 2-core CPU).
     drop.batch_native = True
-    drop.preferred_chunk = 128
+    drop.preferred_chunk = 64
     return drop, {"rig": rig, "case": case}
 
 
