@@ -37,22 +37,3 @@ def solve_small(a, b):
         x[i] = acc / rows[i][i]
     return jnp.stack(x)
 
-
-SUM_UNROLL_MAX = 64
-
-
-def sum_axis(x, axis: int):
-    """jnp.sum over one small axis, written as a chain of adds of slices.
-
-    With the cases on the last axis, XLA:CPU turns a reduce over a leading axis into a
-    loop it vectorises poorly (a per-case 20-term contraction ran at half the speed of
-    the rest of a drop step); adds of slices fuse into plain elementwise loops.
-    """
-    n = x.shape[axis]
-    if n > SUM_UNROLL_MAX or n == 0:
-        return jnp.sum(x, axis=axis)
-    parts = [x[(slice(None),) * (axis % x.ndim) + (i,)] for i in range(n)]
-    out = parts[0]
-    for p in parts[1:]:
-        out = out + p
-    return out

@@ -273,12 +273,12 @@ def read_cases(path) -> list[DropCase]:
 # (a vmapped step of this size ran at about a tenth of the speed).
 def _dot(a, b):
     """sum_i a[i, ...] b[i, ...] (modal dot product, batch axes last)."""
-    return itg.sum_axis(a * b, 0)
+    return jnp.sum(a * b, axis=0)
 
 
 def _matvec(m, x):
     """sum_j m[i, j, ...] x[j, ...]."""
-    return itg.sum_axis(m * x[None], 1)
+    return jnp.sum(m * x[None], axis=1)
 
 
 def _outer(a, b):
@@ -692,7 +692,7 @@ def _system(rig: DropRig, case: DropCase, settings: DropSettings, lift_force: bo
 
 
 def _norm(x):
-    return jnp.sqrt(itg.sum_axis(x * x, 0))
+    return jnp.sqrt(jnp.sum(x * x, axis=0))
 
 
 def _scan_steps(rig: DropRig, case: DropCase, settings: DropSettings, record: bool, lift_force: bool = True):

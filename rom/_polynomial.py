@@ -18,7 +18,11 @@ from functools import lru_cache
 import jax.numpy as jnp
 import numpy as np
 
-from integrators._linalg import SUM_UNROLL_MAX, sum_axis
+SUM_UNROLL_MAX = 64
+"""Per-case contractions over at most this many terms are written out as chains of multiply-adds of
+slices: one fused elementwise loop over the cases (a reduce over a sliced-out monomial axis was
+slower).  Plain reduces over a leading modal axis stay reduces: as chains of slice adds they made
+the drop step about 1.5x and the integrator's per-case step about 2x slower."""
 
 
 def n_quadratic(l: int) -> int:
@@ -155,8 +159,9 @@ def _contract(coef, x, core: int, n_contract: int = 1):
 
 
 def _dot_modes(jac, q):
-    """sum_i jac[r, i, ...] q[i, ...] without a batched dot."""
-    return sum_axis(jac * q[None], 1)
+    """sum_i jac[r, i, ...] q[i, ...] without a batched dot (a reduce: measured faster than a chain of
+    slice adds here, 9.4 against 4.9 M case-steps/s in the integrator benchmark's per-case run)."""
+    return jnp.sum(jac * q[None], axis=1)
 
 
 def _rows(q, indices):
@@ -230,7 +235,7 @@ def gamma_and_jacobian_terms(a, b, q):
 def _contract_terms(coef, terms, core: int):
     """sum_n coef[..., n, *batch] terms[n] over the last core axis of per-case coefficients.
 
-    A chain of multiply-adds of slices: one elementwise loop (see integrators.sum_axis).
+    A chain of multiply-adds of slices: one elementwise loop (see SUM_UNROLL_MAX).
     """
     lead = core - 1
     n_batch = coef.ndim - core
