@@ -545,7 +545,7 @@ def _to_stepping_layout(rig: DropRig, case: DropCase):
     return jax.tree.map(move, rig, rig_cores), jax.tree.map(move, case, case_cores)
 
 
-
+# ----------------------------------------------------------------------------- the coupled step
 def _system(rig: DropRig, case: DropCase, settings: DropSettings, lift_force: bool = True):
     """Constants P, the step equations (predict, contact, residual, jacobian) and the touchdown state.
 
