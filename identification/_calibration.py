@@ -91,30 +91,30 @@ def calibrate_article(problem, theta0=None, max_steps: int = 30, rtol: float = 1
         sol = optx.least_squares(fn, solver, theta0, max_steps=max_steps, throw=False)
         theta, steps, ok = sol.value, int(sol.stats["num_steps"]), bool(sol.result == optx.RESULTS.successful)
         message = "converged" if ok else f"optimistix: {sol.result}"
-        evaluate = eqx.filter_jit(problem.evaluate)
+        compute = eqx.filter_jit(problem.evaluate)
     else:
         # One compiled function: the Jacobian with the residuals and the prediction as auxiliary outputs
         # (jitting residuals and predict for the report as well compiled the FE model twice more: two
         # thirds of the calibration's time).  Without LLVM's expensive passes its compile takes half as
         # long (~20 s -> ~10 s) for +0.1 s per evaluation (a few dozen at most); same results here.
-        jac_and_eval = jax.jit(jax.jacfwd(lambda th: _with_aux(*problem.evaluate(th)), has_aux=True),
+        jac_and_values = jax.jit(jax.jacfwd(lambda th: _with_aux(*problem.evaluate(th)), has_aux=True),
                                compiler_options={"xla_llvm_disable_expensive_passes": True})
 
         def fn_jac(th):
             th = np.asarray(th, float)
-            jac, out = jac_and_eval(jnp.asarray(th))
+            jac, out = jac_and_values(jnp.asarray(th))
             evaluated[th.tobytes()] = out
             return jac, out[0]
 
         theta, steps, ok = levenberg_marquardt(fn_jac, theta0, max_steps, rtol, atol)
         theta = jnp.asarray(theta)
         message = "converged" if ok else f"maximum of {max_steps} Levenberg-Marquardt steps reached"
-        evaluate = lambda th: jac_and_eval(th)[1]  # noqa: E731
+        compute = lambda th: jac_and_values(th)[1]  # noqa: E731
 
     def evaluated_at(th):
         key = np.asarray(th, float).tobytes()
         if key not in evaluated:
-            evaluated[key] = evaluate(jnp.asarray(th, float))
+            evaluated[key] = compute(jnp.asarray(th, float))
         return evaluated[key]
 
     r0 = np.asarray(evaluated_at(theta0)[0])

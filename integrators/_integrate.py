@@ -40,7 +40,6 @@ def _check_inputs(term, q0, v0, loads, dt_save, substeps, batch):
             raise ValueError(f"{name} contains NaN or inf")
 
 
-_where = where_results
 
 
 def integrate(
@@ -169,8 +168,8 @@ def integrate(
     first_nonfinite = jnp.where(
         first >= 0, ~jnp.take_along_axis(finite, jnp.maximum(first, 0)[None], axis=0)[0], False
     )
-    result = _where(any_bad, _where(first_nonfinite, RESULTS.nonfinite_state, RESULTS.newton_not_converged),
-                    RESULTS.successful)
+    failure = where_results(first_nonfinite, RESULTS.nonfinite_state, RESULTS.newton_not_converged)
+    result = where_results(any_bad, failure, RESULTS.successful)
     ts = t0 + jnp.arange(n_total, dtype=dtype) * dt_save_arr
     sol = Solution(ts, qs, vs, its, conv, res, result, first.astype(jnp.int32))
     if throw:

@@ -335,12 +335,7 @@ class DropRig(eqx.Module):
             model = model.model
         if not isinstance(model, ModalROM):
             raise TypeError(f"model must be a rom.ModalROM or rom.AugmentedROM, got {type(model).__name__}")
-        extra_forces = tuple(extra_forces)
-        for f in extra_forces:
-            if not isinstance(f, ExtraForce):
-                raise TypeError(f"extra_forces must be rom.ExtraForce items, got {type(f).__name__}")
-            if f.dof not in model.dofs:
-                raise ValueError(f"extra force {f.law!r} acts at {f.dof!r}, which is not a model DOF {list(model.dofs)}")
+        extra_forces = AugmentedROM(model, extra_forces).extra_forces  # its checks (types, DOFs)
         if "wheel:z" not in model.dofs:
             raise ValueError(
                 f"the drop model needs the wheel-junction DOF 'wheel:z' (vertical, where the tire acts); "
@@ -389,20 +384,13 @@ class DropRig(eqx.Module):
     def n_modes(self) -> int:
         return self.omega.shape[-1]
 
-    # The methods below take q (l, *batch) and work on a rig whose leaves are unbatched or carry
-    # the cases on TRAILING axes (the stepping layout, see _to_stepping_layout).
-    def gamma(self, q):
-        return poly.gamma_first(self.quadratic, self.cubic, q)
-
-    def gamma_jacobian(self, q):
-        """d gamma / d q, (l, l, *batch)."""
-        return poly.gamma_jacobian_first(self.quadratic, self.cubic, q)
-
     def linear(self) -> "DropRig":
         """The same rig with gamma = 0."""
         return DropRig(self.omega, self.zeta, None, None, self.wheel_shapes, self.rotation_shapes,
                        self.participation, self.gear_mass, self.tire, self.extra_forces, self.extra_shapes)
 
+    # The methods below work on a rig whose leaves are unbatched or carry the cases on TRAILING
+    # axes (the stepping layout, see _to_stepping_layout).
     def global_vectors(self, attitude_deg):
         """w_X, w_Y, w_Z (wheel motion per modal coordinate, global axes) and Gamma_Z for a pitch attitude."""
         th = jnp.deg2rad(attitude_deg)

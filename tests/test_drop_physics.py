@@ -103,6 +103,19 @@ def test_validity_guard_warns_beyond_the_static_test(model, batch):
     assert rom.check_drop_validity(model, index_result(batch[0], 4), warn=False) == [] or True
 
 
+def _jacobian_and_autodiff(rig, case, y, q, v):
+    """The step's closed-form Jacobian and jacfwd of its residual, at a state in contact (Z = -5 cm)."""
+    @jax.jit
+    def both(y, q, v):
+        sysd = _system(rig, case, FAST)
+        state = list(sysd["state0"])
+        state[0], state[3], state[4] = jnp.asarray(-0.05), q, v
+        state = tuple(state)
+        return sysd["jacobian"](y, state, sysd["P"]), jax.jacfwd(sysd["residual"])(y, state, sysd["P"])
+
+    return both(y, q, v)
+
+
 def test_closed_form_jacobian_matches_autodiff(model):
     base = rom.DropRig.from_model(model)
     rng = np.random.default_rng(0)
@@ -112,16 +125,8 @@ def test_closed_form_jacobian_matches_autodiff(model):
                       base.participation, base.gear_mass, base.tire)
     case = rom.DropCase(125.0, 0.3, 12.0, forward_speed=2.0)
 
-    @jax.jit
-    def both(y, q, v):
-        sysd = _system(rig, case, FAST)
-        state = list(sysd["state0"])
-        state[0], state[3], state[4] = jnp.asarray(-0.05), q, v
-        state = tuple(state)
-        return sysd["jacobian"](y, state, sysd["P"]), jax.jacfwd(sysd["residual"])(y, state, sysd["P"])
-
-    jac, ref = both(jnp.asarray(rng.normal(size=5) * 10), jnp.asarray(rng.normal(size=4) * 0.02),
-                    jnp.asarray(rng.normal(size=4) * 0.3))
+    jac, ref = _jacobian_and_autodiff(rig, case, jnp.asarray(rng.normal(size=5) * 10),
+                                      jnp.asarray(rng.normal(size=4) * 0.02), jnp.asarray(rng.normal(size=4) * 0.3))
     np.testing.assert_allclose(jac, ref, rtol=1e-10, atol=1e-12)
 
 
@@ -199,16 +204,8 @@ def test_extra_force_laws_enter_the_drop(model):
     case = rom.DropCase(131.0, 0.46, 5.0)
     rng = np.random.default_rng(2)
 
-    @jax.jit
-    def both(y, q, v):
-        sysd = _system(rig, case, FAST)
-        state = list(sysd["state0"])
-        state[0], state[3], state[4] = jnp.asarray(-0.05), q, v
-        state = tuple(state)
-        return sysd["jacobian"](y, state, sysd["P"]), jax.jacfwd(sysd["residual"])(y, state, sysd["P"])
-
-    jac, ref = both(jnp.asarray(rng.normal(size=5) * 10), jnp.asarray([0.5, 0.01, -0.02, 0.01]),
-                    jnp.asarray(rng.normal(size=4) * 0.3))
+    jac, ref = _jacobian_and_autodiff(rig, case, jnp.asarray(rng.normal(size=5) * 10),
+                                      jnp.asarray([0.5, 0.01, -0.02, 0.01]), jnp.asarray(rng.normal(size=4) * 0.3))
     np.testing.assert_allclose(jac, ref, rtol=1e-10, atol=1e-12)
 
     base = rom.DropRig.from_model(model)
