@@ -37,3 +37,18 @@ def solve_small(a, b):
         x[i] = acc / rows[i][i]
     return jnp.stack(x)
 
+
+
+def materialize(x):
+    """x, computed once: an identity product along the leading axis that XLA cannot fuse through.
+
+    XLA duplicates a cheap elementwise producer into every consumer that fuses it; an
+    unrolled solve slices its right-hand side and matrix row by row, so a force or
+    Jacobian built from per-case coefficients (a long multiply-add chain) would be
+    recomputed in each row operation -- measured 2-4x slower steps, depending on which
+    outputs the caller keeps.  ``lax.optimization_barrier`` does not stop this on the
+    CPU (it is removed before fusion); a product with the identity is an unfusible op
+    costing n multiply-adds per element.
+    """
+    n = x.shape[0]
+    return jnp.tensordot(jnp.eye(n, dtype=x.dtype), x, axes=1)

@@ -13,8 +13,9 @@ so the restoring force can never inject energy.  Both map to the same (a, b).
 from __future__ import annotations
 
 import itertools
-from functools import lru_cache
+from functools import lru_cache, partial
 
+import jax
 import jax.numpy as jnp
 import numpy as np
 
@@ -235,18 +236,60 @@ def gamma_and_jacobian_terms(a, b, q):
 def _contract_terms(coef, terms, core: int):
     """sum_n coef[..., n, *batch] terms[n] over the last core axis of per-case coefficients.
 
-    A chain of multiply-adds of slices: one elementwise loop (see SUM_UNROLL_MAX).
+    A chain of multiply-adds of slices: one elementwise loop (see SUM_UNROLL_MAX).  Its
+    derivative rule is written by hand: autodiff of the chain would transpose each
+    coefficient slice into a zero-padded copy of the whole coefficient array and add
+    them up, n times the work of the one stacked product the cotangent needs (that sum
+    was the largest cost of a per-case gradient run).
     """
+    return _contract_terms_jvp(core, coef, tuple(terms))
+
+
+def _is_zero(t) -> bool:
+    return isinstance(t, jax.custom_derivatives.SymbolicZero)
+
+
+def _coef_column(coef, n: int, term, core: int):
+    """coef[..., n, *batch] shaped to broadcast against ``term`` (which may carry structural axes)."""
     lead = core - 1
-    n_batch = coef.ndim - core
+    n_extra = jnp.ndim(term) - (coef.ndim - core)
+    c = coef[(slice(None),) * lead + (n,)]
+    return c.reshape(c.shape[:lead] + (1,) * n_extra + c.shape[lead:])
+
+
+def _chain(core, coef, terms):
+    """sum_n coef[..., n] terms[n], skipping symbolic-zero terms (a tangent's); None if all are."""
     out = None
     for n, term in enumerate(terms):
-        c = coef[(slice(None),) * lead + (n,)]
-        n_extra = jnp.ndim(term) - n_batch  # the term's own structural axes (e.g. a Jacobian column)
-        c = c.reshape(c.shape[:lead] + (1,) * n_extra + c.shape[lead:])
-        part = c * term
+        if _is_zero(term):
+            continue
+        part = _coef_column(coef, n, term, core) * term
         out = part if out is None else out + part
     return out
+
+
+@partial(jax.custom_jvp, nondiff_argnums=(0,))
+def _contract_terms_jvp(core, coef, terms):
+    return _chain(core, coef, terms)
+
+
+@partial(_contract_terms_jvp.defjvp, symbolic_zeros=True)
+def _contract_terms_rule(core, primals, tangents):
+    coef, terms = primals
+    d_coef, d_terms = tangents
+    out = _chain(core, coef, terms)
+    d_out = _chain(core, coef, d_terms)
+    d_out = jnp.zeros_like(out) if d_out is None else d_out
+    if _is_zero(d_coef):
+        return out, d_out
+    # d_coef against the stacked terms: a product and a reduce, which transposes to one
+    # broadcast product (the cotangent of every coefficient at once).
+    lead = core - 1
+    n_extra = jnp.ndim(terms[0]) - (coef.ndim - core)
+    shape = jnp.broadcast_shapes(*(jnp.shape(t) for t in terms))
+    stacked = jnp.stack([jnp.broadcast_to(t, shape) for t in terms])  # (n, *extra, *batch)
+    d_coef = d_coef.reshape(d_coef.shape[:core] + (1,) * n_extra + d_coef.shape[core:])
+    return out, d_out + jnp.sum(d_coef * stacked.reshape((1,) * lead + stacked.shape), axis=lead)
 
 
 def _contract_monomials(coef, q, degree: int, core: int):

@@ -21,7 +21,7 @@ import jax.numpy as jnp
 import numpy as np
 from jax.ad_checkpoint import checkpoint_name
 
-from .._linalg import solve_small
+from .._linalg import materialize, solve_small
 from .._transition import forcing_columns, transition_matrix
 from ._base import AbstractModalSolver, StepStats, expand_modes
 
@@ -110,14 +110,15 @@ class CacciolaMuscolino(AbstractModalSolver):
                 return q_sub
             return jnp.concatenate([bq[:lo], q_sub, bq[hi:]]) if contiguous else bq.at[idx].set(q_sub)
 
+        # The force and Jacobian are materialised: each feeds several row-wise consumers (see materialize).
         def force(q_sub, bq, trm):
-            return part(trm.force(t1, full_q(q_sub, bq), args))
+            return materialize(part(trm.force(t1, full_q(q_sub, bq), args)))
 
         def force_and_jacobian(q_sub, bq, trm):
             f, j = trm.force_and_jacobian(t1, full_q(q_sub, bq), args)
-            if sub is None:
-                return f, j
-            return part(f), (j[lo:hi, lo:hi] if contiguous else j[np.ix_(idx, idx)])
+            if sub is not None:
+                f, j = part(f), (j[lo:hi, lo:hi] if contiguous else j[np.ix_(idx, idx)])
+            return materialize(f), materialize(j)
 
         def newton_update(q_sub, bq, gq, f, j_force):
             """(dq, R) with R(q) = q - b - g1 f(q), dR/dq = I - g1 J_f."""
