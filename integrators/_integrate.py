@@ -77,8 +77,9 @@ def integrate(
     Returns q, v at the save times and per-interval solver diagnostics.  With
     ``throw=True`` a failed solve raises (also under jit); with ``throw=False``
     it is reported in ``Solution.result`` / ``first_failure``.  ``checkpoint``
-    rematerialises each step in reverse mode, saving only the Newton
-    solutions, so memory does not grow with the Newton iterations.
+    rematerialises each save interval in reverse mode: the state is kept at
+    the save times only, and a Newton solve is never stored or differentiated
+    through its iterations (the solver's update is differentiated implicitly).
     """
     solver = CacciolaMuscolino() if solver is None else solver
     n_modes = term.omega.shape[0]
@@ -129,16 +130,23 @@ def integrate(
         )
         return (q1, v1, state), stats
 
+    def substeps_of_interval(carry, t_start, p_start, p_end):
+        return jax.lax.scan(
+            lambda c, i: substep(c, i, t_start, p_start, p_end), carry, jnp.arange(substeps)
+        )
+
     if checkpoint:
-        policy = jax.checkpoint_policies.save_only_these_names("newton_solution", "newton_jacobian")
-        substep = jax.checkpoint(substep, policy=policy)
+        # Reverse mode keeps the state at the save times only and re-runs each save interval's
+        # substeps (holding their residuals) when it gets there: the stored stacks shrink by the
+        # substep count, and the memory traffic of storing them per step was the larger part of
+        # a gradient run's excess over its forward run on two devices (stiff: 7.7 -> 5.4x).
+        substeps_of_interval = jax.checkpoint(substeps_of_interval,
+                                              policy=jax.checkpoint_policies.nothing_saveable)
 
     def interval(carry, xs):
         k, p_start, p_end = xs
         t_start = t0 + k.astype(dtype) * dt_save_arr
-        carry, stats = jax.lax.scan(
-            lambda c, i: substep(c, i, t_start, p_start, p_end), carry, jnp.arange(substeps)
-        )
+        carry, stats = substeps_of_interval(carry, t_start, p_start, p_end)
         if progress:
             progress_callback(k, n_intervals)
         q, v, _ = carry

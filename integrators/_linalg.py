@@ -9,6 +9,7 @@ without pivoting is safe there; larger systems fall back to LAPACK.
 
 from __future__ import annotations
 
+import jax
 import jax.numpy as jnp
 
 UNROLL_MAX = 8
@@ -52,3 +53,4 @@ def materialize(x):
     """
     n = x.shape[0]
     return jnp.tensordot(jnp.eye(n, dtype=x.dtype), x, axes=1)
+

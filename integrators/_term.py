@@ -15,6 +15,7 @@ from typing import Any
 import equinox as eqx
 import jax
 import jax.numpy as jnp
+import numpy as np
 from jaxtyping import Array, Float
 
 
@@ -49,6 +50,25 @@ class AbstractModalTerm(eqx.Module):
         q may say so: the implicit solve then has len(nonlinear_modes) unknowns.
         """
         return None
+
+    def nonlinear_force(self, t, q_nl, args):
+        """The force on ``nonlinear_modes`` from their coordinates ``q_nl`` alone.
+
+        By the contract of ``nonlinear_modes`` the other modes neither feel the force nor
+        change it, so they are set to zero here; override to skip the embedding.
+        """
+        idx = np.asarray(self.nonlinear_modes)
+        return self.force(t, self._embed(q_nl), args)[idx]
+
+    def nonlinear_force_and_jacobian(self, t, q_nl, args):
+        """(force, d force/dq) restricted to ``nonlinear_modes`` (see :meth:`nonlinear_force`)."""
+        idx = np.asarray(self.nonlinear_modes)
+        f, j = self.force_and_jacobian(t, self._embed(q_nl), args)
+        return f[idx], j[np.ix_(idx, idx)]
+
+    def _embed(self, q_nl):
+        idx = np.asarray(self.nonlinear_modes)
+        return jnp.zeros((self.omega.shape[0],) + q_nl.shape[1:], q_nl.dtype).at[idx].set(q_nl)
 
 
 class LinearModalTerm(AbstractModalTerm):

@@ -161,7 +161,7 @@ def _contract(coef, x, core: int, n_contract: int = 1):
 
 def _dot_modes(jac, q):
     """sum_i jac[r, i, ...] q[i, ...] without a batched dot (a reduce: measured faster than a chain of
-    slice adds here, 9.4 against 4.9 M case-steps/s in the integrator benchmark's per-case run)."""
+    column multiply-adds, which lets XLA recompute jac's own chain inside every column's term)."""
     return jnp.sum(jac * q[None], axis=1)
 
 
@@ -381,6 +381,20 @@ def pair_reduced_cubic(jb):
     return folded * jnp.asarray(weight, jb.dtype).reshape((1, 1, -1) + (1,) * (jb.ndim - 4))
 
 
+def _dense_parts(ja, jb_pairs, q):
+    """(J_quad(q), J_cub(q)), each (m, m, *batch) or None: the two homogeneous Jacobians."""
+    jq = None if ja is None else _contract(ja, q, 3)
+    jc = None if jb_pairs is None else _contract_monomials(jb_pairs, q, 2, 3)
+    return jq, jc
+
+
+def jacobian_dense(ja, jb_pairs, q):
+    """d gamma/dq for q (m, *batch) from the dense tensors (see :func:`gamma_and_jacobian_dense`)."""
+    jq, jc = _dense_parts(ja, jb_pairs, q)
+    parts = [x for x in (jq, jc) if x is not None]
+    return sum(parts[1:], parts[0]) if parts else jnp.zeros((q.shape[0],) + q.shape, q.dtype)
+
+
 def gamma_and_jacobian_dense(ja, jb_pairs, q):
     """(gamma(q), d gamma/dq) for q (m, *batch).
 
@@ -389,14 +403,13 @@ def gamma_and_jacobian_dense(ja, jb_pairs, q):
     homogeneous Jacobians: gamma = (J_quad / 2 + J_cub / 3) q.
     """
     m = q.shape[0]
+    jq, jc = _dense_parts(ja, jb_pairs, q)
     jac = jnp.zeros((m, m) + q.shape[1:], q.dtype)
     weighted = jnp.zeros((m, m) + q.shape[1:], q.dtype)
-    if ja is not None:
-        jq = _contract(ja, q, 3)
+    if jq is not None:
         jac = jac + jq
         weighted = weighted + 0.5 * jq
-    if jb_pairs is not None:
-        jc = _contract_monomials(jb_pairs, q, 2, 3)
+    if jc is not None:
         jac = jac + jc
         weighted = weighted + jc / 3.0
     return _dot_modes(weighted, q), jac

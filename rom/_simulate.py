@@ -37,14 +37,24 @@ class ROMTerm(itg.AbstractModalTerm):
             self.ja = self.jb = None
 
     def force_and_jacobian(self, t, q, args):
-        if self.ja is None and self.jb is None:
-            return self.force(t, q, args), self.jacobian(t, q, args)
         m = self.model.n_nonlinear
-        g, j = poly.gamma_and_jacobian_dense(self.ja, self.jb, q[:m])
+        f, j = self.nonlinear_force_and_jacobian(t, q[:m], args)
         if m < q.shape[0]:
             l = q.shape[0]
-            g = jnp.zeros_like(q).at[:m].set(g)
+            f = jnp.zeros_like(q).at[:m].set(f)
             j = jnp.zeros((l, l) + q.shape[1:], q.dtype).at[:m, :m].set(j)
+        return f, j
+
+    # The modes the polynomial acts on are the first n_nonlinear: the solvers work on those alone.
+    def nonlinear_force(self, t, q_nl, args):
+        return -poly.gamma_first(self.model.quadratic, self.model.cubic, q_nl)
+
+    def nonlinear_force_and_jacobian(self, t, q_nl, args):
+        if self.ja is None and self.jb is None:
+            model = self.model
+            return (-poly.gamma_first(model.quadratic, model.cubic, q_nl),
+                    -poly.gamma_jacobian_first(model.quadratic, model.cubic, q_nl))
+        g, j = poly.gamma_and_jacobian_dense(self.ja, self.jb, q_nl)
         return -g, -j
 
     @property

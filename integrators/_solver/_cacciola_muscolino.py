@@ -19,7 +19,6 @@ import equinox as eqx
 import jax
 import jax.numpy as jnp
 import numpy as np
-from jax.ad_checkpoint import checkpoint_name
 
 from .._linalg import materialize, solve_small
 from .._transition import forcing_columns, transition_matrix
@@ -111,13 +110,16 @@ class CacciolaMuscolino(AbstractModalSolver):
             return jnp.concatenate([bq[:lo], q_sub, bq[hi:]]) if contiguous else bq.at[idx].set(q_sub)
 
         # The force and Jacobian are materialised: each feeds several row-wise consumers (see materialize).
-        def force(q_sub, bq, trm):
-            return materialize(part(trm.force(t1, full_q(q_sub, bq), args)))
+        # With a subset of implicit modes the term evaluates them from their own coordinates.
+        def force(q_sub, trm):
+            f = trm.force(t1, q_sub, args) if sub is None else trm.nonlinear_force(t1, q_sub, args)
+            return materialize(f)
 
-        def force_and_jacobian(q_sub, bq, trm):
-            f, j = trm.force_and_jacobian(t1, full_q(q_sub, bq), args)
-            if sub is not None:
-                f, j = part(f), (j[lo:hi, lo:hi] if contiguous else j[np.ix_(idx, idx)])
+        def force_and_jacobian(q_sub, trm):
+            if sub is None:
+                f, j = trm.force_and_jacobian(t1, q_sub, args)
+            else:
+                f, j = trm.nonlinear_force_and_jacobian(t1, q_sub, args)
             return materialize(f), materialize(j)
 
         def newton_update(q_sub, bq, gq, f, j_force):
@@ -136,18 +138,18 @@ class CacciolaMuscolino(AbstractModalSolver):
 
         def implicit_update(q_sub, j_force):
             # Differentiable: derivative -J^-1 dR/dparams at fixed q_sub and J.
-            f = force(q_sub, base_q, term)
+            f = force(q_sub, term)
             dq, r = newton_update(q_sub, base_q, g1q, f, j_force)
-            return q_sub - dq, f - jnp.sum(j_force * dq[None], axis=1), small(dq, q_sub - dq), r
+            jdq = j_force[:, 0] * dq[0]
+            for i in range(1, n):  # a chain, not a reduce: XLA's CPU reduce kernels are slow at this size
+                jdq = jdq + j_force[:, i] * dq[i]
+            return q_sub - dq, f - jdq, small(dq, q_sub - dq), r
 
         # Newton on frozen inputs: no derivative flows through the iterations.
         s_bq, s_gq, s_term = jax.lax.stop_gradient((base_q, g1q, term))
         guess = part(s_bq + s_gq * jax.lax.stop_gradient(f0))
-        f_g, j_g = force_and_jacobian(guess, s_bq, s_term)
-        # Reverse mode needs J again (transposed solve): keep it rather than re-evaluate it.
-        j_g = checkpoint_name(j_g, "newton_jacobian")
+        f_g, j_g = force_and_jacobian(guess, s_term)
         q_a = guess - newton_update(guess, s_bq, s_gq, f_g, j_g)[0]
-        q_a = checkpoint_name(q_a, "newton_solution")
         q1_sub, f1_sub, converged, r = implicit_update(q_a, j_g)
 
         def more_newton(_):
@@ -157,7 +159,7 @@ class CacciolaMuscolino(AbstractModalSolver):
 
             def body(carry):
                 q, j_prev, it, done = carry
-                f, j = force_and_jacobian(q, s_bq, s_term)
+                f, j = force_and_jacobian(q, s_term)
                 dq, _ = newton_update(q, s_bq, s_gq, f, j)
                 active = (it < self.max_iterations) & ~done
                 q_new = q - dq
@@ -168,7 +170,6 @@ class CacciolaMuscolino(AbstractModalSolver):
             start = jax.lax.stop_gradient(q1_sub)
             q_star, j_star, its, done = jax.lax.while_loop(
                 cond, body, (start, j_g, jnp.ones(batch, jnp.int32), converged))
-            q_star = checkpoint_name(q_star, "newton_solution")
             q_b, f_b, conv_b, r_b = implicit_update(q_star, jax.lax.stop_gradient(j_star))
             pick = converged  # cases that were done keep the fast-path result bit for bit
             return (jnp.where(pick, q1_sub, q_b), jnp.where(pick, f1_sub, f_b), its,
