@@ -23,7 +23,7 @@ _jax.config.update("jax_enable_x64", True)
 
 from ._host import host_device_count_hint  # noqa: E402
 from ._integrate import integrate  # noqa: E402
-from ._linalg import solve_small  # noqa: E402
+from ._linalg import materialize, solve_small  # noqa: E402
 from ._parallel import in_chunks, shard_batch, shard_cases, sharded_vmap  # noqa: E402
 from ._results import RESULTS, where_results  # noqa: E402
 from ._solution import Solution  # noqa: E402
@@ -52,6 +52,7 @@ __all__ = [
     "shard_batch",
     "in_chunks",
     "shard_cases",
+    "materialize",
     "solve_small",
     "sharded_vmap",
     "system_matrix",

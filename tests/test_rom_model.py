@@ -156,3 +156,59 @@ def test_mode_first_polynomial_forms_agree_with_autodiff_for_shared_and_per_case
         np.testing.assert_allclose(np.asarray(jac), ref, rtol=1e-12, atol=1e-12)
         np.testing.assert_allclose(np.asarray(gam), np.asarray(poly.gamma_first(*coef, q)), rtol=1e-12, atol=1e-12)
         np.testing.assert_allclose(np.asarray(poly.gamma_jacobian_first(*coef, q)), ref, rtol=1e-12, atol=1e-12)
+
+
+def test_per_case_contraction_derivatives_equal_those_of_the_plain_sum():
+    """The hand-written derivative rule of the per-case multiply-add chain: first and second order,
+    forward and reverse, against einsum over stacked monomials (autodiff of a plain sum)."""
+    from rom import _polynomial as poly
+
+    rng = np.random.default_rng(5)
+    l, batch = 4, 6
+    a = jnp.asarray(rng.standard_normal((l, poly.n_quadratic(l), batch)))
+    b = jnp.asarray(rng.standard_normal((l, poly.n_cubic(l), batch)))
+    q = jnp.asarray(rng.standard_normal((l, batch)))
+
+    def plain(a, b, q):
+        return (jnp.einsum("rnb,nb->rb", a, poly.monomials_first(q, 2))
+                + jnp.einsum("rnb,nb->rb", b, poly.monomials_first(q, 3)))
+
+    def loss(fn):
+        return lambda a, b, q: jnp.sum(jnp.sin(fn(a, b, q)))
+
+    np.testing.assert_allclose(poly.gamma_first(a, b, q), plain(a, b, q), rtol=1e-12, atol=1e-12)
+    for ours, ref in zip(jax.grad(loss(poly.gamma_first), argnums=(0, 1, 2))(a, b, q),
+                         jax.grad(loss(plain), argnums=(0, 1, 2))(a, b, q)):
+        np.testing.assert_allclose(ours, ref, rtol=1e-12, atol=1e-12)
+    tangents = tuple(jnp.asarray(rng.standard_normal(x.shape)) for x in (a, b, q))
+    np.testing.assert_allclose(jax.jvp(poly.gamma_first, (a, b, q), tangents)[1],
+                               jax.jvp(plain, (a, b, q), tangents)[1], rtol=1e-12, atol=1e-12)
+    # only the state differentiated (the coefficients' tangents are symbolic zeros), then second order
+    np.testing.assert_allclose(jax.jacfwd(lambda x: poly.gamma_first(a[..., 0], b[..., 0], x))(q[:, 0]),
+                               jax.jacfwd(lambda x: plain(a[..., :1], b[..., :1], x[:, None])[:, 0])(q[:, 0]),
+                               rtol=1e-12, atol=1e-12)
+    hess = jax.grad(lambda b: jnp.sum(jax.grad(loss(poly.gamma_first), argnums=2)(a, b, q) ** 2))(b)
+    hess_ref = jax.grad(lambda b: jnp.sum(jax.grad(loss(plain), argnums=2)(a, b, q) ** 2))(b)
+    np.testing.assert_allclose(hess, hess_ref, rtol=1e-10, atol=1e-10)
+
+
+def test_nonlinear_mode_force_equals_the_full_force_restricted():
+    """ROMTerm's force on its nonlinear modes alone, and the base class's embedding default."""
+    import integrators as itg
+
+    m = _model(l=3, seed=4)
+    full = rom.ModalROM(np.concatenate([np.asarray(m.omega), [900.0, 1500.0]]), np.full(5, 0.02),
+                        np.pad(np.asarray(m.phi), ((0, 0), (0, 2))), m.dofs, m.quadratic, m.cubic)
+    term = rom.ROMTerm(full)
+    assert term.nonlinear_modes == (0, 1, 2)
+    q = jnp.array([0.3, -0.2, 0.5, 0.7, -0.4])
+    f, j = term.force_and_jacobian(0.0, q, None)
+    f_nl, j_nl = term.nonlinear_force_and_jacobian(0.0, q[:3], None)
+    np.testing.assert_allclose(f_nl, f[:3], rtol=1e-13)
+    np.testing.assert_allclose(j_nl, j[:3, :3], rtol=1e-13, atol=1e-14)
+    np.testing.assert_allclose(term.nonlinear_force(0.0, q[:3], None), f[:3], rtol=1e-13)
+    generic = itg.ModalTerm(full.omega, full.zeta, lambda t, x, args: -full.gamma(x), acts_on=(0, 1, 2))
+    g_nl, gj_nl = generic.nonlinear_force_and_jacobian(0.0, q[:3], None)
+    np.testing.assert_allclose(g_nl, f[:3], rtol=1e-13)
+    np.testing.assert_allclose(gj_nl, j[:3, :3], rtol=1e-12, atol=1e-13)
+    np.testing.assert_allclose(generic.nonlinear_force(0.0, q[:3], None), f[:3], rtol=1e-13)
