@@ -159,8 +159,8 @@ def test_mode_first_polynomial_forms_agree_with_autodiff_for_shared_and_per_case
 
 
 def test_per_case_contraction_derivatives_equal_those_of_the_plain_sum():
-    """The hand-written derivative rule of the per-case multiply-add chain: first and second order,
-    forward and reverse, against einsum over stacked monomials (autodiff of a plain sum)."""
+    """The hand-written derivative rule of the per-case multiply-add chain, forward and reverse, against
+    einsum over stacked monomials (autodiff of a plain sum); second order in the slow test below."""
     from rom import _polynomial as poly
 
     rng = np.random.default_rng(5)
@@ -183,10 +183,29 @@ def test_per_case_contraction_derivatives_equal_those_of_the_plain_sum():
     tangents = tuple(jnp.asarray(rng.standard_normal(x.shape)) for x in (a, b, q))
     np.testing.assert_allclose(jax.jvp(poly.gamma_first, (a, b, q), tangents)[1],
                                jax.jvp(plain, (a, b, q), tangents)[1], rtol=1e-12, atol=1e-12)
-    # only the state differentiated (the coefficients' tangents are symbolic zeros), then second order
+    # only the state differentiated (the coefficients' tangents are symbolic zeros)
     np.testing.assert_allclose(jax.jacfwd(lambda x: poly.gamma_first(a[..., 0], b[..., 0], x))(q[:, 0]),
                                jax.jacfwd(lambda x: plain(a[..., :1], b[..., :1], x[:, None])[:, 0])(q[:, 0]),
                                rtol=1e-12, atol=1e-12)
+
+
+@pytest.mark.slow
+def test_per_case_contraction_second_derivatives_equal_those_of_the_plain_sum():
+    from rom import _polynomial as poly
+
+    rng = np.random.default_rng(6)
+    l, batch = 3, 4
+    a = jnp.asarray(rng.standard_normal((l, poly.n_quadratic(l), batch)))
+    b = jnp.asarray(rng.standard_normal((l, poly.n_cubic(l), batch)))
+    q = jnp.asarray(rng.standard_normal((l, batch)))
+
+    def plain(a, b, q):
+        return (jnp.einsum("rnb,nb->rb", a, poly.monomials_first(q, 2))
+                + jnp.einsum("rnb,nb->rb", b, poly.monomials_first(q, 3)))
+
+    def loss(fn):
+        return lambda a, b, q: jnp.sum(jnp.sin(fn(a, b, q)))
+
     hess = jax.grad(lambda b: jnp.sum(jax.grad(loss(poly.gamma_first), argnums=2)(a, b, q) ** 2))(b)
     hess_ref = jax.grad(lambda b: jnp.sum(jax.grad(loss(plain), argnums=2)(a, b, q) ** 2))(b)
     np.testing.assert_allclose(hess, hess_ref, rtol=1e-10, atol=1e-10)
