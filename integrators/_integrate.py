@@ -139,7 +139,7 @@ def integrate(
         # Reverse mode keeps the state at the save times only and re-runs each save interval's
         # substeps (holding their residuals) when it gets there: the stored stacks shrink by the
         # substep count, and the memory traffic of storing them per step was the larger part of
-        # a gradient run's excess over its forward run on two devices (stiff: 7.7 -> 5.4x).
+        # a gradient run's excess over its forward run on two devices (stiff: 8.7 -> 5.4x).
         substeps_of_interval = jax.checkpoint(substeps_of_interval,
                                               policy=jax.checkpoint_policies.nothing_saveable)
 

@@ -51,9 +51,8 @@ class ROMTerm(itg.AbstractModalTerm):
 
     def nonlinear_force_and_jacobian(self, t, q_nl, args):
         if self.ja is None and self.jb is None:
-            model = self.model
-            return (-poly.gamma_first(model.quadratic, model.cubic, q_nl),
-                    -poly.gamma_jacobian_first(model.quadratic, model.cubic, q_nl))
+            return (self.nonlinear_force(t, q_nl, args),
+                    -poly.gamma_jacobian_first(self.model.quadratic, self.model.cubic, q_nl))
         g, j = poly.gamma_and_jacobian_dense(self.ja, self.jb, q_nl)
         return -g, -j
 

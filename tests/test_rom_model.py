@@ -158,13 +158,11 @@ def test_mode_first_polynomial_forms_agree_with_autodiff_for_shared_and_per_case
         np.testing.assert_allclose(np.asarray(poly.gamma_jacobian_first(*coef, q)), ref, rtol=1e-12, atol=1e-12)
 
 
-def test_per_case_contraction_derivatives_equal_those_of_the_plain_sum():
-    """The hand-written derivative rule of the per-case multiply-add chain, forward and reverse, against
-    einsum over stacked monomials (autodiff of a plain sum); second order in the slow test below."""
+def _per_case_polynomial(l, batch, seed):
+    """Per-case coefficients and states, and the plain einsum form of gamma that autodiff sees as a sum."""
     from rom import _polynomial as poly
 
-    rng = np.random.default_rng(5)
-    l, batch = 4, 6
+    rng = np.random.default_rng(seed)
     a = jnp.asarray(rng.standard_normal((l, poly.n_quadratic(l), batch)))
     b = jnp.asarray(rng.standard_normal((l, poly.n_cubic(l), batch)))
     q = jnp.asarray(rng.standard_normal((l, batch)))
@@ -173,8 +171,20 @@ def test_per_case_contraction_derivatives_equal_those_of_the_plain_sum():
         return (jnp.einsum("rnb,nb->rb", a, poly.monomials_first(q, 2))
                 + jnp.einsum("rnb,nb->rb", b, poly.monomials_first(q, 3)))
 
-    def loss(fn):
-        return lambda a, b, q: jnp.sum(jnp.sin(fn(a, b, q)))
+    return rng, a, b, q, plain
+
+
+def _sin_loss(fn):
+    return lambda a, b, q: jnp.sum(jnp.sin(fn(a, b, q)))
+
+
+def test_per_case_contraction_derivatives_equal_those_of_the_plain_sum():
+    """The hand-written derivative rule of the per-case multiply-add chain, forward and reverse, against
+    einsum over stacked monomials (autodiff of a plain sum); second order in the slow test below."""
+    from rom import _polynomial as poly
+
+    rng, a, b, q, plain = _per_case_polynomial(4, 6, seed=5)
+    loss = _sin_loss
 
     np.testing.assert_allclose(poly.gamma_first(a, b, q), plain(a, b, q), rtol=1e-12, atol=1e-12)
     for ours, ref in zip(jax.grad(loss(poly.gamma_first), argnums=(0, 1, 2))(a, b, q),
@@ -193,18 +203,8 @@ def test_per_case_contraction_derivatives_equal_those_of_the_plain_sum():
 def test_per_case_contraction_second_derivatives_equal_those_of_the_plain_sum():
     from rom import _polynomial as poly
 
-    rng = np.random.default_rng(6)
-    l, batch = 3, 4
-    a = jnp.asarray(rng.standard_normal((l, poly.n_quadratic(l), batch)))
-    b = jnp.asarray(rng.standard_normal((l, poly.n_cubic(l), batch)))
-    q = jnp.asarray(rng.standard_normal((l, batch)))
-
-    def plain(a, b, q):
-        return (jnp.einsum("rnb,nb->rb", a, poly.monomials_first(q, 2))
-                + jnp.einsum("rnb,nb->rb", b, poly.monomials_first(q, 3)))
-
-    def loss(fn):
-        return lambda a, b, q: jnp.sum(jnp.sin(fn(a, b, q)))
+    _, a, b, q, plain = _per_case_polynomial(3, 4, seed=6)
+    loss = _sin_loss
 
     hess = jax.grad(lambda b: jnp.sum(jax.grad(loss(poly.gamma_first), argnums=2)(a, b, q) ** 2))(b)
     hess_ref = jax.grad(lambda b: jnp.sum(jax.grad(loss(plain), argnums=2)(a, b, q) ** 2))(b)
