@@ -35,6 +35,21 @@ def best_time(fn, repeats: int = 3) -> float:
     return best
 
 
+def best_times_interleaved(fns, repeats: int = 3) -> list:
+    """Best wall time of each ``fn()``, the functions taking turns in every round.
+
+    On a shared (virtual) machine the speed drifts by 10-30 % between minutes; a ratio of two
+    timings is only meaningful when both saw the same conditions, so they alternate.
+    """
+    best = [float("inf")] * len(fns)
+    for _ in range(repeats):
+        for i, fn in enumerate(fns):
+            t0 = time.perf_counter()
+            fn()
+            best[i] = min(best[i], time.perf_counter() - t0)
+    return best
+
+
 def write_results(name: str, payload: dict) -> Path:
     import rom
 

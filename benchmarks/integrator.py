@@ -41,7 +41,7 @@ import integrators as itg  # noqa: E402
 import jax  # noqa: E402
 import jax.numpy as jnp  # noqa: E402
 
-from _common import best_time, machine, print_table, write_results  # noqa: E402
+from _common import best_time, best_times_interleaved, machine, print_table, write_results  # noqa: E402
 
 TARGET_ERR = 1e-4
 T_END = 0.5
@@ -111,7 +111,7 @@ def batched_model(model, cubic_factors):
                        else model.cubic[..., None] * factors)
 
 
-def ours_response(model, solver, substeps, amps, cfs, dtype, checkpoint=False):
+def ours_response(model, solver, substeps, amps, cfs, dtype, checkpoint=False, adjoint=None):
     """Batch-native run: every case on the trailing axis of one integration; y (T, B)."""
     m = batched_model(model.astype(dtype), cfs.astype(dtype))
     phi = m.phi[0]
@@ -120,7 +120,7 @@ def ours_response(model, solver, substeps, amps, cfs, dtype, checkpoint=False):
         return phi[:, None] * (pulse(t) * amps).astype(dtype)[None, :]
 
     sol = itg.integrate(rom.ROMTerm(m), solver, load_fn=load, n_save=N_OUT, dt_save=DT_OUT,
-                        substeps=substeps, throw=False, checkpoint=checkpoint)
+                        substeps=substeps, throw=False, checkpoint=checkpoint, adjoint=adjoint)
     return jnp.einsum("tlb,l->tb", sol.q, phi)
 
 
@@ -412,7 +412,7 @@ GRAD_BATCHES = (64, 256, 1024, 4096)
 GRAD_TARGET_BATCH = 4096  # the headline grad_over_forward, like the other targets
 
 
-def grad_fns(model, substeps):
+def grad_fns(model, substeps, adjoint=None):
     """(forward, gradient) of loss(model) = sum over cases and samples of y^2, on the benchmark's path.
 
     Both run through ``shard_cases(chunk=CHUNK)`` (cases split over the devices, CHUNK at a time), the
@@ -423,7 +423,8 @@ def grad_fns(model, substeps):
 
     def run(cases, m):
         amps, cfs = cases
-        return ours_response(m, itg.CacciolaMuscolino(), substeps, amps, cfs, jnp.float64, checkpoint=True)
+        return ours_response(m, itg.CacciolaMuscolino(), substeps, amps, cfs, jnp.float64, checkpoint=True,
+                             adjoint=adjoint)
 
     sharded = itg.shard_cases(run, chunk=CHUNK)
 
@@ -434,21 +435,37 @@ def grad_fns(model, substeps):
 
 
 def grad_cost(model, substeps, batches=GRAD_BATCHES):
-    """Cost of jax.grad of a scalar of the response w.r.t. all ROM coefficients, per batch size."""
-    fwd, grd = grad_fns(model, substeps)
+    """Cost of jax.grad of a scalar of the response w.r.t. all ROM coefficients, per batch size.
+
+    The gradient uses the hand-written reverse pass (``DiscreteAdjoint``); at the headline batch the
+    autodiff one (``CheckpointAdjoint``, the default of ``integrate``) is timed too, in the same rounds.
+    Forward and gradient take turns in every timing round (the machine's speed drifts).
+    """
+    adjoints = {"discrete": itg.DiscreteAdjoint(), "checkpoint": itg.CheckpointAdjoint()}
+    fns = {k: grad_fns(model, substeps, adj) for k, adj in adjoints.items()}
+    fwd, grd = fns["discrete"]
+    head = GRAD_TARGET_BATCH if GRAD_TARGET_BATCH in batches else max(batches)
     out = {"path": f"shard_cases(chunk={CHUNK}) over {len(jax.devices())} device(s), forward and gradient alike",
            "loss": "sum of y^2 over cases and samples; gradient w.r.t. every ROM coefficient (omega, zeta, phi, "
-                   "quadratic, cubic)", "substeps": substeps, "by_batch": {}}
+                   "quadratic, cubic)", "substeps": substeps, "adjoint": "DiscreteAdjoint", "by_batch": {}}
     for b in batches:
         cases = case_params(b)
-        jax.block_until_ready(fwd(model, cases))
-        jax.block_until_ready(grd(model, cases))
-        t_f = best_time(lambda: jax.block_until_ready(fwd(model, cases)), 2)
-        t_g = best_time(lambda: jax.block_until_ready(grd(model, cases)), 2)
-        out["by_batch"][str(b)] = {"forward_s": t_f, "grad_s": t_g, "ratio": t_g / t_f}
-        print(f"  grad/forward B={b}: forward {t_f:.3f} s, grad {t_g:.3f} s, ratio {t_g / t_f:.2f}", flush=True)
-    head = str(GRAD_TARGET_BATCH) if str(GRAD_TARGET_BATCH) in out["by_batch"] else str(max(batches))
-    out.update(batch=int(head), ratio=out["by_batch"][head]["ratio"])
+        runs = [lambda: jax.block_until_ready(fwd(model, cases)), lambda: jax.block_until_ready(grd(model, cases))]
+        if b == head:
+            grd_ck = fns["checkpoint"][1]
+            runs.append(lambda: jax.block_until_ready(grd_ck(model, cases)))
+        for run in runs:
+            run()
+        times = best_times_interleaved(runs, 3)
+        t_f, t_g = times[:2]
+        row = {"forward_s": t_f, "grad_s": t_g, "ratio": t_g / t_f}
+        if b == head:
+            row.update(grad_checkpoint_s=times[2], ratio_checkpoint=times[2] / t_f)
+        out["by_batch"][str(b)] = row
+        extra = f" (CheckpointAdjoint {times[2]:.3f} s, ratio {times[2] / t_f:.2f})" if b == head else ""
+        print(f"  grad/forward B={b}: forward {t_f:.3f} s, grad {t_g:.3f} s, ratio {t_g / t_f:.2f}{extra}", flush=True)
+    out.update(batch=int(head), ratio=out["by_batch"][str(head)]["ratio"],
+               ratio_checkpoint=out["by_batch"][str(head)]["ratio_checkpoint"])
     return out
 
 
@@ -473,7 +490,9 @@ def grad_only(batches=GRAD_BATCHES):
         res["machine"] = machine()
         out.setdefault("workloads", {}).setdefault(name, {})["grad_over_forward"] = res
         ratios[name] = res["ratio"]
-    out["grad_over_forward"] = {**ratios, "batch": res["batch"], "target_max": 4.0}
+    out["grad_over_forward"] = {**ratios, "batch": res["batch"], "target_max": 4.0, "adjoint": "DiscreteAdjoint",
+                                "checkpoint_adjoint": {k: out["workloads"][k]["grad_over_forward"]["ratio_checkpoint"]
+                                                       for k in ratios}}
     out["grad_over_forward_by_batch"] = {k: {b: v["ratio"] for b, v in out["workloads"][k]["grad_over_forward"]["by_batch"].items()}
                                          for k in ratios}
     print("grad_over_forward:", out["grad_over_forward"])

@@ -21,6 +21,7 @@ import jax as _jax  # noqa: E402
 
 _jax.config.update("jax_enable_x64", True)
 
+from ._adjoint import AbstractAdjoint, CheckpointAdjoint, DiscreteAdjoint  # noqa: E402
 from ._host import host_device_count_hint  # noqa: E402
 from ._integrate import integrate  # noqa: E402
 from ._linalg import materialize, solve_small  # noqa: E402
@@ -34,6 +35,9 @@ from ._transition import forcing_columns, gamma_matrices_eq26, system_matrix, tr
 SOLVERS = {CacciolaMuscolino.name: CacciolaMuscolino, ETDRK4.name: ETDRK4}
 
 __all__ = [
+    "AbstractAdjoint",
+    "CheckpointAdjoint",
+    "DiscreteAdjoint",
     "AbstractModalSolver",
     "AbstractModalTerm",
     "CacciolaMuscolino",

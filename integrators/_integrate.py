@@ -4,12 +4,11 @@ from __future__ import annotations
 
 from typing import Any
 
-import equinox as eqx
 import jax
 import jax.numpy as jnp
 import numpy as np
 
-from ._progress import progress_callback
+from ._adjoint import AbstractAdjoint, CheckpointAdjoint
 from ._results import RESULTS, where_results
 from ._solution import Solution
 from ._solver import AbstractModalSolver, CacciolaMuscolino
@@ -56,6 +55,7 @@ def integrate(
     t0=0.0,
     args: Any = None,
     checkpoint: bool = True,
+    adjoint: AbstractAdjoint | None = None,
     throw: bool = True,
     progress: bool = False,
 ) -> Solution:
@@ -80,6 +80,10 @@ def integrate(
     rematerialises each save interval in reverse mode: the state is kept at
     the save times only, and a Newton solve is never stored or differentiated
     through its iterations (the solver's update is differentiated implicitly).
+    ``adjoint`` picks how derivatives are formed: autodiff through the loop
+    (:class:`CheckpointAdjoint`, the default, built from ``checkpoint``) or the
+    hand-written reverse pass of the papers' scheme (:class:`DiscreteAdjoint`,
+    reverse mode only, the faster choice for ``jax.grad`` of large batches).
     """
     solver = CacciolaMuscolino() if solver is None else solver
     n_modes = term.omega.shape[0]
@@ -116,53 +120,14 @@ def integrate(
     coeffs = solver.init(term, dt, len(batch))
     n_intervals = n_total - 1
 
-    def substep(carry, i, t_start, p_start, p_end):
-        q, v, state = carry
-        if load_fn is None:
-            def p_of_t(t):
-                frac = (t - t_start) / dt_save_arr
-                return p_start + frac * (p_end - p_start)
-        else:
-            def p_of_t(t):
-                return jnp.asarray(load_fn(t, args), dtype)
-        q1, v1, stats, state = solver.step_with_load(
-            term, coeffs, t_start + i.astype(dtype) * dt, dt, q, v, p_of_t, args, state
-        )
-        return (q1, v1, state), stats
-
-    def substeps_of_interval(carry, t_start, p_start, p_end):
-        return jax.lax.scan(
-            lambda c, i: substep(c, i, t_start, p_start, p_end), carry, jnp.arange(substeps)
-        )
-
-    if checkpoint:
-        # Reverse mode keeps the state at the save times only and re-runs each save interval's
-        # substeps (holding their residuals) when it gets there: the stored stacks shrink by the
-        # substep count, and the memory traffic of storing them per step was the larger part of
-        # a gradient run's excess over its forward run on two devices (stiff: 8.7 -> 5.4x).
-        substeps_of_interval = jax.checkpoint(substeps_of_interval,
-                                              policy=jax.checkpoint_policies.nothing_saveable)
-
-    def interval(carry, xs):
-        k, p_start, p_end = xs
-        t_start = t0 + k.astype(dtype) * dt_save_arr
-        carry, stats = substeps_of_interval(carry, t_start, p_start, p_end)
-        if progress:
-            progress_callback(k, n_intervals)
-        q, v, _ = carry
-        ok = jnp.all(stats.converged, axis=0)
-        finite = jnp.all(jnp.isfinite(q), axis=0) & jnp.all(jnp.isfinite(v), axis=0)
-        out = (q, v, jnp.max(stats.iterations, axis=0), ok, jnp.max(stats.residual, axis=0), finite)
-        return carry, out
-
-    ks = jnp.arange(n_intervals)
-    if load_fn is None:
-        xs = (ks, loads[:-1], loads[1:])
-    else:
-        empty = jnp.zeros((n_intervals, 0), dtype)
-        xs = (ks, empty, empty)
+    if adjoint is None:
+        adjoint = CheckpointAdjoint(checkpoint)
+    elif not isinstance(adjoint, AbstractAdjoint):
+        raise TypeError(f"adjoint must be an AbstractAdjoint (CheckpointAdjoint(), DiscreteAdjoint()), got {adjoint!r}")
     state0 = solver.init_state(term, t0, q0, args)
-    _, (qs, vs, its, conv, res, finite) = jax.lax.scan(interval, (q0, v0, state0), xs)
+    qs, vs, its, conv, res, finite = adjoint.loop(
+        solver, term, coeffs, q0, v0, state0, loads, load_fn=load_fn, args=args, t0=t0, dt_save=dt_save_arr,
+        substeps=substeps, n_intervals=n_intervals, progress=progress)
     qs = jnp.concatenate([q0[None], qs])
     vs = jnp.concatenate([v0[None], vs])
     its = jnp.concatenate([jnp.zeros((1,) + batch, its.dtype), its])

@@ -72,7 +72,9 @@ class CacciolaMuscolino(AbstractModalSolver):
         # The force at the start of the step; each step returns the one at its end.
         return None if term.is_linear else term.force(t0, q0, args)
 
-    def step_with_load(self, term, coeffs, t0, dt, q0, v0, load_fn, args, state=None):
+    def step_with_load(self, term, coeffs, t0, dt, q0, v0, load_fn, args, state=None, with_jacobian=False):
+        """As the base class; ``with_jacobian=True`` also returns d force/d q on the implicit modes at the
+        last Newton point (within the convergence tolerance of q1), for a reverse pass (see DiscreteAdjoint)."""
         theta, g0, g1 = coeffs
         t1 = t0 + dt
         p0, p1 = load_fn(t0), load_fn(t1)
@@ -83,7 +85,7 @@ class CacciolaMuscolino(AbstractModalSolver):
         base_v = theta[..., 1, 0] * q0 + theta[..., 1, 1] * v0 + g0[..., 1] * n0 + g1[..., 1] * p1
         if term.is_linear:
             stats = StepStats(jnp.zeros(batch, jnp.int32), jnp.ones(batch, bool), jnp.zeros(batch, q0.dtype))
-            return base_q, base_v, stats, None
+            return (base_q, base_v, stats, None) + ((None,) if with_jacobian else ())
 
         # Only the modes the force acts on are implicit unknowns; the others are
         # already final in base_q (their force is zero by the term's contract).
@@ -111,15 +113,15 @@ class CacciolaMuscolino(AbstractModalSolver):
 
         # The force and Jacobian are materialised: each feeds several row-wise consumers (see materialize).
         # With a subset of implicit modes the term evaluates them from their own coordinates.
-        def force(q_sub, trm):
-            f = trm.force(t1, q_sub, args) if sub is None else trm.nonlinear_force(t1, q_sub, args)
+        def force(q_sub, trm, t, a):
+            f = trm.force(t, q_sub, a) if sub is None else trm.nonlinear_force(t, q_sub, a)
             return materialize(f)
 
-        def force_and_jacobian(q_sub, trm):
+        def force_and_jacobian(q_sub, trm, t, a):
             if sub is None:
-                f, j = trm.force_and_jacobian(t1, q_sub, args)
+                f, j = trm.force_and_jacobian(t, q_sub, a)
             else:
-                f, j = trm.nonlinear_force_and_jacobian(t1, q_sub, args)
+                f, j = trm.nonlinear_force_and_jacobian(t, q_sub, a)
             return materialize(f), materialize(j)
 
         def newton_update(q_sub, bq, gq, f, j_force):
@@ -138,19 +140,24 @@ class CacciolaMuscolino(AbstractModalSolver):
 
         def implicit_update(q_sub, j_force):
             # Differentiable: derivative -J^-1 dR/dparams at fixed q_sub and J.
-            f = force(q_sub, term)
+            if with_jacobian:
+                f, j_here = force_and_jacobian(q_sub, term, t1, args)
+            else:
+                f, j_here = force(q_sub, term, t1, args), None
             dq, r = newton_update(q_sub, base_q, g1q, f, j_force)
             jdq = j_force[:, 0] * dq[0]
             for i in range(1, n):  # a chain, not a reduce: XLA's CPU reduce kernels are slow at this size
                 jdq = jdq + j_force[:, i] * dq[i]
-            return q_sub - dq, f - jdq, small(dq, q_sub - dq), r
+            return q_sub - dq, f - jdq, small(dq, q_sub - dq), r, j_here
 
         # Newton on frozen inputs: no derivative flows through the iterations.
-        s_bq, s_gq, s_term = jax.lax.stop_gradient((base_q, g1q, term))
+        s_bq, s_gq = jax.lax.stop_gradient((base_q, g1q))
+        s_t1, s_term, s_args = jax.tree.map(lambda x: jax.lax.stop_gradient(x) if eqx.is_array(x) else x,
+                                            (t1, term, args))
         guess = part(s_bq + s_gq * jax.lax.stop_gradient(f0))
-        f_g, j_g = force_and_jacobian(guess, s_term)
+        f_g, j_g = force_and_jacobian(guess, s_term, s_t1, s_args)
         q_a = guess - newton_update(guess, s_bq, s_gq, f_g, j_g)[0]
-        q1_sub, f1_sub, converged, r = implicit_update(q_a, j_g)
+        q1_sub, f1_sub, converged, r, j1 = implicit_update(q_a, j_g)
 
         def more_newton(_):
             def cond(carry):
@@ -159,7 +166,7 @@ class CacciolaMuscolino(AbstractModalSolver):
 
             def body(carry):
                 q, j_prev, it, done = carry
-                f, j = force_and_jacobian(q, s_term)
+                f, j = force_and_jacobian(q, s_term, s_t1, s_args)
                 dq, _ = newton_update(q, s_bq, s_gq, f, j)
                 active = (it < self.max_iterations) & ~done
                 q_new = q - dq
@@ -170,19 +177,20 @@ class CacciolaMuscolino(AbstractModalSolver):
             start = jax.lax.stop_gradient(q1_sub)
             q_star, j_star, its, done = jax.lax.while_loop(
                 cond, body, (start, j_g, jnp.ones(batch, jnp.int32), converged))
-            q_b, f_b, conv_b, r_b = implicit_update(q_star, jax.lax.stop_gradient(j_star))
+            q_b, f_b, conv_b, r_b, j_b = implicit_update(q_star, jax.lax.stop_gradient(j_star))
             pick = converged  # cases that were done keep the fast-path result bit for bit
             return (jnp.where(pick, q1_sub, q_b), jnp.where(pick, f1_sub, f_b), its,
-                    done & (pick | conv_b), jnp.where(pick, r, r_b))
+                    done & (pick | conv_b), jnp.where(pick, r, r_b), None if j1 is None else jnp.where(pick, j1, j_b))
 
         def fast(_):
-            return q1_sub, f1_sub, jnp.ones(batch, jnp.int32), converged, r
+            return q1_sub, f1_sub, jnp.ones(batch, jnp.int32), converged, r, j1
 
-        q1_sub, f1_sub, iterations, converged, r = jax.lax.cond(
+        q1_sub, f1_sub, iterations, converged, r, j1 = jax.lax.cond(
             jnp.all(converged), fast, more_newton, None)
         q1 = full_q(q1_sub, base_q)
         f1 = full_q(f1_sub, jnp.zeros_like(q0))
         res_norm = norm(jax.lax.stop_gradient(r))
         converged = converged & jnp.all(jnp.isfinite(q1), axis=0)
         v1 = base_v + g1[..., 1] * f1
-        return q1, v1, StepStats(iterations, converged, res_norm), f1
+        out = (q1, v1, StepStats(iterations, converged, res_norm), f1)
+        return out + ((jax.lax.stop_gradient(j1),) if with_jacobian else ())

@@ -1,0 +1,373 @@
+"""How reverse-mode derivatives of :func:`integrators.integrate` are formed.
+
+* :class:`CheckpointAdjoint` (the default): JAX autodiff through the time loop,
+  each save interval rematerialised.  Works in forward and reverse mode and for
+  every solver.
+* :class:`DiscreteAdjoint`: a hand-written reverse pass of the Cacciola-Muscolino
+  scheme (reverse mode only).  It is the exact derivative of the discrete steps
+  (implicit function theorem at each converged Newton solve), formed interval by
+  interval from the states at the save times.  Shared coefficients collect their
+  cotangents per case and are reduced once per save interval instead of once
+  per step, which is where autodiff of a batch-native run spends its time.
+"""
+
+from __future__ import annotations
+
+import abc
+
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from ._linalg import solve_small
+from ._loop import interval_substeps, load_at, run_intervals, substep_times
+from ._solver import CacciolaMuscolino
+from ._term import AbstractModalTerm
+
+
+class AbstractAdjoint(eqx.Module):
+    """Runs the time loop of ``integrate`` and decides how it is differentiated."""
+
+    @abc.abstractmethod
+    def loop(self, solver, term, coeffs, q0, v0, state0, loads, *, load_fn, args, t0, dt_save, substeps,
+             n_intervals, progress):
+        """Per save interval end: (q, v, max iterations, all converged, max residual, finite)."""
+
+
+class CheckpointAdjoint(AbstractAdjoint):
+    """Autodiff through the loop; ``checkpoint`` keeps only the save-time states in reverse mode.
+
+    The term's force is closure-converted first, so values a force function closes over are
+    inputs like any other: the Newton iterations then stop their derivatives too (a closed-over
+    traced coefficient used to carry tangents into the while loop, which reverse mode rejects).
+    """
+
+    checkpoint: bool = True
+
+    def loop(self, solver, term, coeffs, q0, v0, state0, loads, *, load_fn, args, t0, dt_save, substeps,
+             n_intervals, progress):
+        q, v, _, *stats = run_intervals(solver, _closed_term(term, t0, q0, args), coeffs, q0, v0, state0, loads, load_fn=load_fn, args=args,
+                                        t0=t0, dt_save=dt_save, substeps=substeps, n_intervals=n_intervals,
+                                        progress=progress, checkpoint=self.checkpoint)
+        return (q, v, *stats)
+
+
+class DiscreteAdjoint(AbstractAdjoint):
+    """Hand-written reverse pass of the Cacciola-Muscolino steps (reverse mode only).
+
+    Per save interval (last to first) it re-runs the substeps from the stored
+    state, evaluates the force Jacobian at every substep end point in one
+    batched call, runs the adjoint recursion of the step (one small transposed
+    solve per step; see :meth:`CacciolaMuscolino`'s docstring for the step) and
+    forms the cotangents of the force and load parameters with one batched
+    vector-Jacobian product per interval.  Gradients equal those of
+    :class:`CheckpointAdjoint` up to the Newton tolerance (the latter holds the
+    Newton matrix at the predictor, this one uses the Jacobian at the solution).
+    Forward-mode autodiff (``jax.jvp``, ``jacfwd``) is not available through it.
+    """
+
+    def loop(self, solver, term, coeffs, q0, v0, state0, loads, *, load_fn, args, t0, dt_save, substeps,
+             n_intervals, progress):
+        if not isinstance(solver, CacciolaMuscolino):
+            raise ValueError(f"DiscreteAdjoint differentiates the cacciola-muscolino solver only, got "
+                             f"{type(solver).__name__}; use CheckpointAdjoint for it")
+        args = _float_arrays(args)
+        closed = _closed_term(term, t0, q0, args)
+        closed_load = None if load_fn is None else eqx.filter_closure_convert(load_fn, t0, args)
+        diff = (coeffs, closed, closed_load, loads, args, q0, v0, state0, t0, dt_save)
+        return _discrete_loop(diff, solver, substeps, n_intervals, progress)
+
+
+class _ClosedTerm(AbstractModalTerm):
+    """A term whose force functions close over nothing (closure-converted), so a custom VJP can see all inputs."""
+
+    omega: jax.Array
+    zeta: jax.Array
+    force_fn: eqx.Module  # force on the implicit modes (all modes when ``modes`` is None)
+    force_and_jacobian_fn: eqx.Module
+    modes: tuple[int, ...] | None = eqx.field(static=True)
+    linear: bool = eqx.field(static=True)
+
+    def force(self, t, q, args):
+        if self.modes is None:
+            return self.force_fn(t, q, args)
+        idx = np.asarray(self.modes)
+        return jnp.zeros_like(q).at[idx].set(self.force_fn(t, q[idx], args))
+
+    def force_and_jacobian(self, t, q, args):
+        if self.modes is None:
+            return self.force_and_jacobian_fn(t, q, args)
+        return super().force_and_jacobian(t, q, args)
+
+    def nonlinear_force(self, t, q_nl, args):
+        return self.force_fn(t, q_nl, args)
+
+    def nonlinear_force_and_jacobian(self, t, q_nl, args):
+        return self.force_and_jacobian_fn(t, q_nl, args)
+
+    @property
+    def nonlinear_modes(self):
+        return self.modes
+
+    @property
+    def is_linear(self):
+        return self.linear
+
+
+def _closed_term(term, t0, q0, args):
+    modes = term.nonlinear_modes
+    omega, zeta = term.omega, term.zeta
+    if term.is_linear:
+        return _ClosedTerm(omega, zeta, None, None, modes, True)
+    if modes is None:
+        f, fj, q_ex = term.force, term.force_and_jacobian, q0
+    else:
+        f, fj, q_ex = term.nonlinear_force, term.nonlinear_force_and_jacobian, q0[np.asarray(modes)]
+    return _ClosedTerm(omega, zeta, eqx.filter_closure_convert(f, t0, q_ex, args),
+                       eqx.filter_closure_convert(fj, t0, q_ex, args), modes, False)
+
+
+def _float_arrays(tree):
+    # Python floats become arrays: a custom VJP hands a traced float back as a Python scalar,
+    # which a closure-converted function would take for a static argument.
+    return jax.tree.map(lambda x: jnp.asarray(x) if isinstance(x, float) else x, tree)
+
+
+def _forward(diff, solver, substeps, n_intervals, progress):
+    diff = _float_arrays(diff)
+    coeffs, term, load_fn, loads, args, q0, v0, state0, t0, dt_save = diff
+    return run_intervals(solver, term, coeffs, q0, v0, state0, loads, load_fn=load_fn, args=args, t0=t0,
+                         dt_save=dt_save, substeps=substeps, n_intervals=n_intervals, progress=progress,
+                         keep_state=True)
+
+
+@eqx.filter_custom_vjp
+def _discrete_loop(diff, solver, substeps, n_intervals, progress):
+    q, v, _, *stats = _forward(diff, solver, substeps, n_intervals, progress)
+    return (q, v, *stats)
+
+
+@_discrete_loop.def_fwd
+def _discrete_fwd(perturbed, diff, solver, substeps, n_intervals, progress):
+    q, v, f, *stats = _forward(diff, solver, substeps, n_intervals, progress)
+    modes = diff[1].nonlinear_modes
+    if f is not None and modes is not None:  # the force is zero off its modes: keep those rows only
+        f = f[:, np.asarray(modes)]
+    return (q, v, *stats), (q, v, f)
+
+
+def _any(tree) -> bool:
+    return any(jax.tree.leaves(tree))
+
+
+def _sum_to(x, shape):
+    """Sum the broadcast axes of x away so it has ``shape`` (the cotangent of a broadcast)."""
+    lead = x.ndim - len(shape)
+    x = jnp.sum(x, axis=tuple(range(lead))) if lead else x
+    axes = tuple(i for i, (a, b) in enumerate(zip(x.shape, shape)) if b == 1 and a != 1)
+    return jnp.sum(x, axis=axes, keepdims=True) if axes else x
+
+
+def _weighted_sums(weight, stacked):
+    """sum over steps of weight[i] * stacked[j, i], for each j, per case: a chain of multiply-adds.
+
+    Per case, and not a reduce: XLA's CPU reduce kernels cost several times these elementwise
+    loops, and the cases are summed once, after the last interval.
+    """
+    out = []
+    for x in stacked:
+        acc = weight[0] * x[0]
+        for i in range(1, weight.shape[0]):
+            acc = acc + weight[i] * x[i]
+        out.append(acc)
+    return tuple(out)
+
+
+def _zeros_like_tree(tree):
+    return jax.tree.map(jnp.zeros_like, tree)
+
+
+def _add_trees(a, b):
+    return jax.tree.map(jnp.add, a, b)
+
+
+@_discrete_loop.def_bwd
+def _discrete_bwd(residuals, grad_obj, perturbed, diff, solver, substeps, n_intervals, progress):
+    qs, vs, fs = residuals
+    diff = _float_arrays(diff)
+    coeffs, term, load_fn, loads, args, q0, v0, state0, t0, dt_save = diff
+    p_coeffs, p_term, p_load, p_loads, p_args, p_q0, p_v0, p_state0, p_t0, p_dt = perturbed
+    dtype = q0.dtype
+    g_q = jnp.zeros_like(qs) if grad_obj[0] is None else grad_obj[0]
+    g_v = jnp.zeros_like(vs) if grad_obj[1] is None else grad_obj[1]
+
+    theta, g0, g1 = coeffs
+    th00, th01, th10, th11 = theta[..., 0, 0], theta[..., 0, 1], theta[..., 1, 0], theta[..., 1, 1]
+    g0q, g0v, g1q, g1v = g0[..., 0], g0[..., 1], g1[..., 0], g1[..., 1]
+    linear = term.is_linear
+    modes = term.nonlinear_modes
+    idx = np.arange(q0.shape[0]) if modes is None else np.asarray(modes)
+    n = idx.size
+    batch = q0.shape[1:]
+
+    def part(x, axis=0):
+        return x if modes is None else jnp.take(x, idx, axis=axis)
+
+    contiguous = modes is not None and np.array_equal(idx, np.arange(idx[0], idx[0] + n))
+
+    def full(x_sub, into):
+        # x_sub on the implicit modes' rows of ``into`` (slices when they are contiguous, as in the solver)
+        if modes is None:
+            return x_sub
+        if contiguous:
+            lo, hi = int(idx[0]), int(idx[0]) + n
+            return jnp.concatenate([into[:lo], x_sub, into[hi:]])
+        return into.at[idx].set(x_sub)
+
+    want_coeffs, want_time = _any(p_coeffs), _any(p_t0) or _any(p_dt)
+    # Only the force's own parameters get cotangents here: the converged steps do not depend on the
+    # Jacobian function's (it only steers Newton), and omega, zeta act through ``coeffs``.  Returning
+    # None (a symbolic zero) for those spares the caller the transpose of building them from zeros.
+    p_force = jax.tree.map(lambda _: False, p_term)
+    if not linear:
+        p_force = eqx.tree_at(lambda t: t.force_fn, p_force, p_term.force_fn)
+    term_dyn, term_static = eqx.partition(term, p_force)
+    args_dyn, args_static = eqx.partition(args, p_args)
+    load_dyn, load_static = eqx.partition(load_fn, p_load)
+    want_force_params = not linear and (_any(p_force) or _any(p_args) or want_time)
+    want_load_params = load_fn is not None and (_any(p_load) or _any(p_args) or want_time)
+    eye = jnp.eye(n, dtype=dtype).reshape((n, n) + (1,) * len(batch))
+    s = substeps
+
+    def vjp_with_time(fn, primals, t, cotangent):
+        # (cotangents of primals..., of t); the time's only when asked for (it is a reduce over every case)
+        if want_time:
+            _, vjp = jax.vjp(fn, *primals, t)
+            return vjp(cotangent)
+        _, vjp = jax.vjp(lambda *p: fn(*p, t), *primals)
+        return (*vjp(cotangent), jnp.zeros((), dtype))
+
+    def force_vjp(t, q_n, c1, trm_dyn, a_dyn):
+        # cotangents of the force's parameters (and its time) for cotangent c1 of f(t, q_n)
+        def force(d, a, tt):
+            return eqx.combine(d, term_static).force_fn(tt, q_n, eqx.combine(a, args_static))
+
+        return vjp_with_time(force, (trm_dyn, a_dyn), t, c1)
+
+    def interval_bwd(carry, xs):
+        lq, lv, lf, acc = carry
+        k, qa, va, fa, pa, pb, gqk, gvk = xs
+        fa = None if linear else full(fa, jnp.zeros_like(qa))
+        lq, lv = lq + gqk, lv + gvk
+        t_start = t0 + k.astype(dtype) * dt_save
+        _, (q1s, v1s, f1s, jacs), _ = interval_substeps(
+            solver, term, coeffs, (qa, va, fa), t_start, pa, pb, dt_save=dt_save, substeps=s, load_fn=load_fn,
+            args=args, keep_substeps=True, with_jacobian=True)
+        qp = jnp.concatenate([qa[None], q1s])  # the interval's s + 1 points
+        vp = jnp.concatenate([va[None], v1s])
+        ts = substep_times(t_start, dt_save, s, dtype)
+        pp = jnp.stack([load_at(ts[i], t_start, pa, pb, dt_save, load_fn, args) for i in range(s + 1)])
+        fp = None if linear else jnp.concatenate([fa[None], f1s])
+        weights = k.astype(dtype) + jnp.arange(1, s + 1).astype(dtype) / s  # d t_end / d dt_save
+
+        def step_bwd(c, jac):
+            # Cotangents (lq, lv) of the step's end state and lf of its end-point force (from the next step);
+            # jac: the force Jacobian at the step's end point.
+            lq, lv, lf = c
+            if linear:
+                w = lq
+            else:
+                # q1 = b + g1q f(q1), f1 = f(q1): c1 is the cotangent of f(q1) in all its uses,
+                # (I - g1q J^T) c1 = g1q lq + lf + g1v lv, and the base point b gets w = lq + J^T c1.
+                g1q_n = part(g1q)
+                rhs = g1q_n * part(lq) + lf + part(g1v) * part(lv)
+                c1 = solve_small(eye - g1q_n[:, None] * jnp.swapaxes(jac, 0, 1), rhs)
+                jtc = jac[0] * c1[0]
+                for i in range(1, n):
+                    jtc = jtc + jac[i] * c1[i]
+                w = full(part(lq) + jtc, lq)
+            lq0 = th00 * w + th10 * lv
+            lv0 = th01 * w + th11 * lv
+            lp0 = g0q * w + g0v * lv  # also the cotangent of the start-point force
+            lp1 = g1q * w + g1v * lv
+            return (lq0, lv0, None if linear else part(lp0)), (lp0, lp1, w, lv, None if linear else c1)
+
+        n0s = pp[:-1] if linear else pp[:-1] + fp[:-1]
+        m1s = pp[1:] if linear else pp[1:] + fp[1:]
+        # the Jacobians of the re-run's last Newton evaluations: at q1 to within the Newton tolerance
+        step_xs = jnp.zeros((s, 0), dtype) if linear else jacs
+        (lq, lv, lf), (lp0s, lp1s, ws, lvs, c1s) = jax.lax.scan(step_bwd, (lq, lv, lf), step_xs, reverse=True)
+        acc = dict(acc)
+        if want_coeffs:
+            # per-mode coefficients, per case
+            x = (qp[:-1], vp[:-1], n0s, m1s)
+            by_w, by_lv = _weighted_sums(ws, x), _weighted_sums(lvs, x)
+            acc["coeffs"] = tuple(a_ + x_ for a_, x_ in zip(acc["coeffs"], (*by_w, *by_lv)))
+        if want_force_params:
+            for i in range(s):
+                d_term, d_args, d_t = force_vjp(ts[i + 1], part(q1s[i]), c1s[i], term_dyn, args_dyn)
+                acc["term"] = _add_trees(acc["term"], d_term)
+                acc["args"] = _add_trees(acc["args"], d_args)
+                acc["t"] = acc["t"] + d_t
+                acc["t_dt"] = acc["t_dt"] + weights[i] * d_t
+
+        # each point's load cotangent: from the step it starts and the step it ends
+        lpp = jnp.concatenate([lp0s[:1], lp0s[1:] + lp1s[:-1], lp1s[-1:]])
+        if want_load_params:
+            # one product over the interval's points (a single reduce over points and cases)
+            def loads(d, a, tt):
+                fn, a = eqx.combine(d, load_static), eqx.combine(a, args_static)
+                return jax.vmap(lambda t: jnp.asarray(fn(t, a), dtype))(tt)
+
+            if want_time:
+                _, vjp = jax.vjp(loads, load_dyn, args_dyn, ts)
+                d_load, d_args, d_t = vjp(lpp)
+            else:
+                _, vjp = jax.vjp(lambda d, a: loads(d, a, ts), load_dyn, args_dyn)
+                (d_load, d_args), d_t = vjp(lpp), jnp.zeros(s + 1, dtype)
+            acc = dict(acc)
+            acc["load"] = _add_trees(acc["load"], d_load)
+            acc["args"] = _add_trees(acc["args"], d_args)
+            acc["t"] = acc["t"] + jnp.sum(d_t)
+            acc["t_dt"] = acc["t_dt"] + jnp.sum((k.astype(dtype) + jnp.arange(s + 1).astype(dtype) / s) * d_t)
+        if load_fn is None:
+            frac = ((ts - t_start) / dt_save).reshape((-1,) + (1,) * (lpp.ndim - 1))
+            ys = (jnp.sum((1 - frac) * lpp, axis=0), jnp.sum(frac * lpp, axis=0))
+        else:
+            ys = None
+        return (lq, lv, lf, acc), ys
+
+    acc0 = {
+        "coeffs": tuple(jnp.zeros_like(q0) for _ in range(8)) if want_coeffs else None,
+        "term": _zeros_like_tree(term_dyn),
+        "args": _zeros_like_tree(args_dyn),
+        "load": _zeros_like_tree(load_dyn),
+        "t": jnp.zeros((), dtype),  # d loss / d t summed over the evaluation times, and weighted by d t / d dt_save
+        "t_dt": jnp.zeros((), dtype),
+    }
+    q_start = jnp.concatenate([q0[None], qs[:-1]])
+    v_start = jnp.concatenate([v0[None], vs[:-1]])
+    f_start = None if linear else jnp.concatenate([part(state0)[None], fs[:-1]])
+    if load_fn is None:
+        p_a, p_b = loads[:-1], loads[1:]
+    else:
+        p_a = p_b = jnp.zeros((n_intervals, 0), dtype)
+    lf0 = None if linear else jnp.zeros((n,) + batch, dtype)
+    xs = (jnp.arange(n_intervals), q_start, v_start, f_start, p_a, p_b, g_q, g_v)
+    (lq, lv, lf, acc), ys = jax.lax.scan(interval_bwd, (jnp.zeros_like(q0), jnp.zeros_like(v0), lf0, acc0), xs,
+                                         reverse=True)
+
+    coeffs_bar = jax.tree.map(lambda _: None, coeffs)
+    if want_coeffs:
+        d00, d01, dg0q, dg1q, d10, d11, dg0v, dg1v = acc["coeffs"]
+        theta_bar = jnp.stack([jnp.stack([d00, d01], -1), jnp.stack([d10, d11], -1)], -2)
+        coeffs_bar = (_sum_to(theta_bar, theta.shape), _sum_to(jnp.stack([dg0q, dg0v], -1), g0.shape),
+                      _sum_to(jnp.stack([dg1q, dg1v], -1), g1.shape))
+    loads_bar = None
+    if load_fn is None and _any(p_loads):
+        starts, ends = ys
+        loads_bar = jnp.zeros_like(loads).at[:-1].add(starts).at[1:].add(ends)
+    state0_bar = None if linear else full(lf, jnp.zeros_like(state0))
+    return (coeffs_bar, acc["term"], acc["load"], loads_bar, acc["args"], lq, lv, state0_bar,
+            acc["t"] if want_time else None, acc["t_dt"] if want_time else None)

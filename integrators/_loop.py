@@ -1,0 +1,90 @@
+"""The time loop shared by every adjoint: save intervals, each split into substeps."""
+
+from __future__ import annotations
+
+import jax
+import jax.numpy as jnp
+
+from ._progress import progress_callback
+
+
+def load_at(t, t_start, p_start, p_end, dt_save, load_fn, args):
+    """The known modal load at time t: linear between the interval's samples, or ``load_fn(t, args)``."""
+    if load_fn is None:
+        frac = (t - t_start) / dt_save
+        return p_start + frac * (p_end - p_start)
+    return jnp.asarray(load_fn(t, args), p_start.dtype)
+
+
+def substep_times(t_start, dt_save, substeps, dtype):
+    """The substep boundaries of one save interval, t_start + i dt for i = 0..substeps (as the loop forms them)."""
+    dt = dt_save / substeps
+    return t_start + jnp.arange(substeps + 1).astype(dtype) * dt
+
+
+def interval_substeps(solver, term, coeffs, carry, t_start, p_start, p_end, *, dt_save, substeps, load_fn, args,
+                      keep_substeps=False, with_jacobian=False):
+    """Advance (q, v, state) over one save interval.
+
+    Returns (carry, per-substep end states (q, v, state) if ``keep_substeps`` else None, StepStats);
+    with ``with_jacobian`` the end states also carry the solver's force Jacobian (cacciola-muscolino).
+    """
+    dtype = p_start.dtype
+    dt = dt_save / substeps
+
+    def substep(c, i):
+        q, v, state = c
+        extra = {"with_jacobian": True} if with_jacobian else {}
+        q1, v1, stats, state1, *jac = solver.step_with_load(
+            term, coeffs, t_start + i.astype(dtype) * dt, dt, q, v,
+            lambda t: load_at(t, t_start, p_start, p_end, dt_save, load_fn, args), args, state, **extra)
+        c1 = (q1, v1, state1)
+        return c1, ((*c1, *jac) if keep_substeps else None, stats)
+
+    carry, (states, stats) = jax.lax.scan(substep, carry, jnp.arange(substeps))
+    return carry, states, stats
+
+
+def run_intervals(solver, term, coeffs, q0, v0, state0, loads, *, load_fn, args, t0, dt_save, substeps,
+                  n_intervals, progress=False, checkpoint=False, keep_state=False):
+    """Scan over the save intervals.
+
+    Returns per interval end: q, v, (state if ``keep_state``), the largest Newton iteration count, all
+    converged, the largest residual and whether the state is finite -- each (n_intervals, ...).
+    ``checkpoint`` rematerialises each interval's substeps in reverse-mode autodiff.
+    """
+    dtype = q0.dtype
+
+    def substeps_only(carry, t_start, p_start, p_end):
+        carry, _, stats = interval_substeps(solver, term, coeffs, carry, t_start, p_start, p_end, dt_save=dt_save,
+                                            substeps=substeps, load_fn=load_fn, args=args)
+        return carry, stats
+
+    if checkpoint:
+        # Reverse mode keeps the state at the save times only and re-runs each save interval's
+        # substeps (holding their residuals) when it gets there: the stored stacks shrink by the
+        # substep count, and the memory traffic of storing them per step was the larger part of
+        # a gradient run's excess over its forward run on two devices (stiff: 8.7 -> 5.4x).
+        substeps_only = jax.checkpoint(substeps_only, policy=jax.checkpoint_policies.nothing_saveable)
+
+    def interval(carry, xs):
+        k, p_start, p_end = xs
+        t_start = t0 + k.astype(dtype) * dt_save
+        carry, stats = substeps_only(carry, t_start, p_start, p_end)
+        if progress:
+            progress_callback(k, n_intervals)
+        q, v, state = carry
+        ok = jnp.all(stats.converged, axis=0)
+        finite = jnp.all(jnp.isfinite(q), axis=0) & jnp.all(jnp.isfinite(v), axis=0)
+        out = (q, v, state if keep_state else None, jnp.max(stats.iterations, axis=0), ok,
+               jnp.max(stats.residual, axis=0), finite)
+        return carry, out
+
+    ks = jnp.arange(n_intervals)
+    if load_fn is None:
+        xs = (ks, loads[:-1], loads[1:])
+    else:
+        empty = jnp.zeros((n_intervals, 0), dtype)
+        xs = (ks, empty, empty)
+    _, out = jax.lax.scan(interval, (q0, v0, state0), xs)
+    return out

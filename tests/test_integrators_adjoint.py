@@ -1,0 +1,143 @@
+"""The hand-written reverse pass (DiscreteAdjoint) against finite differences and against autodiff."""
+
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+import integrators as itg
+import rom
+
+OMEGA = jnp.array([3.0, 7.0, 11.0])
+ZETA = jnp.array([0.02, 0.05, 0.01])
+
+
+def _rel(a, b):
+    return float(jnp.max(jnp.abs(a - b)) / jnp.max(jnp.abs(b)))
+
+
+def _gear_like(n_modes=8, n_nl=3, batch=3):
+    """A stiff-ish ROM: n_modes modes up to ~1.3 kHz, polynomial on the first n_nl, per-case cubic factors."""
+    rng = np.random.default_rng(5)
+    omega = 2 * np.pi * np.geomspace(34.0, 1303.0, n_modes)
+    phi = np.array([[1.1 * (-0.9) ** r for r in range(n_modes)]])
+    c = rng.standard_normal(rom.n_cubic(n_nl)) * 2e4
+    d = np.abs(rng.standard_normal(rom.n_quartic(n_nl))) * 2e6
+    base = rom.ModalROM.from_potential(omega[:n_nl], np.full(n_nl, 0.02), phi[:, :n_nl], ["wheel:z"], c, d)
+    model = rom.ModalROM(omega, np.full(n_modes, 0.02), phi, ["wheel:z"], base.quadratic, base.cubic)
+    amps = jnp.linspace(0.8, 1.2, batch)
+    factors = jnp.linspace(1.2, 0.8, batch)
+    return model, amps, factors
+
+
+def _gear_loss(model, amps, factors, adjoint, rtol=1e-12):
+    per_case = eqx.tree_at(lambda m: m.cubic, model, model.cubic[..., None] * factors)
+    phi = per_case.phi[0]
+
+    def load(t, args):  # a 20 ms half-sine impact pulse at the wheel (closes over phi: a model parameter)
+        pulse = jnp.where(t < 0.02, jnp.sin(jnp.pi * jnp.clip(t, 0.0, 0.02) / 0.02), 0.0) * 3e3
+        return phi[:, None] * (pulse * amps)[None, :]
+
+    sol = itg.integrate(rom.ROMTerm(per_case), itg.CacciolaMuscolino(rtol=rtol), load_fn=load, n_save=40,
+                        dt_save=1e-3, substeps=3, adjoint=adjoint)
+    y = jnp.einsum("tlb,l->tb", sol.q, phi)
+    return jnp.sum(y**2) * 1e6
+
+
+def test_discrete_adjoint_matches_central_differences_for_every_rom_coefficient():
+    model, amps, factors = _gear_like()
+    grad = jax.jit(jax.grad(lambda m: _gear_loss(m, amps, factors, itg.DiscreteAdjoint())))(model)
+    loss = jax.jit(lambda m: _gear_loss(m, amps, factors, None))
+    for name in ("omega", "zeta", "phi", "quadratic", "cubic"):
+        base = getattr(model, name)
+        direction = jnp.asarray(np.random.default_rng(len(name)).standard_normal(base.shape)) * base
+        h = 1e-6
+        fd = (loss(eqx.tree_at(lambda m: getattr(m, name), model, base + h * direction))
+              - loss(eqx.tree_at(lambda m: getattr(m, name), model, base - h * direction))) / (2 * h)
+        ours = jnp.sum(getattr(grad, name) * direction)
+        assert abs(float(ours / fd) - 1) < 1e-6, (name, float(ours), float(fd))
+
+
+def test_discrete_and_checkpoint_adjoints_agree_and_share_the_forward_run():
+    model, amps, factors = _gear_like()
+    out = {}
+    for label, adjoint in (("discrete", itg.DiscreteAdjoint()), ("checkpoint", itg.CheckpointAdjoint())):
+        value, grad = jax.jit(jax.value_and_grad(lambda m: _gear_loss(m, amps, factors, adjoint, 1e-8)))(model)
+        out[label] = (value, grad)
+    assert float(out["discrete"][0]) == float(out["checkpoint"][0])
+    for name in ("omega", "zeta", "phi", "quadratic", "cubic"):
+        # the autodiff pass holds the Newton matrix at the predictor (its own error, ~1e-6 to 5e-5 here)
+        assert _rel(getattr(out["discrete"][1], name), getattr(out["checkpoint"][1], name)) < 2e-4, name
+
+
+def _closure_loss(k, loads, q0, v0, adjoint):
+    # the force closes over a traced coefficient; cases by vmap over single-case runs
+    term = itg.ModalTerm(OMEGA, ZETA, lambda t, q, a: -k * q**3 - 0.3 * k * q[::-1] ** 2)
+
+    def one(ld, a, b):
+        sol = itg.integrate(term, loads=ld, dt_save=0.05, substeps=4, q0=a, v0=b, adjoint=adjoint)
+        return jnp.sum(sol.q**2) + jnp.sum(jnp.sin(sol.v))
+
+    return jnp.sum(jax.vmap(one, in_axes=(2, 1, 1))(loads, q0, v0))
+
+
+def test_gradients_wrt_closed_over_force_coefficient_loads_and_initial_state():
+    tt = jnp.linspace(0.0, 2.0, 41)
+    loads = jnp.stack([jnp.sin(2 * tt), jnp.cos(3 * tt), 0.5 * tt], 1)[:, :, None] * jnp.array([1.0, 2.0])
+    inputs = (jnp.asarray(2.0), loads, jnp.full((3, 2), 0.1), jnp.zeros((3, 2)))
+    ours = jax.grad(_closure_loss, argnums=(0, 1, 2, 3))(*inputs, itg.DiscreteAdjoint())
+    # the autodiff pass through vmapped Newton solves: this used to fail (tangents of the closed-over k
+    # reached the Newton while-loop, which reverse mode rejects); the force is now closure-converted
+    ref = jax.grad(_closure_loss, argnums=(0, 1, 2, 3))(*inputs, itg.CheckpointAdjoint())
+    for a, b in zip(ours, ref):
+        assert _rel(a, b) < 1e-7
+    h = 1e-6
+    fd = (_closure_loss(2.0 + h, *inputs[1:], None) - _closure_loss(2.0 - h, *inputs[1:], None)) / (2 * h)
+    assert abs(float(ours[0] / fd) - 1) < 1e-6
+
+
+def test_linear_term_gradients_are_exact_to_rounding():
+    tt = jnp.linspace(0.0, 2.0, 41)
+    loads = jnp.stack([jnp.sin(2 * tt), jnp.cos(3 * tt), 0.5 * tt], 1)
+
+    def loss(om, ze, ld, adjoint):
+        sol = itg.integrate(itg.LinearModalTerm(om, ze), loads=ld, dt_save=0.05, substeps=3, adjoint=adjoint)
+        return jnp.sum(sol.q**2) + jnp.sum(sol.v * tt[:, None])
+
+    ours = jax.grad(loss, argnums=(0, 1, 2))(OMEGA, ZETA, loads, itg.DiscreteAdjoint())
+    ref = jax.grad(loss, argnums=(0, 1, 2))(OMEGA, ZETA, loads, None)
+    for a, b in zip(ours, ref):
+        assert _rel(a, b) < 1e-12
+
+
+def test_gradients_wrt_sample_interval_start_time_and_args():
+    def loss(dt_save, t0, amp, adjoint):
+        term = itg.ModalTerm(OMEGA, ZETA, lambda t, q, a: -a * q**3 * (1 + 0.1 * jnp.sin(t)))
+        sol = itg.integrate(term, load_fn=lambda t, a: jnp.array([jnp.sin(3 * t), jnp.cos(t), t]) * a, args=amp,
+                            n_save=30, dt_save=dt_save, t0=t0, substeps=3, adjoint=adjoint)
+        return jnp.sum(sol.q**2)
+
+    inputs = (0.05, 0.3, 1.5)
+    ours = jax.grad(loss, argnums=(0, 1, 2))(*inputs, itg.DiscreteAdjoint())
+    ref = jax.grad(loss, argnums=(0, 1, 2))(*inputs, None)
+    for a, b in zip(ours, ref):
+        assert abs(float(a / b) - 1) < 1e-7
+    h = 1e-7
+    fd = (loss(0.05 + h, 0.3, 1.5, None) - loss(0.05 - h, 0.3, 1.5, None)) / (2 * h)
+    assert abs(float(ours[0] / fd) - 1) < 1e-5
+
+
+def test_discrete_adjoint_rejects_other_solvers_forward_mode_and_bad_adjoints():
+    term = itg.ModalTerm(OMEGA, ZETA, lambda t, q, a: -q**3)
+    loads = jnp.ones((5, 3))
+    with pytest.raises(ValueError, match="cacciola-muscolino"):
+        itg.integrate(term, itg.ETDRK4(), loads=loads, dt_save=0.1, adjoint=itg.DiscreteAdjoint())
+    with pytest.raises(TypeError, match="adjoint must be"):
+        itg.integrate(term, loads=loads, dt_save=0.1, adjoint="discrete")
+
+    def q_end(scale):
+        return itg.integrate(term, loads=loads * scale, dt_save=0.1, adjoint=itg.DiscreteAdjoint()).q[-1]
+
+    with pytest.raises(TypeError, match="forward-mode"):
+        jax.jvp(q_end, (1.0,), (1.0,))
