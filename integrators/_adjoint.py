@@ -87,7 +87,6 @@ class _ClosedTerm(AbstractModalTerm):
     force_fn: eqx.Module  # force on the implicit modes (all modes when ``modes`` is None)
     force_and_jacobian_fn: eqx.Module
     modes: tuple[int, ...] | None = eqx.field(static=True)
-    linear: bool = eqx.field(static=True)
 
     def force(self, t, q, args):
         if self.modes is None:
@@ -110,22 +109,19 @@ class _ClosedTerm(AbstractModalTerm):
     def nonlinear_modes(self):
         return self.modes
 
-    @property
-    def is_linear(self):
-        return self.linear
 
 
 def _closed_term(term, t0, q0, args):
     modes = term.nonlinear_modes
     omega, zeta = term.omega, term.zeta
-    if term.is_linear:
-        return _ClosedTerm(omega, zeta, None, None, modes, True)
+    if term.is_linear:  # no force to convert (and solvers may still ask a linear term for its zero force)
+        return term
     if modes is None:
         f, fj, q_ex = term.force, term.force_and_jacobian, q0
     else:
         f, fj, q_ex = term.nonlinear_force, term.nonlinear_force_and_jacobian, q0[np.asarray(modes)]
     return _ClosedTerm(omega, zeta, eqx.filter_closure_convert(f, t0, q_ex, args),
-                       eqx.filter_closure_convert(fj, t0, q_ex, args), modes, False)
+                       eqx.filter_closure_convert(fj, t0, q_ex, args), modes)
 
 
 def _float_arrays(tree):
