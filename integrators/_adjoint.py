@@ -6,9 +6,9 @@
 * :class:`DiscreteAdjoint`: a hand-written reverse pass of the Cacciola-Muscolino
   scheme (reverse mode only).  It is the exact derivative of the discrete steps
   (implicit function theorem at each converged Newton solve), formed interval by
-  interval from the states at the save times.  Shared coefficients collect their
-  cotangents per case and are reduced once per save interval instead of once
-  per step, which is where autodiff of a batch-native run spends its time.
+  interval from the states at the save times.  The per-mode step coefficients
+  collect their cotangents per case and are summed over the cases once, at the
+  end, where autodiff of a batch-native run reduces them every step.
 """
 
 from __future__ import annotations
@@ -47,7 +47,8 @@ class CheckpointAdjoint(AbstractAdjoint):
 
     def loop(self, solver, term, coeffs, q0, v0, state0, loads, *, load_fn, args, t0, dt_save, substeps,
              n_intervals, progress):
-        q, v, _, *stats = run_intervals(solver, _closed_term(term, t0, q0, args), coeffs, q0, v0, state0, loads, load_fn=load_fn, args=args,
+        closed = _closed_term(term, t0, q0, args)
+        q, v, _, *stats = run_intervals(solver, closed, coeffs, q0, v0, state0, loads, load_fn=load_fn, args=args,
                                         t0=t0, dt_save=dt_save, substeps=substeps, n_intervals=n_intervals,
                                         progress=progress, checkpoint=self.checkpoint)
         return (q, v, *stats)
@@ -57,11 +58,11 @@ class DiscreteAdjoint(AbstractAdjoint):
     """Hand-written reverse pass of the Cacciola-Muscolino steps (reverse mode only).
 
     Per save interval (last to first) it re-runs the substeps from the stored
-    state, evaluates the force Jacobian at every substep end point in one
-    batched call, runs the adjoint recursion of the step (one small transposed
-    solve per step; see :meth:`CacciolaMuscolino`'s docstring for the step) and
-    forms the cotangents of the force and load parameters with one batched
-    vector-Jacobian product per interval.  Gradients equal those of
+    state (the solver also returns its force Jacobian at each converged point),
+    runs the adjoint recursion of the step (one small transposed solve per step;
+    see :class:`CacciolaMuscolino` for the step) and forms the cotangents of the
+    force parameters (one vector-Jacobian product per step) and of the load
+    (one per interval).  Gradients equal those of
     :class:`CheckpointAdjoint` up to the Newton tolerance (the latter holds the
     Newton matrix at the predictor, this one uses the Jacobian at the solution).
     Forward-mode autodiff (``jax.jvp``, ``jacfwd``) is not available through it.
@@ -108,7 +109,6 @@ class _ClosedTerm(AbstractModalTerm):
     @property
     def nonlinear_modes(self):
         return self.modes
-
 
 
 def _closed_term(term, t0, q0, args):
@@ -207,13 +207,18 @@ def _discrete_bwd(residuals, grad_obj, perturbed, diff, solver, substeps, n_inte
     n = idx.size
     batch = q0.shape[1:]
 
-    def part(x, axis=0):
-        return x if modes is None else jnp.take(x, idx, axis=axis)
-
     contiguous = modes is not None and np.array_equal(idx, np.arange(idx[0], idx[0] + n))
 
+    def part(x, axis=0):
+        # the implicit modes' rows (slices when they are contiguous, as in the solver)
+        if modes is None:
+            return x
+        if contiguous:
+            return jax.lax.slice_in_dim(x, int(idx[0]), int(idx[0]) + n, axis=axis)
+        return jnp.take(x, idx, axis=axis)
+
     def full(x_sub, into):
-        # x_sub on the implicit modes' rows of ``into`` (slices when they are contiguous, as in the solver)
+        # x_sub on the implicit modes' rows of ``into``
         if modes is None:
             return x_sub
         if contiguous:
@@ -265,7 +270,7 @@ def _discrete_bwd(residuals, grad_obj, perturbed, diff, solver, substeps, n_inte
         ts = substep_times(t_start, dt_save, s, dtype)
         pp = jnp.stack([load_at(ts[i], t_start, pa, pb, dt_save, load_fn, args) for i in range(s + 1)])
         fp = None if linear else jnp.concatenate([fa[None], f1s])
-        weights = k.astype(dtype) + jnp.arange(1, s + 1).astype(dtype) / s  # d t_end / d dt_save
+        dts_ddt = k.astype(dtype) + jnp.arange(s + 1).astype(dtype) / s  # d ts / d dt_save
 
         def step_bwd(c, jac):
             # Cotangents (lq, lv) of the step's end state and lf of its end-point force (from the next step);
@@ -306,7 +311,7 @@ def _discrete_bwd(residuals, grad_obj, perturbed, diff, solver, substeps, n_inte
                 acc["term"] = _add_trees(acc["term"], d_term)
                 acc["args"] = _add_trees(acc["args"], d_args)
                 acc["t"] = acc["t"] + d_t
-                acc["t_dt"] = acc["t_dt"] + weights[i] * d_t
+                acc["t_dt"] = acc["t_dt"] + dts_ddt[i + 1] * d_t
 
         # each point's load cotangent: from the step it starts and the step it ends
         lpp = jnp.concatenate([lp0s[:1], lp0s[1:] + lp1s[:-1], lp1s[-1:]])
@@ -322,11 +327,10 @@ def _discrete_bwd(residuals, grad_obj, perturbed, diff, solver, substeps, n_inte
             else:
                 _, vjp = jax.vjp(lambda d, a: loads(d, a, ts), load_dyn, args_dyn)
                 (d_load, d_args), d_t = vjp(lpp), jnp.zeros(s + 1, dtype)
-            acc = dict(acc)
             acc["load"] = _add_trees(acc["load"], d_load)
             acc["args"] = _add_trees(acc["args"], d_args)
             acc["t"] = acc["t"] + jnp.sum(d_t)
-            acc["t_dt"] = acc["t_dt"] + jnp.sum((k.astype(dtype) + jnp.arange(s + 1).astype(dtype) / s) * d_t)
+            acc["t_dt"] = acc["t_dt"] + jnp.sum(dts_ddt * d_t)
         if load_fn is None:
             frac = ((ts - t_start) / dt_save).reshape((-1,) + (1,) * (lpp.ndim - 1))
             ys = (jnp.sum((1 - frac) * lpp, axis=0), jnp.sum(frac * lpp, axis=0))
