@@ -61,8 +61,8 @@ class DiscreteAdjoint(AbstractAdjoint):
     state (the solver also returns its force Jacobian at each converged point),
     runs the adjoint recursion of the step (one small transposed solve per step;
     see :class:`CacciolaMuscolino` for the step) and forms the cotangents of the
-    force parameters (one vector-Jacobian product per step) and of the load
-    (one per interval).  Gradients equal those of
+    force parameters and of the load (one vector-Jacobian product each per
+    interval; see :meth:`AbstractModalTerm.force_at_points`).  Gradients equal those of
     :class:`CheckpointAdjoint` up to the Newton tolerance (the latter holds the
     Newton matrix at the predictor, this one uses the Jacobian at the solution).
     Forward-mode autodiff (``jax.jvp``, ``jacfwd``) is not available through it.
@@ -74,7 +74,7 @@ class DiscreteAdjoint(AbstractAdjoint):
             raise ValueError(f"DiscreteAdjoint differentiates the cacciola-muscolino solver only, got "
                              f"{type(solver).__name__}; use CheckpointAdjoint for it")
         args = _float_arrays(args)
-        closed = _closed_term(term, t0, q0, args)
+        closed = _closed_term(term, t0, q0, args, points=substeps)
         closed_load = None if load_fn is None else eqx.filter_closure_convert(load_fn, t0, args)
         diff = (coeffs, closed, closed_load, loads, args, q0, v0, state0, t0, dt_save)
         return _discrete_loop(diff, solver, substeps, n_intervals, progress)
@@ -87,6 +87,7 @@ class _ClosedTerm(AbstractModalTerm):
     zeta: jax.Array
     force_fn: eqx.Module  # force on the implicit modes (all modes when ``modes`` is None)
     force_and_jacobian_fn: eqx.Module
+    points_fn: eqx.Module | None  # force_fn at a save interval's substep ends at once (DiscreteAdjoint)
     modes: tuple[int, ...] | None = eqx.field(static=True)
 
     def force(self, t, q, args):
@@ -111,17 +112,23 @@ class _ClosedTerm(AbstractModalTerm):
         return self.modes
 
 
-def _closed_term(term, t0, q0, args):
+def _closed_term(term, t0, q0, args, points=None):
+    """The term with closure-converted force functions; ``points``: also the force at that many points at once."""
     modes = term.nonlinear_modes
     omega, zeta = term.omega, term.zeta
     if term.is_linear:  # no force to convert (and solvers may still ask a linear term for its zero force)
         return term
     if modes is None:
-        f, fj, q_ex = term.force, term.force_and_jacobian, q0
+        f, fj, fp, q_ex = term.force, term.force_and_jacobian, term.force_at_points, q0
     else:
-        f, fj, q_ex = term.nonlinear_force, term.nonlinear_force_and_jacobian, q0[np.asarray(modes)]
+        f, fj, fp = term.nonlinear_force, term.nonlinear_force_and_jacobian, term.nonlinear_force_at_points
+        q_ex = q0[np.asarray(modes)]
+    points_fn = None
+    if points is not None:
+        t_ex = jnp.broadcast_to(jnp.asarray(t0), (points,))
+        points_fn = eqx.filter_closure_convert(fp, t_ex, jnp.broadcast_to(q_ex, (points,) + q_ex.shape), args)
     return _ClosedTerm(omega, zeta, eqx.filter_closure_convert(f, t0, q_ex, args),
-                       eqx.filter_closure_convert(fj, t0, q_ex, args), modes)
+                       eqx.filter_closure_convert(fj, t0, q_ex, args), points_fn, modes)
 
 
 def _float_arrays(tree):
@@ -227,12 +234,13 @@ def _discrete_bwd(residuals, grad_obj, perturbed, diff, solver, substeps, n_inte
         return into.at[idx].set(x_sub)
 
     want_coeffs, want_time = _any(p_coeffs), _any(p_t0) or _any(p_dt)
-    # Only the force's own parameters get cotangents here: the converged steps do not depend on the
-    # Jacobian function's (it only steers Newton), and omega, zeta act through ``coeffs``.  Returning
-    # None (a symbolic zero) for those spares the caller the transpose of building them from zeros.
+    # Only the force's own parameters get cotangents here, on the copy that ``points_fn`` holds (all
+    # copies of a closed-over value are the same input to the caller): the converged steps do not depend
+    # on the Jacobian function's (it only steers Newton), and omega, zeta act through ``coeffs``.
+    # Returning None (a symbolic zero) for the others spares the caller the transpose of building them.
     p_force = jax.tree.map(lambda _: False, p_term)
     if not linear:
-        p_force = eqx.tree_at(lambda t: t.force_fn, p_force, p_term.force_fn)
+        p_force = eqx.tree_at(lambda t: t.points_fn, p_force, p_term.points_fn)
     term_dyn, term_static = eqx.partition(term, p_force)
     args_dyn, args_static = eqx.partition(args, p_args)
     load_dyn, load_static = eqx.partition(load_fn, p_load)
@@ -241,20 +249,20 @@ def _discrete_bwd(residuals, grad_obj, perturbed, diff, solver, substeps, n_inte
     eye = jnp.eye(n, dtype=dtype).reshape((n, n) + (1,) * len(batch))
     s = substeps
 
-    def vjp_with_time(fn, primals, t, cotangent):
-        # (cotangents of primals..., of t); the time's only when asked for (it is a reduce over every case)
+    def vjp_with_time(fn, primals, ts, cotangent):
+        # (cotangents of primals..., of the times ts); the times' only when asked for (a reduce over every case)
         if want_time:
-            _, vjp = jax.vjp(fn, *primals, t)
+            _, vjp = jax.vjp(fn, *primals, ts)
             return vjp(cotangent)
-        _, vjp = jax.vjp(lambda *p: fn(*p, t), *primals)
-        return (*vjp(cotangent), jnp.zeros((), dtype))
+        _, vjp = jax.vjp(lambda *p: fn(*p, ts), *primals)
+        return (*vjp(cotangent), jnp.zeros(ts.shape, dtype))
 
-    def force_vjp(t, q_n, c1, trm_dyn, a_dyn):
-        # cotangents of the force's parameters (and its time) for cotangent c1 of f(t, q_n)
+    def force_vjp(ts, qs_n, c1s, trm_dyn, a_dyn):
+        # cotangents of the force's parameters (and its times) for cotangents c1s of f(ts[i], qs_n[i])
         def force(d, a, tt):
-            return eqx.combine(d, term_static).force_fn(tt, q_n, eqx.combine(a, args_static))
+            return eqx.combine(d, term_static).points_fn(tt, qs_n, eqx.combine(a, args_static))
 
-        return vjp_with_time(force, (trm_dyn, a_dyn), t, c1)
+        return vjp_with_time(force, (trm_dyn, a_dyn), ts, c1s)
 
     def interval_bwd(carry, xs):
         lq, lv, lf, acc = carry
@@ -306,12 +314,11 @@ def _discrete_bwd(residuals, grad_obj, perturbed, diff, solver, substeps, n_inte
             by_w, by_lv = _weighted_sums(ws, x), _weighted_sums(lvs, x)
             acc["coeffs"] = tuple(a_ + x_ for a_, x_ in zip(acc["coeffs"], (*by_w, *by_lv)))
         if want_force_params:
-            for i in range(s):
-                d_term, d_args, d_t = force_vjp(ts[i + 1], part(q1s[i]), c1s[i], term_dyn, args_dyn)
-                acc["term"] = _add_trees(acc["term"], d_term)
-                acc["args"] = _add_trees(acc["args"], d_args)
-                acc["t"] = acc["t"] + d_t
-                acc["t_dt"] = acc["t_dt"] + dts_ddt[i + 1] * d_t
+            d_term, d_args, d_t = force_vjp(ts[1:], part(q1s, axis=1), c1s, term_dyn, args_dyn)
+            acc["term"] = _add_trees(acc["term"], d_term)
+            acc["args"] = _add_trees(acc["args"], d_args)
+            acc["t"] = acc["t"] + jnp.sum(d_t)
+            acc["t_dt"] = acc["t_dt"] + jnp.sum(dts_ddt[1:] * d_t)
 
         # each point's load cotangent: from the step it starts and the step it ends
         lpp = jnp.concatenate([lp0s[:1], lp0s[1:] + lp1s[:-1], lp1s[-1:]])

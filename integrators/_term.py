@@ -38,6 +38,20 @@ class AbstractModalTerm(eqx.Module):
         """(force, d force/dq) at one point; override when both come cheaper together."""
         return self.force(t, q, args), self.jacobian(t, q, args)
 
+    def force_at_points(self, ts, qs: Float[Array, "k l *batch"], args) -> Float[Array, "k l *batch"]:
+        """The force at k points (ts[i], qs[i]) at once.
+
+        One call per point by default.  A term whose force accepts extra axes between
+        the modes and the cases may override it with a single call: the discrete
+        adjoint then forms the force parameters' cotangents over a save interval in
+        one product (one reduce over the cases per interval, not one per step).
+        """
+        return jnp.stack([self.force(ts[i], qs[i], args) for i in range(qs.shape[0])])
+
+    def nonlinear_force_at_points(self, ts, qs_nl, args):
+        """:meth:`nonlinear_force` at k points at once (see :meth:`force_at_points`)."""
+        return jnp.stack([self.nonlinear_force(ts[i], qs_nl[i], args) for i in range(qs_nl.shape[0])])
+
     @property
     def is_linear(self) -> bool:
         return False

@@ -153,6 +153,8 @@ def _contract(coef, x, core: int, n_contract: int = 1):
     lead = core - n_contract
     contracted = coef.shape[lead:core]
     if int(np.prod(contracted)) > SUM_UNROLL_MAX:
+        n_extra = x.ndim - n_contract - (coef.ndim - core)  # structural axes of x between its core and cases
+        coef = coef.reshape(coef.shape[:core] + (1,) * n_extra + coef.shape[core:])
         expanded = x.reshape((1,) * lead + x.shape)
         return jnp.sum(coef * expanded, axis=tuple(range(lead, core)))
     flat = coef.reshape(coef.shape[:lead] + (-1,) + coef.shape[core:])

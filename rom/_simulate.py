@@ -56,6 +56,13 @@ class ROMTerm(itg.AbstractModalTerm):
         g, j = poly.gamma_and_jacobian_dense(self.ja, self.jb, q_nl)
         return -g, -j
 
+    # The polynomial takes extra axes between modes and cases, and no time: k points in one call.
+    def force_at_points(self, ts, qs, args):
+        return jnp.moveaxis(self.force(None, jnp.moveaxis(qs, 0, 1), args), 1, 0)
+
+    def nonlinear_force_at_points(self, ts, qs_nl, args):
+        return jnp.moveaxis(self.nonlinear_force(None, jnp.moveaxis(qs_nl, 0, 1), args), 1, 0)
+
     @property
     def nonlinear_modes(self):
         m = self.model.n_nonlinear

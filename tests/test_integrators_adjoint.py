@@ -141,3 +141,20 @@ def test_discrete_adjoint_rejects_other_solvers_forward_mode_and_bad_adjoints():
 
     with pytest.raises(TypeError, match="forward-mode"):
         jax.jvp(q_end, (1.0,), (1.0,))
+
+
+@pytest.mark.parametrize("n_nl", [3, 8])
+def test_rom_force_at_points_equals_one_call_per_point(n_nl):
+    # ROMTerm evaluates k points in one call (the adjoint's one product per interval); it must equal the
+    # base class's one call per point, for shared and per-case coefficients, on all or some modes.
+    model, _, factors = _gear_like(n_modes=8, n_nl=n_nl)
+    per_case = eqx.tree_at(lambda m: m.cubic, model, model.cubic[..., None] * factors)
+    qs = jnp.asarray(np.random.default_rng(3).standard_normal((4, 8, factors.size))) * 1e-3
+    ts = jnp.linspace(0.0, 0.01, 4)
+    for m in (model, per_case):
+        term = rom.ROMTerm(m)
+        ref = itg.AbstractModalTerm.force_at_points(term, ts, qs, None)
+        assert _rel(term.force_at_points(ts, qs, None), ref) < 1e-13
+        q_nl = qs[:, :n_nl]
+        ref = itg.AbstractModalTerm.nonlinear_force_at_points(term, ts, q_nl, None)
+        assert _rel(term.nonlinear_force_at_points(ts, q_nl, None), ref) < 1e-13
