@@ -1,6 +1,12 @@
 import os
+from pathlib import Path
 
 os.environ.setdefault("MPLBACKEND", "Agg")
+# One persistent XLA compilation cache for the test run, its xdist workers and the notebook kernels they
+# start (they inherit the environment): many tests compile the same programs.  It lives in the checkout
+# (ignored by git), so a fresh clone starts cold.
+os.environ.setdefault("JAX_COMPILATION_CACHE_DIR", str(Path(__file__).resolve().parents[1] / ".jax-cache"))
+os.environ.setdefault("JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS", "0.2")
 
 import numpy as np  # noqa: E402
 import pytest  # noqa: E402

@@ -86,14 +86,16 @@ def test_gradients_wrt_closed_over_force_coefficient_loads_and_initial_state():
     tt = jnp.linspace(0.0, 2.0, 41)
     loads = jnp.stack([jnp.sin(2 * tt), jnp.cos(3 * tt), 0.5 * tt], 1)[:, :, None] * jnp.array([1.0, 2.0])
     inputs = (jnp.asarray(2.0), loads, jnp.full((3, 2), 0.1), jnp.zeros((3, 2)))
-    ours = jax.grad(_closure_loss, argnums=(0, 1, 2, 3))(*inputs, itg.DiscreteAdjoint())
+    grad = eqx.filter_jit(jax.grad(_closure_loss, argnums=(0, 1, 2, 3)))
+    ours = grad(*inputs, itg.DiscreteAdjoint())
     # the autodiff pass through vmapped Newton solves: this used to fail (tangents of the closed-over k
     # reached the Newton while-loop, which reverse mode rejects); the force is now closure-converted
-    ref = jax.grad(_closure_loss, argnums=(0, 1, 2, 3))(*inputs, itg.CheckpointAdjoint())
+    ref = grad(*inputs, itg.CheckpointAdjoint())
     for a, b in zip(ours, ref):
         assert _rel(a, b) < 1e-7
     h = 1e-6
-    fd = (_closure_loss(2.0 + h, *inputs[1:], None) - _closure_loss(2.0 - h, *inputs[1:], None)) / (2 * h)
+    loss = eqx.filter_jit(_closure_loss)
+    fd = (loss(2.0 + h, *inputs[1:], None) - loss(2.0 - h, *inputs[1:], None)) / (2 * h)
     assert abs(float(ours[0] / fd) - 1) < 1e-6
 
 
@@ -105,8 +107,9 @@ def test_linear_term_gradients_are_exact_to_rounding():
         sol = itg.integrate(itg.LinearModalTerm(om, ze), loads=ld, dt_save=0.05, substeps=3, adjoint=adjoint)
         return jnp.sum(sol.q**2) + jnp.sum(sol.v * tt[:, None])
 
-    ours = jax.grad(loss, argnums=(0, 1, 2))(OMEGA, ZETA, loads, itg.DiscreteAdjoint())
-    ref = jax.grad(loss, argnums=(0, 1, 2))(OMEGA, ZETA, loads, None)
+    grad = eqx.filter_jit(jax.grad(loss, argnums=(0, 1, 2)))
+    ours = grad(OMEGA, ZETA, loads, itg.DiscreteAdjoint())
+    ref = grad(OMEGA, ZETA, loads, None)
     for a, b in zip(ours, ref):
         assert _rel(a, b) < 1e-12
 
@@ -118,13 +121,15 @@ def test_gradients_wrt_sample_interval_start_time_and_args():
                             n_save=30, dt_save=dt_save, t0=t0, substeps=3, adjoint=adjoint)
         return jnp.sum(sol.q**2)
 
-    inputs = (0.05, 0.3, 1.5)
-    ours = jax.grad(loss, argnums=(0, 1, 2))(*inputs, itg.DiscreteAdjoint())
-    ref = jax.grad(loss, argnums=(0, 1, 2))(*inputs, None)
+    inputs = tuple(jnp.asarray(x) for x in (0.05, 0.3, 1.5))
+    grad = eqx.filter_jit(jax.grad(loss, argnums=(0, 1, 2)))
+    ours = grad(*inputs, itg.DiscreteAdjoint())
+    ref = grad(*inputs, None)
     for a, b in zip(ours, ref):
         assert abs(float(a / b) - 1) < 1e-7
     h = 1e-7
-    fd = (loss(0.05 + h, 0.3, 1.5, None) - loss(0.05 - h, 0.3, 1.5, None)) / (2 * h)
+    value = eqx.filter_jit(loss)
+    fd = (value(inputs[0] + h, *inputs[1:], None) - value(inputs[0] - h, *inputs[1:], None)) / (2 * h)
     assert abs(float(ours[0] / fd) - 1) < 1e-5
 
 

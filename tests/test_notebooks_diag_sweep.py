@@ -41,6 +41,7 @@ def _execute(name, tmp_path, monkeypatch):
     return json.loads(lines[-1][len(MARKER):]), images
 
 
+@pytest.mark.slow  # ~70-100 s on 2 cores (mostly compilation): in the slow suite
 def test_discrepancy_diagnosis_notebook_names_the_concealed_effect(tmp_path, monkeypatch):
     before = {p.name for p in NOTEBOOKS.parent.iterdir()}
     res, images = _execute("03_discrepancy_diagnosis.ipynb", tmp_path, monkeypatch)

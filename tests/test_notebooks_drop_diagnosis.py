@@ -15,6 +15,7 @@ import pytest
 from test_notebooks_diag_sweep import NOTEBOOKS, _execute
 
 
+@pytest.mark.slow  # ~70-100 s on 2 cores (mostly compilation): in the slow suite
 def test_drop_diagnosis_notebook_finds_the_bump_stop(tmp_path, monkeypatch):
     before = {p.name for p in NOTEBOOKS.parent.iterdir()}
     res, images = _execute("05_drop_diagnosis.ipynb", tmp_path, monkeypatch)

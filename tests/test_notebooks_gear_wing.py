@@ -34,6 +34,7 @@ def _execute(name, tmp_path, monkeypatch, probe):
     return json.loads(text.strip().splitlines()[-1]), images
 
 
+@pytest.mark.slow  # ~70-100 s on 2 cores (mostly compilation): in the slow suite
 def test_landing_gear_notebook(tmp_path, monkeypatch):
     probe = ('{"f_err": first_frequency_error_pct, "f1_article": float(f_true[0]), "rms_mm": 1e3 * static_fit.rms, '
              '"rms_linear_mm": 1e3 * static_fit.rms_linear, "peak_a": peak_tire_force_a, '
@@ -51,6 +52,7 @@ def test_landing_gear_notebook(tmp_path, monkeypatch):
     assert abs(out["grad"] - out["fd"]) < 1e-3 * abs(out["fd"]) + 1e-9
 
 
+@pytest.mark.slow  # ~70-100 s on 2 cores (mostly compilation): in the slow suite
 def test_composite_wing_notebook(tmp_path, monkeypatch):
     probe = ('{"f_err": first_frequency_error_pct, "f1_article": float(f_true[0]), "rms_mm": 1e3 * structured.rms, '
              '"rms_linear_mm": 1e3 * static_fit.rms_linear, "max_lift": max_lift_n, '
