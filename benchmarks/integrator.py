@@ -437,11 +437,13 @@ def grad_fns(model, substeps, adjoint=None):
 def grad_cost(model, substeps, batches=GRAD_BATCHES):
     """Cost of jax.grad of a scalar of the response w.r.t. all ROM coefficients, per batch size.
 
-    The gradient uses the hand-written reverse pass (``DiscreteAdjoint``); at the headline batch the
-    autodiff one (``CheckpointAdjoint``, the default of ``integrate``) is timed too, in the same rounds.
-    Forward and gradient take turns in every timing round (the machine's speed drifts).
+    The gradient uses the hand-written reverse pass (``DiscreteAdjoint()``); at the headline batch the
+    same with ``store_substeps=True`` and the autodiff one (``CheckpointAdjoint``, the default of
+    ``integrate``) are timed too, in the same rounds.  Forward and gradients take turns in every timing
+    round (the machine's speed drifts).
     """
-    adjoints = {"discrete": itg.DiscreteAdjoint(), "checkpoint": itg.CheckpointAdjoint()}
+    adjoints = {"discrete": itg.DiscreteAdjoint(), "checkpoint": itg.CheckpointAdjoint(),
+                "stored": itg.DiscreteAdjoint(store_substeps=True)}
     fns = {k: grad_fns(model, substeps, adj) for k, adj in adjoints.items()}
     fwd, grd = fns["discrete"]
     head = GRAD_TARGET_BATCH if GRAD_TARGET_BATCH in batches else max(batches)
@@ -452,21 +454,35 @@ def grad_cost(model, substeps, batches=GRAD_BATCHES):
         cases = case_params(b)
         runs = [lambda: jax.block_until_ready(fwd(model, cases)), lambda: jax.block_until_ready(grd(model, cases))]
         if b == head:
-            grd_ck = fns["checkpoint"][1]
+            grd_ck, grd_st = fns["checkpoint"][1], fns["stored"][1]
             runs.append(lambda: jax.block_until_ready(grd_ck(model, cases)))
+            runs.append(lambda: jax.block_until_ready(grd_st(model, cases)))
         for run in runs:
             run()
         times = best_times_interleaved(runs, 3)
         t_f, t_g = times[:2]
         row = {"forward_s": t_f, "grad_s": t_g, "ratio": t_g / t_f}
         if b == head:
-            row.update(grad_checkpoint_s=times[2], ratio_checkpoint=times[2] / t_f)
+            row.update(grad_checkpoint_s=times[2], ratio_checkpoint=times[2] / t_f,
+                       grad_stored_substeps_s=times[3], ratio_stored_substeps=times[3] / t_f)
         out["by_batch"][str(b)] = row
-        extra = f" (CheckpointAdjoint {times[2]:.3f} s, ratio {times[2] / t_f:.2f})" if b == head else ""
+        extra = (f" (CheckpointAdjoint {times[2]:.3f} s, ratio {times[2] / t_f:.2f}; store_substeps=True "
+                 f"{times[3]:.3f} s, ratio {times[3] / t_f:.2f})" if b == head else "")
         print(f"  grad/forward B={b}: forward {t_f:.3f} s, grad {t_g:.3f} s, ratio {t_g / t_f:.2f}{extra}", flush=True)
     out.update(batch=int(head), ratio=out["by_batch"][str(head)]["ratio"],
-               ratio_checkpoint=out["by_batch"][str(head)]["ratio_checkpoint"])
+               ratio_checkpoint=out["by_batch"][str(head)]["ratio_checkpoint"],
+               ratio_stored_substeps=out["by_batch"][str(head)]["ratio_stored_substeps"])
     return out
+
+
+def summarise_grad(out):
+    """The top-level grad_over_forward keys from the two workloads' grad_cost results."""
+    res = {k: out["workloads"][k]["grad_over_forward"] for k in ("stiff", "nonstiff")}
+    out["grad_over_forward"] = {**{k: r["ratio"] for k, r in res.items()}, "batch": res["stiff"]["batch"],
+                                "target_max": 4.0, "adjoint": "DiscreteAdjoint",
+                                "checkpoint_adjoint": {k: r["ratio_checkpoint"] for k, r in res.items()},
+                                "store_substeps": {k: r["ratio_stored_substeps"] for k, r in res.items()}}
+    out["grad_over_forward_by_batch"] = {k: {b: v["ratio"] for b, v in r["by_batch"].items()} for k, r in res.items()}
 
 
 def grad_only(batches=GRAD_BATCHES):
@@ -476,7 +492,6 @@ def grad_only(batches=GRAD_BATCHES):
     path = Path(__file__).parent / "results" / "integrator.json"
     out = json.loads(path.read_text()) if path.exists() else {"ratios": {}}
     ladders = {"stiff": [1, 2, 4, 5, 10, 20, 40, 80], "nonstiff": [1, 2, 4, 5, 10, 20, 40, 80]}
-    ratios = {}
     for stiff in (True, False):
         name = "stiff" if stiff else "nonstiff"
         model = workload(stiff)
@@ -489,12 +504,7 @@ def grad_only(batches=GRAD_BATCHES):
         res = grad_cost(model, setting, batches)
         res["machine"] = machine()
         out.setdefault("workloads", {}).setdefault(name, {})["grad_over_forward"] = res
-        ratios[name] = res["ratio"]
-    out["grad_over_forward"] = {**ratios, "batch": res["batch"], "target_max": 4.0, "adjoint": "DiscreteAdjoint",
-                                "checkpoint_adjoint": {k: out["workloads"][k]["grad_over_forward"]["ratio_checkpoint"]
-                                                       for k in ratios}}
-    out["grad_over_forward_by_batch"] = {k: {b: v["ratio"] for b, v in out["workloads"][k]["grad_over_forward"]["by_batch"].items()}
-                                         for k in ratios}
+    summarise_grad(out)
     print("grad_over_forward:", out["grad_over_forward"])
     print("wrote", write_results("integrator", out))
 
@@ -577,10 +587,7 @@ def main():
         "diffrax_nonstiff": summaries["nonstiff"]["ratio_diffrax"],
         "scipy_nonstiff": summaries["nonstiff"]["ratio_scipy"],
     }
-    out["grad_over_forward"] = {k: out["workloads"][k]["grad_over_forward"]["ratio"] for k in ("stiff", "nonstiff")}
-    out["grad_over_forward"].update(batch=out["workloads"]["stiff"]["grad_over_forward"]["batch"], target_max=4.0)
-    out["grad_over_forward_by_batch"] = {k: {b: v["ratio"] for b, v in out["workloads"][k]["grad_over_forward"]["by_batch"].items()}
-                                         for k in ("stiff", "nonstiff")}
+    summarise_grad(out)
     out["case_steps_per_s"] = {k: summaries[k]["cm_case_steps_per_s"] for k in summaries}
     tp = out["workloads"]["nonstiff"].get("throughput", {})
     if "cacciola_muscolino_shared_model" in tp:

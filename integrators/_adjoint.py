@@ -21,7 +21,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from ._linalg import solve_small
-from ._loop import interval_substeps, load_at, run_intervals, substep_times
+from ._loop import interval_substeps, load_at, replay_substeps, run_intervals, substep_times
 from ._solver import CacciolaMuscolino
 from ._term import AbstractModalTerm
 
@@ -66,7 +66,15 @@ class DiscreteAdjoint(AbstractAdjoint):
     :class:`CheckpointAdjoint` up to the Newton tolerance (the latter holds the
     Newton matrix at the predictor, this one uses the Jacobian at the solution).
     Forward-mode autodiff (``jax.jvp``, ``jacfwd``) is not available through it.
+
+    ``store_substeps=True`` trades memory for time: the forward run keeps every substep's
+    solution on the implicit modes (n_implicit floats per case and substep, where the
+    default keeps the save-time states only), and the reverse pass evaluates the force
+    and its Jacobian once per substep at them instead of solving each step's Newton
+    iterations again.
     """
+
+    store_substeps: bool = False
 
     def loop(self, solver, term, coeffs, q0, v0, state0, loads, *, load_fn, args, t0, dt_save, substeps,
              n_intervals, progress):
@@ -77,7 +85,7 @@ class DiscreteAdjoint(AbstractAdjoint):
         closed = _closed_term(term, t0, q0, args, points=substeps)
         closed_load = None if load_fn is None else eqx.filter_closure_convert(load_fn, t0, args)
         diff = (coeffs, closed, closed_load, loads, args, q0, v0, state0, t0, dt_save)
-        return _discrete_loop(diff, solver, substeps, n_intervals, progress)
+        return _discrete_loop(diff, solver, substeps, n_intervals, progress, self.store_substeps)
 
 
 class _ClosedTerm(AbstractModalTerm):
@@ -137,27 +145,41 @@ def _float_arrays(tree):
     return jax.tree.map(lambda x: jnp.asarray(x) if isinstance(x, float) else x, tree)
 
 
-def _forward(diff, solver, substeps, n_intervals, progress):
+def _implicit_rows(x, modes, axis=0):
+    """The implicit modes' rows of x along ``axis`` (slices when they are contiguous, as in the solver)."""
+    if modes is None:
+        return x
+    idx = np.asarray(modes)
+    if np.array_equal(idx, np.arange(idx[0], idx[0] + idx.size)):
+        return jax.lax.slice_in_dim(x, int(idx[0]), int(idx[0]) + idx.size, axis=axis)
+    return jnp.take(x, idx, axis=axis)
+
+
+def _forward(diff, solver, substeps, n_intervals, progress, store=False):
     diff = _float_arrays(diff)
     coeffs, term, load_fn, loads, args, q0, v0, state0, t0, dt_save = diff
+    keep = None
+    if store and not term.is_linear:
+        keep = lambda q1s: _implicit_rows(q1s, term.nonlinear_modes, axis=1)  # noqa: E731
     return run_intervals(solver, term, coeffs, q0, v0, state0, loads, load_fn=load_fn, args=args, t0=t0,
                          dt_save=dt_save, substeps=substeps, n_intervals=n_intervals, progress=progress,
-                         keep_state=True)
+                         keep_state=True, keep_implicit=keep)
 
 
 @eqx.filter_custom_vjp
-def _discrete_loop(diff, solver, substeps, n_intervals, progress):
+def _discrete_loop(diff, solver, substeps, n_intervals, progress, store):
     q, v, _, *stats = _forward(diff, solver, substeps, n_intervals, progress)
     return (q, v, *stats)
 
 
 @_discrete_loop.def_fwd
-def _discrete_fwd(perturbed, diff, solver, substeps, n_intervals, progress):
-    q, v, f, *stats = _forward(diff, solver, substeps, n_intervals, progress)
+def _discrete_fwd(perturbed, diff, solver, substeps, n_intervals, progress, store):
+    q, v, f, *stats = _forward(diff, solver, substeps, n_intervals, progress, store)
+    implicit = stats.pop() if store and f is not None else None
     modes = diff[1].nonlinear_modes
     if f is not None and modes is not None:  # the force is zero off its modes: keep those rows only
-        f = f[:, np.asarray(modes)]
-    return (q, v, *stats), (q, v, f)
+        f = _implicit_rows(f, modes, axis=1)
+    return (q, v, *stats), (q, v, f, implicit)
 
 
 def _any(tree) -> bool:
@@ -196,8 +218,8 @@ def _add_trees(a, b):
 
 
 @_discrete_loop.def_bwd
-def _discrete_bwd(residuals, grad_obj, perturbed, diff, solver, substeps, n_intervals, progress):
-    qs, vs, fs = residuals
+def _discrete_bwd(residuals, grad_obj, perturbed, diff, solver, substeps, n_intervals, progress, store):
+    qs, vs, fs, implicit = residuals
     diff = _float_arrays(diff)
     coeffs, term, load_fn, loads, args, q0, v0, state0, t0, dt_save = diff
     p_coeffs, p_term, p_load, p_loads, p_args, p_q0, p_v0, p_state0, p_t0, p_dt = perturbed
@@ -217,12 +239,7 @@ def _discrete_bwd(residuals, grad_obj, perturbed, diff, solver, substeps, n_inte
     contiguous = modes is not None and np.array_equal(idx, np.arange(idx[0], idx[0] + n))
 
     def part(x, axis=0):
-        # the implicit modes' rows (slices when they are contiguous, as in the solver)
-        if modes is None:
-            return x
-        if contiguous:
-            return jax.lax.slice_in_dim(x, int(idx[0]), int(idx[0]) + n, axis=axis)
-        return jnp.take(x, idx, axis=axis)
+        return _implicit_rows(x, modes, axis)
 
     def full(x_sub, into):
         # x_sub on the implicit modes' rows of ``into``
@@ -266,13 +283,17 @@ def _discrete_bwd(residuals, grad_obj, perturbed, diff, solver, substeps, n_inte
 
     def interval_bwd(carry, xs):
         lq, lv, lf, acc = carry
-        k, qa, va, fa, pa, pb, gqk, gvk = xs
+        k, qa, va, fa, pa, pb, gqk, gvk, q_implicit = xs
         fa = None if linear else full(fa, jnp.zeros_like(qa))
         lq, lv = lq + gqk, lv + gvk
         t_start = t0 + k.astype(dtype) * dt_save
-        _, (q1s, v1s, f1s, jacs), _ = interval_substeps(
-            solver, term, coeffs, (qa, va, fa), t_start, pa, pb, dt_save=dt_save, substeps=s, load_fn=load_fn,
-            args=args, keep_substeps=True, with_jacobian=True)
+        if q_implicit is None:
+            _, (q1s, v1s, f1s, jacs), _ = interval_substeps(
+                solver, term, coeffs, (qa, va, fa), t_start, pa, pb, dt_save=dt_save, substeps=s,
+                load_fn=load_fn, args=args, keep_substeps=True, with_jacobian=True)
+        else:
+            q1s, v1s, f1s, jacs = replay_substeps(solver, term, coeffs, (qa, va, fa), t_start, pa, pb, q_implicit,
+                                                  dt_save=dt_save, substeps=s, load_fn=load_fn, args=args)
         qp = jnp.concatenate([qa[None], q1s])  # the interval's s + 1 points
         vp = jnp.concatenate([va[None], v1s])
         ts = substep_times(t_start, dt_save, s, dtype)
@@ -361,7 +382,7 @@ def _discrete_bwd(residuals, grad_obj, perturbed, diff, solver, substeps, n_inte
     else:
         p_a = p_b = jnp.zeros((n_intervals, 0), dtype)
     lf0 = None if linear else jnp.zeros((n,) + batch, dtype)
-    xs = (jnp.arange(n_intervals), q_start, v_start, f_start, p_a, p_b, g_q, g_v)
+    xs = (jnp.arange(n_intervals), q_start, v_start, f_start, p_a, p_b, g_q, g_v, implicit)
     (lq, lv, lf, acc), ys = jax.lax.scan(interval_bwd, (jnp.zeros_like(q0), jnp.zeros_like(v0), lf0, acc0), xs,
                                          reverse=True)
 

@@ -45,20 +45,44 @@ def interval_substeps(solver, term, coeffs, carry, t_start, p_start, p_end, *, d
     return carry, states, stats
 
 
+def replay_substeps(solver, term, coeffs, carry, t_start, p_start, p_end, q_implicit, *, dt_save, substeps,
+                    load_fn, args):
+    """The interval's substeps again from their stored implicit-mode solutions ``q_implicit`` (substeps, n, ...).
+
+    Returns the per-substep end states and force Jacobians (q, v, force, J), each stacked over the substeps,
+    as :func:`interval_substeps` with ``keep_substeps`` and ``with_jacobian`` does, without Newton.
+    """
+    dtype = p_start.dtype
+    dt = dt_save / substeps
+
+    def substep(c, xs):
+        i, q1_implicit = xs
+        q, v, state = c
+        q1, v1, f1, jac = solver.replay_step(
+            term, coeffs, t_start + i.astype(dtype) * dt, dt, q, v,
+            lambda t: load_at(t, t_start, p_start, p_end, dt_save, load_fn, args), args, state, q1_implicit)
+        return (q1, v1, f1), (q1, v1, f1, jac)
+
+    _, states = jax.lax.scan(substep, carry, (jnp.arange(substeps), q_implicit))
+    return states
+
+
 def run_intervals(solver, term, coeffs, q0, v0, state0, loads, *, load_fn, args, t0, dt_save, substeps,
-                  n_intervals, progress=False, checkpoint=False, keep_state=False):
+                  n_intervals, progress=False, checkpoint=False, keep_state=False, keep_implicit=None):
     """Scan over the save intervals.
 
     Returns per interval end: q, v, (state if ``keep_state``), the largest Newton iteration count, all
-    converged, the largest residual and whether the state is finite -- each (n_intervals, ...).
+    converged, the largest residual and whether the state is finite -- each (n_intervals, ...); with
+    ``keep_implicit`` (a function of the stacked substep q), also its value per interval, last.
     ``checkpoint`` rematerialises each interval's substeps in reverse-mode autodiff.
     """
     dtype = q0.dtype
 
     def substeps_only(carry, t_start, p_start, p_end):
-        carry, _, stats = interval_substeps(solver, term, coeffs, carry, t_start, p_start, p_end, dt_save=dt_save,
-                                            substeps=substeps, load_fn=load_fn, args=args)
-        return carry, stats
+        carry, states, stats = interval_substeps(
+            solver, term, coeffs, carry, t_start, p_start, p_end, dt_save=dt_save, substeps=substeps,
+            load_fn=load_fn, args=args, keep_substeps=keep_implicit is not None)
+        return carry, (stats, None if states is None else keep_implicit(states[0]))
 
     if checkpoint:
         # Reverse mode keeps the state at the save times only and re-runs each save interval's
@@ -70,7 +94,7 @@ def run_intervals(solver, term, coeffs, q0, v0, state0, loads, *, load_fn, args,
     def interval(carry, xs):
         k, p_start, p_end = xs
         t_start = t0 + k.astype(dtype) * dt_save
-        carry, stats = substeps_only(carry, t_start, p_start, p_end)
+        carry, (stats, implicit) = substeps_only(carry, t_start, p_start, p_end)
         if progress:
             progress_callback(k, n_intervals)
         q, v, state = carry
@@ -78,7 +102,7 @@ def run_intervals(solver, term, coeffs, q0, v0, state0, loads, *, load_fn, args,
         finite = jnp.all(jnp.isfinite(q), axis=0) & jnp.all(jnp.isfinite(v), axis=0)
         out = (q, v, state if keep_state else None, jnp.max(stats.iterations, axis=0), ok,
                jnp.max(stats.residual, axis=0), finite)
-        return carry, out
+        return carry, out if keep_implicit is None else (*out, implicit)
 
     ks = jnp.arange(n_intervals)
     if load_fn is None:

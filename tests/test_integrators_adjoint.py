@@ -163,3 +163,20 @@ def test_rom_force_at_points_equals_one_call_per_point(n_nl):
         q_nl = qs[:, :n_nl]
         ref = itg.AbstractModalTerm.nonlinear_force_at_points(term, ts, q_nl, None)
         assert _rel(term.nonlinear_force_at_points(ts, q_nl, None), ref) < 1e-13
+
+
+def test_stored_substeps_give_the_re_solved_gradients():
+    # store_substeps replays each step from its stored implicit solution instead of re-solving Newton: the
+    # same discrete derivative, up to the Newton tolerance (the replay evaluates the end-point force exactly)
+    model, amps, factors = _gear_like()
+    grads = [jax.jit(jax.grad(lambda m, a=adj: _gear_loss(m, amps, factors, a)))(model)
+             for adj in (itg.DiscreteAdjoint(), itg.DiscreteAdjoint(store_substeps=True))]
+    for name in ("omega", "zeta", "phi", "quadratic", "cubic"):
+        assert _rel(getattr(grads[1], name), getattr(grads[0], name)) < 1e-9, name
+    # all modes implicit, cases by vmap, derivatives w.r.t. a closed-over coefficient, loads and initial state
+    tt = jnp.linspace(0.0, 2.0, 41)
+    loads = jnp.stack([jnp.sin(2 * tt), jnp.cos(3 * tt), 0.5 * tt], 1)[:, :, None] * jnp.array([1.0, 2.0])
+    inputs = (jnp.asarray(2.0), loads, jnp.full((3, 2), 0.1), jnp.zeros((3, 2)))
+    grad = eqx.filter_jit(jax.grad(_closure_loss, argnums=(0, 1, 2, 3)))
+    for a, b in zip(grad(*inputs, itg.DiscreteAdjoint(store_substeps=True)), grad(*inputs, itg.DiscreteAdjoint())):
+        assert _rel(a, b) < 1e-9

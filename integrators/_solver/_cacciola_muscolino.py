@@ -72,17 +72,45 @@ class CacciolaMuscolino(AbstractModalSolver):
         # The force at the start of the step; each step returns the one at its end.
         return None if term.is_linear else term.force(t0, q0, args)
 
-    def step_with_load(self, term, coeffs, t0, dt, q0, v0, load_fn, args, state=None, with_jacobian=False):
-        """As the base class; ``with_jacobian=True`` also returns d force/d q on the implicit modes at the
-        last Newton point (within the convergence tolerance of q1), for a reverse pass (see DiscreteAdjoint)."""
+    @staticmethod
+    def _explicit_part(term, coeffs, t0, dt, q0, v0, load_fn, args, state):
+        """(f0, base_q, base_v): z1 = base + Gamma1 e2 f(q1), all of the step but the end-point force."""
         theta, g0, g1 = coeffs
-        t1 = t0 + dt
-        p0, p1 = load_fn(t0), load_fn(t1)
-        batch = q0.shape[1:]
+        p0, p1 = load_fn(t0), load_fn(t0 + dt)
         f0 = None if term.is_linear else (term.force(t0, q0, args) if state is None else state)
         n0 = p0 if f0 is None else p0 + f0
         base_q = theta[..., 0, 0] * q0 + theta[..., 0, 1] * v0 + g0[..., 0] * n0 + g1[..., 0] * p1
         base_v = theta[..., 1, 0] * q0 + theta[..., 1, 1] * v0 + g0[..., 1] * n0 + g1[..., 1] * p1
+        return f0, base_q, base_v
+
+    def replay_step(self, term, coeffs, t0, dt, q0, v0, load_fn, args, state, q1_implicit):
+        """The step again, from its solution on the implicit modes (as a forward run stored it): no Newton.
+
+        Returns (q1, v1, f1, J), J = d force/d q on the implicit modes at ``q1_implicit``.  f1 is the
+        force evaluated there, where the Newton step hands on its linearisation about the last
+        iterate; the two agree to the Newton tolerance.
+        """
+        _, base_q, base_v = self._explicit_part(term, coeffs, t0, dt, q0, v0, load_fn, args, state)
+        sub = term.nonlinear_modes
+        t1 = t0 + dt
+        if sub is None:
+            f1, jac = term.force_and_jacobian(t1, q1_implicit, args)
+            q1 = q1_implicit
+        else:
+            idx = np.asarray(sub)
+            f_sub, jac = term.nonlinear_force_and_jacobian(t1, q1_implicit, args)
+            q1 = base_q.at[idx].set(q1_implicit)
+            f1 = jnp.zeros_like(q0).at[idx].set(f_sub)
+        f1, jac = materialize(f1), materialize(jac)
+        return q1, base_v + coeffs[2][..., 1] * f1, f1, jac
+
+    def step_with_load(self, term, coeffs, t0, dt, q0, v0, load_fn, args, state=None, with_jacobian=False):
+        """As the base class; ``with_jacobian=True`` also returns d force/d q on the implicit modes at the
+        last Newton point (within the convergence tolerance of q1), for a reverse pass (see DiscreteAdjoint)."""
+        g1 = coeffs[2]
+        t1 = t0 + dt
+        batch = q0.shape[1:]
+        f0, base_q, base_v = self._explicit_part(term, coeffs, t0, dt, q0, v0, load_fn, args, state)
         if term.is_linear:
             stats = StepStats(jnp.zeros(batch, jnp.int32), jnp.ones(batch, bool), jnp.zeros(batch, q0.dtype))
             return (base_q, base_v, stats, None) + ((None,) if with_jacobian else ())
