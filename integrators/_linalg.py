@@ -9,7 +9,6 @@ without pivoting is safe there; larger systems fall back to LAPACK.
 
 from __future__ import annotations
 
-import jax
 import jax.numpy as jnp
 
 UNROLL_MAX = 8

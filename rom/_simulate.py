@@ -5,7 +5,6 @@ from __future__ import annotations
 from typing import Any, Optional
 
 import equinox as eqx
-import jax
 import jax.numpy as jnp
 from jaxtyping import Array, Float
 
