@@ -23,6 +23,7 @@ import numpy as np
 from ._linalg import solve_small
 from ._loop import interval_substeps, load_at, replay_substeps, run_intervals, substep_times
 from ._solver import CacciolaMuscolino
+from ._solver._base import implicit_rows, with_implicit_rows
 from ._term import AbstractModalTerm
 
 
@@ -101,8 +102,7 @@ class _ClosedTerm(AbstractModalTerm):
     def force(self, t, q, args):
         if self.modes is None:
             return self.force_fn(t, q, args)
-        idx = np.asarray(self.modes)
-        return jnp.zeros_like(q).at[idx].set(self.force_fn(t, q[idx], args))
+        return with_implicit_rows(self.force_fn(t, implicit_rows(q, self.modes), args), jnp.zeros_like(q), self.modes)
 
     def force_and_jacobian(self, t, q, args):
         if self.modes is None:
@@ -145,22 +145,12 @@ def _float_arrays(tree):
     return jax.tree.map(lambda x: jnp.asarray(x) if isinstance(x, float) else x, tree)
 
 
-def _implicit_rows(x, modes, axis=0):
-    """The implicit modes' rows of x along ``axis`` (slices when they are contiguous, as in the solver)."""
-    if modes is None:
-        return x
-    idx = np.asarray(modes)
-    if np.array_equal(idx, np.arange(idx[0], idx[0] + idx.size)):
-        return jax.lax.slice_in_dim(x, int(idx[0]), int(idx[0]) + idx.size, axis=axis)
-    return jnp.take(x, idx, axis=axis)
-
-
 def _forward(diff, solver, substeps, n_intervals, progress, store=False):
     diff = _float_arrays(diff)
     coeffs, term, load_fn, loads, args, q0, v0, state0, t0, dt_save = diff
     keep = None
     if store and not term.is_linear:
-        keep = lambda q1s: _implicit_rows(q1s, term.nonlinear_modes, axis=1)  # noqa: E731
+        keep = lambda q1s: implicit_rows(q1s, term.nonlinear_modes, axis=1)  # noqa: E731
     return run_intervals(solver, term, coeffs, q0, v0, state0, loads, load_fn=load_fn, args=args, t0=t0,
                          dt_save=dt_save, substeps=substeps, n_intervals=n_intervals, progress=progress,
                          keep_state=True, keep_implicit=keep)
@@ -178,7 +168,7 @@ def _discrete_fwd(perturbed, diff, solver, substeps, n_intervals, progress, stor
     implicit = stats.pop() if store and f is not None else None
     modes = diff[1].nonlinear_modes
     if f is not None and modes is not None:  # the force is zero off its modes: keep those rows only
-        f = _implicit_rows(f, modes, axis=1)
+        f = implicit_rows(f, modes, axis=1)
     return (q, v, *stats), (q, v, f, implicit)
 
 
@@ -232,23 +222,14 @@ def _discrete_bwd(residuals, grad_obj, perturbed, diff, solver, substeps, n_inte
     g0q, g0v, g1q, g1v = g0[..., 0], g0[..., 1], g1[..., 0], g1[..., 1]
     linear = term.is_linear
     modes = term.nonlinear_modes
-    idx = np.arange(q0.shape[0]) if modes is None else np.asarray(modes)
-    n = idx.size
+    n = q0.shape[0] if modes is None else len(modes)
     batch = q0.shape[1:]
 
-    contiguous = modes is not None and np.array_equal(idx, np.arange(idx[0], idx[0] + n))
-
     def part(x, axis=0):
-        return _implicit_rows(x, modes, axis)
+        return implicit_rows(x, modes, axis)
 
     def full(x_sub, into):
-        # x_sub on the implicit modes' rows of ``into``
-        if modes is None:
-            return x_sub
-        if contiguous:
-            lo, hi = int(idx[0]), int(idx[0]) + n
-            return jnp.concatenate([into[:lo], x_sub, into[hi:]])
-        return into.at[idx].set(x_sub)
+        return with_implicit_rows(x_sub, into, modes)
 
     want_coeffs, want_time = _any(p_coeffs), _any(p_t0) or _any(p_dt)
     # Only the force's own parameters get cotangents here, on the copy that ``points_fn`` holds (all

@@ -4,6 +4,9 @@ import abc
 from typing import Any, ClassVar
 
 import equinox as eqx
+import jax
+import jax.numpy as jnp
+import numpy as np
 from jaxtyping import Array, Bool, Float, Int
 
 from .._term import AbstractModalTerm
@@ -11,11 +14,33 @@ from .._term import AbstractModalTerm
 
 def expand_modes(x, batch_ndim: int):
     """(l,) -> (l, 1, ..., 1) so per-mode arrays broadcast against q (l, *batch)."""
-    import jax.numpy as jnp
-
     x = jnp.asarray(x)
     missing = 1 + batch_ndim - x.ndim
     return x.reshape(x.shape + (1,) * missing) if missing > 0 else x
+
+
+def implicit_rows(x, modes, axis: int = 0):
+    """The rows of x on the implicit modes ``modes`` along ``axis`` (all of x when None).
+
+    Slices, not gathers, when the modes are contiguous (a gather in the per-step path vectorises poorly).
+    """
+    if modes is None:
+        return x
+    idx = np.asarray(modes)
+    if np.array_equal(idx, np.arange(idx[0], idx[0] + idx.size)):
+        return jax.lax.slice_in_dim(x, int(idx[0]), int(idx[0]) + idx.size, axis=axis)
+    return jnp.take(x, idx, axis=axis)
+
+
+def with_implicit_rows(x_sub, into, modes):
+    """``into`` with its rows on the implicit modes (leading axis) replaced by ``x_sub`` (x_sub when None)."""
+    if modes is None:
+        return x_sub
+    idx = np.asarray(modes)
+    if np.array_equal(idx, np.arange(idx[0], idx[0] + idx.size)):
+        lo, hi = int(idx[0]), int(idx[0]) + idx.size
+        return jnp.concatenate([into[:lo], x_sub, into[hi:]])
+    return into.at[idx].set(x_sub)
 
 
 class StepStats(eqx.Module):

@@ -18,11 +18,10 @@ from typing import ClassVar
 import equinox as eqx
 import jax
 import jax.numpy as jnp
-import numpy as np
 
 from .._linalg import materialize, solve_small
 from .._transition import forcing_columns, transition_matrix
-from ._base import AbstractModalSolver, StepStats, expand_modes
+from ._base import AbstractModalSolver, StepStats, expand_modes, implicit_rows, with_implicit_rows
 
 
 class CacciolaMuscolino(AbstractModalSolver):
@@ -94,14 +93,12 @@ class CacciolaMuscolino(AbstractModalSolver):
         sub = term.nonlinear_modes
         t1 = t0 + dt
         if sub is None:
-            f1, jac = term.force_and_jacobian(t1, q1_implicit, args)
-            q1 = q1_implicit
+            f_sub, jac = term.force_and_jacobian(t1, q1_implicit, args)
         else:
-            idx = np.asarray(sub)
             f_sub, jac = term.nonlinear_force_and_jacobian(t1, q1_implicit, args)
-            q1 = base_q.at[idx].set(q1_implicit)
-            f1 = jnp.zeros_like(q0).at[idx].set(f_sub)
-        f1, jac = materialize(f1), materialize(jac)
+        q1 = with_implicit_rows(q1_implicit, base_q, sub)
+        f1 = materialize(with_implicit_rows(f_sub, jnp.zeros_like(q0), sub))
+        jac = materialize(jac)
         return q1, base_v + coeffs[2][..., 1] * f1, f1, jac
 
     def step_with_load(self, term, coeffs, t0, dt, q0, v0, load_fn, args, state=None, with_jacobian=False):
@@ -118,26 +115,14 @@ class CacciolaMuscolino(AbstractModalSolver):
         # Only the modes the force acts on are implicit unknowns; the others are
         # already final in base_q (their force is zero by the term's contract).
         sub = term.nonlinear_modes
-        idx = np.arange(q0.shape[0]) if sub is None else np.asarray(sub)
-        n = idx.size
+        n = q0.shape[0] if sub is None else len(sub)
         eye = jnp.eye(n, dtype=q0.dtype).reshape((n, n) + (1,) * len(batch))
         g1q = g1[..., 0]
         # A tolerance below the working precision could never be met (float32 runs).
         rtol = max(self.rtol, 8 * float(jnp.finfo(q0.dtype).eps))
 
-        contiguous = sub is not None and np.array_equal(idx, np.arange(idx[0], idx[0] + n))
-        lo, hi = (int(idx[0]), int(idx[0]) + n) if contiguous else (0, 0)
-
         def part(x):
-            # the implicit modes' rows; slices (not gathers) when they are contiguous
-            if sub is None:
-                return x
-            return x[lo:hi] if contiguous else x[idx]
-
-        def full_q(q_sub, bq):
-            if sub is None:
-                return q_sub
-            return jnp.concatenate([bq[:lo], q_sub, bq[hi:]]) if contiguous else bq.at[idx].set(q_sub)
+            return implicit_rows(x, sub)
 
         # The force and Jacobian are materialised: each feeds several row-wise consumers (see materialize).
         # With a subset of implicit modes the term evaluates them from their own coordinates.
@@ -215,8 +200,8 @@ class CacciolaMuscolino(AbstractModalSolver):
 
         q1_sub, f1_sub, iterations, converged, r, j1 = jax.lax.cond(
             jnp.all(converged), fast, more_newton, None)
-        q1 = full_q(q1_sub, base_q)
-        f1 = full_q(f1_sub, jnp.zeros_like(q0))
+        q1 = with_implicit_rows(q1_sub, base_q, sub)
+        f1 = with_implicit_rows(f1_sub, jnp.zeros_like(q0), sub)
         res_norm = norm(jax.lax.stop_gradient(r))
         converged = converged & jnp.all(jnp.isfinite(q1), axis=0)
         v1 = base_v + g1[..., 1] * f1
