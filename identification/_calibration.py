@@ -5,9 +5,10 @@ residuals of FE frequencies and nonlinear static curve against the published
 tables).  Jacobians are exact: forward mode through the eigen-solution and the
 implicitly differentiated Newton equilibrium.
 
-``method="lm"`` (default) jit-compiles one function returning (J, r) and runs
-the damped Gauss-Newton iteration on the host (Nielsen's damping update): one
-compilation of the FE model's Jacobian, which keeps the reproduce stage short.
+``method="lm"`` (default) runs the package's Levenberg-Marquardt
+(:func:`identification._least_squares.levenberg_marquardt`) with its host
+loop (Nielsen's damping update) around one compiled evaluation of the FE
+model's residuals and Jacobian, which keeps the reproduce stage short.
 ``method="optimistix"`` runs ``optimistix.LevenbergMarquardt`` (the whole loop
 compiled; same answer, much longer compile for these FE residuals).
 """
@@ -17,10 +18,11 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import equinox as eqx
-import jax
 import jax.numpy as jnp
 import numpy as np
 import optimistix as optx
+
+from ._least_squares import levenberg_marquardt
 
 
 @dataclass(frozen=True)
@@ -39,38 +41,9 @@ class CalibrationResult:
     message: str
 
 
-def levenberg_marquardt(fn_jac, theta0, max_steps=30, rtol=1e-8, atol=1e-10, damping0=1e-3):
-    """Minimise 0.5 |r|^2 with (J, r) = fn_jac(theta): returns (theta, steps, converged)."""
-    theta = np.asarray(theta0, float)
-    jac, r = (np.asarray(a) for a in fn_jac(theta))
-    cost = 0.5 * r @ r
-    mu, nu = damping0 * np.max(np.diag(jac.T @ jac)), 2.0
-    for step in range(1, max_steps + 1):
-        g = jac.T @ r
-        if np.max(np.abs(g)) < atol:
-            return theta, step - 1, True
-        a = jac.T @ jac
-        delta = np.linalg.solve(a + mu * np.diag(np.maximum(np.diag(a), 1e-12)), -g)
-        trial = theta + delta
-        jac_t, r_t = (np.asarray(x) for x in fn_jac(trial))
-        cost_t = 0.5 * r_t @ r_t
-        predicted = -(g @ delta + 0.5 * delta @ a @ delta)
-        rho = (cost - cost_t) / max(predicted, 1e-300) if np.isfinite(cost_t) else -1.0
-        if rho > 0:
-            done = abs(cost - cost_t) <= rtol * max(cost, 1e-300) or np.max(np.abs(delta)) < rtol
-            theta, jac, r, cost = trial, jac_t, r_t, cost_t
-            mu *= max(1 / 3, 1 - (2 * rho - 1) ** 3)
-            nu = 2.0
-            if done:
-                return theta, step, True
-        else:
-            mu *= nu
-            nu *= 2.0
-    return theta, max_steps, False
-
-
-def _with_aux(residuals, prediction):
-    return residuals, (residuals, prediction)
+def _residuals_with_prediction(theta, problem):
+    """The calibration's residual for the LM, with the prediction (frequencies, static curve, ...) as aux."""
+    return problem.evaluate(theta)
 
 
 def calibrate_article(problem, theta0=None, max_steps: int = 30, rtol: float = 1e-8, atol: float = 1e-10,
@@ -84,47 +57,34 @@ def calibrate_article(problem, theta0=None, max_steps: int = 30, rtol: float = 1
                          f"(log of {problem.parameter_names}), got {theta0.shape}")
     if not bool(jnp.all(jnp.isfinite(theta0))):
         raise ValueError("theta0 contains NaN or inf")
-    evaluated = {}  # theta bytes -> (residuals, prediction): each theta is evaluated once
     if method == "optimistix":
         fn = lambda theta, args: problem.residuals(theta)  # noqa: E731
         solver = optx.LevenbergMarquardt(rtol=rtol, atol=atol)
         sol = optx.least_squares(fn, solver, theta0, max_steps=max_steps, throw=False)
         theta, steps, ok = sol.value, int(sol.stats["num_steps"]), bool(sol.result == optx.RESULTS.successful)
         message = "converged" if ok else f"optimistix: {sol.result}"
-        compute = eqx.filter_jit(problem.evaluate)
+        evaluate = eqx.filter_jit(problem.evaluate)
+        r0 = np.asarray(evaluate(theta0)[0])
+        cost_initial = float(0.5 * r0 @ r0)
+        r, (freq, static, conv, _) = evaluate(theta)
     else:
-        # One compiled function: the Jacobian with the residuals and the prediction as auxiliary outputs
-        # (jitting residuals and predict for the report as well compiled the FE model twice more: two
-        # thirds of the calibration's time).  Without LLVM's expensive passes its compile takes half as
-        # long (~20 s -> ~10 s) for +0.1 s per evaluation (a few dozen at most); same results here.
-        jac_and_values = jax.jit(jax.jacfwd(lambda th: _with_aux(*problem.evaluate(th)), has_aux=True),
-                               compiler_options={"xla_llvm_disable_expensive_passes": True})
-
-        def fn_jac(th):
-            th = np.asarray(th, float)
-            jac, out = jac_and_values(jnp.asarray(th))
-            evaluated[th.tobytes()] = out
-            return jac, out[0]
-
-        theta, steps, ok = levenberg_marquardt(fn_jac, theta0, max_steps, rtol, atol)
-        theta = jnp.asarray(theta)
+        # The host-driven LM compiles one function: the Jacobian with the residuals and the prediction as
+        # auxiliary outputs (jitting residuals and predict for the report as well compiled the FE model twice
+        # more: two thirds of the calibration's time).  Without LLVM's expensive passes its compile takes half
+        # as long (~20 s -> ~10 s) for +0.1 s per evaluation (a few dozen at most); same results here.
+        fit = levenberg_marquardt(_residuals_with_prediction, theta0, problem, max_steps=max_steps, rtol=rtol,
+                                  xtol=rtol, gtol=atol, patience=1, update="nielsen", has_aux=True, loop="host",
+                                  compiler_options={"xla_llvm_disable_expensive_passes": True})
+        theta, steps, ok = fit.theta, int(fit.steps), bool(fit.converged)
         message = "converged" if ok else f"maximum of {max_steps} Levenberg-Marquardt steps reached"
-        compute = lambda th: jac_and_values(th)[1]  # noqa: E731
-
-    def evaluated_at(th):
-        key = np.asarray(th, float).tobytes()
-        if key not in evaluated:
-            evaluated[key] = compute(jnp.asarray(th, float))
-        return evaluated[key]
-
-    r0 = np.asarray(evaluated_at(theta0)[0])
-    r, (freq, static, conv, _) = evaluated_at(theta)
+        cost_initial = float(0.5 * fit.initial_cost)
+        r, (freq, static, conv, _) = fit.residuals, fit.aux
     r, freq, static = np.asarray(r), np.asarray(freq), np.asarray(static)
     target_f = np.asarray(problem.target_frequencies_hz)
     return CalibrationResult(
         params={k: float(np.exp(theta[i])) for i, k in enumerate(problem.parameter_names)},
         theta=np.asarray(theta), success=ok, steps=steps,
-        cost_initial=float(0.5 * r0 @ r0), cost=float(0.5 * r @ r),
+        cost_initial=cost_initial, cost=float(0.5 * r @ r),
         frequencies_hz=freq, static_mm=static,
         frequency_error_pct=100 * (freq / target_f - 1),
         static_rms_mm=float(np.sqrt(np.mean((static - np.asarray(problem.target_static_mm)) ** 2))),

@@ -488,8 +488,8 @@ def _fit_lanes(data, x0, base, free_idx, law_idx, rows, scales, eps, max_steps, 
 
     def one(x, b, li, rw, sc, e):
         args = (b, free_idx, li, rw, sc, e)
-        val, _, ok, steps = levenberg_marquardt(fn_t, x, args, max_steps=max_steps)
-        return b.at[free_idx].set(val), metrics(val, args), ok, steps
+        fit = levenberg_marquardt(fn_t, x, args, max_steps=max_steps)
+        return b.at[free_idx].set(fit.theta), metrics(fit.theta, args), fit.converged, fit.steps
 
     return jax.vmap(one)(x0, base, law_idx, rows, scales, eps)
 

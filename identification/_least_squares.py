@@ -1,106 +1,211 @@
-"""Small dense Levenberg-Marquardt for few parameters and many residuals (traced: jit/vmap-ready).
+"""The package's one Levenberg-Marquardt: few parameters, many residuals, two ways to drive the loop.
 
-One LM for the package: ``fn(theta, args) -> residuals`` (1-D), the Jacobian by
-forward mode (one pass carries the primal and the p tangents: p is small, the
-residual vector long, e.g. a whole free-run simulation).  Written for ``vmap``
-over starting points / problems: no data-dependent Python control flow, the
-loop is a ``lax.while_loop`` (lanes that have stopped are frozen).
+``fn(theta, args) -> residuals`` (1-D; with ``has_aux`` ``(residuals, aux)``);
+the Jacobian comes by forward mode (one pass carries the primal and the p
+tangents: p is small, the residual vector long, e.g. a whole free-run
+simulation).  The damped step and the acceptance / damping / stopping rules
+are written once (:func:`_damped_step`, :func:`_after_trial`) and driven by
 
-(``optimistix.LevenbergMarquardt`` does the same job but, batched under vmap on
-CPU, ran 5-30x slower for the diagnosis fits.)
+- ``loop="while"`` (default): a ``lax.while_loop``, traced, so the whole fit
+  jits and vmaps over starting points or problems (lanes that have stopped are
+  frozen).  The diagnosis fits run this way.
+- ``loop="host"``: a Python loop around one compiled residual-and-Jacobian
+  evaluation (compiled once per residual function and shape, and cached).  For
+  residuals that are expensive to compile, such as an FE model's eigen-solution
+  and Newton equilibria, where compiling the whole loop would cost more than
+  the fit; the article calibration and the static output-error fit run this way.
+
+``optimistix.LevenbergMarquardt`` does the same job; batched under vmap on CPU
+it ran 5-30x slower for the diagnosis fits, and compiling its loop around the
+FE residuals of the calibration took far longer than the host loop.  The
+calibration and the static fit keep it as a selectable reference
+(``method="optimistix"`` / ``optimizer="optimistix"``).
 """
 
 from __future__ import annotations
 
-from typing import NamedTuple
+import functools
+from typing import Any
 
+import equinox as eqx
 import jax
 import jax.numpy as jnp
+from jaxtyping import Array, Bool, Float, Int
+
+_UPDATES = ("marquardt", "nielsen")
+_SCALINGS = ("marquardt", "identity")
+_LOOPS = ("while", "host")
 
 
-class LeastSquaresResult(NamedTuple):
-    """theta: the minimiser; cost: sum r^2 there; converged: the stopping rule held; steps: LM iterations."""
+class LeastSquaresResult(eqx.Module):
+    """The fit's end point and how it got there.
 
-    theta: jax.Array
-    cost: jax.Array
-    converged: jax.Array
-    steps: jax.Array
+    ``theta``: the minimiser; ``cost``: sum r^2 there (``initial_cost`` at the
+    start); ``converged``: a stopping rule held (not ``max_steps``); ``steps``:
+    LM iterations (trial evaluations); ``residuals``, ``jacobian`` and ``aux``
+    at ``theta`` (``aux``: ``fn``'s auxiliary output with ``has_aux``, else
+    None; ``jacobian`` is the one the last step was computed from in the
+    traced loop, at ``theta`` in the host loop).
+    """
+
+    theta: Float[Array, " p"]
+    cost: Float[Array, ""]
+    converged: Bool[Array, ""]
+    steps: Int[Array, ""]
+    initial_cost: Float[Array, ""]
+    residuals: Float[Array, " n"]
+    jacobian: Float[Array, "n p"]
+    aux: Any = None
 
 
-def residuals_and_jacobian(fn, theta, args):
-    """(r, J = dr/dtheta) in one forward-mode pass."""
+def residuals_and_jacobian(fn, theta, args, has_aux: bool = False):
+    """(r, J = dr/dtheta, aux) in one forward-mode pass (aux None without ``has_aux``)."""
 
     def both(x):
-        r = fn(x, args)
-        return r, r
+        out = fn(x, args)
+        r, aux = out if has_aux else (out, None)
+        return r, (r, aux)
 
-    J, r = jax.jacfwd(both, has_aux=True)(theta)
-    return r, J
+    J, (r, aux) = jax.jacfwd(both, has_aux=True)(theta)
+    return r, J, aux
+
+
+def _sum_squares(r):
+    cost = jnp.sum(r**2)
+    return jnp.where(jnp.isfinite(cost), cost, jnp.inf)
+
+
+def _damped_step(r, J, lam, scaling: str):
+    """The LM step (J^T J + lam D) delta = -J^T r, the gradient J^T r and the decrease the linear model predicts.
+
+    D = diag(J^T J) (Marquardt's scaling; a tiny multiple of the mean diagonal
+    keeps it regular) or, for ``"identity"``, max(diag(J^T J)) * I."""
+    g = J.T @ r
+    H = J.T @ J
+    p = H.shape[0]
+    if scaling == "marquardt":
+        d = jnp.diag(H) + 1e-12 * (jnp.trace(H) / p + 1e-300)
+    else:
+        d = jnp.full(p, jnp.max(jnp.diag(H)) + 1e-300)
+    step = -jnp.linalg.solve(H + lam * jnp.diag(d), g)
+    predicted = -(2.0 * g @ step + step @ H @ step)
+    return step, g, predicted
+
+
+def _after_trial(theta, cost, cost_new, step, g, predicted, lam, nu, calm, *, rtol, xtol, gtol, patience,
+                 update, max_damping):
+    """Accept or reject the trial, update the damping and count "calm" steps: (accept, lam, nu, calm)."""
+    ok = jnp.isfinite(cost_new) & (cost_new < cost)
+    rel = jnp.where(ok, (cost - cost_new) / jnp.maximum(cost, 1e-300), 0.0)
+    small = ok & (rel < rtol)
+    if xtol > 0:  # a step this small ends the fit whether or not rounding let it lower the cost
+        small = small | (jnp.linalg.norm(step) <= xtol * (jnp.linalg.norm(theta) + xtol))
+    calm = jnp.where(small, calm + 1, jnp.where(ok, 0, calm))
+    calm = jnp.where(lam > max_damping, patience, calm)
+    if gtol > 0:
+        stationary = jnp.max(jnp.abs(g)) <= gtol
+        calm = jnp.where(stationary, patience, calm)
+        ok = ok & ~stationary
+    if update == "nielsen":
+        rho = (cost - cost_new) / jnp.maximum(predicted, 1e-300)
+        lam_new = jnp.where(ok, lam * jnp.maximum(1.0 / 3.0, 1.0 - (2.0 * rho - 1.0) ** 3), lam * nu)
+        nu = jnp.where(ok, 2.0, 2.0 * nu)
+    else:
+        lam_new = jnp.where(ok, lam / 3.0, lam * 4.0)
+    return ok, lam_new, nu, calm
 
 
 def levenberg_marquardt(fn, theta0, args=None, *, max_steps=40, rtol: float = 1e-7, xtol: float = 0.0,
                         gtol: float = 0.0, patience: int = 2, damping0: float = 1e-3, update: str = "marquardt",
-                        max_damping: float = 1e10) -> LeastSquaresResult:
+                        scaling: str = "marquardt", max_damping: float = 1e10, has_aux: bool = False,
+                        loop: str = "while", compiler_options: dict | None = None) -> LeastSquaresResult:
     """Minimise sum(fn(theta, args)**2) from ``theta0`` (shape (p,)).
 
-    Step: (J^T J + mu diag(J^T J)) delta = -J^T r (Marquardt scaling).  A step
-    is accepted if the cost is finite and lower.  Damping update:
-    ``"marquardt"`` divides mu by 3 on acceptance and multiplies it by 4 on
-    rejection; ``"nielsen"`` uses the gain ratio rho = actual / predicted
-    decrease: mu *= max(1/3, 1 - (2 rho - 1)^3) on acceptance, mu *= nu,
-    nu *= 2 on rejection (Nielsen 1999, as in the static and calibration fits).
-    Stopping: an accepted step whose relative cost decrease is under ``rtol``
-    (or whose largest component is under ``xtol``) is "calm"; the fit stops
-    after ``patience`` calm steps in a row, when max|J^T r| <= ``gtol`` (if
-    ``gtol`` > 0), when mu exceeds ``max_damping`` (no descent left), or after
-    ``max_steps`` (may be traced).  The first three count as converged.  A
-    non-finite residual is a rejected step, so ``fn`` may signal "no solution
-    here" with inf/NaN (a failed inner solve, say).  Regularisation toward a
-    prior: append sqrt(lambda) * (theta - prior) to the residual.
-    """
-    if update not in ("marquardt", "nielsen"):
-        raise ValueError(f"update must be 'marquardt' or 'nielsen', got {update!r}")
-    theta0 = jnp.asarray(theta0)
-    p = theta0.shape[0]
-    nielsen = update == "nielsen"
+    Step: (J^T J + mu D) delta = -J^T r with D = diag(J^T J) (``scaling=
+    "marquardt"``) or max(diag(J^T J)) I (``"identity"``).  A step is accepted
+    if the cost is finite and lower.  Damping update: ``"marquardt"`` divides mu
+    by 3 on acceptance and multiplies it by 4 on rejection; ``"nielsen"`` uses
+    the gain ratio rho = actual / predicted decrease: mu *= max(1/3, 1 - (2 rho
+    - 1)^3) on acceptance, mu *= nu, nu *= 2 on rejection (Nielsen 1999).
+    Stopping: an accepted step whose relative cost decrease is under ``rtol``,
+    or any step with |delta| <= ``xtol`` (|theta| + ``xtol``) (if ``xtol`` > 0),
+    is "calm"; the fit stops after ``patience`` calm steps in a row, when
+    max|J^T r| <= ``gtol`` (if ``gtol`` > 0), when mu exceeds ``max_damping``
+    (no descent left), or after ``max_steps`` (may be traced in the while loop).
+    The first three count as converged.  A start whose cost is not finite ends
+    the fit at once, not converged.  A non-finite residual is a rejected step,
+    so ``fn`` may signal "no solution here" with inf/NaN (a failed inner
+    solve, say).  Regularisation toward a prior: append sqrt(lambda) * (theta -
+    prior) to the residual.
 
-    def cost_of(th):
-        r = fn(th, args)
-        return jnp.sum(r**2)
+    ``loop``: ``"while"`` (traced; jit/vmap the call) or ``"host"`` (a Python
+    loop around one compiled evaluation, jitted here with ``compiler_options``;
+    ``fn`` and ``args`` are then the cache key: pass a module-level function and
+    put the data in ``args`` to reuse the compilation across calls).
+    """
+    if update not in _UPDATES:
+        raise ValueError(f"update must be one of {_UPDATES}, got {update!r}")
+    if scaling not in _SCALINGS:
+        raise ValueError(f"scaling must be one of {_SCALINGS}, got {scaling!r}")
+    if loop not in _LOOPS:
+        raise ValueError(f"loop must be one of {_LOOPS}, got {loop!r}")
+    rules = dict(rtol=rtol, xtol=xtol, gtol=gtol, patience=patience, update=update, max_damping=max_damping)
+    if loop == "host":
+        return _host_loop(fn, theta0, args, max_steps, damping0, scaling, has_aux, compiler_options, rules)
+    return _while_loop(fn, theta0, args, max_steps, damping0, scaling, has_aux, rules)
+
+
+def _while_loop(fn, theta0, args, max_steps, damping0, scaling, has_aux, rules):
+    # The Jacobian is taken at the current point inside the body and the trial costs one primal evaluation:
+    # under vmap with long residuals (the diagnosis) carrying a trial Jacobian would double the loop's memory.
+    theta0 = jnp.asarray(theta0)
+    patience = rules["patience"]
+
+    def evaluate(th):
+        out = fn(th, args)
+        return out if has_aux else (out, None)
 
     def cond(state):
-        k, calm = state[3], state[4]
-        return (k < max_steps) & (calm < patience)
+        k, calm, cost = state[3], state[4], state[1]
+        return (k < max_steps) & (calm < patience) & jnp.isfinite(cost)
 
     def body(state):
         th, cost, lam, k, calm, nu = state
-        r, J = residuals_and_jacobian(fn, th, args)
-        g = J.T @ r
-        H = J.T @ J
-        d = jnp.diag(H) + 1e-12 * (jnp.trace(H) / p + 1e-300)
-        step = -jnp.linalg.solve(H + lam * jnp.diag(d), g)
-        th_new = th + step
-        cost_new = cost_of(th_new)
-        ok = jnp.isfinite(cost_new) & (cost_new < cost)
-        rel = jnp.where(ok, (cost - cost_new) / jnp.maximum(cost, 1e-300), 0.0)
-        small = rel < rtol
-        if xtol > 0:
-            small = small | (jnp.max(jnp.abs(step)) < xtol)
-        calm = jnp.where(ok & small, calm + 1, jnp.where(ok, 0, calm))
-        calm = jnp.where(lam > max_damping, patience, calm)
-        if gtol > 0:
-            calm = jnp.where(jnp.max(jnp.abs(g)) <= gtol, patience, calm)
-            ok = ok & (jnp.max(jnp.abs(g)) > gtol)
-        if nielsen:
-            predicted = -(2.0 * g @ step + step @ H @ step)
-            rho = (cost - cost_new) / jnp.maximum(predicted, 1e-300)
-            lam_new = jnp.where(ok, lam * jnp.maximum(1.0 / 3.0, 1.0 - (2.0 * rho - 1.0) ** 3), lam * nu)
-            nu = jnp.where(ok, 2.0, 2.0 * nu)
-        else:
-            lam_new = jnp.where(ok, lam / 3.0, lam * 4.0)
-        return (jnp.where(ok, th_new, th), jnp.where(ok, cost_new, cost), lam_new, k + 1, calm, nu)
+        r, J, _ = residuals_and_jacobian(fn, th, args, has_aux)
+        step, g, predicted = _damped_step(r, J, lam, scaling)
+        cost_new = _sum_squares(evaluate(th + step)[0])
+        ok, lam, nu, calm = _after_trial(th, cost, cost_new, step, g, predicted, lam, nu, calm, **rules)
+        return (jnp.where(ok, th + step, th), jnp.where(ok, cost_new, cost), lam, k + 1, calm, nu)
 
-    state = (theta0, cost_of(theta0), jnp.asarray(damping0, theta0.dtype), jnp.asarray(0), jnp.asarray(0),
+    cost0 = _sum_squares(evaluate(theta0)[0])
+    state = (theta0, cost0, jnp.asarray(damping0, theta0.dtype), jnp.asarray(0), jnp.asarray(0),
              jnp.asarray(2.0, theta0.dtype))
     th, cost, _, k, calm, _ = jax.lax.while_loop(cond, body, state)
-    return LeastSquaresResult(th, cost, calm >= patience, k)
+    r, J, aux = residuals_and_jacobian(fn, th, args, has_aux)
+    return LeastSquaresResult(th, cost, calm >= patience, k, cost0, r, J, aux)
+
+
+@functools.lru_cache(maxsize=64)
+def _compiled_evaluation(fn, has_aux, options):
+    return jax.jit(lambda th, args: residuals_and_jacobian(fn, th, args, has_aux),
+                   compiler_options=dict(options) if options else None)
+
+
+def _host_loop(fn, theta0, args, max_steps, damping0, scaling, has_aux, compiler_options, rules):
+    evaluate = _compiled_evaluation(fn, has_aux, tuple(sorted((compiler_options or {}).items())))
+    patience = rules["patience"]
+    theta = jnp.asarray(theta0, float)
+    r, J, aux = evaluate(theta, args)
+    cost = cost0 = _sum_squares(r)
+    lam, nu, calm, k = jnp.asarray(damping0, theta.dtype), jnp.asarray(2.0, theta.dtype), 0, 0
+    while k < max_steps and calm < patience and bool(jnp.isfinite(cost)):
+        step, g, predicted = _damped_step(r, J, lam, scaling)
+        trial = theta + step
+        r_t, J_t, aux_t = evaluate(trial, args)  # the trial's Jacobian is the next step's when accepted
+        cost_t = _sum_squares(r_t)
+        ok, lam, nu, calm_new = _after_trial(theta, cost, cost_t, step, g, predicted, lam, nu, calm, **rules)
+        calm, k = int(calm_new), k + 1
+        if bool(ok):
+            theta, r, J, aux, cost = trial, r_t, J_t, aux_t, cost_t
+    return LeastSquaresResult(theta, jnp.asarray(cost), jnp.asarray(calm >= patience), jnp.asarray(k),
+                              jnp.asarray(cost0), r, J, aux)

@@ -12,7 +12,7 @@ Two estimators, both with omega and phi fixed from the modal test:
 * :func:`fit_static_output_error` -- predict the displacements by solving the
   equilibrium (Newton, differentiated by the implicit function theorem, never
   by unrolling) and minimise the weighted displacement misfit with
-  optimistix Levenberg-Marquardt.
+  the package's Levenberg-Marquardt (identification._least_squares; optimistix on request).
 
 Coefficients are fitted in scaled form theta~ so that theta~ = 1 means "this
 term alone gives a modal force as large as the linear one at the test's
@@ -24,6 +24,7 @@ conservative parameterisation fits the cubic/quartic potential of
 
 from __future__ import annotations
 
+import functools
 import warnings
 from dataclasses import dataclass, field
 from typing import Optional, Sequence
@@ -38,6 +39,7 @@ import rom
 from rom import _polynomial as poly
 from rom._validity import validity_range
 
+from ._least_squares import levenberg_marquardt, residuals_and_jacobian
 from ._static_test import StaticTest
 
 _TERMS = ("quadratic", "cubic")
@@ -648,59 +650,31 @@ def _oe_residual(theta, args: _OEArgs):
     return jnp.concatenate([_oe_data_residual(theta, args)[0], args.sqrt_regularisation * theta])
 
 
-@eqx.filter_jit
-def _oe_data_residual_and_jacobian(theta, args, q0=None):
-    """(residual, Jacobian d residual / d theta (forward mode through the implicit solve), q, relative residual)."""
-    jac, (res, (q, rel)) = jax.jacfwd(lambda t: (lambda out: (out[0], out))(_oe_data_residual(t, args, q0)),
-                                      has_aux=True)(theta)
-    return res, jac, q, rel
+_EQUILIBRIUM_TOL = 1e-8  # largest relative force residual of an equilibrium the fit accepts
 
 
-def _levenberg_marquardt(theta0, args, sqrt_lam, xtol, gtol, max_steps, eq_tol=1e-8):
-    """Levenberg-Marquardt with Nielsen's damping update on r = [data residual; sqrt(lambda) theta].
+def _oe_lm_residual(theta, args: _OEArgs):
+    """[data residual; sqrt(lambda) theta] for the LM; inf where an equilibrium did not converge.
 
     Every evaluation finds the equilibria by load continuation from zero, so
     the fit always follows the branch that starts at the unloaded state (a warm
     start from the previous iterate can jump to another root of the
-    polynomial).  A trial whose equilibria do not converge is a failed step."""
+    polynomial); a trial whose equilibria do not converge is a rejected step."""
+    data, (_, rel) = _oe_data_residual(theta, args)
+    data = jnp.where(jnp.all(rel <= _EQUILIBRIUM_TOL), data, jnp.inf)
+    return jnp.concatenate([data, args.sqrt_regularisation * theta])
 
-    def evaluate(theta):
-        r, j, _, rel = _oe_data_residual_and_jacobian(jnp.asarray(theta), args)
-        ok = bool(np.all(np.asarray(rel) <= eq_tol)) and bool(np.all(np.isfinite(np.asarray(r))))
-        r = np.concatenate([np.asarray(r), sqrt_lam * theta])
-        j = np.vstack([np.asarray(j), np.diag(sqrt_lam)])
-        return r, j, ok
 
-    theta = np.asarray(theta0, dtype=float).copy()
-    r, j, ok = evaluate(theta)
-    if not ok:
-        theta = np.zeros_like(theta)
-        r, j, ok = evaluate(theta)
-    a, g = j.T @ j, j.T @ r
-    mu, nu = 1e-3 * max(float(np.max(np.diag(a))), 1e-300), 2.0
-    cost = float(r @ r)
-    for step in range(1, max_steps + 1):
-        if np.max(np.abs(g)) <= gtol:
-            return theta, True, step - 1
-        h = np.linalg.solve(a + mu * np.eye(a.shape[0]), -g)
-        if np.linalg.norm(h) <= xtol * (np.linalg.norm(theta) + xtol):
-            return theta, True, step - 1
-        r_new, j_new, ok = evaluate(theta + h)
-        cost_new = float(r_new @ r_new) if ok else np.inf
-        predicted = float(h @ (mu * h - g))
-        rho = (cost - cost_new) / predicted if predicted > 0 else -1.0
-        if rho > 0:
-            converged = (cost - cost_new) <= 1e-15 * cost
-            theta, r, j, cost = theta + h, r_new, j_new, cost_new
-            a, g = j.T @ j, j.T @ r
-            mu *= max(1.0 / 3.0, 1.0 - (2.0 * rho - 1.0) ** 3)
-            nu = 2.0
-            if converged:
-                return theta, True, step
-        else:
-            mu *= nu
-            nu *= 2.0
-    return theta, False, max_steps
+def _levenberg_marquardt(theta0, args, xtol, gtol, max_steps):
+    """The package LM (host loop, Nielsen's damping, isotropic damping scaled to J^T J) on :func:`_oe_lm_residual`.
+
+    A start without converged equilibria is replaced by the linear ROM (zeros)."""
+    run = functools.partial(levenberg_marquardt, _oe_lm_residual, args=args, max_steps=max_steps, rtol=1e-15,
+                            xtol=xtol, gtol=gtol, patience=1, update="nielsen", scaling="identity", loop="host")
+    fit = run(jnp.asarray(theta0, float))
+    if not bool(jnp.isfinite(fit.initial_cost)):
+        fit = run(jnp.zeros(np.shape(theta0)))
+    return fit
 
 
 def fit_static_output_error(model: rom.ModalROM, test: StaticTest, *, terms: Sequence[str] = _TERMS,
@@ -712,7 +686,7 @@ def fit_static_output_error(model: rom.ModalROM, test: StaticTest, *, terms: Seq
 
     y_ROM is the equilibrium of the ROM under the test loads (Newton with load
     continuation, implicit-function-theorem derivative); the minimiser is
-    optimistix Levenberg-Marquardt.  ``sigma``: measurement standard deviation
+    the package's Levenberg-Marquardt (``optimizer``).  ``sigma``: measurement standard deviation
     (m; scalar, per measured DOF, a dict or per step).  Without it the misfit is
     relative to each DOF's largest measured displacement and the covariance is
     scaled by the residual variance (like ``scipy.optimize.curve_fit``).
@@ -760,16 +734,18 @@ def fit_static_output_error(model: rom.ModalROM, test: StaticTest, *, terms: Seq
         ok = sol.result == optx.RESULTS.successful
         result = "successful" if ok else str(sol.result)
         steps = int(sol.stats["num_steps"])
+        res_final, jac, _ = eqx.filter_jit(residuals_and_jacobian)(_oe_lm_residual, jnp.asarray(theta_s), args)
     elif optimizer == "levenberg-marquardt":
-        theta_s, ok, steps = _levenberg_marquardt(theta0, args, np.sqrt(lam), rtol, atol, max_steps)
+        fit = _levenberg_marquardt(theta0, args, rtol, atol, max_steps)
+        theta_s, ok, steps = np.asarray(fit.theta), bool(fit.converged), int(fit.steps)
         result = "successful" if ok else "max_steps reached"
+        res_final, jac = fit.residuals, fit.jacobian
     else:
         raise ValueError(f"optimizer must be 'levenberg-marquardt' or 'optimistix', got {optimizer!r}")
     if not ok:
         msgs.append(f"Levenberg-Marquardt ({optimizer}) stopped with {result} after {steps} steps "
                     f"(max_steps={max_steps}); the coefficients are the last iterate")
-    res_final, jac, _, _ = _oe_data_residual_and_jacobian(jnp.asarray(theta_s), args)
-    jac = np.asarray(jac)
+    res_final, jac = np.asarray(res_final)[:n_data], np.asarray(jac)[:n_data]  # the data rows, not the prior's
     ident, determined, more = _identifiability(jac, lam, par, test, n_data, "output-error")
     msgs += more
     rss = float(np.sum(np.asarray(res_final) ** 2))

@@ -1,4 +1,5 @@
-"""The package's Levenberg-Marquardt (identification._least_squares): recovery, batching, failure handling."""
+"""The package's one Levenberg-Marquardt (identification._least_squares): recovery, batching, failure handling,
+and its two loops (traced while loop and host loop) taking the same steps."""
 
 import jax
 import jax.numpy as jnp
@@ -37,7 +38,8 @@ def test_vmap_over_starts_and_tolerances():
 
 def test_jacobian_is_forward_mode_exact():
     th = jnp.array([1.5, 0.7, 0.1])
-    r, J = jax.jit(lambda x: residuals_and_jacobian(decay, x, None))(th)
+    r, J, aux = jax.jit(lambda x: residuals_and_jacobian(decay, x, None))(th)
+    assert aux is None
     h = 1e-6
     fd = jax.jit(jax.vmap(lambda e: (decay(th + h * e, None) - decay(th - h * e, None)) / (2 * h)))(jnp.eye(3)).T
     np.testing.assert_allclose(J, fd, rtol=1e-6, atol=1e-9)
@@ -54,6 +56,41 @@ def test_non_finite_residual_is_a_rejected_step():
     np.testing.assert_allclose(res.theta, TRUE, rtol=1e-6)
 
 
-def test_bad_update_name():
+def test_bad_option_names():
     with pytest.raises(ValueError, match="update"):
         levenberg_marquardt(decay, TRUE, update="gauss")
+    with pytest.raises(ValueError, match="scaling"):
+        levenberg_marquardt(decay, TRUE, scaling="none")
+    with pytest.raises(ValueError, match="loop"):
+        levenberg_marquardt(decay, TRUE, loop="python")
+
+
+def decay_with_prediction(theta, args):
+    return decay(theta, args), {"amplitude_at_1s": theta[0] * jnp.exp(-theta[1]) + theta[2]}
+
+
+@pytest.mark.parametrize("scaling", ["marquardt", "identity"])
+@pytest.mark.parametrize("update", ["marquardt", "nielsen"])
+def test_host_loop_takes_the_same_steps_as_the_while_loop(update, scaling):
+    # the same rules in two drivers: same iterates, so the same end point, step count and cost
+    start = jnp.array([3.0, 2.0, 1.0])
+    opts = dict(update=update, scaling=scaling, max_steps=80, xtol=1e-13)
+    traced = jax.jit(lambda th: levenberg_marquardt(decay_with_prediction, th, has_aux=True, **opts))(start)
+    host = levenberg_marquardt(decay_with_prediction, start, has_aux=True, loop="host", **opts)
+    assert bool(host.converged) and bool(traced.converged)
+    assert int(host.steps) == int(traced.steps)
+    np.testing.assert_allclose(host.theta, TRUE, rtol=1e-8)
+    np.testing.assert_allclose(host.theta, traced.theta, rtol=1e-12)
+    np.testing.assert_allclose(host.aux["amplitude_at_1s"], TRUE[0] * np.exp(-TRUE[1]) + TRUE[2], rtol=1e-8)
+    np.testing.assert_allclose(host.jacobian, residuals_and_jacobian(decay, host.theta, None)[1], rtol=1e-12)
+    assert float(host.initial_cost) == pytest.approx(float(jnp.sum(decay(start, None) ** 2)), rel=1e-12)
+
+
+@pytest.mark.parametrize("loop", ["while", "host"])
+def test_a_start_without_a_finite_cost_is_reported_not_converged(loop):
+    def guarded(theta, args):
+        return jnp.where(theta[1] > 0, decay(theta, args), jnp.inf)
+
+    fit = levenberg_marquardt(guarded, jnp.array([1.0, -0.5, 0.0]), loop=loop, max_steps=50)
+    assert not bool(fit.converged) and int(fit.steps) == 0
+    assert not np.isfinite(float(fit.cost))
