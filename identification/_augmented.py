@@ -27,13 +27,8 @@ import rom
 
 
 def etdrk4_coefficients(omega, zeta, dt):
-    """Per-mode ETDRK4 coefficients (as in ``integrators.ETDRK4.init``)."""
-    full = itg.transition_matrix(omega, zeta, dt)
-    half = itg.transition_matrix(omega, zeta, dt / 2)
-    c_half = itg.forcing_columns(omega, zeta, dt / 2, 1)[..., 0]
-    c = itg.forcing_columns(omega, zeta, dt, 3)
-    phi1, phi2, phi3 = c[..., 0], c[..., 1], c[..., 2]
-    return full, half, c_half, phi1 - 3.0 * phi2 + 4.0 * phi3, 2.0 * phi2 - 4.0 * phi3, 4.0 * phi3 - phi2
+    """Per-mode ETDRK4 coefficients (full, half, c_half, b1, b2, b4): those of ``integrators.ETDRK4.init``."""
+    return itg.ETDRK4().init(itg.LinearModalTerm(omega, zeta), dt)
 
 
 def modal_rhs_fn(omega, zeta, gamma_fn, laws, values, rows, smoothing, dt):

@@ -27,6 +27,7 @@ from ._parallel import sharded_vmap as sharded_vmap
 from ._results import RESULTS as RESULTS
 from ._solution import Solution as Solution
 from ._solver import ETDRK4 as ETDRK4
+from ._solver import AbstractImplicitSolver as AbstractImplicitSolver
 from ._solver import AbstractModalSolver as AbstractModalSolver
 from ._solver import CacciolaMuscolino as CacciolaMuscolino
 from ._solver import StepStats as StepStats
@@ -43,6 +44,7 @@ SOLVERS = {CacciolaMuscolino.name: CacciolaMuscolino, ETDRK4.name: ETDRK4}
 # The public names (what the API reference documents).
 __all__ = [
     "AbstractAdjoint",
+    "AbstractImplicitSolver",
     "AbstractModalSolver",
     "AbstractModalTerm",
     "CacciolaMuscolino",

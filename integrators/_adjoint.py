@@ -22,7 +22,7 @@ import numpy as np
 
 from ._linalg import solve_small
 from ._loop import interval_substeps, load_at, replay_substeps, run_intervals, substep_times
-from ._solver import CacciolaMuscolino
+from ._solver import AbstractImplicitSolver
 from ._solver._base import implicit_rows, with_implicit_rows
 from ._term import AbstractModalTerm
 
@@ -79,8 +79,9 @@ class DiscreteAdjoint(AbstractAdjoint):
 
     def loop(self, solver, term, coeffs, q0, v0, state0, loads, *, load_fn, args, t0, dt_save, substeps,
              n_intervals, progress):
-        if not isinstance(solver, CacciolaMuscolino):
-            raise ValueError(f"DiscreteAdjoint differentiates the cacciola-muscolino solver only, got "
+        if not isinstance(solver, AbstractImplicitSolver):
+            raise ValueError(f"DiscreteAdjoint differentiates implicit transition-matrix solvers "
+                             f"(integrators.AbstractImplicitSolver, e.g. CacciolaMuscolino) only, got "
                              f"{type(solver).__name__}; use CheckpointAdjoint for it")
         args = _float_arrays(args)
         closed = _closed_term(term, t0, q0, args, points=substeps)

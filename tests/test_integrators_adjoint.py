@@ -136,7 +136,7 @@ def test_gradients_wrt_sample_interval_start_time_and_args():
 def test_discrete_adjoint_rejects_other_solvers_forward_mode_and_bad_adjoints():
     term = itg.ModalTerm(OMEGA, ZETA, lambda t, q, a: -q**3)
     loads = jnp.ones((5, 3))
-    with pytest.raises(ValueError, match="cacciola-muscolino"):
+    with pytest.raises(ValueError, match="AbstractImplicitSolver"):
         itg.integrate(term, itg.ETDRK4(), loads=loads, dt_save=0.1, adjoint=itg.DiscreteAdjoint())
     with pytest.raises(TypeError, match="adjoint must be"):
         itg.integrate(term, loads=loads, dt_save=0.1, adjoint="discrete")

@@ -1,5 +1,5 @@
-from ._base import AbstractModalSolver, StepStats
+from ._base import AbstractImplicitSolver, AbstractModalSolver, StepStats
 from ._cacciola_muscolino import CacciolaMuscolino
 from ._etdrk4 import ETDRK4
 
-__all__ = ["AbstractModalSolver", "StepStats", "CacciolaMuscolino", "ETDRK4"]
+__all__ = ["AbstractImplicitSolver", "AbstractModalSolver", "StepStats", "CacciolaMuscolino", "ETDRK4"]

@@ -89,3 +89,23 @@ class AbstractModalSolver(eqx.Module):
             return p0 + frac * (p1 - p0)
 
         return self.step_with_load(term, coeffs, t0, dt, q0, v0, load_fn, args, state)
+
+
+class AbstractImplicitSolver(AbstractModalSolver):
+    """A solver whose step is implicit in the force at its end point, the structure DiscreteAdjoint differentiates.
+
+    ``coeffs`` is ``(theta, gamma0, gamma1)``: the step is x1 = theta x0 + gamma0 (p0 + f(q0)) +
+    gamma1 (p1 + f(q1)) with x = (q, v), solved for q1 on the implicit modes.  A reverse pass needs
+    the force Jacobian at each step's solution (``step_with_load(..., with_jacobian=True)``) and,
+    with stored solutions, the step without its Newton iterations (``replay_step``).
+    """
+
+    @abc.abstractmethod
+    def step_with_load(self, term: AbstractModalTerm, coeffs, t0, dt, q0, v0, load_fn, args, state=None,
+                       with_jacobian: bool = False):
+        """As :meth:`AbstractModalSolver.step_with_load`; ``with_jacobian=True`` also returns d force/d q on
+        the implicit modes at the solution."""
+
+    @abc.abstractmethod
+    def replay_step(self, term: AbstractModalTerm, coeffs, t0, dt, q0, v0, load_fn, args, state, q1_implicit):
+        """The step again from its stored solution on the implicit modes: (q1, v1, f1, J), no Newton."""

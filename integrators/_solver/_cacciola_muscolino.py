@@ -21,10 +21,10 @@ import jax.numpy as jnp
 
 from .._linalg import materialize, solve_small
 from .._transition import forcing_columns, transition_matrix
-from ._base import AbstractModalSolver, StepStats, expand_modes, implicit_rows, with_implicit_rows
+from ._base import AbstractImplicitSolver, StepStats, expand_modes, implicit_rows, with_implicit_rows
 
 
-class CacciolaMuscolino(AbstractModalSolver):
+class CacciolaMuscolino(AbstractImplicitSolver):
     """Transition-matrix step (seed eqs. 25-37); Newton on the implicit part.
 
     The implicit unknown q1 solves R(q) = q - b - g1 f(t1, q) = 0.  Newton
