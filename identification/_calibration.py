@@ -73,7 +73,8 @@ def calibrate_article(problem, theta0=None, max_steps: int = 30, rtol: float = 1
         # more: two thirds of the calibration's time).  Without LLVM's expensive passes its compile takes half
         # as long (~20 s -> ~10 s) for +0.1 s per evaluation (a few dozen at most); same results here.
         fit = levenberg_marquardt(_residuals_with_prediction, theta0, problem, max_steps=max_steps, rtol=rtol,
-                                  xtol=rtol, gtol=atol, patience=1, update="nielsen", has_aux=True, loop="host",
+                                  xtol=rtol, gtol=atol, patience=1, update="nielsen", relative_damping=True,
+                                  has_aux=True, loop="host",
                                   compiler_options={"xla_llvm_disable_expensive_passes": True})
         theta, steps, ok = fit.theta, int(fit.steps), bool(fit.converged)
         message = "converged" if ok else f"maximum of {max_steps} Levenberg-Marquardt steps reached"

@@ -79,14 +79,14 @@ def _damped_step(r, J, lam, scaling: str):
     """The LM step (J^T J + lam D) delta = -J^T r, the gradient J^T r and the decrease the linear model predicts.
 
     D = diag(J^T J) (Marquardt's scaling; a tiny multiple of the mean diagonal
-    keeps it regular) or, for ``"identity"``, max(diag(J^T J)) * I."""
+    keeps it regular) or, for ``"identity"``, I."""
     g = J.T @ r
     H = J.T @ J
     p = H.shape[0]
     if scaling == "marquardt":
         d = jnp.diag(H) + 1e-12 * (jnp.trace(H) / p + 1e-300)
     else:
-        d = jnp.full(p, jnp.max(jnp.diag(H)) + 1e-300)
+        d = jnp.ones(p, H.dtype)
     step = -jnp.linalg.solve(H + lam * jnp.diag(d), g)
     predicted = -(2.0 * g @ step + step @ H @ step)
     return step, g, predicted
@@ -117,12 +117,14 @@ def _after_trial(theta, cost, cost_new, step, g, predicted, lam, nu, calm, *, rt
 
 def levenberg_marquardt(fn, theta0, args=None, *, max_steps=40, rtol: float = 1e-7, xtol: float = 0.0,
                         gtol: float = 0.0, patience: int = 2, damping0: float = 1e-3, update: str = "marquardt",
-                        scaling: str = "marquardt", max_damping: float = 1e10, has_aux: bool = False,
+                        scaling: str = "marquardt", relative_damping: bool = False, max_damping: float = 1e10,
+                        has_aux: bool = False,
                         loop: str = "while", compiler_options: dict | None = None) -> LeastSquaresResult:
     """Minimise sum(fn(theta, args)**2) from ``theta0`` (shape (p,)).
 
     Step: (J^T J + mu D) delta = -J^T r with D = diag(J^T J) (``scaling=
-    "marquardt"``) or max(diag(J^T J)) I (``"identity"``).  A step is accepted
+    "marquardt"``) or I (``"identity"``); mu starts at ``damping0``, times
+    max(diag(J^T J)) at the start with ``relative_damping``.  A step is accepted
     if the cost is finite and lower.  Damping update: ``"marquardt"`` divides mu
     by 3 on acceptance and multiplies it by 4 on rejection; ``"nielsen"`` uses
     the gain ratio rho = actual / predicted decrease: mu *= max(1/3, 1 - (2 rho
@@ -150,12 +152,18 @@ def levenberg_marquardt(fn, theta0, args=None, *, max_steps=40, rtol: float = 1e
     if loop not in _LOOPS:
         raise ValueError(f"loop must be one of {_LOOPS}, got {loop!r}")
     rules = dict(rtol=rtol, xtol=xtol, gtol=gtol, patience=patience, update=update, max_damping=max_damping)
+    damping = (damping0, relative_damping)
     if loop == "host":
-        return _host_loop(fn, theta0, args, max_steps, damping0, scaling, has_aux, compiler_options, rules)
-    return _while_loop(fn, theta0, args, max_steps, damping0, scaling, has_aux, rules)
+        return _host_loop(fn, theta0, args, max_steps, damping, scaling, has_aux, compiler_options, rules)
+    return _while_loop(fn, theta0, args, max_steps, damping, scaling, has_aux, rules)
 
 
-def _while_loop(fn, theta0, args, max_steps, damping0, scaling, has_aux, rules):
+def _initial_damping(damping, J0):
+    damping0, relative = damping
+    return damping0 * jnp.max(jnp.sum(J0**2, axis=0)) if relative else jnp.asarray(damping0, J0.dtype)
+
+
+def _while_loop(fn, theta0, args, max_steps, damping, scaling, has_aux, rules):
     # The Jacobian is taken at the current point inside the body and the trial costs one primal evaluation:
     # under vmap with long residuals (the diagnosis) carrying a trial Jacobian would double the loop's memory.
     theta0 = jnp.asarray(theta0)
@@ -177,9 +185,12 @@ def _while_loop(fn, theta0, args, max_steps, damping0, scaling, has_aux, rules):
         ok, lam, nu, calm = _after_trial(th, cost, cost_new, step, g, predicted, lam, nu, calm, **rules)
         return (jnp.where(ok, th + step, th), jnp.where(ok, cost_new, cost), lam, k + 1, calm, nu)
 
-    cost0 = _sum_squares(evaluate(theta0)[0])
-    state = (theta0, cost0, jnp.asarray(damping0, theta0.dtype), jnp.asarray(0), jnp.asarray(0),
-             jnp.asarray(2.0, theta0.dtype))
+    if damping[1]:
+        r0, J0, _ = residuals_and_jacobian(fn, theta0, args, has_aux)
+        cost0, lam0 = _sum_squares(r0), _initial_damping(damping, J0)
+    else:
+        cost0, lam0 = _sum_squares(evaluate(theta0)[0]), jnp.asarray(damping[0], theta0.dtype)
+    state = (theta0, cost0, lam0, jnp.asarray(0), jnp.asarray(0), jnp.asarray(2.0, theta0.dtype))
     th, cost, _, k, calm, _ = jax.lax.while_loop(cond, body, state)
     r, J, aux = residuals_and_jacobian(fn, th, args, has_aux)
     return LeastSquaresResult(th, cost, calm >= patience, k, cost0, r, J, aux)
@@ -191,13 +202,13 @@ def _compiled_evaluation(fn, has_aux, options):
                    compiler_options=dict(options) if options else None)
 
 
-def _host_loop(fn, theta0, args, max_steps, damping0, scaling, has_aux, compiler_options, rules):
+def _host_loop(fn, theta0, args, max_steps, damping, scaling, has_aux, compiler_options, rules):
     evaluate = _compiled_evaluation(fn, has_aux, tuple(sorted((compiler_options or {}).items())))
     patience = rules["patience"]
     theta = jnp.asarray(theta0, float)
     r, J, aux = evaluate(theta, args)
     cost = cost0 = _sum_squares(r)
-    lam, nu, calm, k = jnp.asarray(damping0, theta.dtype), jnp.asarray(2.0, theta.dtype), 0, 0
+    lam, nu, calm, k = _initial_damping(damping, J), jnp.asarray(2.0, theta.dtype), 0, 0
     while k < max_steps and calm < patience and bool(jnp.isfinite(cost)):
         step, g, predicted = _damped_step(r, J, lam, scaling)
         trial = theta + step

@@ -666,11 +666,13 @@ def _oe_lm_residual(theta, args: _OEArgs):
 
 
 def _levenberg_marquardt(theta0, args, xtol, gtol, max_steps):
-    """The package LM (host loop, Nielsen's damping, isotropic damping scaled to J^T J) on :func:`_oe_lm_residual`.
+    """The package LM on :func:`_oe_lm_residual`: host loop, Nielsen's update of an isotropic damping that
+    starts at 1e-3 max(diag(J^T J)).
 
     A start without converged equilibria is replaced by the linear ROM (zeros)."""
     run = functools.partial(levenberg_marquardt, _oe_lm_residual, args=args, max_steps=max_steps, rtol=1e-15,
-                            xtol=xtol, gtol=gtol, patience=1, update="nielsen", scaling="identity", loop="host")
+                            xtol=xtol, gtol=gtol, patience=1, update="nielsen", scaling="identity",
+                            relative_damping=True, loop="host")
     fit = run(jnp.asarray(theta0, float))
     if not bool(jnp.isfinite(fit.initial_cost)):
         fit = run(jnp.zeros(np.shape(theta0)))

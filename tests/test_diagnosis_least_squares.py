@@ -74,7 +74,7 @@ def decay_with_prediction(theta, args):
 def test_host_loop_takes_the_same_steps_as_the_while_loop(update, scaling):
     # the same rules in two drivers: same iterates, so the same end point, step count and cost
     start = jnp.array([3.0, 2.0, 1.0])
-    opts = dict(update=update, scaling=scaling, max_steps=80, xtol=1e-13)
+    opts = dict(update=update, scaling=scaling, relative_damping=scaling == "identity", max_steps=80, xtol=1e-13)
     traced = jax.jit(lambda th: levenberg_marquardt(decay_with_prediction, th, has_aux=True, **opts))(start)
     host = levenberg_marquardt(decay_with_prediction, start, has_aux=True, loop="host", **opts)
     assert bool(host.converged) and bool(traced.converged)
