@@ -56,8 +56,12 @@ from ._extra_forces import Law as Law
 from ._extra_forces import get_law as get_law
 from ._extra_forces import load_augmented as load_augmented
 from ._extra_forces import save_augmented as save_augmented
+from ._flight_compare import gust_validity as gust_validity
+from ._flight_compare import mission_validity as mission_validity
+from ._flight_compare import rigid_vs_flexible as rigid_vs_flexible
 from ._flight_plots import plot_flight_state as plot_flight_state
 from ._flight_plots import plot_gust_envelope as plot_gust_envelope
+from ._flight_plots import plot_rigid_vs_flexible as plot_rigid_vs_flexible
 from ._flight_plots import plot_wing_loads as plot_wing_loads
 from ._frf import KINDS as _FRF_KINDS
 from ._frf import FRFData as FRFData
@@ -131,6 +135,7 @@ __all__ = [
     "gust_peak_outputs",
     "gust_response",
     "gust_sweep",
+    "gust_validity",
     "GustCase",
     "GustSetup",
     "hold_errors",
@@ -144,6 +149,7 @@ __all__ = [
     "Mission",
     "mission_envelope",
     "MissionResult",
+    "mission_validity",
     "ModalROM",
     "model_from_dict",
     "model_to_dict",
@@ -157,12 +163,14 @@ __all__ = [
     "PHASES",
     "plot_flight_state",
     "plot_gust_envelope",
+    "plot_rigid_vs_flexible",
     "plot_wing_loads",
     "polynomial_potential",
     "read_cases",
     "read_recording",
     "Recording",
     "reference_gust_velocity_eas",
+    "rigid_vs_flexible",
     "Response",
     "ROMTerm",
     "save_augmented",

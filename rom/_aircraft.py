@@ -765,6 +765,8 @@ class MissionResult(eqx.Module):
     crashed: Any
     catapult_static_residual: Any = None  # residual of the static aeroelastic start on the rail (modal force)
     catapult_static_converged: Any = None
+    qw: Any = None  # (T, l) wing modal coordinates (zero columns for the rigid wing)
+    dof_force: Any = None  # (T, n_dof) loads at the ROM DOFs (N; aero + inertia relief)
 
 
 def fly_mission(sys: FlightSystem, mission: Mission | None = None, autopilot: Autopilot | None = None,
@@ -827,7 +829,8 @@ def _fly_impl(sys, mission, ap, dt, n_steps, jacobian_every=25):
                    wing_lift=ld.wing_lift, wing_drag=ld.wing_drag, wing_moment=ld.wing_moment, tip_z=tip,
                    tip_twist=twist, root_moment=sys.root_bending_moment(ld, new.qw, new.vw), elevator=elev,
                    thrust=thr, phase=st.phase, timer=st.timer, iterations=info.iterations,
-                   table_saturated=ld.table_saturated & ~frozen, converged=info.converged | frozen)
+                   table_saturated=ld.table_saturated & ~frozen, converged=info.converged | frozen,
+                   qw=new.qw, dof_force=ld.dof_force)
         return (new, st_new, crashed, lhs, info.iterations), rec
 
     lhs0 = jnp.zeros((2 * sys.n_modes,) * 2)

@@ -100,3 +100,43 @@ def plot_gust_envelope(sweep: dict):
     fig.suptitle(f"1-cosine gust envelope (CS-25.341 form), level flight -- {STANDIN}", fontsize=9)
     fig.tight_layout()
     return fig
+
+
+def plot_rigid_vs_flexible(comparison: dict):
+    """The papers' comparison (:func:`rom.rigid_vs_flexible`): trim angle of attack, half-wing lift at the
+    rigid wing's trim angle of attack, tip deflection and root bending moment at trim against airspeed for the
+    rigid, linear-flexible and nonlinear-flexible wing; with ``comparison["mission"]``, the altitude hold
+    error of each variant."""
+    import matplotlib.pyplot as plt
+
+    mission = comparison.get("mission")
+    n = 5 if mission else 4
+    fig, ax = plt.subplots(1, n, figsize=(3.3 * n, 3.6))
+    v = np.asarray(comparison["speeds_m_s"])
+    labels = {"rigid": "rigid wing", "linear": "linear-flexible", "nonlinear": "nonlinear-flexible"}
+    styles = {"rigid": ("k", "s", "-"), "linear": ("C0", "o", "--"), "nonlinear": ("C3", "^", "-")}
+    for key, label in labels.items():
+        c, m, ls = styles[key]
+        tr = comparison["trim"][key]
+        kw = dict(color=c, marker=m, ls=ls, label=label, ms=4)
+        ax[0].plot(v, tr["alpha_deg"], **kw)
+        ax[1].plot(v, comparison["fixed_alpha"][key]["wing_lift_n"], **kw)
+        ax[2].plot(v, tr["tip_deflection_mm"], **kw)
+        ax[3].plot(v, tr["root_moment_nm"], **kw)
+    for a, yl in zip(ax, ("trim angle of attack (deg)", "half-wing lift at the rigid\ntrim angle of attack (N)",
+                          "tip deflection at trim (mm)", "root bending moment at trim (N m)")):
+        a.set_xlabel("airspeed (m/s)")
+        a.set_ylabel(yl)
+        a.grid(alpha=0.3)
+    if mission:
+        keys = [k for k in labels if k in mission]
+        err = [mission[k]["altitude_hold_error_m"] or np.nan for k in keys]
+        ax[4].bar(range(len(keys)), err, color=[styles[k][0] for k in keys])
+        ax[4].set_xticks(range(len(keys)), [labels[k] for k in keys], rotation=20, fontsize=7)
+        ax[4].set_ylabel("mission altitude hold error (m)")
+        ax[4].grid(alpha=0.3, axis="y")
+    ax[0].legend(fontsize=7)
+    fig.suptitle(f"Rigid vs linear vs nonlinear flexible wing, level flight at {comparison['altitude_m']:.0f} m "
+                 f"-- {STANDIN}", fontsize=9)
+    fig.tight_layout()
+    return fig

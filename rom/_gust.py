@@ -157,7 +157,7 @@ def gust_response(wing: ModalROM | None, case: GustCase, setup: GustSetup | None
         ld = info.loads
         rec = dict(tip_z=sys.tip_deflection(new.qw), root_moment=sys.root_bending_moment(ld, new.qw, new.vw),
                    load_factor=ld.load_factor, wing_lift=ld.wing_lift, alpha=ld.alpha,
-                   iterations=info.iterations, converged=info.converged)
+                   iterations=info.iterations, converged=info.converged, q=new.qw, dof_force=ld.dof_force)
         return new, rec
 
     _, rec = jax.lax.scan(step, state, jnp.arange(n_steps))
@@ -176,7 +176,9 @@ def gust_peak_outputs(wing: ModalROM | None, case: GustCase, setup: GustSetup | 
     Keys: ``max_tip_deflection_m`` (peak upward tip displacement), ``tip_increment_m``
     (peak minus trim), ``max_root_moment_nm``, ``root_moment_increment_nm``,
     ``max_load_factor``, ``min_load_factor``, ``max_coupling_iterations``,
-    ``converged`` (every step and the trim), ``gust_velocity_m_s`` (U_ds * amplitude, TAS).
+    ``converged`` (every step and the trim), ``gust_velocity_m_s`` (U_ds * amplitude, TAS); for
+    :func:`rom.gust_validity`: ``q_max``/``q_min`` (l,) modal extremes, ``dof_force_max``/``dof_force_min``
+    (n_dof,) load extremes at the ROM DOFs and ``dof_force_at_peak`` (the loads at the peak load factor).
     """
     r = gust_response(wing, case, setup, rigid=rigid, differentiable=differentiable)
     tip = jnp.max(r["tip_z"])
@@ -191,6 +193,12 @@ def gust_peak_outputs(wing: ModalROM | None, case: GustCase, setup: GustSetup | 
         "max_coupling_iterations": jnp.max(r["iterations"]),
         "converged": jnp.all(r["converged"]) & r["trim_converged"],
         "gust_velocity_m_s": r["gust_velocity_m_s"],
+        # for the validity verdict (rom.gust_validity): modal and DOF-load extremes, the load at peak n_z
+        "q_max": jnp.max(r["q"], axis=0),
+        "q_min": jnp.min(r["q"], axis=0),
+        "dof_force_max": jnp.max(r["dof_force"], axis=0),
+        "dof_force_min": jnp.min(r["dof_force"], axis=0),
+        "dof_force_at_peak": r["dof_force"][jnp.argmax(r["load_factor"])],
     }
 
 

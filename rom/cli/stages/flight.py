@@ -80,8 +80,11 @@ def run(ctx) -> dict:
         f"beyond it, where the stand-in coefficients are {policy} (rom.flight_system(table_q_policy=...)). "
         f"Static aeroelastic start on the catapult converged: {start['converged']} (residual {start['residual']:.2e}).\n"
     )
+    wing_used = _wing_used(ctx, run_)
+    validity = _mission_validity(ctx, wing_used, results.get("nonlinear wing ROM"))
+    comparison = _rigid_vs_flexible(ctx, wing_used, results, mission)
     stability = _stability(ctx)
-    return {"composite_wing": dict(stability, mission={
+    return {"composite_wing": dict(stability, rigid_vs_flexible=comparison, mission={
         "altitude_hold_error_m": nl["altitude_hold_error_m"],
         "speed_hold_error_m_s": nl["speed_hold_error_m_s"],
         "max_lift_n": nl["max_lift_n"],
@@ -97,7 +100,107 @@ def run(ctx) -> dict:
                                                     "max_airspeed_m_s", "max_dynamic_pressure_psf", "table_q_range_psf",
                                                     "table_q_policy", "time_beyond_table_q_s")},
         "catapult_static_converged": nl["catapult_static_aeroelastic"]["converged"],
+        # issue 21 point 2: the nonlinear-wing mission against the wing ROM's identified range
+        "validity": validity,
     })}
+
+
+def _wing_used(ctx, run_):
+    """The wing ROM the reported mission flew (the identified one, or the stand-in after a fallback)."""
+    import rom
+
+    from ._wing import IDENTIFIED, identified_wing
+
+    wing = identified_wing(ctx)[0] if run_.source == IDENTIFIED else None
+    return rom.aero.standin_wing_rom() if wing is None else wing
+
+
+def _ratio(x, spec=".2f"):
+    return "n/a" if x is None else ("inf" if x == "inf" else format(x, spec))
+
+
+def validity_sentence(what: str, v: dict) -> str:
+    """One report sentence on a validity verdict (rom.mission_validity / rom.gust_validity)."""
+    if v.get("verdict") in (None, "unknown"):
+        return f"Validity of the {what}: not judged ({'; '.join(v.get('messages') or ['no verdict'])})."
+    eq = v.get("equilibrium") or {}
+    text = (f"Validity of the {what} (rom.validity_verdict against the wing ROM's identified range, "
+            f"{v.get('source') or 'static test'}): **{v['verdict']}**. Largest modal amplitude "
+            f"{_ratio(v['max_modal_amplitude_ratio'])}x the identified one, tip deflection "
+            f"{v['max_tip_deflection_mm']:.1f} mm = {_ratio(v['tip_deflection_ratio'])}x the tested "
+            f"{_ratio(v['tested_tip_deflection_mm'], '.1f')} mm, area load at the peak {_ratio(v['peak_area_load_n'], '.0f')} N"
+            f" = {_ratio(v['area_load_ratio'])}x the tested {_ratio(v['tested_area_load_n'], '.0f')} N, load factor up to "
+            f"{v['max_load_factor']:.2f}; static equilibria along the path to the peak load: "
+            f"{'all found' if eq.get('exists') else 'NOT all found'}"
+            + (f", inside the admissible (positive-definite tangent) range: {v['inside_admissible_range']}"
+               if v.get("inside_admissible_range") is not None else "") + ".")
+    if v["verdict"] != "inside":
+        text += (f" The {what} **extrapolates** the identified ROM beyond its static test"
+                 + (" and leaves its admissible range" if v["verdict"] == "invalid" else "") + ".")
+    return text
+
+
+def _mission_validity(ctx, wing, res) -> dict:
+    import rom
+
+    if res is None:
+        return {"verdict": "unknown", "messages": ["the nonlinear wing ROM was not flown"]}
+    try:
+        v = rom.mission_validity(wing, res)
+    except Exception as exc:  # noqa: BLE001 - reported in the summary and the report
+        v = {"verdict": "unknown", "messages": [f"failed: {type(exc).__name__}: {exc}"]}
+    ctx.report.append(validity_sentence("mission", v) + "\n")
+    return v
+
+
+def _rigid_vs_flexible(ctx, wing, results, mission) -> dict:
+    """composite_wing.rigid_vs_flexible (rom.rigid_vs_flexible), its report table and figure."""
+    import matplotlib.pyplot as plt
+
+    import rom
+    from rom._files import save_figure
+    from rom.cli.flight import VARIANTS
+
+    by_key = {k: results[label] for k, label in VARIANTS.items() if label in results}
+    try:
+        c = rom.rigid_vs_flexible(wing, speeds=(50.0, 70.0, 100.0), altitude_m=1000.0, missions=by_key,
+                                  mission=mission)
+    except Exception as exc:  # noqa: BLE001 - reported, the mission's keys are still written
+        msg = f"failed: {type(exc).__name__}: {exc}"
+        ctx.report.append(f"\n### Rigid vs flexible wing\n\n**{msg}**\n")
+        return {"status": msg}
+    fig = rom.plot_rigid_vs_flexible(c)
+    save_figure(fig, ctx.out / "flight" / "rigid_vs_flexible.png", overwrite=True)
+    plt.close(fig)
+    names = {"rigid": "rigid", "linear": "linear-flexible", "nonlinear": "nonlinear-flexible"}
+    rows = []
+    for i, v in enumerate(c["speeds_m_s"]):
+        for k, name in names.items():
+            t, fa = c["trim"][k], c["fixed_alpha"][k]
+            rows.append(f"| {v:.0f} | {name} | {t['alpha_deg'][i]:.2f} | {t['wing_lift_n'][i]:.0f} | "
+                        f"{fa['wing_lift_n'][i]:.0f} ({100 * (fa['lift_ratio_to_rigid'][i] - 1):+.1f} %) | "
+                        f"{t['tip_deflection_mm'][i]:.1f} | {t['root_moment_nm'][i]:.0f} |")
+    mrows = []
+    for k, name in names.items():
+        m = (c["mission"] or {}).get(k)
+        if m:
+            mrows.append(f"| {name} | {_ratio(m['altitude_hold_error_m'])} | {_ratio(m['speed_hold_error_m_s'])} | "
+                         f"{m['max_lift_n']:.0f} | {m['max_tip_deflection_mm']:.1f} | {m['max_root_moment_nm']:.0f} | "
+                         f"{m['landed']} |")
+    ctx.report.append(
+        "\n### Rigid vs linear-flexible vs nonlinear-flexible wing (the papers' comparison; issue 21 point 4)\n\n"
+        f"Level flight (1 g trim, {c['altitude_m']:.0f} m; rom.rigid_vs_flexible): trim angle of attack, half-wing "
+        "lift, tip deflection and wing-root bending moment of each variant, and the half-wing lift of each wing at "
+        "the rigid wing's trim state (static aeroelastic equilibrium at the same angle of attack). The linear-"
+        "flexible wing is the same ROM with its polynomial terms set to zero. Figure: flight/rigid_vs_flexible.png. "
+        "All converged: " + str(c["all_converged"]) + ".\n\n"
+        "| V (m/s) | wing | trim alpha (deg) | trim lift (N) | lift at the rigid trim alpha (N) | tip (mm) | "
+        "root moment (N m) |\n|---|---|---|---|---|---|---|\n" + "\n".join(rows) + "\n\n"
+        + ("Mission (altitude tracking):\n\n| wing | altitude hold error (m) | speed hold error (m/s) | max lift (N) "
+           "| max tip (mm) | max root moment (N m) | landed |\n|---|---|---|---|---|---|---|\n"
+           + "\n".join(mrows) + "\n" if mrows else "")
+    )
+    return c
 
 
 def _stability(ctx) -> dict:

@@ -50,6 +50,7 @@ def run(ctx) -> dict:
         f"Critical case: H = {c['gradient_length_m']:.1f} m, {c['amplitude']:g} x U_ds "
         f"({c['gust_velocity_m_s']:.1f} m/s TAS) at {c['speed_m_s']:.0f} m/s. Figure: gust/gust_envelope.png.\n"
     )
+    validity = _gust_validity(ctx, run_, res)
     return {"composite_wing": {"gust": {
         "cases": summary["cases"],
         "max_root_moment_nm": summary["max_root_moment_nm"],
@@ -59,4 +60,19 @@ def run(ctx) -> dict:
         "wing": source,
         "source": run_.source,
         "fallback": run_.fell_back,
+        # issue 21 point 2: the sweep against the wing ROM's identified range
+        "validity": validity,
     }}}
+
+
+def _gust_validity(ctx, run_, res) -> dict:
+    import rom
+
+    from .flight import _wing_used, validity_sentence
+
+    try:
+        v = rom.gust_validity(_wing_used(ctx, run_), res)
+    except Exception as exc:  # noqa: BLE001 - reported in the summary and the report
+        v = {"verdict": "unknown", "messages": [f"failed: {type(exc).__name__}: {exc}"]}
+    ctx.report.append(validity_sentence("gust sweep", v) + "\n")
+    return v
