@@ -23,6 +23,7 @@ from ._aircraft import Autopilot as Autopilot
 from ._aircraft import FlightSystem as FlightSystem
 from ._aircraft import Mission as Mission
 from ._aircraft import MissionResult as MissionResult
+from ._aircraft import TableRangeError as TableRangeError
 from ._aircraft import TrimResult as TrimResult
 from ._aircraft import flight_system as flight_system
 from ._aircraft import fly_mission as fly_mission
@@ -149,6 +150,7 @@ __all__ = [
     "Mission",
     "mission_envelope",
     "MissionResult",
+    "TableRangeError",
     "mission_validity",
     "ModalROM",
     "model_from_dict",

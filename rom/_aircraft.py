@@ -778,7 +778,41 @@ def fly_mission(sys: FlightSystem, mission: Mission | None = None, autopilot: Au
         raise ValueError(f"dt must be > 0 s, got {dt}")
     duration = mission.duration_estimate() if duration is None else duration
     n_steps = int(np.ceil(duration / dt))
-    return _fly(sys, mission, autopilot, jnp.asarray(dt), n_steps)
+    edge = sys.tables.table.edge
+    if edge[0] != "error":
+        return _fly(sys, mission, autopilot, jnp.asarray(dt), n_steps)
+    # table_q_policy "error": an eqx.error_if inside the compiled scan could only say "outside the range"; fly
+    # with the q axis clamped instead and refuse the result, naming where the mission left the range
+    flown = eqx.tree_at(lambda s: s.tables, sys, sys.tables.with_edge(("clamp",) + tuple(edge[1:])))
+    res = _fly(flown, mission, autopilot, jnp.asarray(dt), n_steps)
+    _refuse_beyond_table_q(res, sys.tables)
+    return res
+
+
+class TableRangeError(RuntimeError):
+    """The mission left the aero tables' dynamic-pressure range under the ``"error"`` policy."""
+
+
+def _refuse_beyond_table_q(res: MissionResult, tables: AeroTables) -> None:
+    """Raise :class:`TableRangeError` at the first step (up to touchdown) whose dynamic pressure leaves the table."""
+    from .aero import PSF_PA
+
+    t = np.asarray(res.t)
+    alive = t <= (float(np.asarray(res.touchdown)[0]) if bool(np.asarray(res.landed)) else t[-1])
+    v = np.asarray(res.airspeed)
+    h = np.asarray(res.rb)[:, 1]
+    q_psf = 0.5 * np.asarray(isa_density(h)) * v**2 / PSF_PA
+    lo, hi = tables.table.ranges[0]
+    bad = np.flatnonzero(alive & ((q_psf < lo) | (q_psf > hi) | ~np.isfinite(q_psf)))
+    if bad.size == 0:
+        return
+    k = int(bad[0])
+    ph = int(np.asarray(res.phase)[k])
+    raise TableRangeError(
+        f"the mission left the aero tables' dynamic-pressure range {lo:g}..{hi:g} psf (table_q_policy 'error') "
+        f"at t = {t[k]:.2f} s in leg {ph + 1} of 9 ({PHASES[ph]}): q = {q_psf[k]:.1f} psf at {v[k]:.1f} m/s, "
+        f"{h[k]:.0f} m; {int(bad.size)} steps beyond it in all, peak {np.nanmax(q_psf[alive]):.1f} psf. Use "
+        "table_q_policy 'clamp' or 'extrapolate' to fly on (the envelope then reports the steps beyond the range)")
 
 
 def _fly_impl(sys, mission, ap, dt, n_steps, jacobian_every=25):

@@ -49,6 +49,7 @@ def _trims(sys, speeds, altitude):
                 "wing_lift_n": tr.loads.wing_lift, "tip_deflection_mm": 1e3 * sys.tip_deflection(tr.qw),
                 "root_moment_nm": sys.root_bending_moment(tr.loads, tr.qw, zero),
                 "residual_accel_g": tr.residual_accel_g, "converged": tr.converged,
+                "load_factor": tr.loads.load_factor, "dof_force_n": tr.loads.dof_force,
                 "rb": tr.rb, "elevator": tr.elevator, "thrust": tr.thrust, "qw": tr.qw,
                 "modal_load": tr.loads.modal_load}
 
@@ -103,7 +104,7 @@ def rigid_vs_flexible(wing: ModalROM | None = None, speeds=(50.0, 70.0, 100.0), 
     v = jnp.asarray(speeds_a)
     raw = {k: jax.tree.map(np.asarray, _trims(s, v, jnp.asarray(float(altitude_m)))) for k, s in systems.items()}
     shown = ("alpha_deg", "elevator_deg", "thrust_n", "wing_lift_n", "tip_deflection_mm", "root_moment_nm",
-             "residual_accel_g")
+             "residual_accel_g", "load_factor", "dof_force_n")
     out_trim = {k: {q: r[q].tolist() for q in shown} | {"converged": r["converged"].tolist()} for k, r in raw.items()}
     rg = raw["rigid"]
     fixed = {"rigid": {"wing_lift_n": rg["wing_lift_n"].tolist(), "lift_ratio_to_rigid": [1.0] * speeds_a.size,

@@ -1,5 +1,6 @@
 """Issue 21 point 3: the mission's envelope flags and the checked static aeroelastic start on the catapult."""
 
+import equinox as eqx
 import jax.numpy as jnp
 import numpy as np
 import pytest
@@ -35,6 +36,21 @@ def test_mission_envelope_flags_legs_above_the_published_speed_and_the_table_ran
     assert env["time_above_published_max_speed_s"] == pytest.approx(4.0)
     with pytest.raises(ValueError, match="table_q_policy"):
         rom.flight_system(table_q_policy="silent")
+
+
+def test_table_q_policy_error_names_the_leg_time_and_range():
+    """fly_mission under table_q_policy 'error' refuses a mission beyond the q range with a named error (the CLI:
+    exit 1, one line), not an opaque runtime error from inside the compiled scan."""
+    from rom._aircraft import _refuse_beyond_table_q
+
+    t = np.arange(0.0, 10.0, 0.5)
+    res = _fake_result(t, np.where(t < 5.0, 100.0, 150.0), 500.0)
+    res = eqx.tree_at(lambda r: r.phase, res, np.where(t < 5.0, 2, 4))
+    tables = rom.aero.naca4415_standin_tables(edge=("error", "clamp"))
+    with pytest.raises(rom.TableRangeError, match=r"0\.\.200 psf .* t = 5\.00 s in leg 5 of 9 \(hold 500 m at 150 m/s\)"):
+        _refuse_beyond_table_q(res, tables)
+    _refuse_beyond_table_q(_fake_result(t, np.full(t.size, 100.0), 500.0), tables)  # inside: no error
+    assert issubclass(rom.TableRangeError, RuntimeError)  # the CLI's contract: a run failure, exit 1
 
 
 @pytest.mark.slow  # ~30 s: compiles the Newton loop on the flight loads (the quick mission test checks the flag)
