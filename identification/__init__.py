@@ -32,6 +32,10 @@ from ._diagnosis_views import restoring_force as restoring_force
 from ._frf_estimation import FRFEstimate as FRFEstimate
 from ._frf_estimation import estimate_frf as estimate_frf
 from ._frf_estimation import merge_frf as merge_frf
+from ._gear_studies import TABLE2_READINGS as TABLE2_READINGS
+from ._gear_studies import gear_recovery_check as gear_recovery_check
+from ._gear_studies import identify_gear_table2 as identify_gear_table2
+from ._gear_studies import landing_gear_table_test as landing_gear_table_test
 from ._lsfd import LSFDResult as LSFDResult
 from ._lsfd import lsfd as lsfd
 from ._modal_identification import ModalResult as ModalResult
@@ -67,18 +71,30 @@ from ._static_structure import fit_static_monotone_cascade as fit_static_monoton
 from ._static_test import StaticTest as StaticTest
 from ._static_test import read_static_test as read_static_test
 from ._static_test import write_static_test as write_static_test
+from ._studies import article_static_test as article_static_test
+from ._studies import best_linear_rms as best_linear_rms
+from ._studies import fit_published as fit_published
+from ._studies import recovery_fit as recovery_fit
+from ._studies import unique_equilibrium_check as unique_equilibrium_check
 from ._uff import read_recording_any as read_recording_any
 from ._uff import read_uff_frf as read_uff_frf
 from ._uff import read_uff_recording as read_uff_recording
 from ._uff import write_uff_frf as write_uff_frf
 from ._uff import write_uff_modes as write_uff_modes
 from ._uff import write_uff_recording as write_uff_recording
+from ._wing_studies import identify_wing as identify_wing
+from ._wing_studies import wing_flight_linear as wing_flight_linear
+from ._wing_studies import wing_recovery_check as wing_recovery_check
+from ._wing_studies import wing_recovery_patterns as wing_recovery_patterns
+from ._wing_studies import wing_table_test as wing_table_test
 
 # The public names (what the API reference documents).
 __all__ = [
     "admissibility_checks",
     "AdmissibleFit",
+    "article_static_test",
     "AugmentedResponse",
+    "best_linear_rms",
     "calibrate_article",
     "CalibrationResult",
     "CandidateFit",
@@ -91,6 +107,7 @@ __all__ = [
     "DominantModeStructure",
     "drop_posterior_intervals",
     "estimate_frf",
+    "fit_published",
     "fit_static",
     "fit_static_admissible",
     "fit_static_direct",
@@ -102,8 +119,12 @@ __all__ = [
     "frf_error",
     "FRFEstimate",
     "GaussianPrior",
+    "gear_recovery_check",
     "identify_baseline",
+    "identify_gear_table2",
     "identify_modal",
+    "identify_wing",
+    "landing_gear_table_test",
     "lsfd",
     "LSFDResult",
     "mac",
@@ -122,6 +143,7 @@ __all__ = [
     "read_uff_frf",
     "read_uff_recording",
     "real_modes",
+    "recovery_fit",
     "restoring_force",
     "sample_posterior",
     "select_poles",
@@ -135,7 +157,13 @@ __all__ = [
     "StaticTest",
     "StructuredFit",
     "synthesize_frf",
+    "TABLE2_READINGS",
     "Thresholds",
+    "unique_equilibrium_check",
+    "wing_flight_linear",
+    "wing_recovery_check",
+    "wing_recovery_patterns",
+    "wing_table_test",
     "write_static_test",
     "write_uff_frf",
     "write_uff_modes",

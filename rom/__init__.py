@@ -91,6 +91,14 @@ from ._simulate import Response as Response
 from ._simulate import ROMTerm as ROMTerm
 from ._simulate import simulate as simulate
 from ._simulate import simulate_many as simulate_many
+
+# Documented stand-in linear ROMs of the seed structures (synthetic; the papers publish no mode shapes).
+from ._standins import FLIGHT_DOFS as FLIGHT_DOFS
+from ._standins import GEAR_DOFS as GEAR_DOFS
+from ._standins import gear_vertical_basis as gear_vertical_basis
+from ._standins import landing_gear_stand_in as landing_gear_stand_in
+from ._standins import wing_load_distribution as wing_load_distribution
+from ._standins import wing_stand_in as wing_stand_in
 from ._tire import Tire as Tire
 from ._validity import check_validity as check_validity
 from ._validity import drop_validity as drop_validity
@@ -120,12 +128,15 @@ __all__ = [
     "DropSettings",
     "equilibrium_along_path",
     "ExtraForce",
+    "FLIGHT_DOFS",
     "flight_profile_alleviation",
     "flight_system",
     "FlightSystem",
     "fly_mission",
     "FRF_KINDS",
     "FRFData",
+    "GEAR_DOFS",
+    "gear_vertical_basis",
     "get_law",
     "gust_cases",
     "gust_peak_outputs",
@@ -136,6 +147,7 @@ __all__ = [
     "hold_errors",
     "is_conservative",
     "isa_density",
+    "landing_gear_stand_in",
     "Law",
     "LAWS",
     "load_augmented",
@@ -180,5 +192,7 @@ __all__ = [
     "trim",
     "TrimResult",
     "validity_verdict",
+    "wing_load_distribution",
+    "wing_stand_in",
     "write_recording",
 ]

@@ -8,22 +8,21 @@ import pytest
 
 import identification
 import rom
+from identification._wing_studies import MONOTONE_FACTOR
 from rom.cli.reproduce import Context
 from rom.cli.stages import _wing
-from rom.cli.stages import static_identification as stage
 
 
 @pytest.fixture(scope="module")
 def identified():
     """Modes 1-4 of the virtual wing article at tip:z + the six areas, Table 3 fitted with the structural prior
     and the tip deflection kept monotone (what the static-identification stage delivers)."""
-    ctx = Context(out=Path("."), quick=True)
-    lin, note = stage.wing_flight_linear(ctx)
-    assert "article" in note and lin.dofs == stage.FLIGHT_DOFS and lin.n_modes == 4
-    test = stage.wing_table_test()
+    lin, note = identification.wing_flight_linear()
+    assert "article" in note and lin.dofs == rom.FLIGHT_DOFS and lin.n_modes == 4
+    test = identification.wing_table_test()
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
-        fit = identification.fit_static_monotone_cascade(lin, test, monotone_factor=stage.MONOTONE_FACTOR)
+        fit = identification.fit_static_monotone_cascade(lin, test, monotone_factor=MONOTONE_FACTOR)
     return lin, test, fit
 
 
@@ -49,7 +48,7 @@ def test_structured_fit_meets_table_3_and_is_stable(identified):
     assert np.count_nonzero(a) == 2 and np.count_nonzero(b) == 2
     assert np.count_nonzero(a[1:3]) == 0 and np.count_nonzero(b[1:3]) == 0
     # one converged equilibrium branch from zero to 3x the largest test load, the tip rising all the way
-    ok, grows_to, _ = stage.unique_equilibrium_check(fit.model, test, factor=3.0, n=121)
+    ok, grows_to, _ = identification.unique_equilibrium_check(fit.model, test, factor=3.0, n=121)
     assert ok and grows_to == 3.0
     # beyond the test the tip lies between the linear ROM's and the test-range hardening's: at the
     # mission's peak lift (~1.48x the largest test load) and at 3x
@@ -143,5 +142,5 @@ def test_unstructured_fit_of_table_3_fails_beyond_the_test(identified):
         warnings.simplefilter("ignore")
         loose = identification.fit_static_output_error(lin, test, regularisation=1e-6, max_steps=60)
     assert loose.rms < fit.rms
-    ok, grows_to, _ = stage.unique_equilibrium_check(loose.model, test, factor=3.0, n=121)
+    ok, grows_to, _ = identification.unique_equilibrium_check(loose.model, test, factor=3.0, n=121)
     assert not ok or grows_to < 2.0

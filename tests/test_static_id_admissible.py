@@ -8,7 +8,6 @@ import pytest
 
 import identification
 import rom
-from rom.cli.stages import static_identification as stage
 
 LOAD_RANGE_N = 3000.0  # both directions: three times Table 2's largest load
 
@@ -36,7 +35,7 @@ def _load_grid(test, n=61):
 
 @pytest.mark.parametrize("reading", ["compression", "extension"])
 def test_admissible_fit_of_table2_has_one_equilibrium_per_load_and_the_free_fit_does_not(reading):
-    test = stage.landing_gear_table_test(reading)
+    test = identification.landing_gear_table_test(reading)
     free = _fit(test, constrained=False)
     fit = _fit(test)
     loads = _load_grid(test)

@@ -4,13 +4,12 @@
 import identification
 import rom
 from rom.cli import main
-from rom.cli.stages import static_identification as stage
 
 
 def test_cli_static(tmp_path, capsys):
     lin = tmp_path / "linear.json"
-    rom.save_model(lin, stage.landing_gear_stand_in(1))
-    csv = identification.write_static_test(tmp_path / "table2.csv", stage.landing_gear_table_test())
+    rom.save_model(lin, rom.landing_gear_stand_in(1))
+    csv = identification.write_static_test(tmp_path / "table2.csv", identification.landing_gear_table_test())
     out = tmp_path / "nonlinear.json"
     argv = ["static", "--model", str(lin), "--static", str(csv), "--out", str(out), "--method", "output-error"]
     assert main(argv) == 0

@@ -123,8 +123,9 @@ def test_gear_article_static_test_is_reproduced_within_one_percent():
     """Issue 5 recovery on the virtual gear article (full-order FE, synthetic stand-in): loads along
     wheel:z, wheel:y and combined (so the cross terms are determined), output error started from the
     direct estimate.  Measured 2026-12-14: 0.18 % (linear ROM: 3.2 %)."""
+    from identification import article_static_test
+    from rom import GEAR_DOFS
     from rom.articles import landing_gear_article
-    from rom.cli.stages.static_identification import GEAR_DOFS, article_static_test
 
     art = landing_gear_article()
     test = article_static_test(art, GEAR_DOFS, {"wheel:z": 1000.0, "wheel:y": 300.0})
@@ -148,8 +149,9 @@ def test_wing_article_static_test_is_reproduced_within_one_percent():
     synthetic stand-in): ramps of the Table 3 distribution to +-1080 N and of 900 N on area6 and on area4
     alone, tip:z and area1..6:z measured, flap bending modes 1-3 (article modes 1, 4, 7), general form,
     output error from the direct estimate.  Measured 2026-12-14: 0.39 % (linear ROM RMS 32 mm)."""
+    from identification import wing_recovery_check
+    from identification._wing_studies import WING_RECOVERY_DOFS
     from rom.articles import wing_article
-    from rom.cli.stages.static_identification import WING_RECOVERY_DOFS, wing_recovery_check
 
     art = wing_article()
     fit, rel, _ = wing_recovery_check(art, compare_flight_basis=False)
@@ -169,8 +171,8 @@ def test_wing_article_static_test_is_reproduced_within_one_percent():
 def test_wing_flight_basis_cannot_hold_the_static_deflection():
     """Root cause of the 1.8 % of the four-mode check: modes 1-4 contain only two flap bending modes; the
     article's static deflection needs the third (modal truncation), whatever the fit does."""
+    from identification import wing_recovery_check
     from rom.articles import wing_article
-    from rom.cli.stages.static_identification import wing_recovery_check
 
     fit, rel, flight = wing_recovery_check(wing_article())
     assert flight["modes"] == [1, 4]

@@ -6,18 +6,18 @@ import numpy as np
 import pytest
 
 import identification
-from rom.cli.stages import static_identification as stage
+import rom
 
 
 def test_gear_single_mode_cubic_matches_the_issue_figure():
     # one mode carrying the table's small-load compliance: the issue quotes ~0.33 mm (linear line 0.43 mm)
-    model = stage.landing_gear_stand_in(1).linear()
-    test = stage.landing_gear_table_test()
+    model = rom.landing_gear_stand_in(1).linear()
+    test = identification.landing_gear_table_test()
     fit = identification.fit_static_output_error(model, test)
     assert fit.solver["result"] == "successful"
     assert fit.identifiability["rank"] == fit.identifiability["n_params"] == 2
     assert fit.rms <= 0.335e-3
-    np.testing.assert_allclose(stage._best_linear_rms(test), 0.43e-3, rtol=0.01)
+    np.testing.assert_allclose(identification.best_linear_rms(test), 0.43e-3, rtol=0.01)
     # output error is never worse than the papers' direct form on the displacement misfit
     assert fit.rms <= identification.fit_static_direct(model, test).rms + 1e-9
     # the table's range is recorded: downward load and deflection
@@ -28,8 +28,8 @@ def test_gear_single_mode_cubic_matches_the_issue_figure():
 @pytest.mark.slow
 @pytest.mark.parametrize("name, target", [("landing_gear", 0.33e-3), ("composite_wing", 0.26e-3)])
 def test_published_tables_four_modes(name, target):
-    model = stage.landing_gear_stand_in(4) if name == "landing_gear" else stage.wing_stand_in(4)
-    test = stage.landing_gear_table_test() if name == "landing_gear" else stage.wing_table_test()
+    model = rom.landing_gear_stand_in(4) if name == "landing_gear" else rom.wing_stand_in(4)
+    test = identification.landing_gear_table_test() if name == "landing_gear" else identification.wing_table_test()
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
         fit = identification.fit_static_output_error(model, test, regularisation=1e-6)  # papers' general form

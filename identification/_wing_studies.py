@@ -1,0 +1,119 @@
+"""Composite-wing static identification studies: seed 001 Table 3 as a static test, the delivered wing ROM
+(structured, monotone cascade), the linear wing ROM the flight flies, and the recovery check on the
+virtual wing article's static test."""
+
+from __future__ import annotations
+
+import warnings
+
+import numpy as np
+
+import rom
+from rom._standins import FLIGHT_DOFS, STAND_IN, WING_AREAS, WING_MODES, first_modes, wing_load_distribution
+
+from ._static_structure import fit_static_monotone_cascade
+from ._static_test import StaticTest
+from ._studies import article_static_test, fit_published, recovery_fit
+
+MONOTONE_FACTOR = 3.3
+"""The wing's tip deflection must grow with the load up to this multiple of Table 3's largest."""
+WING_RECOVERY_DOFS = ("tip:z",) + WING_AREAS
+"""What the wing article's virtual static test measures."""
+WING_RECOVERY_MODES = 8
+"""The article's first 8 modes (to ~404 Hz): flap bending 1-3 are modes 1, 4, 7."""
+
+
+def wing_table_test() -> StaticTest:
+    """Seed 001 Table 3: total load over the six areas (stand-in shares, :func:`rom.wing_load_distribution`),
+    +z tip displacement."""
+    d = rom.seed_data("composite_wing")["static_test"]
+    f = np.asarray(d["load_n"], float)
+    x = np.asarray(d["displacement_mm"], float) * 1e-3
+    return StaticTest.from_distribution(
+        f, wing_load_distribution(), {"tip:z": x},
+        label="seed 001 Table 3 (published static test; six-area load shares are a stand-in)")
+
+
+def wing_flight_linear(identified: rom.ModalROM | None = None, article=None):
+    """(linear wing ROM at :data:`rom.FLIGHT_DOFS` with modes 1-4, note).
+
+    From ``identified`` (the modal-identification stage's linear ROM) when it has at least four modes at
+    those DOFs, else the virtual article's exact modes (``article``, default ``rom.articles.wing_article()``),
+    else the stand-in (:func:`rom.wing_stand_in`).  An article that cannot be used is reported with a
+    ``UserWarning`` and the stand-in used."""
+    ident = identified
+    if ident is not None and ident.n_modes >= WING_MODES and all(d in ident.dofs for d in FLIGHT_DOFS):
+        note = "modes 1-4 identified by the modal-identification stage (virtual modal test of the stand-in article)"
+        return first_modes(ident, FLIGHT_DOFS, WING_MODES, dict(ident.meta, source=note)), note
+    art = article
+    if art is None:
+        try:
+            import rom.articles as articles
+
+            art = articles.wing_article()
+        except Exception:  # noqa: BLE001 - articles are optional here; fall back to the stand-in
+            art = None
+    if art is not None:
+        try:
+            note = "exact modes 1-4 of the virtual wing article (stand-in)"
+            return first_modes(art.modal_rom(WING_MODES, list(FLIGHT_DOFS)), FLIGHT_DOFS, WING_MODES,
+                               {"source": note}), note
+        except Exception as exc:  # noqa: BLE001 - the stand-in below is the documented fallback
+            warnings.warn(f"wing article unusable ({exc}); using the stand-in ROM", stacklevel=2)
+    note = "stand-in ROM (Table 2 frequencies, beam shapes, Table 3 compliance)"
+    return first_modes(rom.wing_stand_in(WING_MODES), FLIGHT_DOFS, WING_MODES,
+                       {"source": f"{STAND_IN}: {note}"}), note
+
+
+def identify_wing(model, test, quick=False):
+    """The delivered wing ROM: output-error fit of Table 3 with the dominant-mode structural prior, the tip
+    deflection kept monotone in the load up to MONOTONE_FACTOR x the largest test load
+    (:func:`identification.fit_static_monotone_cascade`).
+
+    Returns (StructuredFit, comparison fits, warnings).  The comparison fits (full run only) are the
+    unstructured papers' general form with a weak prior on all 120 coefficients (fits Table 3 more
+    closely but is not stable outside it: see the report), the papers' direct form and mode 1 alone.
+    """
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        # monotone to 3.3x the largest test load (penalty), so the 3x check below has a margin
+        structured = fit_static_monotone_cascade(model, test, monotone_factor=MONOTONE_FACTOR)
+    # (the potential form is left out: on this test its Levenberg-Marquardt stalls near the linear ROM)
+    fits, more = ({}, []) if quick else fit_published(model, test, quick=False, kinds=("direct", "mode1"))
+    return structured, fits, [str(w.message) for w in caught] + more
+
+
+def wing_recovery_patterns() -> list:
+    """The wing article's virtual static test (STAND-IN): three load distributions, each ramped both ways.
+
+    The Table 3 distribution (stand-in area shares) to Table 3's largest total load (1080 N), and 900 N
+    alone on area6 (tip-heavy) and on area4 (mid-span): three independent patterns for the three flap
+    bending modes the check's ROM keeps, so its 48 coefficients are determined (rank 48 of 48).  Tip
+    deflection up to 170 mm (11 % of the span; Table 3 reaches 72 mm).  Point loads on the inboard
+    areas are left out: their local static deflection needs modes far above the ROM's band (a linear
+    truncation error of 5 % at area1 for a load on area3 with the first 8 modes), which no polynomial
+    in the kept modes can supply."""
+    largest = float(np.max(rom.seed_data("composite_wing")["static_test"]["load_n"]))
+    share = wing_load_distribution()
+    return [{d: largest * s for d, s in share.items()}, {"area6:z": 900.0}, {"area4:z": 900.0}]
+
+
+def wing_recovery_check(art, compare_flight_basis=True):
+    """Issue 5 recovery on the wing article's virtual static test (:func:`wing_recovery_patterns`, five
+    steps per ramp): (fit, max relative error, flight-basis comparison {"rel_error", "modes"} or None).
+
+    The ROM keeps the article's flap bending modes 1-3 (modes 1, 4, 7 of its first WING_RECOVERY_MODES;
+    the others have no z motion on the load axis).  Modes 1-4 alone -- the flight ROM's basis, two flap
+    modes -- stop at 1.8 % on the two-pattern test (Table 3 distribution + area6) whatever the start or
+    step budget, and at 1.5 % on a quarter of its range: the static deflection needs the third flap mode
+    (linear truncation at the inboard areas 1-7 % with two flap modes, 0.1-3 % with three; the hardening
+    moves curvature toward the root).  ``compare_flight_basis`` also fits that basis to show it."""
+    test = article_static_test(art, WING_RECOVERY_DOFS, n_steps=5, patterns=wing_recovery_patterns(), substeps=1,
+                               label="wing article virtual static test (synthetic stand-in)")
+    fit, rel = recovery_fit(art.modal_rom(WING_RECOVERY_MODES, list(WING_RECOVERY_DOFS)), test)
+    flight_basis = None
+    if compare_flight_basis:
+        fit4, rel4 = recovery_fit(art.modal_rom(WING_MODES, list(WING_RECOVERY_DOFS)), test)
+        kept = fit4.model.meta["identification"]["static"]["modes"]
+        flight_basis = {"rel_error": rel4, "modes": [m + 1 for m in kept]}
+    return fit, rel, flight_basis
