@@ -83,7 +83,9 @@ from ._uff import write_uff_frf as write_uff_frf
 from ._uff import write_uff_modes as write_uff_modes
 from ._uff import write_uff_recording as write_uff_recording
 from ._wing_studies import identify_wing as identify_wing
+from ._wing_studies import identify_wing_admissible as identify_wing_admissible
 from ._wing_studies import wing_flight_linear as wing_flight_linear
+from ._wing_studies import wing_monotone_check as wing_monotone_check
 from ._wing_studies import wing_recovery_check as wing_recovery_check
 from ._wing_studies import wing_recovery_patterns as wing_recovery_patterns
 from ._wing_studies import wing_table_test as wing_table_test
@@ -124,6 +126,7 @@ __all__ = [
     "identify_gear_table2",
     "identify_modal",
     "identify_wing",
+    "identify_wing_admissible",
     "landing_gear_table_test",
     "lsfd",
     "LSFDResult",
@@ -161,6 +164,7 @@ __all__ = [
     "Thresholds",
     "unique_equilibrium_check",
     "wing_flight_linear",
+    "wing_monotone_check",
     "wing_recovery_check",
     "wing_recovery_patterns",
     "wing_table_test",

@@ -117,3 +117,95 @@ def wing_recovery_check(art, compare_flight_basis=True):
         kept = fit4.model.meta["identification"]["static"]["modes"]
         flight_basis = {"rel_error": rel4, "modes": [m + 1 for m in kept]}
     return fit, rel, flight_basis
+
+
+# ----------------------------------------------------------------------------- admissible wing ROM (issue 21.2)
+ADMISSIBLE_LOAD_FACTOR = 4.0
+"""Largest load factor the wing ROM must answer physically (issue 21 point 2): the mission and the gusts reach
+about 1.5-3.8 g; the admissible range and the monotone check go to 4 g."""
+
+
+def wing_half_weight_n() -> float:
+    """Half the (stand-in) aircraft's weight, N: what one half-wing carries at 1 g (``rom.Aircraft().mass_kg``,
+    160 kg, seed 001's maximum weight)."""
+    return float(rom.Aircraft().mass_kg * 9.80665 / 2.0)
+
+
+def wing_loading_paths(model: rom.ModalROM) -> dict:
+    """The load distributions the wing ROM is flown under, each a unit-total force vector at ``model.dofs``:
+
+    * ``"table3"``: Table 3's six-area distribution (:func:`rom.wing_load_distribution`), the test's;
+    * ``"flight"``: the strip aerodynamics' lift distribution over the areas (``rom.aero.strip_model``'s
+      ``lift_fraction`` mapped to the DOFs), the distribution of the mission's and the gusts' air loads.
+    """
+    from rom.aero import strip_model
+
+    share = wing_load_distribution()
+    t3 = np.array([share.get(d, 0.0) for d in model.dofs])
+    st = strip_model(model)
+    fl = np.asarray(st.force_cols @ st.lift_fraction, float)
+    return {"table3": t3 / t3.sum(), "flight": fl / fl.sum()}
+
+
+def wing_monotone_check(model: rom.ModalROM, paths: dict | None = None, max_load_factor: float = ADMISSIBLE_LOAD_FACTOR,
+                        n: int = 81) -> dict:
+    """Is the static response monotone along every loading path, from 0 to ``max_load_factor`` g?
+
+    For each path (default :func:`wing_loading_paths`) the static equilibria at ``n`` load factors in
+    [0, max_load_factor] (total load n_z x :func:`wing_half_weight_n`) are followed from zero
+    (:func:`identification.solve_static`); the path passes when every equilibrium converged and every
+    DOF's displacement rises strictly with the load.  Returns {"monotone": all paths pass, "max_load_factor",
+    "half_weight_n", "paths": {name: {"monotone", "converged", "first_decrease": None or
+    {"dof", "load_factor"}, "tip_mm": tip:z at 0, 1, .., max g}}}."""
+    from ._static_fit import solve_static
+
+    paths = wing_loading_paths(model) if paths is None else paths
+    w2 = wing_half_weight_n()
+    nz = np.linspace(0.0, float(max_load_factor), int(n))
+    out = {}
+    for name, shape in paths.items():
+        shape = np.asarray(shape, float)
+        if shape.shape != (model.n_dofs,):
+            raise ValueError(f"path {name!r} must be a force vector of length {model.n_dofs} (model.dofs)")
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            q, info = solve_static(model, (nz * w2)[:, None] * shape[None, :], throw=False, return_info=True)
+        y = np.asarray(q) @ np.asarray(model.phi).T
+        conv = bool(np.all(np.asarray(info["converged"])) and np.all(np.isfinite(y)))
+        d = np.diff(y, axis=0)
+        first = None
+        for i, dof in enumerate(model.dofs):
+            bad = np.flatnonzero(~(d[:, i] > 0))
+            if bad.size and (first is None or nz[bad[0] + 1] < first["load_factor"]):
+                first = {"dof": dof, "load_factor": float(nz[bad[0] + 1])}
+        whole = np.flatnonzero(np.isclose(nz, np.round(nz)))
+        tip = y[whole, model.dof_index("tip:z")] if "tip:z" in model.dofs else y[whole, 0]
+        out[name] = {"monotone": conv and first is None, "converged": conv, "first_decrease": first,
+                     "tip_mm": (1e3 * tip).tolist(), "load_factors": nz[whole].tolist()}
+    return {"monotone": all(p["monotone"] for p in out.values()), "max_load_factor": float(max_load_factor),
+            "half_weight_n": w2, "n_points": int(n), "paths": out}
+
+
+def identify_wing_admissible(model: rom.ModalROM, test: StaticTest | None = None, quick: bool = False,
+                             max_load_factor: float = ADMISSIBLE_LOAD_FACTOR):
+    """The delivered wing ROM (issue 21 point 2): Table 3 fitted with :func:`identification.fit_static_admissible`
+    (conservative potential in the modes the test drives, tangent positive definite for loads within
+    +-``max_load_factor`` x :func:`wing_half_weight_n` along the test's distribution, order by AICc, MAP with
+    the default Gaussian prior, Laplace posterior), then checked with :func:`wing_monotone_check`.
+
+    ``model``: the linear wing ROM (modes 1-4 at :data:`rom.FLIGHT_DOFS`); ``quick``: one driven mode only
+    (4 candidate orders instead of 7).  Returns (AdmissibleFit, monotone check); the model's
+    ``meta["validity"]`` is the tested range, ``meta["admissible"]`` the range with a positive-definite
+    tangent, ``meta["monotone_check"]`` the check."""
+    from ._admissible import fit_static_admissible
+
+    test = wing_table_test() if test is None else test
+    load = float(max_load_factor) * wing_half_weight_n()
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        fit = fit_static_admissible(model, test, admissible_load=load, max_modes=1 if quick else 2,
+                                    cross_validate=False)
+    fit.warnings = list(fit.warnings) + [str(w.message) for w in caught if str(w.message) not in fit.warnings]
+    check = wing_monotone_check(fit.model, max_load_factor=max_load_factor)
+    fit.model = fit.model.with_meta(monotone_check=check)
+    return fit, check

@@ -58,7 +58,8 @@ def sweep(wing=None, lengths=DEFAULT_LENGTHS, amplitudes=DEFAULT_AMPLITUDES, spe
     failed = np.flatnonzero(~ok)
     if not ok.any():
         raise RuntimeError(f"all {ok.size} gust cases failed (coupling did not converge)")
-    good = {k: np.where(ok, v, np.nan) if v.dtype.kind == "f" else v for k, v in res.items()}
+    good = {k: np.where(ok.reshape(ok.shape + (1,) * (v.ndim - 1)), v, np.nan) if v.dtype.kind == "f" else v
+            for k, v in res.items()}
     k = int(np.nanargmax(good["max_root_moment_nm"]))
     summary = {
         "source": "stand-in",

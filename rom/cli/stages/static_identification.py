@@ -11,17 +11,24 @@ direction only a few coefficient combinations are determined, which the
 identifiability report says, and a small zero-mean prior fixes the rest.
 
 The wing ROM (``ctx.artifacts["wing_rom"]``, flown by the flight and gust
-stages) is modes 1-4 at ``tip:z`` and the six load areas, fitted with
-:func:`identification.identify_wing` (:func:`identification.fit_static_monotone_cascade`): the papers' general form and
-output-error estimator with a structural prior (only powers of the dominant
-coordinate q1, in the rows of the modes the test load drives: q1^2, q1^3 in
-modes 1 and 4), mode 1's restoring force monotone, and the tip deflection
-kept rising up to MONOTONE_FACTOR x the largest test load.  The linear part
-starts at Table 3's small-load slope because the virtual article is
-calibrated with it imposed.  The unstructured fit of all 120 coefficients
+stages) is modes 1-4 at ``tip:z`` and the six load areas, identified from
+Table 3 with :func:`identification.identify_wing_admissible` (issue 21 point 2;
+:func:`identification.fit_static_admissible`, as for the landing gear): a
+conservative potential in the modes the test drives, tangent stiffness positive
+definite for loads within +-4 g (``ADMISSIBLE_LOAD_FACTOR`` x half the aircraft's
+weight, both directions), order by AICc, MAP with the stated prior, Laplace
+posterior in the model file; then :func:`identification.wing_monotone_check`
+(static response rising along the Table 3 and the flight load distributions,
+0-4 g).  The earlier delivered ROM, the monotone cascade of
+:func:`identification.identify_wing` (:func:`identification.fit_static_monotone_cascade`:
+the papers' general form with a structural prior, q1^2, q1^3 in modes 1 and
+4, the tip kept rising to MONOTONE_FACTOR x the largest test load), is fitted
+beside it for comparison (``static_structure``, its check in
+``static_admissible.cascade_monotone_check``): its mode-4 terms cancel mode 1
+at the tip, so its tip deflection plateaus beyond the test and falls under the
+flight distribution near 4 g.  The unstructured fit of all 120 coefficients
 matches Table 3 more closely but softens mode 1 beyond the table and has
-spurious equilibria, so it diverges in flight (full run: shown for
-comparison).
+spurious equilibria (full run: shown for comparison).
 
 Recovery checks (issue 5, full run): each article's own virtual static test is
 fitted with its exact modes and the general form (:func:`identification.recovery_fit`,
@@ -43,13 +50,14 @@ from __future__ import annotations
 
 import time
 import warnings
+from types import SimpleNamespace
 
 import numpy as np
 
 import identification
 import rom
 from identification._gear_studies import ADMISSIBLE_LOAD_N
-from identification._wing_studies import MONOTONE_FACTOR, WING_RECOVERY_MODES
+from identification._wing_studies import ADMISSIBLE_LOAD_FACTOR, MONOTONE_FACTOR, WING_RECOVERY_MODES
 from rom._files import save_figure
 from rom._standins import FLIGHT_DOFS, GEAR_DOFS, STAND_IN, WING_MODES  # noqa: F401 - re-exported for the stages
 
@@ -106,11 +114,12 @@ def wing_flight_linear(ctx):
 
 
 def _wing_note(structured, model, ok, mono, y_max) -> str:
-    """Report text: why the delivered wing ROM has the structure it has."""
+    """Report text on the monotone cascade (the earlier delivered wing ROM, now a comparison)."""
     st = structured.structure
     d = st.dominant + 1
     others = ", ".join(str(m + 1) for m in st.driven if m != st.dominant)
-    text = (f"Wing ROM delivered to flight/gust: modes 1-{model.n_modes} at {', '.join(FLIGHT_DOFS)}; the test drives "
+    text = (f"Comparison -- the earlier delivered wing ROM, the monotone cascade: modes 1-{model.n_modes} at "
+            f"{', '.join(FLIGHT_DOFS)}; the test drives "
             f"modes {[m + 1 for m in st.driven]} (linear shares "
             f"{', '.join(f'{st.shares[m]:.3g}' for m in st.driven)} of the tip displacement), so only the pure "
             f"q{d}^2, q{d}^3 terms of these rows are free and every other coefficient is fixed at zero by the prior "
@@ -130,6 +139,65 @@ def _wing_note(structured, model, ok, mono, y_max) -> str:
              + (" and falls beyond it: the polynomial shape term is an extrapolation there (the flight section "
                 "compares the flight's peak tip deflection with the tested range)." if mono < 3.0 else "."))
     return text
+
+
+def _admissible_view(fit):
+    """The admissible fit as identification.plot_static_fit reads a fit (and the identifiability row)."""
+    chosen = next(r for r in fit.order if r.get("chosen"))
+    return SimpleNamespace(test=fit.test, model=fit.model, rms=fit.rms, rms_linear=fit.rms_linear,
+                           predicted=fit.predicted, method="admissible potential (MAP)",
+                           identifiability={"rank": chosen.get("rank", chosen["k"]), "n_params": chosen["k"],
+                                            "n_data": int(np.asarray(fit.test.displacement_matrix()).size),
+                                            "condition_number": None})
+
+
+def _wing_admissible_summary(fit, check, cascade_check, model) -> dict:
+    """composite_wing.static_admissible: the delivered (admissible) wing ROM, its ranges and both monotone checks."""
+    s = fit.summary()
+    validity = model.meta.get("validity") or {}
+    return {
+        "delivered": True,
+        "modes": s["modes"], "terms": s["terms"], "coefficients": s["coefficients"],
+        "coefficients_scaled_std": s["coefficients_scaled_std"],
+        "rms_mm": s["rms_mm"], "rms_mm_without_prior": s["rms_mm_without_prior"],
+        "rms_mm_linear_rom": s["rms_mm_linear_rom"], "noise_std_mm": s["noise_std_mm"], "criterion": s["criterion"],
+        "order_selection": [{k: r.get(k) for k in ("modes", "terms", "k", "rms_mm", "aicc", "bic", "determined",
+                                                   "admissible", "chosen")} for r in s["order_selection"]],
+        "prior": s["prior"],
+        "admissible": {k: fit.admissible[k] for k in ("admissible", "load_range_n", "min_tangent_ratio_fine_grid",
+                                                      "exactly_one_equilibrium", "n_loads", "summary")},
+        "admissible_load_factor": ADMISSIBLE_LOAD_FACTOR,
+        "validity_range": {"tip_mm": [1e3 * validity.get("y_min", {}).get("tip:z", 0.0),
+                                      1e3 * validity.get("y_max", {}).get("tip:z", 0.0)],
+                           "total_area_load_n": float(sum((validity.get("load_max") or {}).values())),
+                           "q_max": validity.get("q_max"), "source": validity.get("source")},
+        "monotone_check": check,
+        "cascade_monotone_check": cascade_check,
+        "warnings": list(fit.warnings),
+    }
+
+
+def _wing_admissible_note(fit, check, cascade_check, structured) -> str:
+    """Report text: the delivered admissible wing ROM against the monotone cascade."""
+    def first(c):
+        bad = [(n, p["first_decrease"]) for n, p in c["paths"].items() if p["first_decrease"]]
+        return "none" if not bad else "; ".join(f"{n}: {d['dof']} falls from {d['load_factor']:.2f} g" for n, d in bad)
+
+    tips = " / ".join(f"{n} {', '.join(f'{t:.0f}' for t in p['tip_mm'])} mm" for n, p in check["paths"].items())
+    ctips = " / ".join(f"{n} {', '.join(f'{t:.0f}' for t in p['tip_mm'])} mm"
+                       for n, p in cascade_check["paths"].items())
+    return (f"Wing ROM delivered to flight/gust (issue 21 point 2): identification.fit_static_admissible on Table 3 -- "
+            f"conservative potential in modes {[m + 1 for m in fit.modes]} ({', '.join(fit.names)}), chosen by "
+            f"{fit.criterion.upper()} among {len(fit.order)} candidate orders, tangent positive definite for loads "
+            f"within +-{fit.admissible['load_range_n'][1]:.0f} N (+-{ADMISSIBLE_LOAD_FACTOR:g} g x half the weight, both "
+            f"directions; {fit.admissible['summary']}); RMS {fit.rms * 1e3:.3f} mm on Table 3 (cascade "
+            f"{structured.rms * 1e3:.3f} mm, linear ROM {fit.rms_linear * 1e3:.2f} mm, target "
+            f"{TARGET_MM['composite_wing']} mm). Validity range (tested): tip 0..{1e3 * fit.test.displacement_matrix().max():.1f} mm "
+            f"under 0..{float(np.max(fit.test.load_axis())):.0f} N. Monotone check, static equilibria at "
+            f"{check['n_points']} load factors 0-{check['max_load_factor']:g} g (x {check['half_weight_n']:.0f} N) "
+            f"along the Table 3 and the flight (strip lift) distributions: admissible ROM monotone "
+            f"**{check['monotone']}** (first decrease: {first(check)}; tip at 0, 1, .., 4 g: {tips}); monotone "
+            f"cascade monotone **{cascade_check['monotone']}** (first decrease: {first(cascade_check)}; tip: {ctips}).")
 
 
 def _table2_summary(fit) -> dict:
@@ -221,13 +289,20 @@ def run(ctx):
     for name, (lin, test, dof, key) in cases.items():
         structured = None
         if name == "composite_wing":
-            structured, fits, caught = identification.identify_wing(lin, test, quick=ctx.quick)
-            main, rms = structured.fit, structured.rms
-            fitted = structured.model
+            structured, fits, caught = identification.identify_wing(lin, test, quick=ctx.quick)  # comparison
+            t0 = time.perf_counter()
+            adm, adm_check = identification.identify_wing_admissible(lin, test, quick=ctx.quick)
+            ctx.log(f"composite_wing: admissible Table 3 fit {time.perf_counter() - t0:.1f} s; monotone 0-"
+                    f"{ADMISSIBLE_LOAD_FACTOR:g} g along {list(adm_check['paths'])}: {adm_check['monotone']}")
+            caught = list(caught) + list(adm.warnings)
+            main = _admissible_view(adm)
+            rms, fitted = adm.rms, adm.model
             parameterisation = (
-                "general (papers') form, output error, dominant-mode structural prior: modes "
-                f"{[m + 1 for m in structured.structure.driven]} driven by q{structured.structure.dominant + 1}"
+                f"admissible potential (identification.fit_static_admissible): modes {[m + 1 for m in adm.modes]}, "
+                f"{', '.join(adm.names)}; tangent positive definite within +-{ADMISSIBLE_LOAD_FACTOR:g} g "
+                f"({adm.admissible['load_range_n'][1]:.0f} N, both directions)"
             )
+            fits = dict(fits, cascade=SimpleNamespace(model=structured.model, rms=structured.rms))
         else:
             fits, caught = identification.fit_published(lin, test, quick=ctx.quick)
             main = fits["general"]
@@ -244,9 +319,9 @@ def run(ctx):
             ctx.artifacts[key + "_conservative"] = fits["conservative"].model
             rom.save_model(ctx.out / f"{name}_nonlinear_rom_conservative.json", fits["conservative"].model,
                            overwrite=True)
-        shown = ("conservative", "mode1") if structured is None else ("general", "mode1")
-        extra = {f"{k}{' (all terms, weak prior)' if k == 'general' else ''} (RMS {f.rms * 1e3:.2f} mm)": f
-                 for k, f in fits.items() if k in shown}
+        shown = ("conservative", "mode1") if structured is None else ("cascade", "general", "mode1")
+        tags = {"general": " (all terms, weak prior)", "cascade": " (monotone cascade, the earlier wing ROM)"}
+        extra = {f"{k}{tags.get(k, '')} (RMS {f.rms * 1e3:.2f} mm)": f for k, f in fits.items() if k in shown}
         fig = identification.plot_static_fit(
             main, dof=dof, extra=extra,
             title=f"{name.replace('_', ' ')}: {test.label}\nlinear part: {notes[name]}")
@@ -265,8 +340,12 @@ def run(ctx):
             "static_linear_source": notes[name],
         }
         if structured is not None:
-            out[name]["static_structure"] = structured.summary()
-            ok, mono, y_max = identification.unique_equilibrium_check(model, test)
+            out[name]["static_structure"] = structured.summary()  # the monotone cascade (comparison)
+            out[name]["static_rms_mm_cascade"] = structured.rms * 1e3
+            casc_check = identification.wing_monotone_check(structured.model)
+            out[name]["static_admissible"] = _wing_admissible_summary(adm, adm_check, casc_check, model)
+            wing_notes.append(_wing_admissible_note(adm, adm_check, casc_check, structured))
+            ok, mono, y_max = identification.unique_equilibrium_check(structured.model, test)
             out[name]["static_structure"]["equilibria_to_3x_test_load"] = {
                 "converged": ok, "tip_increases_up_to_x_test_load": mono, "tip_there_mm": y_max * 1e3}
             wing_notes.append(_wing_note(structured, model, ok, mono, y_max))
