@@ -187,14 +187,15 @@ def wing_monotone_check(model: rom.ModalROM, paths: dict | None = None, max_load
 
 
 def identify_wing_admissible(model: rom.ModalROM, test: StaticTest | None = None, quick: bool = False,
-                             max_load_factor: float = ADMISSIBLE_LOAD_FACTOR):
+                             max_load_factor: float = ADMISSIBLE_LOAD_FACTOR, order: tuple | None = None):
     """The delivered wing ROM (issue 21 point 2): Table 3 fitted with :func:`identification.fit_static_admissible`
     (conservative potential in the modes the test drives, tangent positive definite for loads within
     +-``max_load_factor`` x :func:`wing_half_weight_n` along the test's distribution, order by AICc, MAP with
     the default Gaussian prior, Laplace posterior), then checked with :func:`wing_monotone_check`.
 
     ``model``: the linear wing ROM (modes 1-4 at :data:`rom.FLIGHT_DOFS`); ``quick``: one driven mode only
-    (4 candidate orders instead of 7).  Returns (AdmissibleFit, monotone check); the model's
+    (4 candidate orders instead of 7); ``order=(n_modes, terms)`` skips the selection (as in
+    :func:`identification.fit_static_admissible`).  Returns (AdmissibleFit, monotone check); the model's
     ``meta["validity"]`` is the tested range, ``meta["admissible"]`` the range with a positive-definite
     tangent, ``meta["monotone_check"]`` the check."""
     from ._admissible import fit_static_admissible
@@ -204,7 +205,7 @@ def identify_wing_admissible(model: rom.ModalROM, test: StaticTest | None = None
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
         fit = fit_static_admissible(model, test, admissible_load=load, max_modes=1 if quick else 2,
-                                    cross_validate=False)
+                                    cross_validate=False, order=order)
     fit.warnings = list(fit.warnings) + [str(w.message) for w in caught if str(w.message) not in fit.warnings]
     check = wing_monotone_check(fit.model, max_load_factor=max_load_factor)
     fit.model = fit.model.with_meta(monotone_check=check)

@@ -26,6 +26,46 @@ def identified():
     return lin, test, fit
 
 
+@pytest.fixture(scope="module")
+def admissible(identified):
+    """The delivered wing ROM (issue 21 point 2): Table 3 by identification.fit_static_admissible, tangent positive
+    definite within +-4 g; the order is the one the full AICc selection picks (mode 1, cubic + quartic potential),
+    fixed here to keep the default suite fast (the stage runs the selection)."""
+    lin, test, _ = identified
+    return identification.identify_wing_admissible(lin, test, order=(1, ("quadratic", "cubic")))
+
+
+def test_admissible_wing_rom_is_monotone_to_4g_and_the_cascade_is_not(identified, admissible):
+    """Static equilibria at 81 load factors 0-4 g (x half the 160 kg weight) along the Table 3 and the flight (strip
+    lift) distributions: every DOF of the admissible ROM rises all the way; the monotone cascade (constrained only
+    along Table 3's tip up to 3.3x) turns over -- the tangent constraint over the stated range is what makes the
+    difference.  Compared with the linear ROM (an independent closed form) and Table 3 (what it was fitted to)."""
+    lin, test, cascade = identified
+    fit, check = admissible
+    assert check["monotone"] and set(check["paths"]) == {"table3", "flight"}
+    assert check["max_load_factor"] == 4.0 and check["half_weight_n"] == pytest.approx(160 * 9.80665 / 2)
+    for p in check["paths"].values():
+        assert p["converged"] and p["first_decrease"] is None
+        assert np.all(np.diff(p["tip_mm"]) > 0)
+    assert fit.admissible["admissible"] and fit.admissible["load_range_n"][1] == pytest.approx(4 * 160 * 9.80665 / 2)
+    assert fit.model.meta["monotone_check"]["monotone"] and fit.model.meta["validity"]["y_max"]["tip:z"] > 0.07
+    old = identification.wing_monotone_check(cascade.model)
+    assert not old["monotone"]
+    falls = old["paths"]["flight"]["first_decrease"]
+    assert falls is not None and falls["dof"] == "tip:z" and 3.0 < falls["load_factor"] <= 4.0
+    # the cascade plateaus: its tip gains < 5 mm from 3 g to 4 g along Table 3, the admissible ROM keeps hardening
+    # smoothly (10-20 mm per g) and stays below the linear ROM
+    t_old, t_new = old["paths"]["table3"]["tip_mm"], check["paths"]["table3"]["tip_mm"]
+    assert t_old[4] - t_old[3] < 5.0 and 10.0 < t_new[4] - t_new[3] < 20.0
+    f = test.force_matrix(lin.dofs)
+    k = int(np.argmax(test.total_load))
+    phi, w2 = np.asarray(lin.phi), np.asarray(lin.omega) ** 2
+    lin_tip_4g = 1e3 * (4 * check["half_weight_n"] / test.total_load[k]) * (f[k] @ phi / w2) @ phi[0]
+    assert t_new[4] < lin_tip_4g
+    # Table 3 (fitted): within 0.4 mm RMS (the linear ROM: ~7 mm)
+    assert fit.rms < 0.4e-3 and fit.rms_linear > 5e-3
+
+
 def test_structured_fit_meets_table_3_and_is_stable(identified):
     lin, test, fit = identified
     assert fit.rms <= 0.26e-3  # issue 5 target for Table 3 (linear ROM ~9 mm)
@@ -112,13 +152,14 @@ def test_wing_fallback_is_guarded_and_reported(identified):
 
 
 @pytest.mark.slow
-def test_identified_wing_flies_the_quick_mission_and_gusts(identified, tmp_path):
+def test_identified_wing_flies_the_quick_mission_and_gusts(admissible, tmp_path):
     from rom.cli.stages import flight, gust
 
-    wing = identified[2].model.with_meta(label="test wing")
+    wing = admissible[0].model.with_meta(label="test wing")
     ctx, _ = _ctx_with(wing)
     ctx.out = tmp_path
-    m = flight.run(ctx)["composite_wing"]["mission"]
+    cw = flight.run(ctx)["composite_wing"]
+    m = cw["mission"]
     assert m["source"] == "identified" and not m["fallback"]
     assert m["landed"] and m["coupling_converged_every_step"]
     assert m["altitude_hold_error_m"] <= 20.0 and m["speed_hold_error_m_s"] <= 3.0
@@ -129,6 +170,15 @@ def test_identified_wing_flies_the_quick_mission_and_gusts(identified, tmp_path)
     g = gust.run(ctx)["composite_wing"]["gust"]
     assert g["source"] == "identified" and g["failed_cases"] == 0 and g["cases"] == 16
     assert g["max_root_moment_nm"] > 0 and g["max_tip_deflection_mm"] > 0
+    # issue 21 point 2: both carry a verdict against the identified range; 1 g already reaches Table 3's tip
+    for v in (m["validity"], g["validity"]):
+        assert v["verdict"] in ("extrapolated", "invalid") and v["tip_deflection_ratio"] > 1.0
+        assert v["equilibrium"]["exists"]
+    # issue 21 point 4: the papers' comparison, and its figure
+    c = cw["rigid_vs_flexible"]
+    assert c["all_converged"] and c["trim"]["rigid"]["tip_deflection_mm"] == [0.0] * len(c["speeds_m_s"])
+    assert set(c["mission"]) == {"rigid", "linear", "nonlinear"}
+    assert (tmp_path / "flight" / "rigid_vs_flexible.png").exists()
 
 
 @pytest.mark.slow
