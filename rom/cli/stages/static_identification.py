@@ -188,7 +188,8 @@ def _wing_admissible_note(fit, check, cascade_check, structured) -> str:
                        for n, p in cascade_check["paths"].items())
     return (f"Wing ROM delivered to flight/gust (issue 21 point 2): identification.fit_static_admissible on Table 3 -- "
             f"conservative potential in modes {[m + 1 for m in fit.modes]} ({', '.join(fit.names)}), chosen by "
-            f"{fit.criterion.upper()} among {len(fit.order)} candidate orders, tangent positive definite for loads "
+            f"{ {'aicc': 'AICc', 'bic': 'BIC', 'loo': 'LOO'}[fit.criterion]} among {len(fit.order)} candidate orders, "
+            "tangent positive definite for loads "
             f"within +-{fit.admissible['load_range_n'][1]:.0f} N (+-{ADMISSIBLE_LOAD_FACTOR:g} g x half the weight, both "
             f"directions; {fit.admissible['summary']}); RMS {fit.rms * 1e3:.3f} mm on Table 3 (cascade "
             f"{structured.rms * 1e3:.3f} mm, linear ROM {fit.rms_linear * 1e3:.2f} mm, target "
