@@ -23,6 +23,7 @@ from ._aircraft import Autopilot as Autopilot
 from ._aircraft import FlightSystem as FlightSystem
 from ._aircraft import Mission as Mission
 from ._aircraft import MissionResult as MissionResult
+from ._aircraft import TableRangeError as TableRangeError
 from ._aircraft import TrimResult as TrimResult
 from ._aircraft import flight_system as flight_system
 from ._aircraft import fly_mission as fly_mission
@@ -56,8 +57,12 @@ from ._extra_forces import Law as Law
 from ._extra_forces import get_law as get_law
 from ._extra_forces import load_augmented as load_augmented
 from ._extra_forces import save_augmented as save_augmented
+from ._flight_compare import gust_validity as gust_validity
+from ._flight_compare import mission_validity as mission_validity
+from ._flight_compare import rigid_vs_flexible as rigid_vs_flexible
 from ._flight_plots import plot_flight_state as plot_flight_state
 from ._flight_plots import plot_gust_envelope as plot_gust_envelope
+from ._flight_plots import plot_rigid_vs_flexible as plot_rigid_vs_flexible
 from ._flight_plots import plot_wing_loads as plot_wing_loads
 from ._frf import KINDS as _FRF_KINDS
 from ._frf import FRFData as FRFData
@@ -91,6 +96,14 @@ from ._simulate import Response as Response
 from ._simulate import ROMTerm as ROMTerm
 from ._simulate import simulate as simulate
 from ._simulate import simulate_many as simulate_many
+
+# Documented stand-in linear ROMs of the seed structures (synthetic; the papers publish no mode shapes).
+from ._standins import FLIGHT_DOFS as FLIGHT_DOFS
+from ._standins import GEAR_DOFS as GEAR_DOFS
+from ._standins import gear_vertical_basis as gear_vertical_basis
+from ._standins import landing_gear_stand_in as landing_gear_stand_in
+from ._standins import wing_load_distribution as wing_load_distribution
+from ._standins import wing_stand_in as wing_stand_in
 from ._tire import Tire as Tire
 from ._validity import check_validity as check_validity
 from ._validity import drop_validity as drop_validity
@@ -120,22 +133,27 @@ __all__ = [
     "DropSettings",
     "equilibrium_along_path",
     "ExtraForce",
+    "FLIGHT_DOFS",
     "flight_profile_alleviation",
     "flight_system",
     "FlightSystem",
     "fly_mission",
     "FRF_KINDS",
     "FRFData",
+    "GEAR_DOFS",
+    "gear_vertical_basis",
     "get_law",
     "gust_cases",
     "gust_peak_outputs",
     "gust_response",
     "gust_sweep",
+    "gust_validity",
     "GustCase",
     "GustSetup",
     "hold_errors",
     "is_conservative",
     "isa_density",
+    "landing_gear_stand_in",
     "Law",
     "LAWS",
     "load_augmented",
@@ -143,6 +161,7 @@ __all__ = [
     "load_model",
     "Mission",
     "mission_envelope",
+    "mission_validity",
     "MissionResult",
     "ModalROM",
     "model_from_dict",
@@ -157,12 +176,14 @@ __all__ = [
     "PHASES",
     "plot_flight_state",
     "plot_gust_envelope",
+    "plot_rigid_vs_flexible",
     "plot_wing_loads",
     "polynomial_potential",
     "read_cases",
     "read_recording",
     "Recording",
     "reference_gust_velocity_eas",
+    "rigid_vs_flexible",
     "Response",
     "ROMTerm",
     "save_augmented",
@@ -176,9 +197,12 @@ __all__ = [
     "static_aeroelastic_solution",
     "static_deflection",
     "synthetic_gear_rom",
+    "TableRangeError",
     "Tire",
     "trim",
     "TrimResult",
     "validity_verdict",
+    "wing_load_distribution",
+    "wing_stand_in",
     "write_recording",
 ]
