@@ -37,6 +37,7 @@ from ._data import seed_data as seed_data
 
 # Landing-gear drop impact (issue 6).
 from ._drop import PAPER_DROP_CASES as PAPER_DROP_CASES
+from ._drop import PAPER_MASS_SHARE as PAPER_MASS_SHARE
 from ._drop import DropCase as DropCase
 from ._drop import DropResult as DropResult
 from ._drop import DropRig as DropRig
@@ -165,6 +166,7 @@ __all__ = [
     "n_quartic",
     "OneMinusCosineGust",
     "PAPER_DROP_CASES",
+    "PAPER_MASS_SHARE",
     "participation_from_article",
     "PHASES",
     "plot_flight_state",

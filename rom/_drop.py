@@ -147,11 +147,38 @@ def _is_number(x) -> bool:
     )
 
 
+PAPER_MASS_SHARE = 0.5
+"""Share of Table 4's equivalent mass carried by the modelled leg and its wheel in the paper's drops.
+
+Seed 000's gear is a one-piece bow (1400 mm long, 400 mm high) "fixed to the fuselage" at the top and with
+"the junction to wheels" at the bottom; in the drop rig "the wheels were fixed to the bottom of the landing
+gear, and the equivalent mass of the aircraft was fixed to the junction to fuselage", and "the degrees of
+freedom except the vertical direction ... were limited by the drop-test platform" (section 4.2).  So one
+equivalent mass sits at the centre of a symmetric bow that lands on two wheels at once.  The ROM (and the
+virtual article, ``rom.articles``) is ONE leg clamped at the fuselage junction, and Table 2 loads one wheel
+junction: in a level drop (A, B) symmetry gives each leg and wheel half of the mass.  Case C pitches the
+whole bow about the lateral axis, which keeps the left-right symmetry, so the half still holds.  The paper
+does not say whether Table 4's mass is per leg or for the whole gear; 0.5 reads it as the whole gear (the
+mass of a light aircraft's main gear pair), 1.0 as per leg."""
+
+
 class DropCase(eqx.Module):
     """One drop: equivalent mass (kg), release height above touchdown (m), attitude (deg).
 
     ``forward_speed`` (m/s, 0 on the rig) enters the tire slip angle;
     ``lift_factor`` L is the optional CS-23.473 wing lift L M g (0 = the paper).
+    ``mass_share`` (0 < s <= 1, default 1): the share of ``mass`` carried by the modelled leg and wheel; the
+    drop runs with the carried mass s M (:attr:`carried_mass`: it enters the rigid-body equation, the lift
+    and the CS-23.725 effective mass) and reports the force on the modelled wheel.  The default 1 is a rig
+    with one leg; the paper's cases (:data:`PAPER_DROP_CASES`) carry :data:`PAPER_MASS_SHARE` = 0.5 (a
+    symmetric bow landing on two wheels; the reasoning is in that constant's docstring).  Accelerations of
+    the mass do not depend on the share's split (every leg sees the same motion); forces scale with it.
+
+    Left out: the attitude (case C) pitches the gear about its lateral axis, so sin(theta) of the ground load
+    acts along the out-of-plane axis x.  A ROM without ``wheel:x`` (the Table 2 ROM keeps only the in-plane
+    modes that move ``wheel:z``: neither Table 2 nor a vertical drop identifies the out-of-plane modes) feels
+    only the cos(theta) component; the out-of-plane bending of the bow under case C is not modelled (see
+    :class:`DropRig` and the module docstring).
     Leaves may be arrays with a leading batch axis (see :func:`stack_cases`).
     """
 
@@ -160,9 +187,11 @@ class DropCase(eqx.Module):
     attitude_deg: Float[Array, "*b"]
     forward_speed: Float[Array, "*b"]
     lift_factor: Float[Array, "*b"]
+    mass_share: Float[Array, "*b"]
     name: str = eqx.field(static=True, default="case")
 
-    def __init__(self, mass, height, attitude_deg=0.0, forward_speed=0.0, lift_factor=0.0, name="case"):
+    def __init__(self, mass, height, attitude_deg=0.0, forward_speed=0.0, lift_factor=0.0, name="case",
+                 mass_share=1.0):
         checks = (
             ("mass", mass, lambda v: np.all(v > 0), "> 0 kg"),
             ("height", height, lambda v: np.all(v >= 0), ">= 0 m (release height above touchdown)"),
@@ -170,6 +199,8 @@ class DropCase(eqx.Module):
              f"within +-{MAX_ATTITUDE_DEG:g} degrees"),
             ("lift_factor", lift_factor, lambda v: np.all((v >= 0) & (v < 1)),
              "in [0, 1) (CS-23.473 allows at most 2/3)"),
+            ("mass_share", mass_share, lambda v: np.all((v > 0) & (v <= 1)),
+             "in (0, 1] (share of the mass carried by the modelled leg/wheel)"),
         )
         for arg, value, ok, expected in checks:
             if _is_number(value):
@@ -178,11 +209,11 @@ class DropCase(eqx.Module):
                     raise ValueError(f"DropCase {arg} must be {expected}, got {value!r}")
         if _is_number(forward_speed) and not np.all(np.isfinite(np.asarray(forward_speed, float))):
             raise ValueError(f"DropCase forward_speed must be finite (m/s), got {forward_speed!r}")
-        values = (mass, height, attitude_deg, forward_speed, lift_factor)
+        values = (mass, height, attitude_deg, forward_speed, lift_factor, mass_share)
         if all(_is_number(v) for v in values):
             # One batch shape for all leaves, so a batch of cases vmaps as a whole.
             shape = np.broadcast_shapes(*(np.shape(v) for v in values))
-            mass, height, attitude_deg, forward_speed, lift_factor = (
+            mass, height, attitude_deg, forward_speed, lift_factor, mass_share = (
                 jnp.broadcast_to(jnp.asarray(v, jnp.float64), shape) for v in values)
         cast = lambda v: jnp.asarray(v, jnp.float64) if _is_number(v) else v  # noqa: E731
         self.mass = cast(mass)
@@ -190,7 +221,13 @@ class DropCase(eqx.Module):
         self.attitude_deg = cast(attitude_deg)
         self.forward_speed = cast(forward_speed)
         self.lift_factor = cast(lift_factor)
+        self.mass_share = cast(mass_share)
         self.name = str(name)
+
+    @property
+    def carried_mass(self):
+        """mass_share x mass (kg): what the modelled leg and wheel carry."""
+        return self.mass_share * self.mass
 
     @property
     def contact_velocity(self):
@@ -200,12 +237,12 @@ class DropCase(eqx.Module):
     def to_dict(self) -> dict:
         return {"name": self.name, "mass_kg": float(self.mass), "height_m": float(self.height),
                 "attitude_deg": float(self.attitude_deg), "forward_speed_m_s": float(self.forward_speed),
-                "lift_factor": float(self.lift_factor)}
+                "lift_factor": float(self.lift_factor), "mass_share": float(self.mass_share)}
 
 
 def _paper_cases() -> dict[str, DropCase]:
     d = seed_data("landing_gear")["drop_cases"]
-    return {n: DropCase(m, h, a, name=n) for n, m, h, a in
+    return {n: DropCase(m, h, a, name=n, mass_share=PAPER_MASS_SHARE) for n, m, h, a in
             zip(d["name"], d["equivalent_mass_kg"], d["height_m"], d["aoa_deg"])}
 
 
@@ -227,7 +264,8 @@ class _PaperCases(Mapping):
 
 
 PAPER_DROP_CASES: Mapping[str, DropCase] = _PaperCases()
-"""Table 4 of seed 000: A 120 kg / 0.136 m / 0 deg, B 131 kg / 0.46 m / 0 deg, C 136 kg / 0.46 m / 12 deg."""
+"""Table 4 of seed 000: A 120 kg / 0.136 m / 0 deg, B 131 kg / 0.46 m / 0 deg, C 136 kg / 0.46 m / 12 deg, each
+with ``mass_share`` = :data:`PAPER_MASS_SHARE` (half the equivalent mass on the modelled leg)."""
 
 PAPER_ERRORS_PCT = {"A": 4.33, "B": 5.36, "C": 4.55}
 """Maximum simulation-vs-test error the paper reports per case (its recordings are not published)."""
@@ -239,8 +277,8 @@ def stack_cases(cases: Sequence[DropCase]) -> DropCase:
     if not cases:
         raise ValueError("stack_cases needs at least one DropCase")
     leaves = [jnp.stack([jnp.asarray(getattr(c, f)) for c in cases]) for f in
-              ("mass", "height", "attitude_deg", "forward_speed", "lift_factor")]
-    return DropCase(*leaves, name="+".join(c.name for c in cases))
+              ("mass", "height", "attitude_deg", "forward_speed", "lift_factor", "mass_share")]
+    return DropCase(*leaves[:5], name="+".join(c.name for c in cases), mass_share=leaves[5])
 
 
 CASE_COLUMNS = {
@@ -250,11 +288,14 @@ CASE_COLUMNS = {
     "attitude_deg": "attitude (pitch / AOA), deg",
     "forward_speed_m_s": "forward speed, m/s (optional, default 0)",
     "lift_factor": "CS-23.473 lift factor (optional, default 0)",
+    "mass_share": "share of the mass on the modelled leg/wheel (optional, default 1; Table 4 in the paper: 0.5)",
 }
 
 
 def read_cases(path) -> list[DropCase]:
-    """Drop cases from a CSV with columns name, mass_kg, height_m, attitude_deg[, forward_speed_m_s, lift_factor]."""
+    """Drop cases from a CSV with columns name, mass_kg, height_m, attitude_deg[, forward_speed_m_s, lift_factor,
+    mass_share].  A file without ``mass_share`` (the earlier format) reads as 1: the modelled leg carries the
+    whole mass, as such files were flown before the column existed."""
     import csv
 
     with open(path, newline="") as fh:
@@ -280,7 +321,7 @@ def read_cases(path) -> list[DropCase]:
             raise ValueError(f"{path}: row {i}: {exc}") from None
         cases.append(DropCase(num["mass_kg"], num["height_m"], num.get("attitude_deg", 0.0),
                               num.get("forward_speed_m_s", 0.0), num.get("lift_factor", 0.0),
-                              name=rec.get("name", f"case{i}")))
+                              name=rec.get("name", f"case{i}"), mass_share=num.get("mass_share", 1.0)))
     return cases
 
 
@@ -497,7 +538,18 @@ class DropResult(eqx.Module):
 
     @property
     def peak_acceleration_g(self):
+        """Peak kinematic acceleration of the mass, g (free fall = -1 g)."""
         return self.peaks["acceleration"] / self.g
+
+    @property
+    def peak_accelerometer_g(self):
+        """Peak reading of an accelerometer on the mass, g: kinematic + 1 g (= ``peaks["load_factor"]``)."""
+        return self.peaks["load_factor"]
+
+    @property
+    def accelerometer_g(self):
+        """History of what an accelerometer on the mass reads, g: (Z'' + g) / g (0 in free fall, 1 at rest)."""
+        return (self.mass_acceleration + self.g) / self.g
 
     @property
     def peak_tire_force(self):
@@ -577,7 +629,7 @@ def _system(rig: DropRig, case: DropCase, settings: DropSettings, lift_force: bo
     c_modal, omega2 = 2.0 * zeta * omega, omega**2
     eye = _eye(l, dtype, n_batch)
     a_minus_i = a_mat - eye
-    m_total = case.mass + rig.gear_mass + rig.tire.mass
+    m_total = case.carried_mass + rig.gear_mass + rig.tire.mass
     coupling = gamma_z + rig.tire.mass * w_z
     d_qdd = 1.0 - c_modal * g1v - omega2 * g1q  # d q''_1 / d N_1 per mode
     phi_e = [jnp.broadcast_to(rig.extra_shapes[k], (l,) + batch) for k in range(len(rig.extra_forces))]
@@ -586,7 +638,7 @@ def _system(rig: DropRig, case: DropCase, settings: DropSettings, lift_force: bo
     P = dict(
         tire=rig.tire, quadratic=rig.quadratic, cubic=rig.cubic,
         w_x=w_x, w_y=w_y, w_z=w_z, a_mat=a_mat, a_minus_i=a_minus_i, coupling=coupling, m_total=m_total,
-        lift=case.lift_factor * case.mass * g if lift_force else jnp.zeros((), dtype),
+        lift=case.lift_factor * case.carried_mass * g if lift_force else jnp.zeros((), dtype),
         c_modal=c_modal, omega2=omega2, theta=theta, g0=g0, g1=g1, d_qdd=d_qdd,
         block_linear=eye + a_minus_i * d_qdd[None], top_linear=coupling * d_qdd / m_total,
         v_fwd=case.forward_speed, g=g, dt=dt,
@@ -765,7 +817,7 @@ def _scan_steps(rig: DropRig, case: DropCase, settings: DropSettings, record: bo
         return y, iters, conv & jnp.all(jnp.isfinite(y), axis=0), res
 
     temp = settings.temperature
-    temps = {"tire_force": temp * case.mass * g, "acceleration": temp * g, "deflection": temp * 0.01}
+    temps = {"tire_force": temp * case.carried_mass * g, "acceleration": temp * g, "deflection": temp * 0.01}
 
     def step(carry, P):
         (state, forces, energy, peaks, lse, flags, y_prev) = carry
@@ -937,7 +989,7 @@ def _run(rig, case, settings, record):
     if settings.effective_mass_rule:
         eff = _effective_mass_case(rig, case, settings)
         res = _drop_one(rig, eff, settings, record, lift_force=False)
-        n_j = res.peaks["tire_force"] / (eff.mass * settings.g)
+        n_j = res.peaks["tire_force"] / (eff.carried_mass * settings.g)
         peaks = dict(res.peaks, effective_mass=eff.mass,
                      limit_load_factor=n_j * eff.mass / case.mass + case.lift_factor)
         return eqx.tree_at(lambda r: r.peaks, res, peaks)
@@ -1252,10 +1304,11 @@ def drop_summary(result: DropResult, case: Optional[DropCase] = None, histories:
         stride = max(1, int(np.ceil(result.t.shape[0] / max_points)))
         out["histories"] = {
             name: np.asarray(getattr(result, name))[::stride].tolist()
-            for name in ("t", "mass_displacement", "mass_velocity", "mass_acceleration", "tire_normal_force",
+            for name in ("t", "mass_displacement", "mass_velocity", "mass_acceleration", "accelerometer_g",
+                         "tire_normal_force",
                          "tire_lateral_force", "gear_deflection", "wheel_vertical_position", "wheel_lateral_position")
         }
-        out["histories"]["units"] = "SI (s, m, m/s, m/s^2, N); time from touchdown"
+        out["histories"]["units"] = "SI (s, m, m/s, m/s^2, N), accelerometer_g in g; time from touchdown"
     return out
 
 

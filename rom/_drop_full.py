@@ -67,6 +67,7 @@ def full_order_drop(article, case, tire: Optional[Tire] = None, *, zeta: float =
     rig = jnp.stack([jnp.asarray(article.rigid_translation("x")), jnp.asarray(article.rigid_translation("z"))])
     arr = lambda f: jnp.asarray([float(getattr(c, f)) for c in cases])  # noqa: E731
     case_arrays = {f: arr(f) for f in ("mass", "height", "attitude_deg", "forward_speed", "lift_factor")}
+    case_arrays["mass"] = jnp.asarray([float(c.carried_mass) for c in cases])  # the modelled leg's share
     hist, stats, init = _full_run(article, tire, m_g, c_g, sel, rig, case_arrays, settings, float(rtol),
                                   int(max_iterations))
     results = [_full_result(jax.tree.map(lambda x: np.asarray(x[i]), hist),

@@ -51,6 +51,7 @@ def test_paper_cases_are_table_4():
     assert [float(c[k].mass) for k in "ABC"] == [120.0, 131.0, 136.0]
     assert [float(c[k].height) for k in "ABC"] == [0.136, 0.46, 0.46]
     assert [float(c[k].attitude_deg) for k in "ABC"] == [0.0, 0.0, 12.0]
+    assert [float(c[k].mass_share) for k in "ABC"] == [rom.PAPER_MASS_SHARE] * 3 == [0.5] * 3  # two wheels on one bow
     assert float(c["B"].contact_velocity) == pytest.approx(np.sqrt(2 * G * 0.46))
 
 
@@ -81,7 +82,7 @@ def test_energy_conserved_without_damping(batch):
 
 def test_linear_rigid_gear_matches_closed_form_impact(batch):
     r = index_result(batch[0], 4)
-    m_tot = 131.0 + 6.0 + 1.5  # mass + synthetic gear mass + wheel
+    m_tot = 0.5 * 131.0 + 6.0 + 1.5  # the leg's half of case B's mass (PAPER_MASS_SHARE) + synthetic gear mass + wheel
     ref = closed_form_peak(m_tot, 75000.0, 175.0, G, np.sqrt(2 * G * 0.46))
     assert float(r.peak_tire_force) == pytest.approx(ref, rel=2e-4)
     assert float(r.peaks["deflection"]) == 0.0
@@ -181,7 +182,7 @@ def test_scheme_is_second_order_from_touchdown(model):
     """The tire's damper acts from the instant of touchdown (right-limit force): the coupled scheme
     keeps its second order (starting from F_n(0) = 0 made the peaks first order in dt)."""
     rig = rom.DropRig.from_model(model)
-    case = rom.PAPER_DROP_CASES["C"]
+    case = rom.DropCase(136.0, 0.46, 12.0, name="C")  # Table 4 case C with the whole mass on the leg
 
     def peak(dt):
         s = rom.DropSettings(duration=0.1, dt=dt, save_every=1, rtol=1e-12)

@@ -188,7 +188,7 @@ def test_linear_rigid_gear_matches_closed_form_impact(model):
                         (jnp.zeros_like(lin.wheel_shapes), jnp.zeros_like(lin.participation)))
     case = rom.PAPER_DROP_CASES["B"]
     out = peak_fn(rigid, case)
-    m_tot = 131.0 + float(rigid.gear_mass) + 1.5
+    m_tot = float(case.carried_mass) + float(rigid.gear_mass) + 1.5  # the leg's half of case B's mass
     ref = closed_form_peak(m_tot, 75000.0, 175.0, 9.80665, np.sqrt(2 * 9.80665 * 0.46))
     assert float(out["peak_tire_force_n"]) == pytest.approx(ref, rel=2e-4)
     # ... and a very stiff linear gear tends to it.
