@@ -505,6 +505,42 @@ class DropSettings(eqx.Module):
         return self.n_saves * self.save_every
 
 
+def scale_stiffness(model, factor):
+    """The structure with its whole stiffness scaled by ``factor`` (a ``ModalROM`` or a ``DropRig``).
+
+    A common factor k on the full-order stiffness (the laminate's moduli, say) leaves the mass-normalised
+    mode shapes unchanged and scales every stiffness term of the modal equations alike:
+    omega^2 -> k omega^2 (omega -> sqrt(k) omega), quadratic a -> k a, cubic b -> k b.  The balance of linear
+    and nonlinear stiffness is kept, so the static response obeys the closed form q_k(F) = q_1(F / k)
+    (the nominal displacement at 1/k of the load).  Scaling omega alone with a and b fixed, as a
+    perturbation of ``rig.omega`` does, changes that balance instead.  ``factor`` may be an array with
+    leading batch axes matching the model's (a sweep's cases); it must be positive."""
+    if _is_number(factor) and not np.all(np.asarray(factor, float) > 0):
+        raise ValueError(f"stiffness factor must be > 0, got {factor!r}")
+    omega = jnp.asarray(model.omega)
+    k = jnp.asarray(factor, omega.dtype)
+    if k.ndim > omega.ndim - 1:
+        raise ValueError(f"stiffness factor of shape {k.shape} has more axes than the model's batch axes "
+                         f"(omega has shape {omega.shape})")
+
+    def times_k(x):  # k's axes are the leading (batch) axes of x
+        return jnp.reshape(k, k.shape + (1,) * (jnp.ndim(x) - k.ndim)) * x
+
+    omega_k = jnp.sqrt(jnp.reshape(k, k.shape + (1,) * (omega.ndim - k.ndim))) * omega
+    quad = None if model.quadratic is None else times_k(model.quadratic)
+    cubic = None if model.cubic is None else times_k(model.cubic)
+    if isinstance(model, ModalROM):
+        return ModalROM(omega_k, model.zeta, model.phi, model.dofs, quad, cubic, model.meta, model.omega.dtype)
+    if not isinstance(model, DropRig):
+        raise TypeError(f"scale_stiffness takes a rom.ModalROM or rom.DropRig, got {type(model).__name__}")
+    out = eqx.tree_at(lambda r: r.omega, model, omega_k)
+    if quad is not None:
+        out = eqx.tree_at(lambda r: r.quadratic, out, quad)
+    if cubic is not None:
+        out = eqx.tree_at(lambda r: r.cubic, out, cubic)
+    return out
+
+
 # ----------------------------------------------------------------------------- results
 class DropResult(eqx.Module):
     """Histories (at the save times) and scalars of drop(s); leading batch axes if batched.

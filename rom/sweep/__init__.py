@@ -26,6 +26,7 @@ from ._distributions import (
     Uniform,
     UnitSampler,
 )
+from ._failures import percentile_bounds, rerun_failed
 from ._plots import histogram_plot, percentile_band_plot, percentile_bands, tornado_plot
 from ._runner import CaseEvaluator, SweepResult, load_sweep, peak_memory_mb, run_sweep
 from ._scenarios import (
@@ -82,6 +83,8 @@ __all__ = [
     "percentile_bands",
     "percentile_ci",
     "percentiles_ci",
+    "percentile_bounds",
+    "rerun_failed",
     "run_sweep",
     "sdof_drop_base",
     "sdof_drop_outputs",

@@ -197,9 +197,12 @@ use longer settings for rebound or energy outputs."""
 def drop_scenario(model=None, case="A", settings=None, tire=None):
     """(scenario_fn, base) for the landing-gear drop of :func:`rom.drop_peak_outputs`.
 
-    base = {"rig": DropRig, "case": DropCase}: sample e.g. "case.mass",
+    base = {"rig": DropRig, "case": DropCase, "gear": {"stiffness_factor": 1.0}}: sample e.g. "case.mass",
     "case.height", "case.attitude_deg", "rig.tire.vertical_stiffness",
-    "rig.tire.vertical_damping", "rig.omega", "rig.zeta", "rig.cubic".
+    "rig.tire.vertical_damping", "gear.stiffness_factor", "rig.zeta", "rig.omega", "rig.cubic".
+    ``gear.stiffness_factor`` k is the physical perturbation of the gear's stiffness: omega^2, a and b all
+    scale by k (:func:`rom._drop.scale_stiffness`), keeping the balance of linear and nonlinear stiffness;
+    ``rig.omega`` alone (a and b fixed) changes that balance and is kept only as a settable path.
     ``model`` defaults to the synthetic stand-in gear (:func:`rom.synthetic_gear_rom`);
     ``case`` a Table 4 name or a :class:`rom.DropCase`.
     """
@@ -217,7 +220,8 @@ def drop_scenario(model=None, case="A", settings=None, tire=None):
         rig = _drop.default_drop_params(model, tire)
 
     def drop(params):
-        return _drop.drop_peak_outputs(params["rig"], params["case"], settings)
+        rig_k = _drop.scale_stiffness(params["rig"], params["gear"]["stiffness_factor"])
+        return _drop.drop_peak_outputs(rig_k, params["case"], settings)
 
     # drop_peak_outputs takes a batch as it is (cases on the arrays' last axis inside): the sweep
     # runner hands it whole chunks instead of vmapping single cases, 64 cases at a time per device
@@ -225,7 +229,7 @@ def drop_scenario(model=None, case="A", settings=None, tire=None):
     # less; 64 was fastest of 32/64/128 on the 2-core CPU).
     drop.batch_native = True
     drop.preferred_chunk = 64
-    return drop, {"rig": rig, "case": case}
+    return drop, {"rig": rig, "case": case, "gear": {"stiffness_factor": jnp.asarray(1.0)}}
 
 
 def gust_scenario(wing=None, gradient_length_m=30.0, amplitude=1.0, speed_m_s=25.0, setup=None):

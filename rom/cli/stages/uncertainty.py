@@ -7,9 +7,19 @@ nonlinear ROM the earlier stages produced
 (``ctx.artifacts["drop_model"]``, the ROM the drop stage used, or else
 ``ctx.artifacts["landing_gear_rom"]``) when present, else the synthetic
 stand-in gear (:func:`rom.synthetic_gear_rom`).  The input scatter is an
-ASSUMPTION (the papers give none): mass 3 % (normal), release height 10 %
-(lognormal), tire stiffness 10 % (normal), tire damping 25 % (lognormal),
-natural frequencies 2 % (normal, all modes), damping ratios 30 % (lognormal).
+ASSUMPTION (the papers give none), on physical quantities: mass 3 % (normal),
+release height 10 % (lognormal), tire stiffness 10 % (normal), tire damping
+25 % (lognormal), the gear's stiffness 4 % (normal: one factor k on omega^2,
+a and b together, :func:`rom._drop.scale_stiffness`, so the balance of linear
+and nonlinear stiffness is kept; 4 % on omega^2 is what 2 % on omega was),
+damping ratios 30 % (lognormal).  ``rig.omega`` alone (a, b fixed) is no
+longer in the default scatter (it changes the linear/nonlinear balance); pass
+it in a scatter of your own to study it.
+
+Failed cases are run again at a quarter of the time step
+(:func:`rom.sweep.rerun_failed`); whatever still fails makes the p99 a bound
+(:func:`rom.sweep.percentile_bounds`: the failed cases' loads unknown), with
+the failed share in the summary.
 
 Quick (CI-sized) run: the coupled drop model's compilation alone exceeds the
 quick budget, so 10^4 cases of the documented ANALYTIC SDOF DROP STAND-IN
@@ -27,6 +37,8 @@ from __future__ import annotations
 
 import warnings
 
+import numpy as np
+
 from rom._files import atomic_write_text, save_figure
 
 TITLE = "Uncertainty: drop-case sweep of peak loads with sensitivities"
@@ -36,9 +48,10 @@ SCATTER = {
     "case.height": ("lognormal", {"cv": 0.10}),
     "rig.tire.vertical_stiffness": ("normal", {"cv": 0.10}),
     "rig.tire.vertical_damping": ("lognormal", {"cv": 0.25}),
-    "rig.omega": ("normal", {"cv": 0.02}),
+    "gear.stiffness_factor": ("normal", {"cv": 0.04}),
     "rig.zeta": ("lognormal", {"cv": 0.30}),
 }
+RERUN_DT_FACTOR = 0.25  # failed drop cases run again at this fraction of the sweep's time step
 OUTPUTS = ["peak_tire_force_n", "peak_acceleration_g", "max_deflection_m"]
 
 
@@ -107,13 +120,25 @@ def run(ctx) -> dict:
     if model is not None and res.n_failed > n // 2:
         ctx.log(f"{res.n_failed} of {n} cases failed with the identified ROM; rerunning on the stand-in gear")
         label = f"synthetic stand-in gear ROM (the identified ROM failed in {res.n_failed} of {n} cases)"
+        model = None
         fn, base, dists, res, devices = _sweep(ctx, None, label, n, chunk)
+    failed_first = res.n_failed
+    rerun = {"cases": 0, "recovered": 0, "still_failed": 0, "dt_s": None}
+    if res.n_failed and label != SDOF_LABEL:
+        fine = dict(sweep.DROP_SWEEP_SETTINGS, dt=RERUN_DT_FACTOR * sweep.DROP_SWEEP_SETTINGS["dt"])
+        fine_fn, _ = sweep.drop_scenario(model, "A", settings=fine)
+        res = sweep.rerun_failed(res, fine_fn, base, dists, chunk_size=64, label="rerun_finer_step")
+        rerun = dict(res.meta["rerun_finer_step"], dt_s=fine["dt"])
+        rerun.pop("indices", None)
+        ctx.log(f"{failed_first} failed case(s) run again at dt = {fine['dt']:g} s: {rerun['recovered']} recovered, "
+                f"{rerun['still_failed']} still failed")
     ctx.log(
         f"{res.n} drop cases ({label}), {res.n_failed} failed, {res.cases_per_second:.0f} cases/s "
         f"(first chunk incl. compile {res.meta['first_chunk_seconds']:.1f} s), peak memory {res.peak_memory_mb:.0f} MiB"
     )
     st = res.statistics(load, percentiles=(1, 50, 99))
     p99 = st["percentiles"]["p99"]
+    p99_bound = sweep.percentile_bounds(res.values(load), res.n_failed, 99.0)
     groups = sweep.ParameterSpace(base, dists).groups
     reg = sweep.regression_sensitivities(res, load, groups)
     tor = sweep.tornado(fn, base, dists, load, chunk_size=chunk, devices=devices)
@@ -142,6 +167,9 @@ def run(ctx) -> dict:
             k: {"type": t, **kw} for k, (t, kw) in (SDOF_SCATTER if label == SDOF_LABEL else SCATTER).items()
         },
         "summary": res.summary(percentiles=(1, 50, 99)),
+        "failed_first_pass": failed_first,
+        "rerun_finer_step": rerun,
+        "p99_bound": p99_bound,
         "regression": reg,
         "tornado": tor,
         "sobol": sobol,
@@ -151,14 +179,18 @@ def run(ctx) -> dict:
     lines = [
         f"\n## {TITLE}\n",
         f"Drop case A (Table 4), model: {label}. Input scatter is an assumption "
-        "(mass 3 %, height 10 %, tire stiffness 10 %, tire damping 25 %, frequencies 2 % and damping ratios 30 % "
-        "(gear ROM) or gear stiffness 5 % (SDOF stand-in)).\n",
+        "(mass 3 %, height 10 %, tire stiffness 10 %, tire damping 25 %, the gear's stiffness 4 % (one factor on "
+        "omega^2, a and b) and damping ratios 30 % (gear ROM) or gear stiffness 5 % (SDOF stand-in)).\n",
         "| quantity | ours | target |",
         "|---|---|---|",
         f"| cases | {res.n} | >= 10^4 (full run) |",
-        f"| failed (excluded, listed in uncertainty.json) | {res.n_failed} | reported, never aborting |",
+        f"| failed at the sweep's step / after a rerun at {RERUN_DT_FACTOR:g} x the step | {failed_first} / "
+        f"{res.n_failed} (listed in uncertainty.json) | reported, never aborting |",
         f"| mean peak tire force | {st['mean']['value']:.1f} N [{st['mean']['low']:.1f}, {st['mean']['high']:.1f}] | - |",
         f"| p99 peak tire force | {p99['value']:.1f} N [{p99['low']:.1f}, {p99['high']:.1f}] (bootstrap 95 %) | - |",
+        (f"| p99 with the {res.n_failed} failed case(s) unknown ({100 * p99_bound['failed_share']:.2g} %) | a bound: "
+         f"[{p99_bound['low']:.1f}, {p99_bound['high']:.1f}] N | - |" if p99_bound["is_bound"]
+         else "| p99 bound from failed cases | none failed: the p99 is not a bound | - |"),
         f"| throughput | {res.cases_per_second:.0f} cases/s ({res.meta['devices']} devices) | - |",
         f"| peak memory | {res.peak_memory_mb:.0f} MiB | bounded by chunk size |",
         f"| linearity of the response (R^2 of the regression) | {reg['r2']:.3f} | - |",
@@ -174,6 +206,13 @@ def run(ctx) -> dict:
         "uncertainty": {
             "cases": int(res.n),
             "failed": int(res.n_failed),
+            "failed_first_pass": int(failed_first),
+            "failed_share": res.n_failed / res.n,
+            "rerun_finer_step": rerun,
+            "p99_peak_load_is_bound": bool(p99_bound["is_bound"]),
+            # [low, high] N; null where unbounded (more failed than the 1 % tail)
+            "p99_peak_load_bound_n": [None if not np.isfinite(v) else round(v, 3)
+                                      for v in (p99_bound["low"], p99_bound["high"])],
             "p99_peak_load_n": round(p99["value"], 3),
             "p99_peak_load_ci_n": [round(p99["low"], 3), round(p99["high"], 3)],
             "mean_peak_load_n": round(st["mean"]["value"], 3),
