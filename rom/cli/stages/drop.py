@@ -140,7 +140,12 @@ def run(ctx) -> dict:
             ctx.log(f"drop: reduction-consistency check failed: {type(exc).__name__}: {exc}")
             comparison = {}
 
-    summary, table = {"source": source, "source_description": source_note}, []
+    # the ROM that flew, as a modal-rom/1 file (its posterior, participation and validity in it)
+    rom_file = ctx.out / "landing_gear_drop_rom.json"
+    rom.save_model(rom_file, model.with_meta(label=f"landing-gear ROM flown by the drop stage "
+                                                   f"(landing_gear.drop.source = {source}): {source_note}"),
+                   overwrite=True)
+    summary, table = {"source": source, "source_description": source_note, "model_file": rom_file.name}, []
     for name, case in cases.items():
         s = drop_summary(res[name], case)
         cmp_ = comparison.get(name)
@@ -155,6 +160,7 @@ def run(ctx) -> dict:
             "rom_vs_full_order_error_pct": err,
             "energy_balance_error_pct": s["energy_balance_error_pct"],
             "validity": validity[name],
+            "mass_share": float(case.mass_share),
         }
         iv = intervals.get(name)
         if iv:
@@ -199,7 +205,7 @@ def run(ctx) -> dict:
         f"\n## {TITLE}\n",
         (
             f"Model (`landing_gear.drop.source` = `{source}`): {source_note}. Tire: Table 3. Rig: vertical guide, the "
-            "whole Table 4 equivalent mass on the leg (the paper's rig has two wheels on one bow; see the issue), ROM "
+            "share `mass_share` of the Table 4 equivalent mass on the modelled leg (below), ROM "
             "carried by the mass (base excitation through modal participation from the virtual article), wheel "
             f"mass/inertia at the wheel junction. dt = {settings.dt:g} s, {settings.duration:g} s from touchdown. "
             "Intervals: central 95 % of the drops flown by posterior samples of the Table 2 identification "
@@ -240,6 +246,12 @@ def run(ctx) -> dict:
         lines.append("\nThe extension reading of Table 2, flown the same way (MAP only): "
                      + "; ".join(f"{n}: {o['peak_tire_force_n']:.0f} N, {o['peak_acceleration_g']:.2f} g, "
                                  f"{o['max_deflection_mm']:.1f} mm ({o['validity']})" for n, o in other.items()) + ".")
+    lines.append(f"\nThe ROM that flew is saved as `{rom_file.name}` (modal-rom/1; `landing_gear.drop.model_file`). "
+                 "Rig: each Table 4 case carries `mass_share` = "
+                 f"{float(cases['A'].mass_share):g} of the equivalent mass on the modelled leg and wheel (a symmetric "
+                 "bow landing on two wheels, rom.PAPER_MASS_SHARE); forces are per wheel. Case C: the attitude's "
+                 "out-of-plane share of the ground load (sin 12 deg) is left out (the ROM keeps the in-plane modes "
+                 "Table 2 identifies).")
     lines.append("\nWhat these numbers are compared against: nothing measured -- the paper's drop recordings are not "
                  "published. The paper reports its own simulation-vs-test errors (max "
                  + " / ".join(f"{PAPER_ERRORS_PCT[n]:.2f} %" for n in cases) + " for A / B / C); no number of ours is "
