@@ -36,6 +36,7 @@ from ._gear_studies import TABLE2_READINGS as TABLE2_READINGS
 from ._gear_studies import gear_recovery_check as gear_recovery_check
 from ._gear_studies import identify_gear_table2 as identify_gear_table2
 from ._gear_studies import landing_gear_table_test as landing_gear_table_test
+from ._held_out import held_out_check as held_out_check
 from ._lsfd import LSFDResult as LSFDResult
 from ._lsfd import lsfd as lsfd
 from ._modal_identification import ModalResult as ModalResult
@@ -120,6 +121,7 @@ __all__ = [
     "FRFEstimate",
     "GaussianPrior",
     "gear_recovery_check",
+    "held_out_check",
     "identify_baseline",
     "identify_gear_table2",
     "identify_modal",

@@ -34,22 +34,53 @@ def _execute(name, tmp_path, monkeypatch, probe):
     return json.loads(text.strip().splitlines()[-1]), images
 
 
-@pytest.mark.slow  # ~70-100 s on 2 cores (mostly compilation): in the slow suite
+def _saved_summary(nb) -> dict:
+    """The ``summary`` dict the notebook's last code cell displayed when it was saved."""
+    import ast
+
+    last = [c for c in nb.cells if c.cell_type == "code"][-1]
+    assert last.source.strip().endswith("summary"), "the last code cell must end with `summary`"
+    shown = [o for o in last.outputs if o.get("output_type") == "execute_result"]
+    assert shown, "the notebook is stored without the output of its summary cell"
+    return ast.literal_eval(shown[0]["data"]["text/plain"])
+
+
+@pytest.mark.slow  # several minutes on 2 cores (drops and posterior propagation compile): in the slow suite
 def test_landing_gear_notebook(tmp_path, monkeypatch):
-    probe = ('{"f_err": first_frequency_error_pct, "f1_article": float(f_true[0]), "rms_mm": 1e3 * static_fit.rms, '
-             '"rms_linear_mm": 1e3 * static_fit.rms_linear, "peak_a": peak_tire_force_a, '
-             '"grad": float(dpeak_dk), "fd": float(fd), "solved": [bool(r.succeeded) for r in drops.values()]}')
-    out, images = _execute("01_landing_gear.ipynb", tmp_path, monkeypatch, probe)
-    assert images >= 5  # stabilisation, FRF fit, MAC, static fit, drop histories
-    assert abs(out["f1_article"] - 34.09) < 0.05 * 34.09  # article calibrated to seed 000 Table 1
-    assert abs(out["f_err"]) < 1.0  # identified first frequency within 1 % of the article's
-    assert out["rms_mm"] < out["rms_linear_mm"]  # the cubic fit beats the linear ROM on Table 2
-    assert out["rms_mm"] < 0.6
-    assert all(out["solved"])
-    assert 1e3 < out["peak_a"] < 2e4  # case A: 120 kg from 0.136 m, several kN
-    # the AD gradient of the peak tire force w.r.t. tire stiffness matches the central difference
-    assert out["grad"] > 0
-    assert abs(out["grad"] - out["fd"]) < 1e-3 * abs(out["fd"]) + 1e-9
+    """Re-executes the saved notebook and compares the fresh ``summary`` with the saved one (numbers to 1e-6
+    relative: the posterior draws are seeded, the drops deterministic), and checks the numbers' physics."""
+    import json
+
+    monkeypatch.setenv("MPLBACKEND", "Agg")
+    nb = nbformat.read(NOTEBOOKS / "01_landing_gear.ipynb", as_version=4)
+    saved = _saved_summary(nb)
+    first = next(c for c in nb.cells if c.cell_type == "code").source.lstrip()
+    assert first.startswith("import rom; rom.configure()")  # all cores, whatever is imported after
+    assert not any("rom.cli" in c.source for c in nb.cells if c.cell_type == "code")  # public API only
+    nb.cells.append(nbformat.v4.new_code_cell("import json as _json\nprint(_json.dumps(summary))"))
+    client = nbclient.NotebookClient(nb, timeout=1800, kernel_name="python3",
+                                     resources={"metadata": {"path": str(tmp_path)}})
+    before = set(os.listdir(NOTEBOOKS.parent))
+    client.execute()
+    assert set(os.listdir(NOTEBOOKS.parent)) == before, "the notebook wrote into the repository"
+    text = "".join(o.get("text", "") for o in nb.cells[-1].outputs if o.get("name") == "stdout")
+    fresh = json.loads(text.strip().splitlines()[-1])
+    assert sorted(fresh) == sorted(saved)
+    for k, v in saved.items():
+        if isinstance(v, str):
+            assert fresh[k] == v, k
+        else:
+            assert fresh[k] == pytest.approx(v, rel=1e-6), k
+    images = sum("image/png" in o.get("data", {}) for c in nb.cells if c.cell_type == "code" for o in c.outputs)
+    assert images >= 2  # the Table 2 fit with its band, the drop histories with the energies
+    # physics of the saved numbers
+    assert fresh["table2_rms_mm"] < fresh["table2_rms_mm_linear_rom"]
+    assert fresh["mass_share"] == 0.5
+    for n in "ABC":
+        assert fresh[f"{n}_peak_tire_force_ci95_low_n"] <= fresh[f"{n}_peak_tire_force_n"] <= \
+            fresh[f"{n}_peak_tire_force_ci95_high_n"]
+    assert fresh["B_peak_tire_force_n"] > fresh["A_peak_tire_force_n"]  # higher drop, heavier mass
+    assert fresh["B_peak_tire_force_n_whole_mass"] > 1.05 * fresh["B_peak_tire_force_n"]  # twice the mass on the leg
 
 
 @pytest.mark.slow  # ~70-100 s on 2 cores (mostly compilation): in the slow suite

@@ -308,6 +308,7 @@ def run(ctx):
         table2_lines = [f"\n*Admissible Table 2 fit failed*: {type(exc).__name__}: {exc}\n"]
     recovery = []
     gear_art = _article(ctx, "landing_gear_article", "landing_gear_article")
+    held_lines = _held_out(ctx, gear_art, out["landing_gear"])
     if gear_art is not None and ctx.quick:
         recovery.append("recovery check on the landing-gear article's virtual static test: full run only")
     elif gear_art is not None:
@@ -376,5 +377,54 @@ def run(ctx):
         + ("".join(f"\n- {r}" for r in recovery) + "\n" if recovery else "")
         + ("".join(f"\n- {r}" for r in wing_notes) + "\n" if wing_notes else "")
         + "\n".join(table2_lines) + "\n"
+        + "\n".join(held_lines) + "\n"
     )
     return out
+
+
+HELD_OUT = {True: dict(n_steps=3, n_samples=24), False: dict(n_steps=5, n_samples=48)}  # --quick / full run
+
+
+def _held_out(ctx, art, gear_out) -> list:
+    """Out-of-sample checks of the gear (``landing_gear.held_out``): a ROM identified on some load paths of the
+    virtual article's static test predicting a held-out path (:func:`identification.held_out_check`), and the
+    article's modes 5-20 against Table 1 (the article is calibrated to modes 1-4 only)."""
+    if art is None:
+        return ["\n*Held-out checks*: no virtual gear article; skipped.\n"]
+    held, lines = {}, ["\n### Landing gear: out-of-sample checks (`landing_gear.held_out`)\n"]
+    try:
+        t0 = time.perf_counter()
+        r = identification.held_out_check(art, **HELD_OUT[bool(ctx.quick)], max_modes=1 if ctx.quick else 2)
+        ctx.log(f"landing_gear: held-out static check {time.perf_counter() - t0:.1f} s: within interval "
+                f"{r['within_interval']}, RMS {r['rms_held_out_mm']:.3f} mm")
+        held["static_path"] = r
+        lines.append(
+            f"- {r['what']}. ROM: modes {r['modes']}, {', '.join(r['terms'])}; RMS on the training paths "
+            f"{r['rms_train_mm']:.3f} mm (its fitting data), on the held-out path {r['rms_held_out_mm']:.3f} mm "
+            f"(linear ROM {r['rms_held_out_mm_linear_rom']:.3f} mm; displacements up to "
+            f"{r['largest_held_out_displacement_mm']:.1f} mm); article inside the ROM's {100 * r['level']:.0f} % "
+            f"predictive band at {100 * r['fraction_inside_predictive']:.0f} % of the held-out points "
+            f"(credible band of the mean: {100 * r['fraction_inside_credible']:.0f} %); largest error "
+            f"{r['max_abs_error_mm']:.3f} mm against a half-width of {r['predictive_half_width_mm_there']:.3f} mm "
+            f"there. Within its own interval: **{r['within_interval']}**.")
+    except Exception as exc:  # noqa: BLE001 - reported, the stage goes on
+        ctx.log(f"landing_gear: held-out static check failed: {type(exc).__name__}: {exc}")
+        lines.append(f"- held-out static check failed: {type(exc).__name__}: {exc}")
+    try:
+        f_pub = np.asarray(rom.seed_data("landing_gear")["modal_test"]["frequency_hz"], float)
+        f_art = np.asarray(art.frequencies_hz(len(f_pub)))
+        err = 100 * (f_art[4:] / f_pub[4:] - 1)
+        held["article_modes_5_20"] = {
+            "what": ("out-of-sample check of the virtual article (calibrated to Table 1 modes 1-4 only): its modes "
+                     f"5-{len(f_pub)} against Table 1 by mode number"),
+            "frequency_error_pct": np.round(err, 2).tolist(),
+            "max_abs_error_pct": float(np.max(np.abs(err))),
+        }
+        lines.append(f"- {held['article_modes_5_20']['what']}: errors "
+                     f"{', '.join(f'{e:+.1f}' for e in err)} % (largest {np.max(np.abs(err)):.1f} %). The one-leg "
+                     "beam cannot hold the paired modes of the two-legged bow, so beyond mode 4 the article does "
+                     "not predict Table 1: this is the article's out-of-sample error, not a calibration residual.")
+    except Exception as exc:  # noqa: BLE001
+        lines.append(f"- article modes 5-20 check failed: {type(exc).__name__}: {exc}")
+    gear_out["held_out"] = held
+    return lines
