@@ -37,10 +37,10 @@ GRAVITY = 9.80665
 
 
 def sdof_drop_base(case: str = "A") -> dict:
-    """Nominal parameters of the analytic SDOF drop stand-in from the seed tables (``mass``: the share
-    :data:`rom.PAPER_MASS_SHARE` of Table 4's equivalent mass that one leg carries)."""
+    """Nominal parameters of the analytic SDOF drop stand-in from the seed tables.  ``mass`` is Table 4's whole
+    equivalent mass (the stand-in keeps the earlier one-leg reading; the coupled drop's Table 4 cases carry
+    ``mass_share`` = :data:`rom.PAPER_MASS_SHARE` instead)."""
     from .._data import seed_data
-    from .._drop import PAPER_MASS_SHARE
 
     d = seed_data("landing_gear")
     cases = d["drop_cases"]
@@ -53,7 +53,7 @@ def sdof_drop_base(case: str = "A") -> dict:
     u = np.asarray(st["displacement_mm"], float) / 1000
     gear_k = float(f @ f / (f @ u))
     return {
-        "mass": PAPER_MASS_SHARE * float(cases["equivalent_mass_kg"][i]),  # the modelled leg's share
+        "mass": float(cases["equivalent_mass_kg"][i]),
         "height": float(cases["height_m"][i]),
         "tire_stiffness": float(d["tire"]["vertical_stiffness_n_per_m"]),
         "tire_damping": float(d["tire"]["damping_n_s_per_m"]),
