@@ -385,6 +385,10 @@ def run(ctx):
 HELD_OUT = {True: dict(n_steps=3, n_samples=24), False: dict(n_steps=5, n_samples=48)}  # --quick / full run
 
 
+class _Skip(Exception):
+    """The held-out static check is not run in --quick."""
+
+
 def _held_out(ctx, art, gear_out) -> list:
     """Out-of-sample checks of the gear (``landing_gear.held_out``): a ROM identified on some load paths of the
     virtual article's static test predicting a held-out path (:func:`identification.held_out_check`), and the
@@ -392,7 +396,12 @@ def _held_out(ctx, art, gear_out) -> list:
     if art is None:
         return ["\n*Held-out checks*: no virtual gear article; skipped.\n"]
     held, lines = {}, ["\n### Landing gear: out-of-sample checks (`landing_gear.held_out`)\n"]
+    if ctx.quick:  # its compilation (article static tests, fit, posterior solves) is minutes on 2 cores
+        held["static_path"] = "full run only (tests/test_held_out.py runs it)"
+        lines.append("- held-out load path of the article's static test: full run only.")
     try:
+        if ctx.quick:
+            raise _Skip
         t0 = time.perf_counter()
         r = identification.held_out_check(art, **HELD_OUT[bool(ctx.quick)], max_modes=1 if ctx.quick else 2)
         ctx.log(f"landing_gear: held-out static check {time.perf_counter() - t0:.1f} s: within interval "
@@ -407,6 +416,8 @@ def _held_out(ctx, art, gear_out) -> list:
             f"(credible band of the mean: {100 * r['fraction_inside_credible']:.0f} %); largest error "
             f"{r['max_abs_error_mm']:.3f} mm against a half-width of {r['predictive_half_width_mm_there']:.3f} mm "
             f"there. Within its own interval: **{r['within_interval']}**.")
+    except _Skip:
+        pass
     except Exception as exc:  # noqa: BLE001 - reported, the stage goes on
         ctx.log(f"landing_gear: held-out static check failed: {type(exc).__name__}: {exc}")
         lines.append(f"- held-out static check failed: {type(exc).__name__}: {exc}")
