@@ -382,11 +382,7 @@ def run(ctx):
     return out
 
 
-HELD_OUT = {True: dict(n_steps=3, n_samples=24), False: dict(n_steps=5, n_samples=48)}  # --quick / full run
-
-
-class _Skip(Exception):
-    """The held-out static check is not run in --quick."""
+HELD_OUT = dict(n_steps=5, n_samples=48)  # the held-out static check's size (full run)
 
 
 def _held_out(ctx, art, gear_out) -> list:
@@ -399,28 +395,8 @@ def _held_out(ctx, art, gear_out) -> list:
     if ctx.quick:  # its compilation (article static tests, fit, posterior solves) is minutes on 2 cores
         held["static_path"] = "full run only (tests/test_held_out.py runs it)"
         lines.append("- held-out load path of the article's static test: full run only.")
-    try:
-        if ctx.quick:
-            raise _Skip
-        t0 = time.perf_counter()
-        r = identification.held_out_check(art, **HELD_OUT[bool(ctx.quick)], max_modes=1 if ctx.quick else 2)
-        ctx.log(f"landing_gear: held-out static check {time.perf_counter() - t0:.1f} s: within interval "
-                f"{r['within_interval']}, RMS {r['rms_held_out_mm']:.3f} mm")
-        held["static_path"] = r
-        lines.append(
-            f"- {r['what']}. ROM: modes {r['modes']}, {', '.join(r['terms'])}; RMS on the training paths "
-            f"{r['rms_train_mm']:.3f} mm (its fitting data), on the held-out path {r['rms_held_out_mm']:.3f} mm "
-            f"(linear ROM {r['rms_held_out_mm_linear_rom']:.3f} mm; displacements up to "
-            f"{r['largest_held_out_displacement_mm']:.1f} mm); article inside the ROM's {100 * r['level']:.0f} % "
-            f"predictive band at {100 * r['fraction_inside_predictive']:.0f} % of the held-out points "
-            f"(credible band of the mean: {100 * r['fraction_inside_credible']:.0f} %); largest error "
-            f"{r['max_abs_error_mm']:.3f} mm against a half-width of {r['predictive_half_width_mm_there']:.3f} mm "
-            f"there. Within its own interval: **{r['within_interval']}**.")
-    except _Skip:
-        pass
-    except Exception as exc:  # noqa: BLE001 - reported, the stage goes on
-        ctx.log(f"landing_gear: held-out static check failed: {type(exc).__name__}: {exc}")
-        lines.append(f"- held-out static check failed: {type(exc).__name__}: {exc}")
+    else:
+        lines.append(_held_out_static(ctx, art, held))
     try:
         f_pub = np.asarray(rom.seed_data("landing_gear")["modal_test"]["frequency_hz"], float)
         f_art = np.asarray(art.frequencies_hz(len(f_pub)))
@@ -439,3 +415,26 @@ def _held_out(ctx, art, gear_out) -> list:
         lines.append(f"- article modes 5-20 check failed: {type(exc).__name__}: {exc}")
     gear_out["held_out"] = held
     return lines
+
+
+def _held_out_static(ctx, art, held) -> str:
+    """:func:`identification.held_out_check` on the gear article (full run); its result in ``held["static_path"]``,
+    returns the report line."""
+    try:
+        t0 = time.perf_counter()
+        r = identification.held_out_check(art, **HELD_OUT, max_modes=2)
+        ctx.log(f"landing_gear: held-out static check {time.perf_counter() - t0:.1f} s: within interval "
+                f"{r['within_interval']}, RMS {r['rms_held_out_mm']:.3f} mm")
+        held["static_path"] = r
+        return (
+            f"- {r['what']}. ROM: modes {r['modes']}, {', '.join(r['terms'])}; RMS on the training paths "
+            f"{r['rms_train_mm']:.3f} mm (its fitting data), on the held-out path {r['rms_held_out_mm']:.3f} mm "
+            f"(linear ROM {r['rms_held_out_mm_linear_rom']:.3f} mm; displacements up to "
+            f"{r['largest_held_out_displacement_mm']:.1f} mm); article inside the ROM's {100 * r['level']:.0f} % "
+            f"predictive band at {100 * r['fraction_inside_predictive']:.0f} % of the held-out points "
+            f"(credible band of the mean: {100 * r['fraction_inside_credible']:.0f} %); largest error "
+            f"{r['max_abs_error_mm']:.3f} mm against a half-width of {r['predictive_half_width_mm_there']:.3f} mm "
+            f"there. Within its own interval: **{r['within_interval']}**.")
+    except Exception as exc:  # noqa: BLE001 - reported, the stage goes on
+        ctx.log(f"landing_gear: held-out static check failed: {type(exc).__name__}: {exc}")
+        return f"- held-out static check failed: {type(exc).__name__}: {exc}"
