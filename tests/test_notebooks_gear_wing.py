@@ -51,7 +51,7 @@ def test_landing_gear_notebook(tmp_path, monkeypatch):
     relative: the posterior draws are seeded, the drops deterministic), and checks the numbers' physics."""
     import json
 
-    monkeypatch.setenv("MPLBACKEND", "Agg")
+    monkeypatch.setenv("MPLBACKEND", "module://matplotlib_inline.backend_inline")  # figures as outputs, as saved
     nb = nbformat.read(NOTEBOOKS / "01_landing_gear.ipynb", as_version=4)
     saved = _saved_summary(nb)
     first = next(c for c in nb.cells if c.cell_type == "code").source.lstrip()
