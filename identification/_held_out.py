@@ -82,8 +82,9 @@ def held_out_check(article, linear=None, train_paths=None, held_out_path=None, *
         if ok.all():
             ys.append(y)
     if len(ys) < 3:
-        raise RuntimeError(f"held-out check: only {len(ys)} of {n_samples} posterior samples solved the held-out "
-                           "path; no interval")
+        raise RuntimeError(f"held-out check: {len(models)} of {n_samples} posterior samples admissible, {len(ys)} "
+                           f"of them solved the held-out path (fit: modes {[m + 1 for m in fit.modes]}, "
+                           f"{', '.join(fit.names)}); fewer than 3: no interval")
     ys = np.stack(ys)
     lo_q, hi_q = 50 * (1 - level), 50 * (1 + level)
     c_lo, c_hi = np.percentile(ys, lo_q, axis=0), np.percentile(ys, hi_q, axis=0)

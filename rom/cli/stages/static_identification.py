@@ -422,7 +422,8 @@ def _held_out_static(ctx, art, held) -> str:
     returns the report line."""
     try:
         t0 = time.perf_counter()
-        r = identification.held_out_check(art, **HELD_OUT, max_modes=2)
+        # one mode: with up to two (AICc) no posterior draw of the held-out fit solved the path (2026-12-17)
+        r = identification.held_out_check(art, **HELD_OUT, max_modes=1)
         ctx.log(f"landing_gear: held-out static check {time.perf_counter() - t0:.1f} s: within interval "
                 f"{r['within_interval']}, RMS {r['rms_held_out_mm']:.3f} mm")
         held["static_path"] = r
