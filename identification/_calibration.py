@@ -37,6 +37,7 @@ class CalibrationResult:
     static_rms_mm: float
     static_converged: bool
     message: str
+    solver: str = ""  # which least-squares solver ran (the method's name and where it lives)
 
 
 def levenberg_marquardt(fn_jac, theta0, max_steps=30, rtol=1e-8, atol=1e-10, damping0=1e-3):
@@ -91,6 +92,7 @@ def calibrate_article(problem, theta0=None, max_steps: int = 30, rtol: float = 1
         sol = optx.least_squares(fn, solver, theta0, max_steps=max_steps, throw=False)
         theta, steps, ok = sol.value, int(sol.stats["num_steps"]), bool(sol.result == optx.RESULTS.successful)
         message = "converged" if ok else f"optimistix: {sol.result}"
+        solver = "optimistix.LevenbergMarquardt (method='optimistix')"
         compute = eqx.filter_jit(problem.evaluate)
     else:
         # One compiled function: the Jacobian with the residuals and the prediction as auxiliary outputs
@@ -109,6 +111,8 @@ def calibrate_article(problem, theta0=None, max_steps: int = 30, rtol: float = 1
         theta, steps, ok = levenberg_marquardt(fn_jac, theta0, max_steps, rtol, atol)
         theta = jnp.asarray(theta)
         message = "converged" if ok else f"maximum of {max_steps} Levenberg-Marquardt steps reached"
+        solver = ("in-house Levenberg-Marquardt with Nielsen damping (identification._calibration."
+                  "levenberg_marquardt, method='lm')")
         compute = lambda th: jac_and_values(th)[1]  # noqa: E731
 
     def evaluated_at(th):
@@ -129,4 +133,4 @@ def calibrate_article(problem, theta0=None, max_steps: int = 30, rtol: float = 1
         frequency_error_pct=100 * (freq / target_f - 1),
         static_rms_mm=float(np.sqrt(np.mean((static - np.asarray(problem.target_static_mm)) ** 2))),
         static_converged=bool(np.all(np.asarray(conv))),
-        message=message)
+        message=message, solver=solver)

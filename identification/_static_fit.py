@@ -11,8 +11,9 @@ Two estimators, both with omega and phi fixed from the modal test:
   in (a, b): one (regularised) linear least-squares solve.
 * :func:`fit_static_output_error` -- predict the displacements by solving the
   equilibrium (Newton, differentiated by the implicit function theorem, never
-  by unrolling) and minimise the weighted displacement misfit with
-  optimistix Levenberg-Marquardt.
+  by unrolling) and minimise the weighted displacement misfit by
+  Levenberg-Marquardt (the in-house Nielsen-damped one by default,
+  ``optimizer="optimistix"`` for ``optimistix.LevenbergMarquardt``).
 
 Coefficients are fitted in scaled form theta~ so that theta~ = 1 means "this
 term alone gives a modal force as large as the linear one at the test's
@@ -712,7 +713,7 @@ def fit_static_output_error(model: rom.ModalROM, test: StaticTest, *, terms: Seq
 
     y_ROM is the equilibrium of the ROM under the test loads (Newton with load
     continuation, implicit-function-theorem derivative); the minimiser is
-    optimistix Levenberg-Marquardt.  ``sigma``: measurement standard deviation
+    Levenberg-Marquardt (see ``optimizer``).  ``sigma``: measurement standard deviation
     (m; scalar, per measured DOF, a dict or per step).  Without it the misfit is
     relative to each DOF's largest measured displacement and the covariance is
     scaled by the residual variance (like ``scipy.optimize.curve_fit``).

@@ -17,6 +17,7 @@ step ``rom._aircraft``, ...) stay in the private modules and may change.
 from integrators import configure as configure
 
 from . import aero as aero
+from . import examples as examples
 from ._aircraft import PHASES as PHASES
 from ._aircraft import Aircraft as Aircraft
 from ._aircraft import Autopilot as Autopilot
@@ -119,6 +120,7 @@ __all__ = [
     "DropRig",
     "DropSettings",
     "equilibrium_along_path",
+    "examples",
     "ExtraForce",
     "flight_profile_alleviation",
     "flight_system",

@@ -18,7 +18,7 @@ import sys
 import traceback
 import warnings
 
-COMMANDS = ["simulate", "modal", "static", "drop", "flight", "gust", "flutter", "diagnose", "sweep", "reproduce"]
+COMMANDS = ["simulate", "modal", "static", "drop", "flight", "gust", "flutter", "diagnose", "sweep", "reproduce", "examples"]
 
 EXIT_OK, EXIT_FAILED, EXIT_USAGE, EXIT_INTERRUPTED = 0, 1, 2, 130
 EXIT_CODES = {

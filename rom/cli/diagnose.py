@@ -7,6 +7,12 @@ from pathlib import Path
 
 HELP = ("diagnose where a model and recordings differ, which physics is missing (named, with parameters), "
         "and write the repaired model")
+EPILOG = ("example (the reproduce job's diagnosis case: a synthetic stand-in with a concealed cubic stiffness; three\n"
+          "candidate laws; a minute or two):\n"
+          "  python -m rom diagnose --model rom/examples/diagnosis_model.json "
+          "--recording rom/examples/diagnosis_train_recording.csv "
+          "--validate rom/examples/diagnosis_validation_recording.csv "
+          "--laws linear_stiffness cubic_stiffness coulomb_friction --synthetic --out out/diagnose_example")
 
 
 def add_arguments(p):

@@ -6,10 +6,17 @@ import json
 from pathlib import Path
 
 HELP = "drop-impact simulation of a landing-gear ROM (paper cases A/B/C or a cases CSV): JSON results and figures"
+EPILOG = """\
+Without --model the shipped gear ROM (rom/examples/landing_gear_rom.json) is dropped and the run says so.
+
+example:
+  python -m rom drop --case A --out out/drop_A"""
 
 
 def add_arguments(p):
-    p.add_argument("--model", required=True, help="modal-rom/1 JSON gear model with DOF wheel:z")
+    p.add_argument("--model", default=None,
+                   help="modal-rom/1 JSON gear model with DOF wheel:z (default: the shipped gear ROM, "
+                        "rom/examples/landing_gear_rom.json, the one the reproduce job's drop stage flies)")
     g = p.add_mutually_exclusive_group()
     g.add_argument("--case", default="all", choices=["A", "B", "C", "all"], help="paper case (Table 4), default all")
     g.add_argument("--cases", default=None,
@@ -29,8 +36,13 @@ def run(args) -> int:
     import rom
     from rom._drop import drop_summary, index_result
 
+    model_path = args.model
+    if model_path is None:
+        model_path = rom.examples.path("gear")
+        print(f"model: the shipped gear ROM {model_path} (rom.examples 'gear': the Table 2 ROM the reproduce job's "
+              "drop stage flies; linear part from a synthetic stand-in modal test); --model FILE flies another")
     # a model written with extra force laws (e.g. a diagnosed bump stop) keeps them in the drop
-    augmented = rom.load_augmented(args.model)
+    augmented = rom.load_augmented(model_path)
     model = augmented.model
     if args.cases:
         cases = rom.read_cases(args.cases)
@@ -65,7 +77,9 @@ def run(args) -> int:
         results = {c.name: index_result(res, i) for i, c in enumerate(cases)}
         payload = {
             "format": "drop-results/1",
-            "model": str(args.model),
+            "model": str(model_path),
+            "model_source": "shipped example 'gear' (rom.examples; --model not given)" if args.model is None
+            else "--model",
             "model_meta_stand_in": model.meta.get("stand_in"),
             "extra_forces": [f.to_dict() for f in augmented.extra_forces],
             "settings": {"duration_s": settings.duration, "dt_s": settings.dt, "scheme":

@@ -11,6 +11,9 @@ import numpy as np
 from rom._files import atomic_write_text, save_figure
 
 HELP = "fly the 9-step UAV mission (stand-in aircraft/tables) with nonlinear, linear and rigid wing; figures + JSON"
+EPILOG = """\
+example (the shipped wing ROM, CI-sized mission; minutes, mostly XLA compilation):
+  python -m rom flight --quick --model rom/examples/wing_rom.json --out out/flight_example"""
 
 
 def add_arguments(p):

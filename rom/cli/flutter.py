@@ -20,9 +20,11 @@ Outputs in --out: flutter.json (format flutter/1: flutter_speed_m_s, flutter_fre
 divergence_speed_m_s -- null when none lies in the searched range --, searched_speed_range_m_s, method, V-g/V-f
 data) and flutter_vg_vf.png.
 
+A wing ROM with twist: --model WING.json --speeds 10 300 5 (the shipped rom/examples/wing_rom.json has only
+vertical DOFs and is refused).
+
 example:
-  python -m rom flutter --goland --out out/flutter_goland
-  python -m rom flutter --model wing.json --speeds 10 300 5 --out out/flutter_wing"""
+  python -m rom flutter --goland --out out/flutter_goland"""
 
 
 def add_arguments(p):

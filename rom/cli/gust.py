@@ -11,6 +11,9 @@ import numpy as np
 from rom._files import atomic_write_bytes, atomic_write_text, save_figure
 
 HELP = "sweep discrete 1-cosine gusts (CS-25.341 form) over gradient length, amplitude and speed in one vmap"
+EPILOG = """\
+example (the shipped wing ROM, two gusts at one speed):
+  python -m rom gust --model rom/examples/wing_rom.json --lengths 30 90 --amplitudes 1 --speeds 90 --out out/gust_example"""
 
 DEFAULT_LENGTHS = tuple(np.linspace(9.0, 107.0, 16).round(3))
 DEFAULT_AMPLITUDES = (0.25, 0.5, 0.75, 1.0)

@@ -7,6 +7,9 @@ from pathlib import Path
 from rom._files import atomic_write_text, save_figure
 
 HELP = "identify natural frequencies, damping and mode shapes from FRFs (pLSCF + LSFD); writes a modal-rom/1 model"
+EPILOG = """\
+example (the shipped virtual modal test of the gear article, UFF 58; synthetic stand-in):
+  python -m rom modal --frf rom/examples/landing_gear_modal_test.uff --out out/modal_example/gear_linear.json"""
 
 
 def add_arguments(p):

@@ -12,6 +12,9 @@ from pathlib import Path
 from . import _profile
 
 HELP = "reproduce both papers from the embedded seed tables and virtual test articles; writes summary.json"
+EPILOG = """\
+example (the CI-sized run; the full run drops --quick):
+  python -m rom reproduce --quick --out out/reproduce_quick"""
 
 # Order matters: later stages use artefacts of earlier ones.
 STAGES = [
@@ -42,7 +45,10 @@ def add_arguments(p):
     p.add_argument("--out", required=True,
                    help="output folder: new or empty; a folder with files needs --overwrite, which replaces only the "
                         "files this run writes (listed in run_manifest.json)")
-    p.add_argument("--quick", action="store_true", help="CI-sized run (< 2 minutes)")
+    p.add_argument("--quick", action="store_true",
+                   help="CI-sized run: fewer optimiser steps and posterior samples, shorter drops and flight legs, "
+                        "no recovery or reduction-consistency checks; still minutes on a 2-core machine, mostly "
+                        "XLA compilation (summary.json's stages.<name>.seconds says where the time went)")
     p.add_argument("--only", nargs="+", default=None, metavar="STAGE", choices=STAGES,
                    help=f"run only these stages (and nothing that needs skipped ones): {', '.join(STAGES)}")
     p.add_argument("--overwrite", action="store_true", help="write into a folder that has files, replacing ours")

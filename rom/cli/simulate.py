@@ -10,12 +10,18 @@ import numpy as np
 HELP = "simulate a modal-rom/1 model from rest under the u: inputs of a recording CSV"
 EPILOG = ("A failing Newton solve is a result, not an input error: the samples computed up to it are written with "
           "per-step flags (columns converged, newton_iterations, residual), the first failing time is named and the "
-          "exit code is 1. OUT.manifest.json lists what the run wrote.")
+          "exit code is 1. OUT.manifest.json lists what the run wrote.\n\n"
+          "example (the shipped gear ROM from rest under the tire force of the shipped virtual drop; the drop's "
+          "base\nexcitation through the mass is not part of it):\n"
+          "  python -m rom simulate --model rom/examples/landing_gear_rom.json "
+          "--inputs rom/examples/landing_gear_drop_A_recording.csv --out out/simulate_example.csv")
 
 
 def add_arguments(p):
     p.add_argument("--model", required=True, help="modal-rom/1 JSON file")
-    p.add_argument("--inputs", required=True, help="recording CSV with t and u:<dof> columns (N)")
+    p.add_argument("--inputs", required=True,
+                   help="recording CSV with t and u:<dof> columns (N) at DOFs of the model; its other columns are "
+                        "not used")
     p.add_argument("--out", required=True, help="output CSV: t and y:<dof> for every model DOF (m)")
     p.add_argument("--substeps", type=int, default=1, help="integration steps per sample interval (default 1)")
     p.add_argument("--method", default="cacciola-muscolino", help="cacciola-muscolino (papers') or etdrk4")
@@ -37,7 +43,12 @@ def run(args) -> int:
     if not rec.inputs:
         raise ValueError(f"{args.inputs}: no u:<dof> input column; from rest without forces the response is zero. "
                          f"Expected u:<dof> (N) for DOFs of the model {list(model.dofs)}")
-    forces = rec.force_matrix(model.dofs)
+    # only the u: inputs drive the simulation; measured y:/v:/a: channels (any DOF names) are not used
+    measured = [f"{k}:{d}" for k, chans in rec._groups() if k != "u" for d in chans]
+    forces = rom.Recording(rec.t, inputs=rec.inputs).force_matrix(model.dofs)
+    if measured:
+        print(f"{args.inputs}: using its u: input(s) {sorted(rec.inputs)}; not used: {len(measured)} measured "
+              f"channel(s) ({', '.join(measured[:4])}{' ...' if len(measured) > 4 else ''})")
     with outs:
         resp = rom.simulate(model, forces, rec.dt, substeps=args.substeps, method=args.method, throw=False)
         sol = resp.solution

@@ -6,6 +6,10 @@ import warnings
 from pathlib import Path
 
 HELP = "identify quadratic/cubic modal stiffness from a static test CSV (load:<dof> N, y:<dof> m); writes modal-rom/1"
+EPILOG = ("The model's linear part (omega, zeta, phi) is used; polynomial terms it already has are replaced.\n\n"
+          "example (seed 000 Table 2 on the linear part of the shipped gear ROM, mode 1 only):\n"
+          "  python -m rom static --model rom/examples/landing_gear_rom.json "
+          "--static rom/examples/landing_gear_table2_static_test.csv --modes 1 --out out/static_example/gear_table2.json")
 
 
 def add_arguments(p):

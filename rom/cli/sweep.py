@@ -56,7 +56,10 @@ from pathlib import Path
 
 HELP = "parameter-uncertainty sweep of a drop/gust/free scenario from a SPEC.json; statistics, sensitivities, figures"
 DESCRIPTION = __doc__
-EPILOG = "exit codes: 0 success, 1 failed cases beyond --allow-failed (summary written), 2 bad SPEC or usage, 130 interrupted"
+EPILOG = ("exit codes: 0 success, 1 failed cases beyond --allow-failed (summary written), 2 bad SPEC or usage, "
+          "130 interrupted\n\n"
+          "example (64 drops of case A with the shipped gear ROM; the SPEC's model path is relative to the SPEC):\n"
+          "  python -m rom sweep rom/examples/sweep_drop_A.json --out out/sweep_example")
 
 SPEC_KEYS = {"scenario", "model", "case", "settings", "options", "base", "distributions", "n", "outputs", "chunk_size",
              "sampler", "seed", "thresholds", "percentiles", "confidence", "sensitivity", "comment"}

@@ -84,9 +84,10 @@ def run(ctx) -> dict:
                           overwrite=True)
     _plot(ctx, figs)
     g, w = out["landing_gear"], out["composite_wing"]
+    solvers = sorted({result.solver for _, result, _, _ in calibrations})
     ctx.report.append(
         "\n## Virtual test articles (synthetic stand-ins)\n\n"
-        "Co-rotational 3-D beam FE models calibrated by Levenberg-Marquardt (optimistix) to the published "
+        f"Co-rotational 3-D beam FE models calibrated by {' and '.join(solvers)} to the published "
         "tables. Target: modes 1-4 within 3 %, static curves reproduced.\n\n"
         f"| article | frequency error modes 1-4 (%) (target < 3) | static RMS (mm) |\n|---|---|---|\n"
         f"| landing gear | {g['frequency_error_pct']} | {g['static_article_rms_mm']} (table scatter ~0.3; "
