@@ -247,9 +247,9 @@ def _index(gear, wing, test, frf, rec, diag) -> dict:
         "diagnosis_model": {"kind": "modal-rom/1 model", "reader": "rom.load_model", "synthetic": True,
                             "provenance": diag[0].meta["provenance"]},
         "diagnosis_train": {"kind": "recording CSV", "reader": "rom.read_recording", "synthetic": True,
-                            "provenance": diag[1].comments[0]},
+                            "provenance": " ".join(diag[1].comments)},
         "diagnosis_validation": {"kind": "recording CSV", "reader": "rom.read_recording", "synthetic": True,
-                                 "provenance": diag[2].comments[0]},
+                                 "provenance": " ".join(diag[2].comments)},
     }
     for name, e in entries.items():
         e["file"] = FILES[name]

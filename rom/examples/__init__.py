@@ -1,24 +1,18 @@
 """Example models and data shipped with the package, each stating how it was made.
 
-=================  ==========================================  =================================================
-name               file                                        what it is
-=================  ==========================================  =================================================
-``gear``           ``landing_gear_rom.json``                   the landing-gear ROM the drop stage of
-                                                               ``python -m rom reproduce`` flies (modal-rom/1)
-``wing``           ``wing_rom.json``                           the wing ROM its flight and gust stages fly
-``static_test``    ``landing_gear_table2_static_test.csv``     seed 000 Table 2 (PUBLISHED TABLE) as a
-                                                               static-test CSV, compression reading
-``frf``            ``landing_gear_modal_test.uff``             FRFs of the virtual modal test (SYNTHETIC
-                                                               STAND-IN), UFF 58, 4 outputs x 1 reference
-``drop``           ``landing_gear_drop_A_recording.csv``       a virtual drop (case A) of the ``gear`` ROM
-                                                               (SYNTHETIC), recording CSV with ``a:mass:z``
-``sweep_spec``     ``sweep_drop_A.json``                       a 64-case sweep SPEC of case A with the ``gear``
-                                                               ROM (``python -m rom sweep``)
-``diagnosis_*``    ``diagnosis_model.json``,                   the reproduce job's diagnosis case (SYNTHETIC
-                   ``diagnosis_train_recording.csv``,          STAND-IN 2-mode structure with a concealed
-                   ``diagnosis_validation_recording.csv``      cubic stiffness; model, training and held-out
-                                                               recordings) for ``python -m rom diagnose``
-=================  ==========================================  =================================================
+* ``gear``: ``landing_gear_rom.json``, the landing-gear ROM the drop stage of ``python -m rom reproduce``
+  flies (modal-rom/1);
+* ``wing``: ``wing_rom.json``, the wing ROM its flight and gust stages fly;
+* ``static_test``: ``landing_gear_table2_static_test.csv``, seed 000 Table 2 (PUBLISHED TABLE) as a
+  static-test CSV, compression reading;
+* ``frf``: ``landing_gear_modal_test.uff``, FRFs of a virtual modal test of the gear article (SYNTHETIC
+  STAND-IN), UFF 58, a few outputs x 1 reference;
+* ``drop``: ``landing_gear_drop_A_recording.csv``, a virtual drop (case A) of the ``gear`` ROM (SYNTHETIC),
+  recording CSV with the accelerometer channel ``a:mass:z`` on the equivalent mass;
+* ``sweep_spec``: ``sweep_drop_A.json``, a 64-case sweep SPEC of case A with the ``gear`` ROM;
+* ``diagnosis_model``, ``diagnosis_train``, ``diagnosis_validation``: ``diagnosis_model.json``,
+  ``diagnosis_train_recording.csv``, ``diagnosis_validation_recording.csv``, the reproduce job's diagnosis
+  case (SYNTHETIC STAND-IN 2-mode structure with a concealed cubic stiffness) for ``python -m rom diagnose``.
 
 The two ROMs are *identified*, not measured: their linear part comes from the
 virtual modal test of a synthetic stand-in FE article (the papers publish no
@@ -74,14 +68,10 @@ _HERE = Path(__file__).resolve().parent
 def path(name: str) -> Path:
     """The installed path of example ``name`` (one of :data:`FILES`).
 
-    Parameters
-    ----------
-    name : str
-        A key of :data:`FILES` (``"gear"``, ``"wing"``, ``"static_test"``, ``"frf"``, ``"drop"``, ...).
+    Args:
+        name: a key of :data:`FILES` (``"gear"``, ``"wing"``, ``"static_test"``, ``"frf"``, ``"drop"``, ...).
 
-    Returns
-    -------
-    pathlib.Path
+    Returns:
         The file inside the installed ``rom/examples`` folder.
     """
     if name not in FILES:
@@ -96,17 +86,13 @@ def path(name: str) -> Path:
 def load_model(name: str = "gear"):
     """The shipped ROM ``name`` (``"gear"``, ``"wing"`` or ``"diagnosis_model"``) as a ``rom.ModalROM``.
 
-    Parameters
-    ----------
-    name : str
-        ``"gear"`` (the landing-gear ROM the drop stage flies, with its modal participation) or
-        ``"wing"`` (the wing ROM the flight and gust stages fly) or ``"diagnosis_model"`` (the linear
-        synthetic stand-in of the diagnosis example).
+    Args:
+        name: ``"gear"`` (the landing-gear ROM the drop stage flies, with its modal participation),
+            ``"wing"`` (the wing ROM the flight and gust stages fly) or ``"diagnosis_model"`` (the linear
+            synthetic stand-in of the diagnosis example).
 
-    Returns
-    -------
-    rom.ModalROM
-        Read with :func:`rom.load_model`; ``meta["provenance"]`` says how it was made.
+    Returns:
+        The model, read with :func:`rom.load_model`; ``meta["provenance"]`` says how it was made.
     """
     from .._io import load_model as _load
 
