@@ -50,14 +50,14 @@ def test_shipped_models_load_and_are_the_ones_the_stages_fly():
     # the drop's model: wheel:z, the article's participation and gear mass, a nonlinear stiffness
     assert "wheel:z" in gear.dofs and len(gear.meta["participation_z"]) == gear.n_modes
     assert gear.meta["gear_mass_kg"] > 0 and not gear.is_linear
-    assert rom.load_augmented(rom.examples.path("gear")).extra_forces == []
+    assert len(rom.load_augmented(rom.examples.path("gear")).extra_forces) == 0
     # the flight coupling's wing: tip:z and the six load areas
     rom.aero.check_wing_model(wing)
     assert not wing.is_linear
     # the shipped gear ROM's first mode is the article's first in-plane mode: the article is calibrated to
     # seed 000 Table 1 (mode 1: 34.09 Hz, within 3 %) and the ROM identified from its virtual modal test
     f1 = float(np.min(np.asarray(gear.omega))) / (2 * np.pi)
-    assert abs(f1 / rom.seed_data("landing_gear")["frequencies_hz"][0] - 1) < 0.03
+    assert abs(f1 / rom.seed_data("landing_gear")["modal_test"]["frequency_hz"][0] - 1) < 0.03
     lin = rom.examples.load_model("diagnosis_model")
     assert lin.is_linear and lin.meta["stand_in"]
 
@@ -81,7 +81,7 @@ def test_frf_file_reads_as_si_receptance_with_the_first_mode_at_table1():
     h = np.abs(frf.frf[frf.outputs.index("wheel:z"), 0])
     band = (frf.freq > 20) & (frf.freq < 60)
     f_peak = float(frf.freq[band][np.argmax(h[band])])
-    assert abs(f_peak / rom.seed_data("landing_gear")["frequencies_hz"][0] - 1) < 0.03
+    assert abs(f_peak / rom.seed_data("landing_gear")["modal_test"]["frequency_hz"][0] - 1) < 0.03
     f1 = float(np.min(np.asarray(rom.examples.load_model("gear").omega))) / (2 * np.pi)
     assert abs(f_peak - f1) <= 1.01 * float(frf.freq[1] - frf.freq[0])
 
