@@ -19,8 +19,10 @@ import rom
 from rom.cli import COMMANDS, build_parser, main
 
 ROOT = Path(__file__).resolve().parents[1]
-CHEAP = ("simulate", "modal", "static", "drop", "flutter")
-"""Examples run in the default suite (each well under ~20 s of work; the subprocess adds the jax import)."""
+CHEAP = ("simulate", "modal", "static")
+"""Examples run in the default suite (measured on the shared 2-core machine under load 8-15: 29-39 s each with the
+subprocess's jax import and compilation; drop 72 s and flutter 41 s there, so they run in the slow suite, and the
+short in-process drop below covers ``drop`` without ``--model`` by default)."""
 EXPENSIVE = tuple(c for c in COMMANDS if c not in CHEAP)
 
 
