@@ -36,8 +36,9 @@ import numpy as np
 
 HELP = "regenerate the example models and data shipped in rom/examples (runs the main job's identification)"
 EPILOG = """\
-Runs the articles, modal-identification and static-identification stages of `reproduce` (full size;
-several minutes, mostly XLA compilation), then writes the example files and index.json to --out.
+Runs the articles, modal-identification and static-identification stages of `reproduce` (full size; 47 min
+measured on a 2-core machine shared with other jobs, 23 min of it the admissible Table 2 fits), then writes
+the example files and index.json to --out.
 The shipped copies are in rom/examples/ (rom.examples.path(name) gives their installed location).
 
 example:
