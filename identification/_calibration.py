@@ -39,6 +39,7 @@ class CalibrationResult:
     static_rms_mm: float
     static_converged: bool
     message: str
+    solver: str = ""  # which least-squares solver ran (the method's name and where it lives)
 
 
 def _residuals_with_prediction(theta, problem):
@@ -67,6 +68,7 @@ def calibrate_article(problem, theta0=None, max_steps: int = 30, rtol: float = 1
         r0 = np.asarray(evaluate(theta0)[0])
         cost_initial = float(0.5 * r0 @ r0)
         r, (freq, static, conv, _) = evaluate(theta)
+        solver_name = "optimistix.LevenbergMarquardt (method='optimistix')"
     else:
         # The host-driven LM compiles one function: the Jacobian with the residuals and the prediction as
         # auxiliary outputs (jitting residuals and predict for the report as well compiled the FE model twice
@@ -80,6 +82,8 @@ def calibrate_article(problem, theta0=None, max_steps: int = 30, rtol: float = 1
         message = "converged" if ok else f"maximum of {max_steps} Levenberg-Marquardt steps reached"
         cost_initial = float(0.5 * fit.initial_cost)
         r, (freq, static, conv, _) = fit.residuals, fit.aux
+        solver_name = ("the package's Levenberg-Marquardt, host loop with Nielsen damping "
+                       "(identification._least_squares.levenberg_marquardt, method='lm')")
     r, freq, static = np.asarray(r), np.asarray(freq), np.asarray(static)
     target_f = np.asarray(problem.target_frequencies_hz)
     return CalibrationResult(
@@ -90,4 +94,4 @@ def calibrate_article(problem, theta0=None, max_steps: int = 30, rtol: float = 1
         frequency_error_pct=100 * (freq / target_f - 1),
         static_rms_mm=float(np.sqrt(np.mean((static - np.asarray(problem.target_static_mm)) ** 2))),
         static_converged=bool(np.all(np.asarray(conv))),
-        message=message)
+        message=message, solver=solver_name)

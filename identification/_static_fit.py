@@ -11,8 +11,9 @@ Two estimators, both with omega and phi fixed from the modal test:
   in (a, b): one (regularised) linear least-squares solve.
 * :func:`fit_static_output_error` -- predict the displacements by solving the
   equilibrium (Newton, differentiated by the implicit function theorem, never
-  by unrolling) and minimise the weighted displacement misfit with
-  the package's Levenberg-Marquardt (identification._least_squares; optimistix on request).
+  by unrolling) and minimise the weighted displacement misfit by
+  Levenberg-Marquardt (the package's one, identification._least_squares, by
+  default; ``optimizer="optimistix"`` for ``optimistix.LevenbergMarquardt``).
 
 Coefficients are fitted in scaled form theta~ so that theta~ = 1 means "this
 term alone gives a modal force as large as the linear one at the test's
