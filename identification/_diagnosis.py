@@ -59,6 +59,9 @@ class Thresholds:
     min_delta_bic: BIC reduction on the training recordings it must bring (against the model so far).
     explained_excess: the repaired model's held-out whitened mean square at or under which its
         residual counts as consistent with the noise (``explained: true``).
+    min_cycles: cycles of the model's lowest mode each recording must span.  A drop-test record
+        (one compression of the rig) holds less than one cycle of the mass's bounce mode: lower it
+        for such transient recordings (their comparison is in the time domain all the same).
     """
 
     excess: float = 1.5
@@ -66,6 +69,7 @@ class Thresholds:
     min_chi2_drop: float = 0.25
     min_delta_bic: float = 10.0
     explained_excess: float = 1.5  # final whitened mean square (validation) at or under which the residual is noise
+    min_cycles: float = 10.0  # cycles of the lowest model mode a recording must span (check_recordings)
 
 
 @dataclass
@@ -466,9 +470,9 @@ def diagnose(
         timings["baseline_identification"] = round(time.perf_counter() - t0, 2)
         refit_linear = True if refit_linear is None else refit_linear
     refit_linear = bool(refit_linear)
-    dt = check_recordings(model, recordings, "recordings")
+    dt = check_recordings(model, recordings, "recordings", min_cycles=th.min_cycles)
     if validation:
-        check_recordings(model, validation, "validation")
+        check_recordings(model, validation, "validation", min_cycles=th.min_cycles)
         if abs(validation[0].dt - dt) > 1e-9 * dt or _channel_set(validation[0]) != _channel_set(recordings[0]):
             raise ValueError("validation recordings must have the sample step and output channels of the training ones")
     if isinstance(laws, str):
