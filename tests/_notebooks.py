@@ -25,14 +25,15 @@ NOTEBOOKS = REPO / "notebooks"
 PROBE = "import json as _json\nprint(_json.dumps(summary))"
 
 
-def _client(nb, workdir):
+def _run(nb, workdir):
+    """Execute ``nb`` in place; the kernel's environment (not this process's) gets the path and backend."""
     import nbclient
 
-    env_path = os.pathsep.join(p for p in (str(REPO), os.environ.get("PYTHONPATH")) if p)
-    os.environ["PYTHONPATH"] = env_path  # the kernel inherits the environment
-    os.environ["MPLBACKEND"] = "module://matplotlib_inline.backend_inline"
-    return nbclient.NotebookClient(nb, timeout=1200, kernel_name="python3", record_timing=False,
-                                   resources={"metadata": {"path": str(workdir)}})
+    env = dict(os.environ, MPLBACKEND="module://matplotlib_inline.backend_inline",
+               PYTHONPATH=os.pathsep.join(p for p in (str(REPO), os.environ.get("PYTHONPATH")) if p))
+    client = nbclient.NotebookClient(nb, timeout=1200, kernel_name="python3", record_timing=False,
+                                     resources={"metadata": {"path": str(workdir)}})
+    client.execute(env=env)
 
 
 def execute(path, workdir=None):
@@ -41,7 +42,7 @@ def execute(path, workdir=None):
 
     nb = nbformat.read(path, as_version=4)
     with tempfile.TemporaryDirectory(prefix="nb_") as tmp:
-        _client(nb, workdir or tmp).execute()
+        _run(nb, workdir or tmp)
     return nb
 
 
@@ -55,7 +56,7 @@ def fresh_summary(name, workdir):
     nb = nbformat.read(NOTEBOOKS / name, as_version=4)
     nb.cells.append(nbformat.v4.new_code_cell(PROBE))
     before = {p.name for p in REPO.iterdir()}
-    _client(nb, workdir).execute()
+    _run(nb, workdir)
     assert {p.name for p in REPO.iterdir()} == before, f"{name} wrote into the repository"
     text = "".join(o.get("text", "") for o in nb.cells[-1].outputs if o.get("name") == "stdout")
     nb.cells.pop()

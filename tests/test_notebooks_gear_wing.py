@@ -52,19 +52,9 @@ def test_landing_gear_notebook(tmp_path, monkeypatch):
     assert abs(out["grad"] - out["fd"]) < 1e-3 * abs(out["fd"]) + 1e-9
 
 
-@pytest.mark.slow  # ~70-100 s on 2 cores (mostly compilation): in the slow suite
-def test_composite_wing_notebook(tmp_path, monkeypatch):
-    probe = ('{"f_err": first_frequency_error_pct, "f1_article": float(f_true[0]), "rms_mm": 1e3 * structured.rms, '
-             '"rms_linear_mm": 1e3 * static_fit.rms_linear, "max_lift": max_lift_n, '
-             '"root_moment": max_root_moment_nm, "ok": int(ok.sum()), "cases": int(ok.size), '
-             '"gust_wing": gust_wing, "landed": bool(flights["nonlinear wing ROM"].landed)}')
-    out, images = _execute("02_composite_wing.ipynb", tmp_path, monkeypatch, probe)
-    assert images >= 7  # stabilisation, FRF fit, MAC, static fit, flight state, wing loads, gust envelope
-    assert abs(out["f1_article"] - 30.03) < 0.05 * 30.03  # seed 001 Table 2 first mode
-    assert abs(out["f_err"]) < 1.0
-    assert out["rms_mm"] < out["rms_linear_mm"] and out["rms_mm"] <= 0.26  # issue 5 target for Table 3
-    assert out["landed"]
-    assert 200.0 < out["max_lift"] < 5000.0  # seed Fig. 19: ~1400 N peak wing lift
-    assert out["cases"] == 16 and out["ok"] == 16
-    assert out["gust_wing"] == "identified wing ROM"  # no stand-in fallback needed
-    assert out["root_moment"] > 0
+@pytest.mark.slow  # ~3-5 min on 2 cores (mission, gust sweep, flutter): in the slow suite
+def test_composite_wing_notebook(tmp_path):
+    from test_notebooks_saved import check_fresh_run
+
+    # stabilisation, FRF fit, MAC, static fit, flight state, wing loads, gust envelope, two V-g/V-f diagrams
+    check_fresh_run("02_composite_wing.ipynb", tmp_path, min_images=9)

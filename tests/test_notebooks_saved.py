@@ -1,0 +1,183 @@
+"""The notebooks are stored executed, with their figures, and their saved key numbers hold (issue 23).
+
+Default suite, no execution: each notebook in ``notebooks/`` (and ``01_landing_gear.ipynb`` by name, so
+that a notebook stored without outputs fails here instead of being skipped) must have every code cell
+executed without errors, at least one PNG figure, no test-harness lines in its outputs, ``import rom;
+rom.configure()`` before any other import in its first code cell, only the public API, less than 1.5 MB
+on disk, and a last code cell that shows the ``summary`` dict.  The physics each notebook demonstrates is
+asserted on its saved summary here (cheap) and on a fresh run's summary in the slow re-execution tests
+(``test_notebooks_*.py``), which also compare the fresh summary with the saved one.
+
+The execution test of notebook 00 (the modal test) lives here too, marked slow.
+"""
+
+import ast
+import re
+
+import pytest
+
+nbformat = pytest.importorskip("nbformat")
+
+from _notebooks import NOTEBOOKS, compare, fresh_summary, saved_summary  # noqa: E402
+
+NAMES = sorted({p.name for p in NOTEBOOKS.glob("*.ipynb")} | {"01_landing_gear.ipynb"})
+MAX_BYTES = 1_500_000
+HARNESS = ("notebook ran in", "NOTEBOOK_RESULT")
+PRIVATE = re.compile(r"\b(?:from|import)\s+(?:rom|identification|integrators)(?:\.\w+)*\.(?:_\w+|cli)\b"
+                     r"|\brom\.cli\b|\b(?:rom|identification|integrators)\._\w+")
+SUMMARY_RTOL = 1e-2  # fresh vs saved key numbers: seeded data, the same solvers; fits may move in the last digits
+
+
+def _code_cells(name):
+    return [c for c in nbformat.read(NOTEBOOKS / name, as_version=4).cells if c.cell_type == "code"]
+
+
+def _statements(source):
+    """Top-level statements of a cell, IPython magics (% / !) removed."""
+    lines = [ln for ln in source.splitlines() if not ln.lstrip().startswith(("%", "!"))]
+    return ast.parse("\n".join(lines)).body
+
+
+@pytest.mark.parametrize("name", NAMES)
+def test_notebook_is_saved_executed_small_and_clean(name):
+    path = NOTEBOOKS / name
+    assert path.stat().st_size < MAX_BYTES, f"{name}: {path.stat().st_size / 1e6:.2f} MB on disk"
+    cells = _code_cells(name)
+    assert cells, f"{name} has no code cells"
+    pngs = 0
+    for k, cell in enumerate(cells):
+        assert cell.get("execution_count") is not None, f"{name}: code cell {k} was not executed"
+        for out in cell.get("outputs", []):
+            assert out.get("output_type") != "error", f"{name}: code cell {k} raised {out.get('ename')}"
+            text = out.get("text", "") + str(out.get("data", {}).get("text/plain", ""))
+            for h in HARNESS:
+                assert h not in text, f"{name}: code cell {k} prints the harness line {h!r}"
+            pngs += "image/png" in out.get("data", {})
+        hit = PRIVATE.search(cell.source)
+        assert hit is None, f"{name}: code cell {k} uses a private or CLI module ({hit.group(0)!r})"
+    assert pngs >= 1, f"{name} has no saved PNG figure"
+
+
+@pytest.mark.parametrize("name", NAMES)
+def test_first_cell_configures_rom_before_any_other_import(name):
+    body = _statements(_code_cells(name)[0].source)
+    assert len(body) >= 2, f"{name}: the first code cell must start with `import rom` and `rom.configure()`"
+    first, second = body[0], body[1]
+    assert isinstance(first, ast.Import) and [a.name for a in first.names] == ["rom"], \
+        f"{name}: the first statement must be `import rom`"
+    assert (isinstance(second, ast.Expr) and isinstance(second.value, ast.Call)
+            and ast.unparse(second.value.func) == "rom.configure"), \
+        f"{name}: the second statement must be `rom.configure(...)`"
+
+
+@pytest.mark.parametrize("name", NAMES)
+def test_last_cell_shows_a_summary_of_plain_values(name):
+    summary = saved_summary(name)  # literal_eval: plain numbers, strings, lists, dicts only
+    assert isinstance(summary, dict) and summary, f"{name}: the summary is not a non-empty dict"
+    assert _statements(_code_cells(name)[-1].source)[-1].value.id == "summary"
+
+
+# --- the physics of each notebook, on a summary (saved or fresh) ------------------------------------------------
+def check_modal_test(s):
+    """00: a virtual modal test from time data; the article's FE modes are the known answer."""
+    f_art, f_pub = s["article_frequencies_hz"], s["published_frequencies_hz"]
+    assert len(f_art) == 4 == s["modes_found"]
+    for a, p in zip(f_art, f_pub):  # the article is calibrated to Table 1
+        assert a == pytest.approx(p, rel=0.01)
+    assert s["max_abs_frequency_error_pct"] < 0.5  # identified from estimated FRFs vs the FE modes
+    assert s["min_mac"] > 0.99
+    assert s["median_coherence"] > 0.9 and s["median_frf_error"] < 0.05  # H1 vs the exact accelerance
+    assert "g/N -> m/s^2/N (x 9.80665)" in s["units_note_g"]  # the stated conversion of the g/N file
+    assert s["uff_si_difference"] < 1e-9  # the g/N file read back equals the SI file (13-digit ASCII)
+    assert s["shape_difference_g_vs_si"] < 1e-6 and s["mass_normalised"]
+
+
+def check_composite_wing(s):
+    """02: composite wing, from the virtual article's modal test to flutter."""
+    assert s["f1_article_hz"] == pytest.approx(30.03, rel=0.05)  # seed 001 Table 2 first mode
+    assert abs(s["first_frequency_error_pct"]) < 1.0
+    assert s["static_rms_mm"] < s["static_rms_linear_mm"] and s["static_rms_mm"] <= 0.26  # Table 3, issue 5 target
+    assert s["landed"] and 200.0 < s["max_lift_n"] < 5000.0  # seed Fig. 19: ~1400 N peak wing lift
+    assert s["gust_cases"] == 16 == s["gust_converged"] and s["gust_wing"] == "identified wing ROM"
+    assert s["max_root_moment_nm"] > 0
+    assert s["legs_beyond_published_max_speed"] >= 0 and s["max_dynamic_pressure_psf"] > 0
+    # the method's benchmark: Goland (1945) strip theory, 137.2 m/s and 70.7 rad/s
+    assert s["goland_flutter_speed_m_s"] == pytest.approx(137.2, rel=0.03)
+    assert s["goland_flutter_frequency_rad_s"] == pytest.approx(70.7, rel=0.03)
+
+
+def check_discrepancy_diagnosis(s):
+    """03: the concealed cubic stiffness is named at its DOF; the control is a non-event."""
+    c = s["concealed"]
+    assert c["named"] == c["law"] == "cubic_stiffness" and c["named_dof"] == c["dof"]
+    assert c["nrmse_after"] < 0.5 * c["nrmse_before"]
+    assert c["fresh_input_nrmse"]["repaired"] < 0.5 * c["fresh_input_nrmse"]["given"]
+    assert s["control"]["named"] == "none" and not s["control"]["significant"]
+
+
+def check_uncertainty_sweep(s):
+    """04: sweep statistics and sensitivities of drop case A."""
+    d = s["sdof_stand_in"]
+    assert d["cases"] >= 1000 and d["failed"] == 0
+    assert d["p99_peak_load_n"] > d["mean_peak_load_n"] > 0
+    # small, nearly linear scatter: the mean peak load stays within 2 % of the nominal case's
+    assert abs(d["mean_peak_load_n"] / d["nominal_peak_load_n"] - 1) < 0.02
+    assert 0.0 < d["exceedance_1p1_nominal"] < 0.5
+    # the release height drives the impact velocity: it ranks first by Sobol total index and tornado
+    assert d["top_sobol_total"] == "height" == d["tornado_top"]
+    assert 0.0 <= min(d["sobol_total"].values()) and max(d["sobol_total"].values()) <= 1.05
+    c = s["coupled_drop"]
+    assert c["failed"] < c["cases"] // 10
+    assert c["p99_peak_tire_force_n"] > c["mean_peak_tire_force_n"] > 0
+    h = s["drop_histories"]
+    assert h["solved"] == h["cases"] >= 32
+    assert h["peak_tire_force_p5_n"] < h["peak_tire_force_p50_n"] < h["peak_tire_force_p95_n"]
+    # two independent samplings of the same scatter (the histories without the tire's): consistent
+    assert h["peak_tire_force_p5_n"] < c["mean_peak_tire_force_n"] < h["peak_tire_force_p95_n"]
+
+
+def check_drop_diagnosis(s):
+    """05: the bump stop named from the equivalent mass's accelerometer alone."""
+    assert s["channels"] and all(ch.startswith("a:") for ch in s["channels"])
+    assert s["truth_energy_balance"] < 1e-4  # of M g (h + stroke), the drop engine's truth drops
+    b = s["bump"]
+    assert s["rig_model_nrmse"] < 0.5 * b["noise_floor"]  # the rig model vs the drop engine: below the noise
+    assert b["named"] == b["law"] == "bilinear_stiffness" and b["named_dof"] == b["dof"] == "wheel:z"
+    for name, true in b["parameters"].items():
+        if name != "smoothing":
+            assert b["parameters_fitted"][name] == pytest.approx(true, rel=0.05), name
+    assert b["nrmse_after"] < 0.2 * b["nrmse_before"] and b["nrmse_after"] < 2 * b["noise_floor"]
+    assert b["explained"]
+    f = b["fresh_drop_nrmse"]
+    assert f["acceleration_repaired"] < 0.2 * f["acceleration_given"]
+    # the gear deflection was never recorded: the repaired model predicts it
+    assert f["deflection_repaired"] < 0.2 * f["deflection_given"]
+    p = b["peak_deflection_mm"]
+    assert p["repaired"] == pytest.approx(p["truth"], rel=0.02)
+    assert s["control"]["named"] == "none" and not s["control"]["significant"]
+
+
+CHECKS = {"00_modal_test.ipynb": check_modal_test, "02_composite_wing.ipynb": check_composite_wing,
+          "03_discrepancy_diagnosis.ipynb": check_discrepancy_diagnosis,
+          "04_uncertainty_sweep.ipynb": check_uncertainty_sweep, "05_drop_diagnosis.ipynb": check_drop_diagnosis}
+
+
+@pytest.mark.parametrize("name", sorted(CHECKS))
+def test_saved_summary_physics(name):
+    CHECKS[name](saved_summary(name))
+
+
+def check_fresh_run(name, tmp_path, min_images):
+    """Re-execute ``name``: its fresh summary passes the physics and equals the saved one to SUMMARY_RTOL."""
+    fresh, images = fresh_summary(name, tmp_path)
+    assert images >= min_images, f"{name}: {images} figures"
+    CHECKS[name](fresh)
+    diffs = compare(fresh, saved_summary(name), SUMMARY_RTOL)
+    assert not diffs, f"{name}: fresh run differs from the saved outputs:\n" + "\n".join(diffs)
+
+
+@pytest.mark.slow  # ~1-2 min on 2 cores (FRF estimation, pLSCF, two identifications)
+def test_modal_test_notebook_reruns(tmp_path):
+    pytest.importorskip("nbclient")
+    pytest.importorskip("ipykernel")
+    check_fresh_run("00_modal_test.ipynb", tmp_path, min_images=6)
