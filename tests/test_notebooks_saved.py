@@ -100,7 +100,8 @@ def check_composite_wing(s):
     assert s["landed"] and 200.0 < s["max_lift_n"] < 5000.0  # seed Fig. 19: ~1400 N peak wing lift
     assert s["gust_cases"] == 16 == s["gust_converged"] and s["gust_wing"] == "identified wing ROM"
     assert s["max_root_moment_nm"] > 0
-    assert s["legs_beyond_published_max_speed"] >= 0 and s["max_dynamic_pressure_psf"] > 0
+    # the printed 9-step profile holds 150 m/s, beyond the published 370 km/h: flagged, not changed
+    assert s["legs_beyond_published_max_speed"] == 1 and s["max_dynamic_pressure_psf"] > 0
     # the method's benchmark: Goland (1945) strip theory, 137.2 m/s and 70.7 rad/s
     assert s["goland_flutter_speed_m_s"] == pytest.approx(137.2, rel=0.03)
     assert s["goland_flutter_frequency_rad_s"] == pytest.approx(70.7, rel=0.03)
