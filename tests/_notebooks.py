@@ -23,6 +23,7 @@ from pathlib import Path
 REPO = Path(__file__).resolve().parents[1]
 NOTEBOOKS = REPO / "notebooks"
 PROBE = "import json as _json\nprint(_json.dumps(summary))"
+CACHES = {".jax-cache", ".pytest_cache", ".ruff_cache"}  # the test run's own (git-ignored) caches
 
 
 def _run(nb, workdir):
@@ -55,9 +56,10 @@ def fresh_summary(name, workdir):
 
     nb = nbformat.read(NOTEBOOKS / name, as_version=4)
     nb.cells.append(nbformat.v4.new_code_cell(PROBE))
-    before = {p.name for p in REPO.iterdir()}
+    before = {p.name for p in REPO.iterdir()} | CACHES
     _run(nb, workdir)
-    assert {p.name for p in REPO.iterdir()} == before, f"{name} wrote into the repository"
+    new = {p.name for p in REPO.iterdir()} - before
+    assert not new, f"{name} wrote {sorted(new)} into the repository"
     text = "".join(o.get("text", "") for o in nb.cells[-1].outputs if o.get("name") == "stdout")
     nb.cells.pop()
     return json.loads(text.strip().splitlines()[-1]), png_count(nb)
