@@ -185,3 +185,13 @@ def test_modal_test_notebook_reruns(tmp_path):
     pytest.importorskip("nbclient")
     pytest.importorskip("ipykernel")
     check_fresh_run("00_modal_test.ipynb", tmp_path, min_images=6)
+
+
+def test_summary_comparison_reports_differences():
+    saved = {"a": 1.0, "b": {"c": [2.0, "x"], "d": None}, "e": True}
+    assert compare(saved, saved, SUMMARY_RTOL) == []
+    assert compare({"a": 1.0 + 0.5 * SUMMARY_RTOL, "b": {"c": [2.0, "x"], "d": None}, "e": True}, saved,
+                   SUMMARY_RTOL) == []
+    out = compare({"a": 1.1, "b": {"c": [2.0, "y"], "d": 0.0}, "e": False}, saved, SUMMARY_RTOL)
+    assert len(out) == 4 and out[0].startswith("summary['a']")
+    assert compare({"a": 1.0}, saved, SUMMARY_RTOL)[0].startswith("summary: keys")
