@@ -161,7 +161,17 @@ def check_drop_diagnosis(s):
     assert s["control"]["named"] == "none" and not s["control"]["significant"]
 
 
-CHECKS = {"00_modal_test.ipynb": check_modal_test, "02_composite_wing.ipynb": check_composite_wing,
+def check_landing_gear(s):
+    assert s["table2_rms_mm"] < s["table2_rms_mm_linear_rom"]
+    assert s["mass_share"] == 0.5
+    for n in "ABC":
+        assert s[f"{n}_peak_tire_force_ci95_low_n"] <= s[f"{n}_peak_tire_force_n"] <= s[f"{n}_peak_tire_force_ci95_high_n"]
+    assert s["B_peak_tire_force_n"] > s["A_peak_tire_force_n"]  # higher drop, heavier mass
+    assert s["B_peak_tire_force_n_whole_mass"] > 1.05 * s["B_peak_tire_force_n"]  # twice the mass on the leg
+
+
+CHECKS = {"00_modal_test.ipynb": check_modal_test, "01_landing_gear.ipynb": check_landing_gear,
+          "02_composite_wing.ipynb": check_composite_wing,
           "03_discrepancy_diagnosis.ipynb": check_discrepancy_diagnosis,
           "04_uncertainty_sweep.ipynb": check_uncertainty_sweep, "05_drop_diagnosis.ipynb": check_drop_diagnosis}
 
