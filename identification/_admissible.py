@@ -189,7 +189,8 @@ def _residual(theta, args: _Args):
 
 @eqx.filter_jit
 def _residual_and_jacobian(theta, args: _Args):
-    return residuals_and_jacobian(_residual, theta, args)
+    r, J, _ = residuals_and_jacobian(_residual, theta, args)
+    return r, J
 
 
 @eqx.filter_jit
