@@ -98,7 +98,7 @@ def gear_rom(artifacts):
     text = (f"{SYNTHETIC} linear part, {PUBLISHED} nonlinear stiffness. The landing-gear ROM that the drop "
             "stage of `python -m rom reproduce` (full run) flies: nonlinear modal stiffness fitted to seed 000 "
             "Table 2 (published static test, compression reading) by identification.fit_static_admissible "
-            "(rom/cli/stages/static_identification.py, identify_gear_table2), on the in-plane modes identified "
+            "(identification.identify_gear_table2), on the in-plane modes identified "
             "(pLSCF + LSFD) from the virtual modal test of the calibrated synthetic stand-in FE article "
             "(rom.articles; the papers publish no mode shapes); modal participation and gear mass from that "
             f"article (rom.participation_from_article). Produced by `{REGENERATE}`.")
@@ -112,22 +112,19 @@ def wing_rom(artifacts):
             "stages of `python -m rom reproduce` (full run) fly: modes 1-4 identified from the virtual modal test "
             "of the calibrated synthetic stand-in wing article at tip:z and area1..6:z, nonlinear stiffness "
             "fitted to seed 001 Table 3 (published static test; the six-area load shares are a stand-in) by "
-            "identification.fit_static_monotone_cascade (rom/cli/stages/static_identification.py, "
-            f"identify_wing). Produced by `{REGENERATE}`.")
+            "identification.identify_wing_admissible (conservative potential, tangent positive definite within "
+            f"+-4 g, order by AICc). Produced by `{REGENERATE}`.")
     return model.with_meta(provenance=text, example="wing", synthetic_stand_in_linear_part=True)
 
 
 def static_test():
     """Seed 000 Table 2 in the compression reading (what the gear ROM is fitted to), with its provenance."""
     import identification
-    from rom.cli.stages import static_identification as stage
-
-    test = stage.landing_gear_table_test("compression")
+    test = identification.landing_gear_table_test("compression")
     comments = [f"{PUBLISHED}: seed 000 Table 2 (static test of the landing gear, loads in N, displacements "
                 "converted from mm to m), unchanged numbers",
                 "compression reading: the published downward load and displacement read as +z (toward the "
-                "fuselage, as the ground loads the gear in a drop); see rom.cli.stages.static_identification."
-                "TABLE2_READINGS",
+                "fuselage, as the ground loads the gear in a drop); see identification.TABLE2_READINGS",
                 f"produced by `{REGENERATE}` (identification.write_static_test)"]
     return identification.StaticTest(test.loads, test.displacements, test.total_load,
                                       comments + list(test.comments), test.label)
