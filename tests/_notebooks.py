@@ -4,7 +4,9 @@ A notebook runs with nbclient (kernel ``python3``) in a temporary working direct
 write into the repository, with the repository first on ``PYTHONPATH`` (the kernel imports this
 checkout's packages even when they are not installed) and the inline matplotlib backend.  Every
 notebook ends with a cell whose last expression is ``summary`` (a dict of plain numbers and
-strings); :func:`fresh_summary` reads it back from the kernel as JSON.
+strings); :func:`fresh_summary` reads it back from the kernel as JSON, and a saved notebook stores that
+JSON beside the displayed text (``application/json`` of the last cell's result), which
+:func:`saved_summary` reads: nothing in a notebook file is ever evaluated.
 
 Run as a script to execute notebooks and save their outputs in place::
 
@@ -37,14 +39,15 @@ def _run(nb, workdir):
     client.execute(env=env)
 
 
-def execute(path, workdir=None):
-    """Execute the notebook at ``path`` in ``workdir`` (default: a fresh temporary folder); returns it."""
+def _run_with_summary(nb, workdir):
+    """Execute ``nb`` in place with a probe cell that prints ``summary`` as JSON; returns the summary."""
     import nbformat
 
-    nb = nbformat.read(path, as_version=4)
-    with tempfile.TemporaryDirectory(prefix="nb_") as tmp:
-        _run(nb, workdir or tmp)
-    return nb
+    nb.cells.append(nbformat.v4.new_code_cell(PROBE))
+    _run(nb, workdir)
+    text = "".join(o.get("text", "") for o in nb.cells[-1].outputs if o.get("name") == "stdout")
+    nb.cells.pop()
+    return json.loads(text.strip().splitlines()[-1])
 
 
 def fresh_summary(name, workdir):
@@ -55,14 +58,11 @@ def fresh_summary(name, workdir):
     import nbformat
 
     nb = nbformat.read(NOTEBOOKS / name, as_version=4)
-    nb.cells.append(nbformat.v4.new_code_cell(PROBE))
     before = {p.name for p in REPO.iterdir()} | CACHES
-    _run(nb, workdir)
+    summary = _run_with_summary(nb, workdir)
     new = {p.name for p in REPO.iterdir()} - before
     assert not new, f"{name} wrote {sorted(new)} into the repository"
-    text = "".join(o.get("text", "") for o in nb.cells[-1].outputs if o.get("name") == "stdout")
-    nb.cells.pop()
-    return json.loads(text.strip().splitlines()[-1]), png_count(nb)
+    return summary, png_count(nb)
 
 
 def png_count(nb) -> int:
@@ -70,18 +70,23 @@ def png_count(nb) -> int:
                for o in c.get("outputs", []))
 
 
-def saved_summary(name) -> dict:
-    """The ``summary`` dict shown by the last code cell of the saved notebook ``name``."""
-    import ast
+def _summary_result(nb, name):
+    last = [c for c in nb.cells if c.cell_type == "code"][-1]
+    shown = [o for o in last.get("outputs", []) if o.get("output_type") == "execute_result"]
+    if not shown:
+        raise AssertionError(f"{name}: the last code cell shows no summary (execute_result)")
+    return shown[-1]
 
+
+def saved_summary(name) -> dict:
+    """The ``summary`` dict of the saved notebook ``name``: the JSON stored with its last cell's result."""
     import nbformat
 
     nb = nbformat.read(NOTEBOOKS / name, as_version=4)
-    last = [c for c in nb.cells if c.cell_type == "code"][-1]
-    shown = [o for o in last.outputs if o.get("output_type") == "execute_result"]
-    if not shown or "text/plain" not in shown[-1]["data"]:
-        raise AssertionError(f"{name}: the last code cell shows no summary (execute_result)")
-    return ast.literal_eval(shown[-1]["data"]["text/plain"])
+    data = _summary_result(nb, name)["data"]
+    if "application/json" not in data:
+        raise AssertionError(f"{name}: the summary is saved without its JSON (re-save with tests/_notebooks.py)")
+    return data["application/json"]
 
 
 def compare(fresh, saved, rtol, path="summary"):
@@ -112,6 +117,9 @@ if __name__ == "__main__":
     import nbformat
 
     for arg in sys.argv[1:]:
-        nb = execute(arg)
+        nb = nbformat.read(arg, as_version=4)
+        with tempfile.TemporaryDirectory(prefix="nb_") as tmp:
+            summary = _run_with_summary(nb, tmp)
+        _summary_result(nb, arg)["data"]["application/json"] = summary
         nbformat.write(nb, arg)
         print(f"{arg}: executed and saved, {png_count(nb)} figures, {Path(arg).stat().st_size / 1e3:.0f} kB")

@@ -72,7 +72,7 @@ def test_first_cell_configures_rom_before_any_other_import(name):
 
 @pytest.mark.parametrize("name", NAMES)
 def test_last_cell_shows_a_summary_of_plain_values(name):
-    summary = saved_summary(name)  # literal_eval: plain numbers, strings, lists, dicts only
+    summary = saved_summary(name)  # the stored JSON: plain numbers, strings, lists, dicts only
     assert isinstance(summary, dict) and summary, f"{name}: the summary is not a non-empty dict"
     assert _statements(_code_cells(name)[-1].source)[-1].value.id == "summary"
 
