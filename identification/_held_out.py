@@ -17,22 +17,13 @@ import numpy as np
 from rom._standins import GEAR_DOFS
 
 from ._admissible import fit_static_admissible, sample_posterior
-from ._static_fit import solve_static
-from ._studies import article_static_test
+from ._studies import article_static_test, static_response
 
 GEAR_TRAIN_PATHS = {"vertical": {"wheel:z": 1000.0}, "lateral": {"wheel:y": 300.0}}
 """Training load paths of the gear's held-out check (each ramped both ways): vertical to +-1 kN (Table 2's
 range) and lateral to +-300 N."""
 GEAR_HELD_OUT_PATH = {"wheel:z": 1000.0, "wheel:y": 300.0}
 """The held-out path: both loads together (both ways), a direction the training paths do not contain."""
-
-
-def _response(model, loads, rows):
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore")
-        q, info = solve_static(model, loads, throw=False, return_info=True)
-    y = np.asarray(q) @ np.asarray(model.phi)[rows].T
-    return y, np.asarray(info["converged"], bool)
 
 
 def held_out_check(article, linear=None, train_paths=None, held_out_path=None, *, dofs=GEAR_DOFS, n_steps: int = 5,
@@ -74,11 +65,11 @@ def held_out_check(article, linear=None, train_paths=None, held_out_path=None, *
     rows = [fit.model.dof_index(d) for d in held.measured_dofs]
     loads = held.force_matrix(fit.model.dofs)
     meas = held.displacement_matrix()
-    y_map, ok_map = _response(fit.model, loads, rows)
+    y_map, ok_map = static_response(fit.model, loads, rows)
     _, models = sample_posterior(fit.model, n_samples, seed)
     ys = []
     for m in models:
-        y, ok = _response(m, loads, rows)
+        y, ok = static_response(m, loads, rows)
         if ok.all():
             ys.append(y)
     if len(ys) < 3:
@@ -108,7 +99,7 @@ def held_out_check(article, linear=None, train_paths=None, held_out_path=None, *
         "terms": list(fit.terms),
         "rms_train_mm": 1e3 * float(fit.rms),
         "rms_held_out_mm": 1e3 * float(np.sqrt(np.mean(err**2))),
-        "rms_held_out_mm_linear_rom": 1e3 * float(np.sqrt(np.mean((_response(lin.linear(), loads, rows)[0]
+        "rms_held_out_mm_linear_rom": 1e3 * float(np.sqrt(np.mean((static_response(lin.linear(), loads, rows)[0]
                                                                    - meas) ** 2))),
         "max_abs_error_mm": 1e3 * float(np.abs(err).ravel()[k]),
         "predictive_half_width_mm_there": 1e3 * float(half.ravel()[k]),

@@ -49,6 +49,18 @@ def best_linear_rms(test: StaticTest) -> float:
     return float(np.sqrt(np.mean((c * f - x) ** 2)))
 
 
+def static_response(model, forces, rows=None):
+    """(displacements (k, r) at DOF rows ``rows`` (default all), converged (k,)) of the equilibria under
+    ``forces`` (k, n_dof), N, followed from zero (:func:`identification.solve_static`, its warnings
+    silenced: the studies report convergence themselves)."""
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        q, info = solve_static(model, forces, throw=False, return_info=True)
+    phi = np.asarray(model.phi)
+    y = np.asarray(q) @ (phi if rows is None else phi[rows]).T
+    return y, np.asarray(info["converged"], bool)
+
+
 def unique_equilibrium_check(model, test: StaticTest, factor: float = 3.0, n: int = 61):
     """Static equilibria along the test's load direction from 0 to ``factor`` x its largest load.
 
@@ -59,14 +71,11 @@ def unique_equilibrium_check(model, test: StaticTest, factor: float = 3.0, n: in
     f = test.force_matrix(model.dofs)
     k = int(np.argmax(np.abs(f).sum(axis=1)))
     mult = np.linspace(0.0, factor, n)
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore")
-        q, info = solve_static(model, mult[:, None] * f[k][None, :], throw=False, return_info=True)
-    y = np.asarray(q) @ np.asarray(model.phi)[model.dof_index(test.measured_dofs[0])]
-    y = y * np.sign(np.sum(test.displacement_matrix()[:, 0]))
+    y, converged = static_response(model, mult[:, None] * f[k][None, :], [model.dof_index(test.measured_dofs[0])])
+    y = y[:, 0] * np.sign(np.sum(test.displacement_matrix()[:, 0]))
     down = np.flatnonzero(np.diff(y) <= 0)
     j = int(down[0]) if down.size else n - 1
-    return bool(np.all(np.asarray(info["converged"]))), float(mult[j]), float(y[j])
+    return bool(np.all(converged)), float(mult[j]), float(y[j])
 
 
 def article_static_test(art, dofs, load_scales=None, n_steps: int = 5, patterns=None, substeps: int = 2,

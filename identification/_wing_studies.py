@@ -13,7 +13,7 @@ from rom._standins import FLIGHT_DOFS, STAND_IN, WING_AREAS, WING_MODES, first_m
 
 from ._static_structure import fit_static_monotone_cascade
 from ._static_test import StaticTest
-from ._studies import article_static_test, fit_published, recovery_fit
+from ._studies import article_static_test, fit_published, recovery_fit, static_response
 
 MONOTONE_FACTOR = 3.3
 """The wing's tip deflection must grow with the load up to this multiple of Table 3's largest."""
@@ -157,8 +157,6 @@ def wing_monotone_check(model: rom.ModalROM, paths: dict | None = None, max_load
     DOF's displacement rises strictly with the load.  Returns {"monotone": all paths pass, "max_load_factor",
     "half_weight_n", "paths": {name: {"monotone", "converged", "first_decrease": None or
     {"dof", "load_factor"}, "tip_mm": tip:z at 0, 1, .., max g}}}."""
-    from ._static_fit import solve_static
-
     paths = wing_loading_paths(model) if paths is None else paths
     w2 = wing_half_weight_n()
     nz = np.linspace(0.0, float(max_load_factor), int(n))
@@ -167,11 +165,8 @@ def wing_monotone_check(model: rom.ModalROM, paths: dict | None = None, max_load
         shape = np.asarray(shape, float)
         if shape.shape != (model.n_dofs,):
             raise ValueError(f"path {name!r} must be a force vector of length {model.n_dofs} (model.dofs)")
-        with warnings.catch_warnings():
-            warnings.simplefilter("ignore")
-            q, info = solve_static(model, (nz * w2)[:, None] * shape[None, :], throw=False, return_info=True)
-        y = np.asarray(q) @ np.asarray(model.phi).T
-        conv = bool(np.all(np.asarray(info["converged"])) and np.all(np.isfinite(y)))
+        y, converged = static_response(model, (nz * w2)[:, None] * shape[None, :])
+        conv = bool(np.all(converged) and np.all(np.isfinite(y)))
         d = np.diff(y, axis=0)
         first = None
         for i, dof in enumerate(model.dofs):
