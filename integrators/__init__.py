@@ -8,6 +8,9 @@ matrix, seed eqs. 25-29), so stiff high modes cost no step-size restriction.
   Newton-Raphson on the implicit nonlinear part (order 2; exact for linear
   systems under piecewise-linear loads).
 * :class:`ETDRK4`: fourth-order exponential Runge-Kutta on the same closed forms.
+* :func:`integrate_coupled`: modes coupled to rigid coordinates (a dropped mass, a strut) through
+  shared forces and inertia, any term of :class:`AbstractCoupledTerm`; the same scheme, Newton on
+  the step's accelerations and modal load.
 
 Importing changes no setting: call :func:`configure` once, before the first
 computation, for float64 and one CPU device per core.  Float32 arrays give a
@@ -21,6 +24,13 @@ from ._adjoint import DiscreteAdjoint as DiscreteAdjoint
 from ._config import DeviceConfigurationWarning as DeviceConfigurationWarning
 from ._config import Float64DisabledWarning as Float64DisabledWarning
 from ._config import configure as configure
+from ._coupled import AbstractCoupledTerm as AbstractCoupledTerm
+from ._coupled import CoupledCacciolaMuscolino as CoupledCacciolaMuscolino
+from ._coupled import CoupledFlags as CoupledFlags
+from ._coupled import CoupledState as CoupledState
+from ._coupled import CoupledStepCoefficients as CoupledStepCoefficients
+from ._coupled import consistent_state as consistent_state
+from ._coupled import integrate_coupled as integrate_coupled
 from ._integrate import integrate as integrate
 from ._parallel import shard_cases as shard_cases
 from ._parallel import sharded_vmap as sharded_vmap
@@ -44,18 +54,25 @@ SOLVERS = {CacciolaMuscolino.name: CacciolaMuscolino, ETDRK4.name: ETDRK4}
 # The public names (what the API reference documents).
 __all__ = [
     "AbstractAdjoint",
+    "AbstractCoupledTerm",
     "AbstractImplicitSolver",
     "AbstractModalSolver",
     "AbstractModalTerm",
     "CacciolaMuscolino",
     "CheckpointAdjoint",
     "configure",
+    "consistent_state",
+    "CoupledCacciolaMuscolino",
+    "CoupledFlags",
+    "CoupledState",
+    "CoupledStepCoefficients",
     "DeviceConfigurationWarning",
     "DiscreteAdjoint",
     "ETDRK4",
     "Float64DisabledWarning",
     "forcing_columns",
     "integrate",
+    "integrate_coupled",
     "LinearModalTerm",
     "ModalTerm",
     "RESULTS",

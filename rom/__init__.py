@@ -44,9 +44,11 @@ from ._drop import DropCase as DropCase
 from ._drop import DropResult as DropResult
 from ._drop import DropRig as DropRig
 from ._drop import DropSettings as DropSettings
+from ._drop import DropTerm as DropTerm
 from ._drop import check_drop_validity as check_drop_validity
 from ._drop import default_drop_params as default_drop_params
 from ._drop import drop_peak_outputs as drop_peak_outputs
+from ._drop import drop_term as drop_term
 from ._drop import drop_test as drop_test
 from ._drop import participation_from_article as participation_from_article
 from ._drop import read_cases as read_cases
@@ -127,12 +129,14 @@ __all__ = [
     "default_drop_params",
     "design_gust_velocity",
     "drop_peak_outputs",
+    "drop_term",
     "drop_test",
     "drop_validity",
     "DropCase",
     "DropResult",
     "DropRig",
     "DropSettings",
+    "DropTerm",
     "equilibrium_along_path",
     "examples",
     "ExtraForce",

@@ -95,7 +95,6 @@ import equinox as eqx
 import jax
 import jax.numpy as jnp
 import numpy as np
-from jax.ad_checkpoint import checkpoint_name
 from jaxtyping import Array, Float
 
 import integrators as itg
@@ -640,71 +639,60 @@ def _to_stepping_layout(rig: DropRig, case: DropCase):
 
 
 # ----------------------------------------------------------------------------- the coupled step
-def _system(rig: DropRig, case: DropCase, settings: DropSettings, lift_force: bool = True):
-    """Constants P, the step equations (predict, contact, residual, jacobian) and the touchdown state.
+class DropTerm(itg.AbstractCoupledTerm):
+    """The drop rig as a term of :func:`integrators.integrate_coupled`: the equivalent mass's vertical
+    position Z (the one rigid coordinate) and the gear ROM's modes, with the equations of motion of the
+    module docstring written at the end of a step (rigid row first).
 
-    Leaves unbatched (one case) or with the cases on trailing axes; every array of the
-    step then has the shape (structure..., *batch).
+    Leaves unbatched (one case) or with the cases on trailing axes; every array of the step then has
+    the shape (structure..., *batch).  Built by :func:`drop_term`.
     """
-    dtype = rig.omega.dtype
-    g = jnp.asarray(settings.g, dtype)
-    dt = jnp.asarray(settings.dt, dtype)
-    l = rig.omega.shape[0]
-    rig_cores, case_cores = _leaf_core_ndims(rig, case)
-    batch = jnp.broadcast_shapes(*(jnp.shape(x)[c:] for tree, cores in ((rig, rig_cores), (case, case_cores))
-                                   for x, c in zip(jax.tree.leaves(tree), jax.tree.leaves(cores))))
-    n_batch = len(batch)
-    w_x, w_y, w_z, gamma_z = (jnp.broadcast_to(x, (l,) + batch) for x in rig.global_vectors(case.attitude_deg))
-    a_mat = rig.mass_matrix()
-    omega, zeta = rig.omega, rig.zeta
-    theta = itg.transition_matrix(omega, zeta, dt)
-    cols = itg.forcing_columns(omega, zeta, dt, 2)
-    g1 = cols[..., 1]
-    g0 = cols[..., 0] - g1
-    g1q, g1v = g1[..., 0], g1[..., 1]
-    c_modal, omega2 = 2.0 * zeta * omega, omega**2
-    eye = _eye(l, dtype, n_batch)
-    a_minus_i = a_mat - eye
-    m_total = case.carried_mass + rig.gear_mass + rig.tire.mass
-    coupling = gamma_z + rig.tire.mass * w_z
-    d_qdd = 1.0 - c_modal * g1v - omega2 * g1q  # d q''_1 / d N_1 per mode
-    phi_e = [jnp.broadcast_to(rig.extra_shapes[k], (l,) + batch) for k in range(len(rig.extra_forces))]
-    # Everything the step equations depend on, as one pytree: Newton iterates on a
-    # stop-gradient copy, the implicit correction sees the live one.
-    P = dict(
-        tire=rig.tire, quadratic=rig.quadratic, cubic=rig.cubic,
-        w_x=w_x, w_y=w_y, w_z=w_z, a_mat=a_mat, a_minus_i=a_minus_i, coupling=coupling, m_total=m_total,
-        lift=case.lift_factor * case.carried_mass * g if lift_force else jnp.zeros((), dtype),
-        c_modal=c_modal, omega2=omega2, theta=theta, g0=g0, g1=g1, d_qdd=d_qdd,
-        block_linear=eye + a_minus_i * d_qdd[None], top_linear=coupling * d_qdd / m_total,
-        v_fwd=case.forward_speed, g=g, dt=dt,
-        extra_forces=rig.extra_forces, phi_e=phi_e, dt_mass=[_dot(ph, ph) * dt for ph in phi_e],
-    )
-    v0 = jnp.sqrt(2.0 * g * case.height)
 
-    def contact(P, z, zd, q, v):
-        tau = -(z + _dot(P["w_z"], q))
-        tau_dot = -(zd + _dot(P["w_z"], v))
-        fn = P["tire"].normal_force(tau, tau_dot)
-        fl = P["tire"].lateral_force(_dot(P["w_y"], v), P["v_fwd"] + _dot(P["w_x"], v), fn)
+    omega: Float[Array, " l *batch"]
+    zeta: Float[Array, " l *batch"]
+    tire: Tire
+    quadratic: Optional[Float[Array, "l nq *batch"]]
+    cubic: Optional[Float[Array, "l nc *batch"]]
+    w_x: Float[Array, " l *batch"]
+    w_y: Float[Array, " l *batch"]
+    w_z: Float[Array, " l *batch"]
+    a_mat: Float[Array, "l l *batch"]
+    coupling: Float[Array, " l *batch"]
+    m_total: Float[Array, " *batch"]
+    lift: Float[Array, " *batch"]
+    forward_speed: Float[Array, " *batch"]
+    g: Float[Array, ""]
+    extra_forces: tuple
+    extra_shapes: tuple
+
+    @property
+    def n_rigid(self) -> int:
+        return 1
+
+    def update_scale(self, args):
+        return self.g  # the accelerations' natural size
+
+    def contact(self, z, zd, q, v):
+        """Tire penetration, normal and lateral force."""
+        tau = -(z + _dot(self.w_z, q))
+        tau_dot = -(zd + _dot(self.w_z, v))
+        fn = self.tire.normal_force(tau, tau_dot)
+        fl = self.tire.lateral_force(_dot(self.w_y, v), self.forward_speed + _dot(self.w_x, v), fn)
         return tau, fn, fl
 
-    def predict(P, state, y):
-        z0, zd0, az0, q0, vq0, n0 = state
-        th, g0, g1, dt = P["theta"], P["g0"], P["g1"], P["dt"]
-        az1, n1 = y[0], y[1:]
-        q1 = th[..., 0, 0] * q0 + th[..., 0, 1] * vq0 + g0[..., 0] * n0 + g1[..., 0] * n1
-        v1 = th[..., 1, 0] * q0 + th[..., 1, 1] * vq0 + g0[..., 1] * n0 + g1[..., 1] * n1
-        z1 = z0 + dt * zd0 + 0.25 * dt**2 * (az0 + az1)
-        zd1 = zd0 + 0.5 * dt * (az0 + az1)
-        qdd1 = n1 - P["c_modal"] * v1 - P["omega2"] * q1
-        return z1, zd1, q1, v1, qdd1
+    def restoring_force(self, q):
+        """The ROM's polynomial restoring force gamma(q) (its work is the nonlinear part of the strain energy)."""
+        return poly.gamma_first(self.quadratic, self.cubic, q)
 
-    def extra(P, q, v, partials=False):
+    def kinetic_energy(self, zd, v):
+        """Kinetic energy of the mass, gear and wheel at mass velocity ``zd`` and modal velocities ``v``."""
+        return 0.5 * (self.m_total * zd**2 + 2.0 * zd * _dot(self.coupling, v) + _dot(v, _matvec(self.a_mat, v)))
+
+    def extra(self, q, v, dt, partials=False):
         """Modal force of the extra force laws, each law's force and displacement (and partials)."""
         modal, forces, disp, slopes = jnp.zeros_like(q), [], [], []
-        for f, ph, dm in zip(P["extra_forces"], P["phi_e"], P["dt_mass"]):
-            y_e, v_e = _dot(ph, q), _dot(ph, v)
+        for f, ph in zip(self.extra_forces, self.extra_shapes):
+            y_e, v_e, dm = _dot(ph, q), _dot(ph, v), _dot(ph, ph) * dt
             if partials:  # the laws are elementwise: tangents of ones give the partial derivatives
                 f_e, f_y = jax.jvp(lambda a: f.force(a, v_e, dm), (y_e,), (jnp.ones_like(y_e),))
                 f_v = jax.jvp(lambda b: f.force(y_e, b, dm), (v_e,), (jnp.ones_like(v_e),))[1]
@@ -716,164 +704,145 @@ def _system(rig: DropRig, case: DropCase, settings: DropSettings, lift_force: bo
             disp.append(y_e)
         return modal, forces, disp, slopes
 
-    def assemble(P, y, qdd1, fn, fl, gam, f_extra):
-        az1, n1 = y[0], y[1:]
-        m_total, coupling = P["m_total"], P["coupling"]
-        r_z = (m_total * (az1 + P["g"]) - P["lift"] + _dot(coupling, qdd1) - fn) / m_total
-        rhs = (-gam - coupling * (az1 + P["g"]) - _matvec(P["a_minus_i"], qdd1)
-               + P["w_z"] * fn + P["w_y"] * fl + f_extra)
-        return jnp.concatenate([r_z[None], n1 - rhs])
+    def _assemble(self, end, qdd1, fn, fl, gam, f_extra):
+        m_total, coupling = self.m_total, self.coupling
+        az1 = end.zdd[0]
+        r_z = (m_total * (az1 + self.g) - self.lift + _dot(coupling, qdd1) - fn) / m_total
+        rhs = (-gam - coupling * (az1 + self.g) - _matvec(self.a_mat - _eye_like(self.a_mat), qdd1)
+               + self.w_z * fn + self.w_y * fl + f_extra)
+        return jnp.concatenate([r_z[None], end.n - rhs])
 
-    def residual(y, state, P):
-        z1, zd1, q1, v1, qdd1 = predict(P, state, y)
-        _, fn, fl = contact(P, z1, zd1, q1, v1)
-        gam = poly.gamma_first(P["quadratic"], P["cubic"], q1)
-        return assemble(P, y, qdd1, fn, fl, gam, extra(P, q1, v1)[0])
+    def residual(self, t, end, coeffs, args):
+        qdd1 = coeffs.modal_acceleration(end)
+        _, fn, fl = self.contact(end.z[0], end.zd[0], end.q, end.v)
+        gam = self.restoring_force(end.q)
+        return self._assemble(end, qdd1, fn, fl, gam, self.extra(end.q, end.v, coeffs.dt)[0])
 
-    def residual_and_jacobian(y, state, P):
-        """R(y) and dR/dy in closed form (the structure of predict/contact; checked against jacfwd)."""
-        z1, zd1, q1, v1, qdd1 = predict(P, state, y)
-        tire = P["tire"]
-        tau, tau_dot = -(z1 + _dot(P["w_z"], q1)), -(zd1 + _dot(P["w_z"], v1))
+    def residual_and_jacobian(self, t, y, start, coeffs, args):
+        """R(y) and dR/dy in closed form (the structure of the step and the contact; checked against jacfwd)."""
+        end = coeffs.predict(start, y)
+        z1, zd1, q1, v1 = end.z[0], end.zd[0], end.q, end.v
+        qdd1 = coeffs.modal_acceleration(end)
+        tire = self.tire
+        tau, tau_dot = -(z1 + _dot(self.w_z, q1)), -(zd1 + _dot(self.w_z, v1))
         one = jnp.ones_like(tau)
         fn = tire.normal_force(tau, tau_dot)
         k_f, c_f = tire.normal_force_partials(tau, tau_dot)
         # The lateral law is elementwise: forward-mode tangents of ones are its partial derivatives.
-        v_lat, v_long = _dot(P["w_y"], v1), P["v_fwd"] + _dot(P["w_x"], v1)
+        v_lat, v_long = _dot(self.w_y, v1), self.forward_speed + _dot(self.w_x, v1)
         lateral = tire.lateral_force
         fl, l_v = jax.jvp(lambda a: lateral(a, v_long, fn), (v_lat,), (one,))
         l_x = jax.jvp(lambda b: lateral(v_lat, b, fn), (v_long,), (one,))[1]
         l_n = jax.jvp(lambda c: lateral(v_lat, v_long, c), (fn,), (one,))[1]
-        gam, gam_jac = poly.gamma_and_jacobian_terms(P["quadratic"], P["cubic"], q1)
-        f_extra, _, _, slopes = extra(P, q1, v1, partials=True)
-        res = assemble(P, y, qdd1, fn, fl, gam, f_extra)
-        g1q, g1v, dt = P["g1"][..., 0], P["g1"][..., 1], P["dt"]
-        dfn_da = -(k_f * 0.25 * dt**2 + c_f * 0.5 * dt)
-        dfn_dn = -(k_f * g1q + c_f * g1v) * P["w_z"]
-        dfl_dn = (l_v * P["w_y"] + l_x * P["w_x"]) * g1v + l_n * dfn_dn
+        gam, gam_jac = poly.gamma_and_jacobian_terms(self.quadratic, self.cubic, q1)
+        f_extra, _, _, slopes = self.extra(q1, v1, coeffs.dt, partials=True)
+        res = self._assemble(end, qdd1, fn, fl, gam, f_extra)
+        g1q, g1v, d_qdd = coeffs.dq_dn, coeffs.dv_dn, coeffs.dqdd_dn
+        dfn_da = -(k_f * coeffs.dz_dzdd + c_f * coeffs.dzd_dzdd)
+        dfn_dn = -(k_f * g1q + c_f * g1v) * self.w_z
+        dfl_dn = (l_v * self.w_y + l_x * self.w_x) * g1v + l_n * dfn_dn
         dfl_da = l_n * dfn_da
-        m_total, coupling = P["m_total"], P["coupling"]
-        top = jnp.concatenate([(1.0 - dfn_da / m_total)[None], P["top_linear"] - dfn_dn / m_total])
-        left = coupling - P["w_z"] * dfn_da - P["w_y"] * dfl_da
-        block = (P["block_linear"] + gam_jac * g1q[None] - _outer(P["w_z"], dfn_dn) - _outer(P["w_y"], dfl_dn))
-        for ph, (f_y, f_v) in zip(P["phi_e"], slopes):
+        m_total, coupling = self.m_total, self.coupling
+        eye = _eye_like(self.a_mat)
+        top = jnp.concatenate([(1.0 - dfn_da / m_total)[None], coupling * d_qdd / m_total - dfn_dn / m_total])
+        left = coupling - self.w_z * dfn_da - self.w_y * dfl_da
+        block = (eye + (self.a_mat - eye) * d_qdd[None] + gam_jac * g1q[None] - _outer(self.w_z, dfn_dn)
+                 - _outer(self.w_y, dfl_dn))
+        for ph, (f_y, f_v) in zip(self.extra_shapes, slopes):
             block = block - _outer(ph, (f_y * g1q + f_v * g1v) * ph)
         jac = jnp.concatenate([top[None], jnp.concatenate([left[:, None], block], axis=1)])
         return res, jac
 
-    def jacobian(y, state, P):
-        return residual_and_jacobian(y, state, P)[1]
 
-    # Initial accelerations at touchdown (state known, accelerations from the mass matrix).
+def _eye_like(a_mat):
+    return _eye(a_mat.shape[0], a_mat.dtype, a_mat.ndim - 2)
+
+
+def _case_batch(rig: DropRig, case: DropCase):
+    rig_cores, case_cores = _leaf_core_ndims(rig, case)
+    return tuple(jnp.broadcast_shapes(*(jnp.shape(x)[c:] for tree, cores in ((rig, rig_cores), (case, case_cores))
+                                        for x, c in zip(jax.tree.leaves(tree), jax.tree.leaves(cores)))))
+
+
+def drop_term(rig: DropRig, case: DropCase, settings: Optional[DropSettings] = None, lift_force: bool = True, *,
+              cases_last: bool = False) -> DropTerm:
+    """The drop of ``case`` on ``rig`` as a term of :func:`integrators.integrate_coupled`.
+
+    For scenarios built on the rig (a strut above it, a store beside it): their own term holds this one
+    and adds rows and forces.  Rig and case leaves may carry a leading case axis (as for :func:`drop_test`);
+    the term's arrays then carry it last, as the engine steps them (``cases_last=True``: the leaves are
+    already in that layout).
+    """
+    settings = DropSettings() if settings is None else settings
+    if not cases_last and _batch_size(rig, case) is not None:
+        rig, case = _to_stepping_layout(rig, case)
+    dtype = rig.omega.dtype
+    g = jnp.asarray(settings.g, dtype)
+    l = rig.omega.shape[0]
+    batch = _case_batch(rig, case)
+    w_x, w_y, w_z, gamma_z = (jnp.broadcast_to(x, (l,) + batch) for x in rig.global_vectors(case.attitude_deg))
+    lift = case.lift_factor * case.carried_mass * g if lift_force else jnp.zeros((), dtype)
+    return DropTerm(
+        omega=rig.omega, zeta=rig.zeta, tire=rig.tire, quadratic=rig.quadratic, cubic=rig.cubic,
+        w_x=w_x, w_y=w_y, w_z=w_z, a_mat=rig.mass_matrix(), coupling=gamma_z + rig.tire.mass * w_z,
+        m_total=case.carried_mass + rig.gear_mass + rig.tire.mass, lift=lift, forward_speed=case.forward_speed,
+        g=g, extra_forces=tuple(rig.extra_forces),
+        extra_shapes=tuple(jnp.broadcast_to(rig.extra_shapes[k], (l,) + batch)
+                           for k in range(len(rig.extra_forces))))
+
+
+def _touchdown(term: DropTerm, rig: DropRig, case: DropCase, settings: DropSettings, batch):
+    """The state at touchdown (Z = 0, q = q' = 0, Z' = -sqrt(2 g h)), its accelerations from the mass matrix."""
+    dtype = rig.omega.dtype
+    l = rig.omega.shape[0]
+    v0 = jnp.sqrt(2.0 * term.g * case.height)
     zeros = jnp.zeros(batch, dtype)
     q_init = jnp.zeros((l,) + batch, dtype)
-    z_init, zd_init = zeros, jnp.broadcast_to(-v0, batch)
     # Touchdown: tau = 0 with the tire entering, so the force is the right limit (the damper acts at once).
-    tau0 = zeros
     fn0 = jnp.broadcast_to(rig.tire.touchdown_force(v0), batch)
-    fl0 = rig.tire.lateral_force(_dot(w_y, q_init), case.forward_speed + _dot(w_x, q_init), fn0)
+    fl0 = rig.tire.lateral_force(_dot(term.w_y, q_init), case.forward_speed + _dot(term.w_x, q_init), fn0)
+    m_total, coupling = term.m_total, term.coupling
     big_m = jnp.concatenate([jnp.concatenate([jnp.broadcast_to(m_total, batch)[None], coupling])[None],
-                             jnp.concatenate([coupling[:, None], jnp.broadcast_to(a_mat, (l, l) + batch)], axis=1)])
-    f_extra0, fs0, _, _ = extra(P, q_init, q_init)
-    rhs0 = jnp.concatenate([(-m_total * g + P["lift"] + fn0)[None],
-                            -coupling * g + w_z * fn0 + w_y * fl0 + f_extra0])
+                             jnp.concatenate([coupling[:, None], jnp.broadcast_to(term.a_mat, (l, l) + batch)],
+                                             axis=1)])
+    f_extra0, fs0, _, _ = term.extra(q_init, q_init, jnp.asarray(settings.dt, dtype))
+    rhs0 = jnp.concatenate([(-m_total * term.g + term.lift + fn0)[None],
+                            -coupling * term.g + term.w_z * fn0 + term.w_y * fl0 + f_extra0])
     acc0 = solve_small(big_m, jnp.broadcast_to(rhs0, (l + 1,) + batch))
-    az_init, n_init = acc0[0], acc0[1:]  # N = q'' at q = q' = 0 (gamma(0) = 0)
-    state0 = (z_init, zd_init, az_init, q_init, q_init, n_init)
-    return dict(P=P, predict=predict, contact=contact, residual=residual, jacobian=jacobian,
-                residual_and_jacobian=residual_and_jacobian, extra=extra, state0=state0,
-                forces0=(tau0, fn0, fl0), extra0=fs0, v0=v0, batch=batch)
-
-
-def _norm(x):
-    return jnp.sqrt(jnp.sum(x * x, axis=0))
+    # N = q'' at q = q' = 0 (gamma(0) = 0)
+    state0 = itg.CoupledState(zeros[None], jnp.broadcast_to(-v0, batch)[None], acc0[:1], q_init, q_init, acc0[1:])
+    return state0, (zeros, fn0, fl0, jnp.zeros_like(q_init), fs0), v0
 
 
 def _scan_steps(rig: DropRig, case: DropCase, settings: DropSettings, record: bool, lift_force: bool = True):
-    """The coupled integration (one case, or cases on trailing axes); carry, saved histories, constants."""
-    sysd = _system(rig, case, settings, lift_force)
-    P, predict, contact, residual = (sysd[k] for k in ("P", "predict", "contact", "residual"))
-    residual_and_jacobian, extra = sysd["residual_and_jacobian"], sysd["extra"]
-    state0, (tau0, fn0, fl0), v0, batch = sysd["state0"], sysd["forces0"], sysd["v0"], sysd["batch"]
-    z_init, zd_init, az_init, q_init, _, n_init = state0
+    """The coupled integration (one case, or cases on trailing axes); observed, saved histories, constants."""
+    term = drop_term(rig, case, settings, lift_force, cases_last=True)
+    batch = _case_batch(rig, case)
     dtype = rig.omega.dtype
-    g = P["g"]
-    w_y, w_z, a_mat = P["w_y"], P["w_z"], P["a_mat"]
-    m_total, coupling = P["m_total"], P["coupling"]
-    rtol = max(settings.rtol, 8 * float(jnp.finfo(dtype).eps))
-    max_it = settings.max_iterations
-
-    def small(dy, y):
-        return _norm(dy) <= rtol * (_norm(y) + g)
-
-    def implicit_update(y, jac, state, P):
-        """One Newton update at frozen y and J, differentiable in the state and parameters: the
-        implicit-function-theorem derivative -J^-1 dR/dparams (J within the tolerance of J(y*))."""
-        r = residual(y, state, P)
-        dy = solve_small(jac, r)
-        return y - dy, small(dy, y - dy), r
-
-    def solve(state, y_prev, P):
-        s_state, s_P, y_prev = jax.lax.stop_gradient((state, P, y_prev))
-        y_now = jnp.concatenate([s_state[2][None], s_state[5]])
-        guess = 2.0 * y_now - y_prev  # linear extrapolation of the accelerations
-        r_g, j_g = residual_and_jacobian(guess, s_state, s_P)
-        j_g = checkpoint_name(j_g, "drop_newton_jacobian")
-        y_a = checkpoint_name(guess - solve_small(j_g, r_g), "drop_newton_solution")
-        # Fast path: the update at y_a with J(guess) is both the convergence test and the
-        # differentiable last step (the Jacobian changes by O(dt^2) terms within a step).
-        y1, conv, r1 = implicit_update(y_a, j_g, state, P)
-
-        def more_newton(_):
-            def cond(c):
-                return jnp.any((c[2] < max_it) & ~c[3])
-
-            def body(c):
-                y, j_prev, it, done = c
-                r, j = residual_and_jacobian(y, s_state, s_P)
-                dy = solve_small(j, r)
-                active = (it < max_it) & ~done
-                y_new = y - dy
-                return (jnp.where(active, y_new, y), jnp.where(active, j, j_prev), it + active,
-                        done | (active & small(dy, y_new)))
-
-            start = jax.lax.stop_gradient(y1)
-            y_star, j_star, its, done = jax.lax.while_loop(
-                cond, body, (start, j_g, jnp.full(batch, 2, jnp.int32), conv))
-            y_star = checkpoint_name(y_star, "drop_newton_solution")
-            y_b, conv_b, r_b = implicit_update(y_star, jax.lax.stop_gradient(j_star), state, P)
-            pick = conv  # cases done on the fast path keep its result bit for bit
-            return jnp.where(pick, y1, y_b), its, done & (pick | conv_b), jnp.where(pick, r1, r_b)
-
-        def fast(_):
-            return y1, jnp.full(batch, 2, jnp.int32), conv, r1
-
-        y, iters, conv, r = jax.lax.cond(jnp.all(conv), fast, more_newton, None)
-        res = _norm(jax.lax.stop_gradient(r))
-        return y, iters, conv & jnp.all(jnp.isfinite(y), axis=0), res
-
+    state0, forces0, v0 = _touchdown(term, rig, case, settings, batch)
+    dt = jnp.asarray(settings.dt, dtype)
+    g = term.g
+    w_y, w_z = term.w_y, term.w_z
+    m_total, coupling = term.m_total, term.coupling
+    c_modal, omega2 = 2.0 * rig.zeta * rig.omega, rig.omega**2
     temp = settings.temperature
     temps = {"tire_force": temp * case.carried_mass * g, "acceleration": temp * g, "deflection": temp * 0.01}
 
-    def step(carry, P):
-        (state, forces, energy, peaks, lse, flags, y_prev) = carry
-        z0, zd0, az0, q0, vq0, n0 = state
+    def observe(observed, start, end):
+        forces, energy, peaks, lse = observed
         tau0, fn0, fl0, gam0, fe0 = forces
-        y, iters, conv, res = solve(state, y_prev, P)
-        z1, zd1, q1, v1, _ = predict(P, state, y)
-        az1, n1 = y[0], y[1:]
-        tau1, fn1, fl1 = contact(P, z1, zd1, q1, v1)
-        gam1 = poly.gamma_first(P["quadratic"], P["cubic"], q1)
-        _, fe1, ye1, _ = extra(P, q1, v1)
+        q0, vq0, q1, v1, z1, az1 = start.q, start.v, end.q, end.v, end.z[0], end.zdd[0]
+        tau1, fn1, fl1 = term.contact(z1, end.zd[0], q1, v1)
+        gam1 = term.restoring_force(q1)
+        _, fe1, ye1, _ = term.extra(q1, v1, dt)
         e_tire, e_lat, e_damp, e_gamma, e_extra = energy
-        for ph, f0_, f1_, y1_ in zip(P["phi_e"], fe0, fe1, ye1):  # work taken by the extra forces
+        for ph, f0_, f1_, y1_ in zip(term.extra_shapes, fe0, fe1, ye1):  # work taken by the extra forces
             e_extra = e_extra - 0.5 * (f0_ + f1_) * (y1_ - _dot(ph, q0))
-        c_modal, dt_ = P["c_modal"], P["dt"]
         e_tire = e_tire + 0.5 * (fn0 + fn1) * (tau1 - tau0)
-        e_lat = e_lat - 0.5 * (fl0 + fl1) * _dot(P["w_y"], q1 - q0)
-        e_damp = e_damp + 0.5 * dt_ * (_dot(vq0, c_modal * vq0) + _dot(v1, c_modal * v1))
+        e_lat = e_lat - 0.5 * (fl0 + fl1) * _dot(w_y, q1 - q0)
+        e_damp = e_damp + 0.5 * dt * (_dot(vq0, c_modal * vq0) + _dot(v1, c_modal * v1))
         e_gamma = e_gamma + 0.5 * _dot(gam0 + gam1, q1 - q0)
-        defl = _dot(P["w_z"], q1)
+        defl = _dot(w_z, q1)
         peaks = {"tire_force": jnp.maximum(peaks["tire_force"], fn1),
                  "acceleration": jnp.maximum(peaks["acceleration"], az1),
                  "deflection": jnp.maximum(peaks["deflection"], defl),
@@ -881,60 +850,44 @@ def _scan_steps(rig: DropRig, case: DropCase, settings: DropSettings, record: bo
         lse = {"tire_force": _lse_update(lse["tire_force"], fn1, temps["tire_force"]),
                "acceleration": _lse_update(lse["acceleration"], az1, temps["acceleration"]),
                "deflection": _lse_update(lse["deflection"], defl, temps["deflection"])}
-        it_max, res_max, ok, first, k = flags
-        finite = jnp.all(jnp.isfinite(q1), axis=0) & jnp.isfinite(z1)
-        good = conv & finite
-        first = jnp.where((first < 0) & ~good, k, first)
-        flags = (jnp.maximum(it_max, iters), jnp.maximum(res_max, res), ok & good, first, k + 1)
-        return ((z1, zd1, az1, q1, v1, n1), (tau1, fn1, fl1, gam1, fe1), (e_tire, e_lat, e_damp, e_gamma, e_extra),
-                peaks, lse, flags, jnp.concatenate([az0[None], n0]))
+        return (tau1, fn1, fl1, gam1, fe1), (e_tire, e_lat, e_damp, e_gamma, e_extra), peaks, lse
 
-    def energies(state, forces, energy):
-        z, zd, az, q, v, n = state
-        kinetic = 0.5 * (m_total * zd**2 + 2.0 * zd * _dot(coupling, v) + _dot(v, _matvec(a_mat, v)))
-        potential = g * (m_total * z + _dot(coupling, q)) - P["lift"] * z
-        strain = 0.5 * _dot(P["omega2"], q**2) + energy[3]
+    def energies(state, energy):
+        z, zd, q, v = state.z[0], state.zd[0], state.q, state.v
+        kinetic = term.kinetic_energy(zd, v)
+        potential = g * (m_total * z + _dot(coupling, q)) - term.lift * z
+        strain = 0.5 * _dot(omega2, q**2) + energy[3]
         return kinetic, potential, strain
 
-    policy = jax.checkpoint_policies.save_only_these_names("drop_newton_solution", "drop_newton_jacobian")
-    step_ckpt = jax.checkpoint(step, policy=policy)
-
-    def save_block(carry, _):
-        carry, _ = jax.lax.scan(lambda c, _: (step_ckpt(c, P), None), carry, None, length=settings.save_every)
-        if not record:
-            return carry, None
-        state, forces, energy = carry[:3]
-        z, zd, az, q, v, _ = state
-        kin, pot, strain = energies(state, forces, energy)
-        out = (z, zd, az, forces[1], forces[2], _dot(w_z, q), z + _dot(w_z, q), _dot(w_y, q), q,
-               kin, pot, strain, energy[0], energy[1], energy[2], energy[4])
-        return carry, out
+    def keep(end, observed):
+        forces, energy = observed[:2]
+        z, q = end.z[0], end.q
+        kin, pot, strain = energies(end, energy)
+        return (z, end.zd[0], end.zdd[0], forces[1], forces[2], _dot(w_z, q), z + _dot(w_z, q), _dot(w_y, q), q,
+                kin, pot, strain, energy[0], energy[1], energy[2], energy[4])
 
     zero = jnp.zeros(batch, dtype)
     neg = jnp.full(batch, -1e30, dtype)
-    carry0 = (
-        state0,
-        (tau0, fn0, fl0, jnp.zeros_like(q_init), sysd["extra0"]),
-        (zero, zero, zero, zero, zero),
-        {"tire_force": fn0, "acceleration": az_init, "deflection": zero, "stroke": zero},
-        {k: (neg, zero) for k in ("tire_force", "acceleration", "deflection")},
-        (jnp.zeros(batch, jnp.int32), zero, jnp.ones(batch, bool), jnp.full(batch, -1, jnp.int32),
-         jnp.array(0, jnp.int32)),
-        jnp.concatenate([az_init[None], n_init]),
-    )
-    carry, hist = jax.lax.scan(save_block, carry0, None, length=settings.n_saves)
-    kin0, pot0, strain0 = energies(state0, carry0[1], carry0[2])
+    observed0 = (forces0, (zero, zero, zero, zero, zero),
+                 {"tire_force": forces0[1], "acceleration": state0.zdd[0], "deflection": zero, "stroke": zero},
+                 {k: (neg, zero) for k in ("tire_force", "acceleration", "deflection")})
+    solver = itg.CoupledCacciolaMuscolino(rtol=settings.rtol, max_iterations=settings.max_iterations,
+                                          checkpoint_names=("drop_newton_jacobian", "drop_newton_solution"))
+    end, observed, hist, flags = itg.integrate_coupled(
+        term, solver, state0=state0, dt=dt, n_saves=settings.n_saves, save_every=settings.save_every,
+        observe=observe, observed0=observed0, record=keep if record else None)
+    kin0, pot0, strain0 = energies(state0, observed0[1])
     info = dict(m_total=m_total, v0=v0, e0=kin0 + pot0 + strain0, temps=temps, tire_k=rig.tire.vertical_stiffness,
-                initial=(state0, (tau0, fn0, fl0)), energies=energies, batch=batch)
-    return carry, hist, info
+                initial=(state0, forces0), energies=energies, batch=batch)
+    return (end, observed, flags), hist, info
 
 
 def _summarise(carry, hist, info, case: DropCase, settings: DropSettings, record: bool):
-    state, forces, energy, peaks, lse, flags = carry[:6]
+    state, (forces, energy, peaks, lse), flags = carry
     temps = info["temps"]
     stroke = peaks["stroke"]
     g = settings.g
-    kin, pot, strain = info["energies"](state, forces, energy)
+    kin, pot, strain = info["energies"](state, energy)
     e_tire, e_lat, e_damp, e_gamma, e_extra = energy
     tau_end, fn_end = forces[0], forces[1]
     stored_tire = 0.5 * info["tire_k"] * jnp.where(fn_end > 0, jnp.maximum(tau_end, 0.0), 0.0) ** 2
@@ -971,7 +924,7 @@ def _summarise(carry, hist, info, case: DropCase, settings: DropSettings, record
                        "lateral_absorbed": el_h, "damping_dissipated": ed_h, "extra_absorbed": ex_h, "total": total}
     else:
         peak["energy_balance_error"] = jnp.abs(peak["energy_balance_error_end"])
-    it_max, res_max, ok, first, _ = flags
+    it_max, res_max, ok, first = flags.max_iterations, flags.max_residual, flags.ok, flags.first_failure
     result = where_results(ok, itg.RESULTS.successful, itg.RESULTS.newton_not_converged)
     return peak, energy_hist, result, it_max, res_max, first
 
@@ -988,11 +941,11 @@ def _drop_one(rig: DropRig, case: DropCase, settings: DropSettings, record: bool
     if record:
         t = jnp.arange(0, settings.n_saves + 1, dtype=dtype) * settings.dt * settings.save_every
         (state0, forces0) = info["initial"]
-        z0, zd0, az0, q0, v0q, _ = state0
+        z0, zd0, az0, q0 = state0.z[0], state0.zd[0], state0.zdd[0], state0.q
         wx, wy, wz, _ = rig.global_vectors(case.attitude_deg)
         (z, zd, az, fn, fl, defl, wpos, ypos, q, *_rest) = hist
         cat = lambda a, b: jnp.concatenate([full(a)[None], b])  # noqa: E731
-        kin0, pot0, str0 = info["energies"](state0, forces0, (0.0, 0.0, 0.0, 0.0, 0.0))
+        kin0, pot0, str0 = info["energies"](state0, (0.0, 0.0, 0.0, 0.0, 0.0))
         energy0 = {"kinetic": kin0, "potential": pot0, "strain": str0, "tire_absorbed": 0.0,
                    "lateral_absorbed": 0.0, "damping_dissipated": 0.0, "extra_absorbed": 0.0, "total": info["e0"]}
         energy_hist = {k: cat(energy0[k], v) for k, v in energy_hist.items()}

@@ -10,8 +10,9 @@ import numpy as np
 import pytest
 from _drop_closed_form import closed_form_peak  # noqa: E402
 
+import integrators as itg
 import rom
-from rom._drop import _system, index_result
+from rom._drop import _touchdown, drop_term, index_result
 
 FAST = rom.DropSettings(duration=0.3, dt=1e-4, save_every=5)
 G = 9.80665
@@ -107,14 +108,18 @@ def test_validity_guard_warns_beyond_the_static_test(model, batch):
 
 
 def _jacobian_and_autodiff(rig, case, y, q, v):
-    """The step's closed-form Jacobian and jacfwd of its residual, at a state in contact (Z = -5 cm)."""
+    """The step's closed-form Jacobian, jacfwd of its residual and the engine's default (forward-mode
+    columns), at a state in contact (Z = -5 cm)."""
     @jax.jit
     def both(y, q, v):
-        sysd = _system(rig, case, FAST)
-        state = list(sysd["state0"])
-        state[0], state[3], state[4] = jnp.asarray(-0.05), q, v
-        state = tuple(state)
-        return sysd["jacobian"](y, state, sysd["P"]), jax.jacfwd(sysd["residual"])(y, state, sysd["P"])
+        term = drop_term(rig, case, FAST)
+        coeffs = itg.CoupledCacciolaMuscolino().init(term, FAST.dt, 0)
+        start, _, _ = _touchdown(term, rig, case, FAST, ())
+        start = eqx.tree_at(lambda s: (s.z, s.q, s.v), start, (jnp.asarray([-0.05]), q, v))
+        jac = term.residual_and_jacobian(0.0, y, start, coeffs, None)[1]
+        ref = jax.jacfwd(lambda yy: term.residual(0.0, coeffs.predict(start, yy), coeffs, None))(y)
+        default = itg.AbstractCoupledTerm.residual_and_jacobian(term, 0.0, y, start, coeffs, None)[1]
+        return jac, ref, default
 
     return both(y, q, v)
 
@@ -128,9 +133,11 @@ def test_closed_form_jacobian_matches_autodiff(model):
                       base.participation, base.gear_mass, base.tire)
     case = rom.DropCase(125.0, 0.3, 12.0, forward_speed=2.0)
 
-    jac, ref = _jacobian_and_autodiff(rig, case, jnp.asarray(rng.normal(size=5) * 10),
-                                      jnp.asarray(rng.normal(size=4) * 0.02), jnp.asarray(rng.normal(size=4) * 0.3))
+    jac, ref, default = _jacobian_and_autodiff(rig, case, jnp.asarray(rng.normal(size=5) * 10),
+                                               jnp.asarray(rng.normal(size=4) * 0.02),
+                                               jnp.asarray(rng.normal(size=4) * 0.3))
     np.testing.assert_allclose(jac, ref, rtol=1e-10, atol=1e-12)
+    np.testing.assert_allclose(default, ref, rtol=1e-12, atol=1e-12)
 
 
 def test_bad_input_is_rejected(model, tmp_path):
@@ -207,8 +214,8 @@ def test_extra_force_laws_enter_the_drop(model):
     case = rom.DropCase(131.0, 0.46, 5.0)
     rng = np.random.default_rng(2)
 
-    jac, ref = _jacobian_and_autodiff(rig, case, jnp.asarray(rng.normal(size=5) * 10),
-                                      jnp.asarray([0.5, 0.01, -0.02, 0.01]), jnp.asarray(rng.normal(size=4) * 0.3))
+    jac, ref, _ = _jacobian_and_autodiff(rig, case, jnp.asarray(rng.normal(size=5) * 10),
+                                         jnp.asarray([0.5, 0.01, -0.02, 0.01]), jnp.asarray(rng.normal(size=4) * 0.3))
     np.testing.assert_allclose(jac, ref, rtol=1e-10, atol=1e-12)
 
     base = rom.DropRig.from_model(model)

@@ -20,6 +20,7 @@ import jax
 import jax.numpy as jnp
 
 from .._linalg import materialize, solve_small
+from .._newton import solve_with_fast_path
 from .._transition import forcing_columns, transition_matrix
 from ._base import AbstractImplicitSolver, StepStats, expand_modes, implicit_rows, with_implicit_rows
 
@@ -151,8 +152,9 @@ class CacciolaMuscolino(AbstractImplicitSolver):
         def small(dq, q):
             return norm(dq) <= self.atol + rtol * norm(q)
 
-        def implicit_update(q_sub, j_force):
+        def implicit_update(q_sub, lin):
             # Differentiable: derivative -J^-1 dR/dparams at fixed q_sub and J.
+            j_force = lin[1]
             if with_jacobian:
                 f, j_here = force_and_jacobian(q_sub, term, t1, args)
             else:
@@ -161,45 +163,17 @@ class CacciolaMuscolino(AbstractImplicitSolver):
             jdq = j_force[:, 0] * dq[0]
             for i in range(1, n):  # a chain, not a reduce: XLA's CPU reduce kernels are slow at this size
                 jdq = jdq + j_force[:, i] * dq[i]
-            return q_sub - dq, f - jdq, small(dq, q_sub - dq), r, j_here
+            return q_sub - dq, small(dq, q_sub - dq), r, f - jdq, j_here
 
         # Newton on frozen inputs: no derivative flows through the iterations.
         s_bq, s_gq = jax.lax.stop_gradient((base_q, g1q))
         s_t1, s_term, s_args = jax.tree.map(lambda x: jax.lax.stop_gradient(x) if eqx.is_array(x) else x,
                                             (t1, term, args))
         guess = part(s_bq + s_gq * jax.lax.stop_gradient(f0))
-        f_g, j_g = force_and_jacobian(guess, s_term, s_t1, s_args)
-        q_a = guess - newton_update(guess, s_bq, s_gq, f_g, j_g)[0]
-        q1_sub, f1_sub, converged, r, j1 = implicit_update(q_a, j_g)
-
-        def more_newton(_):
-            def cond(carry):
-                _, _, it, done = carry
-                return jnp.any((it < self.max_iterations) & ~done)
-
-            def body(carry):
-                q, j_prev, it, done = carry
-                f, j = force_and_jacobian(q, s_term, s_t1, s_args)
-                dq, _ = newton_update(q, s_bq, s_gq, f, j)
-                active = (it < self.max_iterations) & ~done
-                q_new = q - dq
-                # converged cases keep their iterate and Jacobian (as vmap would)
-                return (jnp.where(active, q_new, q), jnp.where(active, j, j_prev), it + active,
-                        done | (active & small(dq, q_new)))
-
-            start = jax.lax.stop_gradient(q1_sub)
-            q_star, j_star, its, done = jax.lax.while_loop(
-                cond, body, (start, j_g, jnp.ones(batch, jnp.int32), converged))
-            q_b, f_b, conv_b, r_b, j_b = implicit_update(q_star, jax.lax.stop_gradient(j_star))
-            pick = converged  # cases that were done keep the fast-path result bit for bit
-            return (jnp.where(pick, q1_sub, q_b), jnp.where(pick, f1_sub, f_b), its,
-                    done & (pick | conv_b), jnp.where(pick, r, r_b), None if j1 is None else jnp.where(pick, j1, j_b))
-
-        def fast(_):
-            return q1_sub, f1_sub, jnp.ones(batch, jnp.int32), converged, r, j1
-
-        q1_sub, f1_sub, iterations, converged, r, j1 = jax.lax.cond(
-            jnp.all(converged), fast, more_newton, None)
+        q1_sub, iterations, converged, r, f1_sub, j1 = solve_with_fast_path(
+            lambda q: force_and_jacobian(q, s_term, s_t1, s_args),
+            lambda q, lin: newton_update(q, s_bq, s_gq, *lin)[0],
+            implicit_update, guess, small=small, max_iterations=self.max_iterations, batch=batch)
         q1 = with_implicit_rows(q1_sub, base_q, sub)
         f1 = with_implicit_rows(f1_sub, jnp.zeros_like(q0), sub)
         res_norm = norm(jax.lax.stop_gradient(r))

@@ -1,0 +1,306 @@
+"""Modal systems coupled to rigid coordinates: the step of the papers' scheme with extra states.
+
+A structure whose modal coordinates q (l of them) share forces and inertia with m rigid
+coordinates z (a dropped mass, a strut's sliding tube, a wheel hub):
+
+    q'' + 2 zeta omega q' + omega^2 q = N       N: everything else on the modes (coupling
+                                                 inertia, contact, polynomial stiffness, ...)
+    the term's m + l equations of motion R(t, z, z', z'', q, q', q'', N) = 0.
+
+One step (Cacciola-Muscolino for the modes, seed eq. 25; the average-acceleration Newmark rule,
+i.e. the trapezoidal rule, for z) is affine in the unknowns y = (z''_1, N_1):
+
+    q1, q1' = Theta0 (q0, q0') + Gamma0 e2 N0 + Gamma1 e2 N1
+    z1 = z0 + dt z0' + dt^2/4 (z0'' + z1''),   z1' = z0' + dt/2 (z0'' + z1''),
+
+so the term states its equations at the end of the step and the engine solves R(y) = 0 by
+Newton (:func:`integrators._newton.solve_with_fast_path`), differentiates the converged step by
+the implicit-function theorem, rematerialises steps in reverse mode, and reports per case the
+largest iteration count, the largest residual and the first failing step.  Velocity-dependent
+forces and inertial coupling (a mass matrix shared by z and q) need nothing more: they are
+functions of the end state.  Second order and exact for the linear modal part.
+"""
+
+from __future__ import annotations
+
+import abc
+from collections.abc import Callable
+from typing import Any
+
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+from jaxtyping import Array, Bool, Float, Int
+
+from ._linalg import solve_small
+from ._newton import solve_with_fast_path
+from ._progress import progress_callback
+from ._solver._base import StepStats, expand_modes
+from ._transition import forcing_columns, transition_matrix
+
+
+class CoupledState(eqx.Module):
+    """The state at one time: rigid coordinates with their rates and accelerations, modes, modal load.
+
+    Rigid arrays are (m, *cases), modal ones (l, *cases); ``n`` is the modal right-hand side N.
+    """
+
+    z: Float[Array, " m *batch"]
+    zd: Float[Array, " m *batch"]
+    zdd: Float[Array, " m *batch"]
+    q: Float[Array, " l *batch"]
+    v: Float[Array, " l *batch"]
+    n: Float[Array, " l *batch"]
+
+    @property
+    def unknowns(self) -> Float[Array, " m+l *batch"]:
+        """What a step solves for, y = (z'', N), at this time."""
+        return jnp.concatenate([self.zdd, self.n])
+
+
+class CoupledStepCoefficients(eqx.Module):
+    """The step's constant coefficients (per mode; they depend on omega, zeta and dt only).
+
+    The end state is affine in y; the partial derivatives a closed-form Jacobian needs are
+    ``dq_dn`` / ``dv_dn`` (Gamma1 e2), ``dqdd_dn`` (of q'' = N - 2 zeta omega q' - omega^2 q) and
+    ``dz_dzdd`` = dt^2/4, ``dzd_dzdd`` = dt/2.
+    """
+
+    theta: Float[Array, "l *batch 2 2"]
+    g0: Float[Array, "l *batch 2"]
+    g1: Float[Array, "l *batch 2"]
+    damping: Float[Array, " l *batch"]
+    stiffness: Float[Array, " l *batch"]
+    dt: Float[Array, ""]
+
+    @property
+    def dq_dn(self):
+        return self.g1[..., 0]
+
+    @property
+    def dv_dn(self):
+        return self.g1[..., 1]
+
+    @property
+    def dqdd_dn(self):
+        return 1.0 - self.damping * self.dv_dn - self.stiffness * self.dq_dn
+
+    @property
+    def dz_dzdd(self):
+        return 0.25 * self.dt**2
+
+    @property
+    def dzd_dzdd(self):
+        return 0.5 * self.dt
+
+    def predict(self, start: CoupledState, y) -> CoupledState:
+        """The end of the step from its start and the unknowns y = (z''_1, N_1)."""
+        th, g0, g1, dt = self.theta, self.g0, self.g1, self.dt
+        m = start.z.shape[0]
+        zdd1, n1 = y[:m], y[m:]
+        q1 = th[..., 0, 0] * start.q + th[..., 0, 1] * start.v + g0[..., 0] * start.n + g1[..., 0] * n1
+        v1 = th[..., 1, 0] * start.q + th[..., 1, 1] * start.v + g0[..., 1] * start.n + g1[..., 1] * n1
+        z1 = start.z + dt * start.zd + 0.25 * dt**2 * (start.zdd + zdd1)
+        zd1 = start.zd + 0.5 * dt * (start.zdd + zdd1)
+        return CoupledState(z1, zd1, zdd1, q1, v1, n1)
+
+    def modal_acceleration(self, state: CoupledState):
+        """q'' = N - 2 zeta omega q' - omega^2 q."""
+        return state.n - self.damping * state.v - self.stiffness * state.q
+
+
+class AbstractCoupledTerm(eqx.Module):
+    """Equations of motion of modes coupled to ``n_rigid`` rigid coordinates.
+
+    Subclasses provide ``omega``, ``zeta`` ((l,) or (l, *cases)), ``n_rigid`` and :meth:`residual`;
+    :meth:`residual_and_jacobian` defaults to forward-mode columns (one per unknown, all cases at
+    once) and may be overridden with a closed form.  ``update_scale`` is the size of y below which
+    Newton updates count as small in absolute terms (an acceleration for a dropped mass: g).
+    """
+
+    @property
+    @abc.abstractmethod
+    def n_rigid(self) -> int:
+        """The number m of rigid coordinates."""
+
+    @abc.abstractmethod
+    def residual(self, t, end: CoupledState, coeffs: CoupledStepCoefficients, args) -> Float[Array, " m+l *batch"]:
+        """The m + l equations of motion at time t, zero at the solution (rigid rows first)."""
+
+    def update_scale(self, args):
+        return 1.0
+
+    def residual_and_jacobian(self, t, y, start: CoupledState, coeffs: CoupledStepCoefficients, args):
+        """(R(y), dR/dy) with the end state predicted from ``start``; dR/dy is (m+l, m+l, *cases)."""
+
+        def r_of(yy):
+            return self.residual(t, coeffs.predict(start, yy), coeffs, args)
+
+        return r_of(y), jacobian_columns(r_of, y)
+
+
+def jacobian_columns(fn, y):
+    """d fn / d y as (rows, n, *cases) for fn mapping (n, *cases) -> (rows, *cases), each case on its own.
+
+    One forward-mode pass vectorised over the n unit tangents (traced once, unlike n separate jvps).
+    """
+    n = y.shape[0]
+    basis = jnp.eye(n, dtype=y.dtype).reshape((n, n) + (1,) * (y.ndim - 1)) * jnp.ones_like(y)[None]
+    cols = jax.vmap(lambda e: jax.jvp(fn, (y,), (e,))[1])(basis)  # (n, rows, *cases)
+    return jnp.moveaxis(cols, 0, 1)
+
+
+class CoupledCacciolaMuscolino(eqx.Module):
+    """The papers' transition-matrix step for a coupled term, Newton on y = (z''_1, N_1).
+
+    Newton starts from the linear extrapolation of y over the last two steps with the Jacobian
+    there; the update at that point is the convergence test (||dy|| <= rtol (||y|| + scale)) and
+    the differentiable last step; cases that fail it continue with full Newton.
+    """
+
+    rtol: float = 1e-10
+    max_iterations: int = 20
+    checkpoint_names: tuple[str, str] = ("coupled_newton_jacobian", "coupled_newton_solution")
+
+    def __check_init__(self):
+        if not (self.max_iterations >= 1):
+            raise ValueError(f"max_iterations must be >= 1, got {self.max_iterations}")
+        if not self.rtol >= 0:
+            raise ValueError(f"rtol must be non-negative, got {self.rtol}")
+
+    def init(self, term: AbstractCoupledTerm, dt, batch_ndim: int = 0) -> CoupledStepCoefficients:
+        omega = expand_modes(term.omega, batch_ndim)
+        zeta = expand_modes(term.zeta, batch_ndim)
+        cols = forcing_columns(omega, zeta, dt, 2)
+        g1 = cols[..., 1]
+        return CoupledStepCoefficients(transition_matrix(omega, zeta, dt), cols[..., 0] - g1, g1,
+                                       2.0 * zeta * omega, omega**2, jnp.asarray(dt, omega.dtype))
+
+    def step(self, term: AbstractCoupledTerm, coeffs: CoupledStepCoefficients, t1, start: CoupledState, y_prev,
+             args):
+        """(end state, y, StepStats): one step to t1 from ``start``; ``y_prev`` is y one step before ``start``."""
+        batch = start.q.shape[1:]
+        rtol = max(self.rtol, 8 * float(jnp.finfo(start.q.dtype).eps))
+        scale = term.update_scale(args)
+
+        def norm(x):
+            return jnp.sqrt(jnp.sum(x * x, axis=0))
+
+        def small(dy, y):
+            return norm(dy) <= rtol * (norm(y) + scale)
+
+        frozen = jax.tree.map(lambda x: jax.lax.stop_gradient(x) if eqx.is_array(x) else x,
+                              (term, coeffs, start, y_prev, args))
+        s_term, s_coeffs, s_start, s_y_prev, s_args = frozen
+
+        def linearise(y):
+            return s_term.residual_and_jacobian(t1, y, s_start, s_coeffs, s_args)
+
+        def implicit_update(y, lin):
+            # at frozen y and J, differentiable in the start, the term and args: -J^-1 dR/dparams
+            r = term.residual(t1, coeffs.predict(start, y), coeffs, args)
+            dy = solve_small(lin[1], r)
+            return y - dy, small(dy, y - dy), r
+
+        guess = 2.0 * s_start.unknowns - s_y_prev
+        y, iterations, converged, r = solve_with_fast_path(
+            linearise, lambda y, lin: solve_small(lin[1], lin[0]), implicit_update, guess, small=small,
+            max_iterations=self.max_iterations, batch=batch, fast_iterations=2,
+            checkpoint_names=self.checkpoint_names)
+        converged = converged & jnp.all(jnp.isfinite(y), axis=0)
+        end = coeffs.predict(start, y)
+        return end, y, StepStats(iterations, converged, norm(jax.lax.stop_gradient(r)))
+
+
+class CoupledFlags(eqx.Module):
+    """Per case over a run: the largest Newton count and residual, all steps good, the first bad step (-1)."""
+
+    max_iterations: Int[Array, " *batch"]
+    max_residual: Float[Array, " *batch"]
+    ok: Bool[Array, " *batch"]
+    first_failure: Int[Array, " *batch"]
+
+
+def integrate_coupled(
+    term: AbstractCoupledTerm,
+    solver: CoupledCacciolaMuscolino | None = None,
+    *,
+    state0: CoupledState,
+    dt,
+    n_saves: int,
+    save_every: int,
+    t0=0.0,
+    args: Any = None,
+    y_prev=None,
+    observe: Callable | None = None,
+    observed0: Any = None,
+    record: Callable | None = None,
+    progress: bool = False,
+):
+    """Fixed steps dt from ``state0``: ``n_saves`` save blocks of ``save_every`` steps each.
+
+    ``observe(observed, start, end) -> observed`` folds each step into what the scenario tracks
+    (energies, peaks, the forces of the last step), starting from ``observed0``; ``record(end,
+    observed)`` gives what is kept at each save (stacked over the saves; None keeps nothing).
+    ``y_prev`` is y one step before ``state0`` (for the first step's extrapolation; default: y at
+    ``state0``).  Each step is rematerialised in reverse mode except its Newton solution and
+    Jacobian.  Returns (end state, observed, records or None, :class:`CoupledFlags`); a case whose
+    step does not converge or turns non-finite carries on and is flagged.
+    """
+    solver = CoupledCacciolaMuscolino() if solver is None else solver
+    batch = state0.q.shape[1:]
+    dtype = state0.q.dtype
+    dt = jnp.asarray(dt, dtype)
+    t0 = jnp.asarray(t0, dtype)
+    coeffs = solver.init(term, dt, len(batch))
+    y_prev = state0.unknowns if y_prev is None else y_prev
+    observe = (lambda o, s, e: o) if observe is None else observe
+
+    def step(carry, _):
+        k, start, y_before, observed, flags = carry
+        end, y, stats = solver.step(term, coeffs, t0 + (k + 1).astype(dtype) * dt, start, y_before, args)
+        observed = observe(observed, start, end)
+        finite = jnp.all(jnp.isfinite(end.q), axis=0) & jnp.all(jnp.isfinite(end.z), axis=0)
+        good = stats.converged & finite
+        first = jnp.where((flags.first_failure < 0) & ~good, k, flags.first_failure)
+        flags = CoupledFlags(jnp.maximum(flags.max_iterations, stats.iterations),
+                             jnp.maximum(flags.max_residual, stats.residual), flags.ok & good, first)
+        return (k + 1, end, start.unknowns, observed, flags), None
+
+    policy = jax.checkpoint_policies.save_only_these_names(*solver.checkpoint_names)
+    step_ckpt = jax.checkpoint(step, policy=policy)
+
+    def save_block(carry, i):
+        carry, _ = jax.lax.scan(step_ckpt, carry, None, length=save_every)
+        if progress:
+            progress_callback(i, n_saves)
+        return carry, (None if record is None else record(carry[1], carry[3]))
+
+    flags0 = CoupledFlags(jnp.zeros(batch, jnp.int32), jnp.zeros(batch, dtype), jnp.ones(batch, bool),
+                          jnp.full(batch, -1, jnp.int32))
+    carry0 = (jnp.array(0, jnp.int32), state0, y_prev, observed0, flags0)
+    (_, end, _, observed, flags), records = jax.lax.scan(save_block, carry0, jnp.arange(n_saves))
+    return end, observed, records, flags
+
+
+def consistent_state(term: AbstractCoupledTerm, state: CoupledState, *, dt, t=0.0, args: Any = None,
+                     solver: CoupledCacciolaMuscolino | None = None, iterations: int = 4):
+    """``state`` with z'' and N that satisfy the term's equations of motion at its z, z', q, q'.
+
+    A run starts from a state whose accelerations follow from the positions and rates (the equations
+    are usually linear in them: one Newton update is exact; ``iterations`` are made).  Returns the
+    state and the residual norm per case after the last update (a caller checks it, as for any solve).
+    """
+    solver = CoupledCacciolaMuscolino() if solver is None else solver
+    coeffs = solver.init(term, jnp.asarray(dt, state.q.dtype), state.q.ndim - 1)
+    m = state.z.shape[0]
+
+    def residual(y):
+        trial = CoupledState(state.z, state.zd, y[:m], state.q, state.v, y[m:])
+        return term.residual(t, trial, coeffs, args)
+
+    y = state.unknowns
+    for _ in range(iterations):
+        y = y - solve_small(jacobian_columns(residual, y), residual(y))
+    r = residual(y)
+    return CoupledState(state.z, state.zd, y[:m], state.q, state.v, y[m:]), jnp.sqrt(jnp.sum(r * r, axis=0))
