@@ -37,6 +37,7 @@ from ._gear_studies import gear_recovery_check as gear_recovery_check
 from ._gear_studies import identify_gear_table2 as identify_gear_table2
 from ._gear_studies import landing_gear_table_test as landing_gear_table_test
 from ._held_out import held_out_check as held_out_check
+from ._held_out import held_out_drop_check as held_out_drop_check
 from ._lsfd import LSFDResult as LSFDResult
 from ._lsfd import lsfd as lsfd
 from ._modal_identification import ModalResult as ModalResult
@@ -124,6 +125,7 @@ __all__ = [
     "GaussianPrior",
     "gear_recovery_check",
     "held_out_check",
+    "held_out_drop_check",
     "identify_baseline",
     "identify_gear_table2",
     "identify_modal",
