@@ -474,9 +474,13 @@ def _held_out(ctx, art, gear_out) -> list:
     held, lines = {}, ["\n### Landing gear: out-of-sample checks (`landing_gear.held_out`)\n"]
     if ctx.quick:  # its compilation (article static tests, fit, posterior solves) is minutes on 2 cores
         held["static_path"] = "full run only (tests/test_held_out.py runs it)"
+        held["drop"] = ("full run only (minutes of compilation: article static tests, fit, batched and full-order "
+                        "drops; tests/test_held_out.py runs it)")
         lines.append("- held-out load path of the article's static test: full run only.")
+        lines.append("- held-out drop check (ROM from part of the article's static test flies the drops): full run only.")
     else:
         lines.append(_held_out_static(ctx, art, held))
+        lines.append(_held_out_drop(ctx, art, held))
     try:
         f_pub = np.asarray(rom.seed_data("landing_gear")["modal_test"]["frequency_hz"], float)
         f_art = np.asarray(art.frequencies_hz(len(f_pub)))
@@ -519,3 +523,38 @@ def _held_out_static(ctx, art, held) -> str:
     except Exception as exc:  # noqa: BLE001 - reported, the stage goes on
         ctx.log(f"landing_gear: held-out static check failed: {type(exc).__name__}: {exc}")
         return f"- held-out static check failed: {type(exc).__name__}: {exc}"
+
+
+HELD_OUT_DROP = dict(n_steps=4, n_samples=32)  # the held-out drop check's size (full run)
+
+
+def _held_out_drop(ctx, art, held) -> str:
+    """:func:`identification.held_out_drop_check` on the gear article (full run): ``held["drop"]`` and the report
+    line (what is compared against what: the ROM's interval against the article's own full-order drop)."""
+    try:
+        t0 = time.perf_counter()
+        r = identification.held_out_drop_check(art, **HELD_OUT_DROP)
+        ctx.log(f"landing_gear: held-out drop check {time.perf_counter() - t0:.1f} s: within interval "
+                f"{r['within_interval']}")
+        held["drop"] = r
+        cells = []
+        for name, c in r["cases"].items():
+            f, d = c["peak_tire_force_n"], c["max_deflection_mm"]
+            cells.append(
+                f"{name}: peak tire force article {f['article_full_order']:.0f} N, ROM {f['rom_map']:.0f} N "
+                f"({f['rel_error_map_pct']:+.1f} %), interval [{f['ci'][0]:.0f}, {f['ci'][1]:.0f}] "
+                f"({'covered' if f['covered'] else 'MISSED'}); max deflection article {d['article_full_order']:.1f} "
+                f"mm, ROM {d['rom_map']:.1f} mm ({d['rel_error_map_pct']:+.1f} %), interval [{d['ci'][0]:.1f}, "
+                f"{d['ci'][1]:.1f}] ({'covered' if d['covered'] else 'MISSED'}); validity {c['validity'].get('verdict')}"
+                if f["ci"] and d["ci"] else f"{name}: no interval")
+        disc = r["discrepancy"]
+        return (f"- {r['what']}. ROM: modes {r['modes']}, {', '.join(r['terms'])} (AICc on the training paths); "
+                f"static RMS on the training paths {r['rms_train_mm']:.2f} mm (its fitting data), on the held-out "
+                f"path {r['rms_held_out_static_mm']:.2f} mm (displacements up to "
+                f"{r['largest_held_out_displacement_mm']:.0f} mm). Interval: {r['interval']}"
+                + (f" (discrepancy s = {100 * disc['relative_std']:.1f} % from the training residuals)" if disc else "")
+                + ". " + "; ".join(cells) + f". Within its own interval: **{r['within_interval']}**.")
+    except Exception as exc:  # noqa: BLE001 - reported, the stage goes on
+        ctx.log(f"landing_gear: held-out drop check failed: {type(exc).__name__}: {exc}")
+        held["drop"] = f"failed: {type(exc).__name__}: {exc}"
+        return f"- held-out drop check failed: {type(exc).__name__}: {exc}"
