@@ -134,6 +134,18 @@ DROP_QUANTITIES = (("peak_tire_force_n", "tire_force", 1.0), ("max_deflection_mm
                    ("peak_acceleration_g", "acceleration", None))
 
 
+def interval_coverage(draws, reference: float, level: float = 0.95) -> dict:
+    """Central ``level`` interval of ``draws`` (1-D, the successful drops) and whether ``reference`` lies in it:
+    {"ci": [low, high] or None (fewer than 3 draws), "covered", "half_width_rel_pct" (half-width / |reference|)}."""
+    y = np.asarray(draws, float).ravel()
+    y = y[np.isfinite(y)]
+    if y.size < 3:
+        return {"ci": None, "covered": False, "half_width_rel_pct": None}
+    ci = [float(np.percentile(y, 50 * (1 - level))), float(np.percentile(y, 50 * (1 + level)))]
+    return {"ci": ci, "covered": bool(ci[0] <= reference <= ci[1]),
+            "half_width_rel_pct": 100 * 0.5 * (ci[1] - ci[0]) / max(abs(float(reference)), 1e-300)}
+
+
 def _batched_rig(model, models, factors, participation):
     """One DropRig with the posterior samples ``models`` (same linear part) and stiffness ``factors`` on a leading
     sample axis (:func:`rom._drop.scale_stiffness` keeps the balance of linear and nonlinear stiffness)."""
@@ -181,6 +193,17 @@ def held_out_drop_check(article, linear=None, train_paths=None, held_out_path=No
       of the fit on the TRAINING paths (a model-form discrepancy the coefficient posterior ignores; it is not
       estimated from the held-out data).  The central ``level`` interval of the successful draws; the
       posterior-only interval is returned beside it.
+
+    Measured 2026-12-17 (32 draws, 4 steps per ramp; 906 s on the loaded 2-core machine): it does NOT hold.
+    AICc picks mode 1 with a quartic potential; the fit's RMS on the training paths is 20.4 mm (linear ROM
+    22.0 mm; relative residual s = 18 %), on the held-out static path 16.4 mm.  The ROM is too stiff along the
+    inward-scrub path: peak tire force +8 / +17 / +16 % (A / B / C), max deflection -14 / -22 / -21 %.  The
+    posterior-only interval is 0.1-0.4 % wide (the coefficients are well determined; the misfit is model form,
+    not scatter) and misses everything; with the discrepancy factor the interval is 5-7 % (force) and 16-18 %
+    (deflection) half-width and covers only A's deflection.  Why: a cubic + quartic potential in one or two
+    modes with a positive-definite tangent cannot follow the article's direction-dependent nonlinearity in
+    the drop range (at 5 kN it softens by 57 % with inward scrub, stays near linear with outward scrub and
+    hardens in extension); its training residual says so before the held-out path is looked at.
 
     Returns a JSON-able dict: per case and quantity (peak tire force N, max deflection mm, peak acceleration
     g, kinematic) the article's value, the ROM's MAP value, its relative error, the interval, its relative
@@ -242,7 +265,6 @@ def held_out_drop_check(article, linear=None, train_paths=None, held_out_path=No
         warnings.simplefilter("ignore")
         map_res = rom.drop_test(flown, cases, settings=settings, check=False)
         full = full_order_drop(article, cases, settings=settings)
-    lo_q, hi_q = 50 * (1 - level), 50 * (1 + level)
     g0 = settings.g
     out_cases, within = {}, True
     for name, case in cases.items():
@@ -267,13 +289,7 @@ def held_out_drop_check(article, linear=None, train_paths=None, held_out_path=No
             q = {"article_full_order": ref, "rom_map": rom_map,
                  "rel_error_map_pct": 100 * (rom_map - ref) / abs(ref)}
             for tag, yy, kk in (("", y, ok), ("_posterior_only", y_p, ok_p)):
-                if np.sum(kk) < 3:
-                    q["ci" + tag], q["covered" + tag], q["half_width_rel_pct" + tag] = None, False, None
-                    continue
-                ci = [float(np.percentile(yy[kk], lo_q)), float(np.percentile(yy[kk], hi_q))]
-                q["ci" + tag] = ci
-                q["covered" + tag] = bool(ci[0] <= ref <= ci[1])
-                q["half_width_rel_pct" + tag] = 100 * 0.5 * (ci[1] - ci[0]) / abs(ref)
+                q.update({k + tag: v for k, v in interval_coverage(yy[kk], ref, level).items()})
             # variance shares: linear sensitivity of the output to (scaled coefficients, log stiffness factor)
             x = np.column_stack([samples, np.log(factors)])[ok]
             xc = x - x.mean(0)
