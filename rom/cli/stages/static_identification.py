@@ -553,7 +553,11 @@ def _held_out_drop(ctx, art, held) -> str:
                 f"path {r['rms_held_out_static_mm']:.2f} mm (displacements up to "
                 f"{r['largest_held_out_displacement_mm']:.0f} mm). Interval: {r['interval']}"
                 + (f" (discrepancy s = {100 * disc['relative_std']:.1f} % from the training residuals)" if disc else "")
-                + ". " + "; ".join(cells) + f". Within its own interval: **{r['within_interval']}**.")
+                + ". " + "; ".join(cells) + f". Within its own interval: **{r['within_interval']}**"
+                + ("." if r["within_interval"] else
+                   " (a miss is the ROM's model-form error on a load direction it never saw: the admissible "
+                   "potential cannot follow the article's direction-dependent nonlinearity, which its training "
+                   "residual already shows; see identification.held_out_drop_check)."))
     except Exception as exc:  # noqa: BLE001 - reported, the stage goes on
         ctx.log(f"landing_gear: held-out drop check failed: {type(exc).__name__}: {exc}")
         held["drop"] = f"failed: {type(exc).__name__}: {exc}"
