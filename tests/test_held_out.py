@@ -69,7 +69,7 @@ def test_interval_coverage_flags_a_perturbed_reference():
     assert interval_coverage(y[:2], 100.0)["ci"] is None  # too few successful draws: no interval, not covered
 
 
-@pytest.mark.slow  # measured 906 s on the shared 2-core machine (load ~10; mostly compilation)
+@pytest.mark.slow  # measured 443 s with 16 draws on the shared 2-core machine (load ~7; mostly compilation)
 def test_held_out_drop_check(article):
     """Issue 19's held-out DROP check (synthetic stand-in article; its full-order drop is the reference).
 
