@@ -26,6 +26,19 @@ GEAR_HELD_OUT_PATH = {"wheel:z": 1000.0, "wheel:y": 300.0}
 """The held-out path: both loads together (both ways), a direction the training paths do not contain."""
 
 
+def _checked_paths(level, train_paths, held_out_path, default_train, default_held_out):
+    """(train_paths, held_out_path) with their defaults, or a clear error (shared by both held-out checks)."""
+    if not 0 < level < 1:
+        raise ValueError(f"level must be in (0, 1), got {level!r}")
+    train_paths = dict(default_train if train_paths is None else train_paths)
+    held_out_path = dict(default_held_out if held_out_path is None else held_out_path)
+    if not train_paths:
+        raise ValueError("train_paths must name at least one load path {name: {dof: N}}")
+    if held_out_path in list(train_paths.values()):
+        raise ValueError("held_out_path is one of train_paths: the check needs a path the fit did not see")
+    return train_paths, held_out_path
+
+
 def held_out_check(article, linear=None, train_paths=None, held_out_path=None, *, dofs=GEAR_DOFS, n_steps: int = 5,
                    n_samples: int = 48, level: float = 0.95, seed: int = 0, substeps: int = 2, **fit_kwargs) -> dict:
     """Identify on ``train_paths`` of the article's virtual static test, predict ``held_out_path``.
@@ -43,14 +56,8 @@ def held_out_check(article, linear=None, train_paths=None, held_out_path=None, *
     and on the held-out path (the prediction), the largest error and the band's half-width there, the
     chosen modes/terms and the posterior sample count.  Labelled as the out-of-sample check it is.
     """
-    if not 0 < level < 1:
-        raise ValueError(f"level must be in (0, 1), got {level!r}")
-    train_paths = dict(GEAR_TRAIN_PATHS if train_paths is None else train_paths)
-    held_out_path = dict(GEAR_HELD_OUT_PATH if held_out_path is None else held_out_path)
-    if not train_paths:
-        raise ValueError("train_paths must name at least one load path {name: {dof: N}}")
-    if held_out_path in list(train_paths.values()):
-        raise ValueError("held_out_path is one of train_paths: the check needs a path the fit did not see")
+    train_paths, held_out_path = _checked_paths(level, train_paths, held_out_path, GEAR_TRAIN_PATHS,
+                                                GEAR_HELD_OUT_PATH)
     dofs = list(dofs)
     lin = article.modal_rom(4, dofs) if linear is None else linear
     train = article_static_test(article, dofs, patterns=list(train_paths.values()), n_steps=n_steps,
@@ -216,14 +223,8 @@ def held_out_drop_check(article, linear=None, train_paths=None, held_out_path=No
     from rom._drop import participation_from_article
     from rom._drop_full import full_order_drop
 
-    if not 0 < level < 1:
-        raise ValueError(f"level must be in (0, 1), got {level!r}")
-    train_paths = dict(GEAR_DROP_TRAIN_PATHS if train_paths is None else train_paths)
-    held_out_path = dict(GEAR_DROP_HELD_OUT_PATH if held_out_path is None else held_out_path)
-    if not train_paths:
-        raise ValueError("train_paths must name at least one load path {name: {dof: N}}")
-    if held_out_path in list(train_paths.values()):
-        raise ValueError("held_out_path is one of train_paths: the check needs a path the fit did not see")
+    train_paths, held_out_path = _checked_paths(level, train_paths, held_out_path, GEAR_DROP_TRAIN_PATHS,
+                                                GEAR_DROP_HELD_OUT_PATH)
     if not (isinstance(n_samples, (int, np.integer)) and n_samples >= 8):
         raise ValueError(f"n_samples must be an integer >= 8 (posterior draws), got {n_samples!r}")
     cases = {k: rom.PAPER_DROP_CASES[k] for k in "ABC"} if cases is None else dict(cases)

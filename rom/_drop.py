@@ -785,7 +785,8 @@ def drop_term(rig: DropRig, case: DropCase, settings: Optional[DropSettings] = N
     return DropTerm(
         omega=rig.omega, zeta=rig.zeta, tire=rig.tire, quadratic=rig.quadratic, cubic=rig.cubic,
         w_x=w_x, w_y=w_y, w_z=w_z, a_mat=rig.mass_matrix(), coupling=gamma_z + rig.tire.mass * w_z,
-        m_total=case.carried_mass + rig.gear_mass + rig.tire.mass, lift=lift, forward_speed=case.forward_speed,
+        m_total=jnp.broadcast_to(case.carried_mass + rig.gear_mass + rig.tire.mass, batch),
+        lift=jnp.broadcast_to(lift, batch), forward_speed=jnp.broadcast_to(case.forward_speed, batch),
         g=g, extra_forces=tuple(rig.extra_forces),
         extra_shapes=tuple(jnp.broadcast_to(rig.extra_shapes[k], (l,) + batch)
                            for k in range(len(rig.extra_forces))))

@@ -170,10 +170,24 @@ def check_landing_gear(s):
     assert s["B_peak_tire_force_n_whole_mass"] > 1.05 * s["B_peak_tire_force_n"]  # twice the mass on the leg
 
 
+def check_oleo_strut(s):
+    """The user scenario of notebook 06: physics of the strut drop, against the energy balance, the plain rig
+    (an independent assembly) and finite differences."""
+    assert s["all_converged"]
+    assert s["energy_balance_error_max"] < 2e-3
+    assert all(0.6 < e < 0.98 for e in s["efficiency"])  # oleo-pneumatic struts: about 0.75-0.9
+    assert all(a < b for a, b in zip(s["max_stroke_mm"], s["max_stroke_mm"][1:]))  # higher drop, more stroke
+    assert s["locked_peak_tire_force_n"] == pytest.approx(s["plain_rig_peak_tire_force_n"], rel=0.02)
+    assert s["grad_stroke_wrt_orifice_area"] == pytest.approx(s["fd_stroke_wrt_orifice_area"], rel=1e-4)
+    stroke = s["sweep_max_stroke_mm"]
+    assert all(a < b for a, b in zip(stroke, stroke[1:]))  # a larger orifice damps less: more stroke
+
+
 CHECKS = {"00_modal_test.ipynb": check_modal_test, "01_landing_gear.ipynb": check_landing_gear,
           "02_composite_wing.ipynb": check_composite_wing,
           "03_discrepancy_diagnosis.ipynb": check_discrepancy_diagnosis,
-          "04_uncertainty_sweep.ipynb": check_uncertainty_sweep, "05_drop_diagnosis.ipynb": check_drop_diagnosis}
+          "04_uncertainty_sweep.ipynb": check_uncertainty_sweep, "05_drop_diagnosis.ipynb": check_drop_diagnosis,
+          "06_oleo_strut.ipynb": check_oleo_strut}
 
 
 @pytest.mark.parametrize("name", sorted(CHECKS))
