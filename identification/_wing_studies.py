@@ -34,17 +34,40 @@ def wing_table_test() -> StaticTest:
         label="seed 001 Table 3 (published static test; six-area load shares are a stand-in)")
 
 
+def _sensor_dofs():
+    from rom.aero._twist import sensor_pair_layout
+
+    _, _, (le, te) = sensor_pair_layout()
+    return le + te
+
+
+WING_FLIGHT_TORSION_DOFS = ("tip:ry",) + tuple(f"area{i}:ry" for i in range(1, 7))
+"""The twist rows the flight wing ROM carries beside :data:`rom.FLIGHT_DOFS` (nose-up, rad), measured from the
+virtual modal test's leading/trailing-edge sensor pairs (:func:`rom.aero.with_sensor_twist`)."""
+
+
 def wing_flight_linear(identified: rom.ModalROM | None = None, article=None):
-    """(linear wing ROM at :data:`rom.FLIGHT_DOFS` with modes 1-4, note).
+    """(linear wing ROM with modes 1-4, note): :data:`rom.FLIGHT_DOFS` plus, when the modal test has the
+    leading/trailing-edge sensor pairs ``p01:z``..``p12:z``, the twist rows :data:`WING_FLIGHT_TORSION_DOFS`
+    measured from them (:func:`rom.aero.with_sensor_twist`; issue 21 point 1): modes 1-4 then include the
+    first torsion mode (article mode 2, ~93 Hz), which the strips twist and load.
 
     From ``identified`` (the modal-identification stage's linear ROM) when it has at least four modes at
-    those DOFs, else the virtual article's exact modes (``article``, default ``rom.articles.wing_article()``),
-    else the stand-in (:func:`rom.wing_stand_in`).  An article that cannot be used is reported with a
-    ``UserWarning`` and the stand-in used."""
+    those DOFs, else the virtual article's exact modes at the same DOFs, twist again from its sensor pairs
+    (``article``, default ``rom.articles.wing_article()``), else the stand-in (:func:`rom.wing_stand_in`, no
+    torsion rows).  An article that cannot be used is reported with a ``UserWarning`` and the stand-in used."""
+    from rom.aero import with_sensor_twist
+
+    sensors = _sensor_dofs()
     ident = identified
     if ident is not None and ident.n_modes >= WING_MODES and all(d in ident.dofs for d in FLIGHT_DOFS):
         note = "modes 1-4 identified by the modal-identification stage (virtual modal test of the stand-in article)"
-        return first_modes(ident, FLIGHT_DOFS, WING_MODES, dict(ident.meta, source=note)), note
+        if all(d in ident.dofs for d in sensors):
+            lin = first_modes(ident, FLIGHT_DOFS + sensors, WING_MODES, dict(ident.meta, source=note))
+            note += "; twist from its leading/trailing-edge sensor pairs"
+            return with_sensor_twist(lin).with_meta(source=note), note
+        return first_modes(ident, FLIGHT_DOFS, WING_MODES, dict(ident.meta, source=note + "; no twist: the "
+                                                                "modal test has no sensor pairs")), note
     art = article
     if art is None:
         try:
@@ -55,12 +78,14 @@ def wing_flight_linear(identified: rom.ModalROM | None = None, article=None):
             art = None
     if art is not None:
         try:
-            note = "exact modes 1-4 of the virtual wing article (stand-in)"
-            return first_modes(art.modal_rom(WING_MODES, list(FLIGHT_DOFS)), FLIGHT_DOFS, WING_MODES,
-                               {"source": note}), note
+            note = ("exact modes 1-4 of the virtual wing article (stand-in); twist from its leading/trailing-edge "
+                    "sensor pairs")
+            lin = first_modes(art.modal_rom(WING_MODES, list(FLIGHT_DOFS + sensors)), FLIGHT_DOFS + sensors,
+                              WING_MODES, {"source": note})
+            return with_sensor_twist(lin).with_meta(source=note), note
         except Exception as exc:  # noqa: BLE001 - the stand-in below is the documented fallback
             warnings.warn(f"wing article unusable ({exc}); using the stand-in ROM", stacklevel=2)
-    note = "stand-in ROM (Table 2 frequencies, beam shapes, Table 3 compliance)"
+    note = "stand-in ROM (Table 2 frequencies, beam shapes, Table 3 compliance; no twist rows)"
     return first_modes(rom.wing_stand_in(WING_MODES), FLIGHT_DOFS, WING_MODES,
                        {"source": f"{STAND_IN}: {note}"}), note
 
@@ -154,7 +179,8 @@ def wing_monotone_check(model: rom.ModalROM, paths: dict | None = None, max_load
     For each path (default :func:`wing_loading_paths`) the static equilibria at ``n`` load factors in
     [0, max_load_factor] (total load n_z x :func:`wing_half_weight_n`) are followed from zero
     (:func:`identification.solve_static`); the path passes when every equilibrium converged and every
-    DOF's displacement rises strictly with the load.  Returns {"monotone": all paths pass, "max_load_factor",
+    vertical (``:z``) DOF's displacement rises strictly with the load (twist rows are not required to: the loads
+    act on the elastic axis).  Returns {"monotone": all paths pass, "max_load_factor",
     "half_weight_n", "paths": {name: {"monotone", "converged", "first_decrease": None or
     {"dof", "load_factor"}, "tip_mm": tip:z at 0, 1, .., max g}}}."""
     paths = wing_loading_paths(model) if paths is None else paths
@@ -170,6 +196,8 @@ def wing_monotone_check(model: rom.ModalROM, paths: dict | None = None, max_load
         d = np.diff(y, axis=0)
         first = None
         for i, dof in enumerate(model.dofs):
+            if not dof.endswith(":z"):
+                continue  # twist rows: a vertical load on the elastic axis need not twist the wing
             bad = np.flatnonzero(~(d[:, i] > 0))
             if bad.size and (first is None or nz[bad[0] + 1] < first["load_factor"]):
                 first = {"dof": dof, "load_factor": float(nz[bad[0] + 1])}

@@ -9,6 +9,8 @@
   angle of attack from twist, bending slope and plunge rate, loads on the ROM.
 * :mod:`._flutter` -- aeroelastic stability: p-k flutter and divergence with Theodorsen
   unsteady strip theory on a set of bending/twist modes; the Goland wing benchmark.
+* :mod:`._twist` -- elastic twist from a modal test's leading/trailing-edge sensor pairs, at the strips
+  (``area<i>:ry`` rows of a wing ROM).
 * :mod:`._wing_standin` -- a STAND-IN 3-mode nonlinear wing ROM from the seed's
   Tables 2-3, used when no identified wing ROM is available.
 """
@@ -55,6 +57,7 @@ from ._tables import (
                        section_coefficients,
                        wing_coefficients,
 )
+from ._twist import TWIST_DOFS, pair_twist, station_twist, torsion_modes, with_sensor_twist
 from ._wing_standin import cantilever_bending_shape, cantilever_beta, standin_wing_rom, static_test_loads
 
 __all__ = [
@@ -72,6 +75,7 @@ __all__ = [
     "Q_PSF_GRID",
     "StripLoads",
     "StripModel",
+    "TWIST_DOFS",
     "Table",
     "WING_ROM_TORSION_FORMS",
     "WingPlanform",
@@ -90,15 +94,19 @@ __all__ = [
     "local_alpha",
     "modes_from_nodes",
     "naca4415_standin_tables",
+    "pair_twist",
     "pk_flutter",
     "section_coefficients",
     "standin_wing_rom",
     "static_test_loads",
+    "station_twist",
     "strip_loads",
     "strip_model",
     "theodorsen",
+    "torsion_modes",
     "typical_section",
     "uniform_wing_modes",
     "wing_modes_from_rom",
     "wing_coefficients",
+    "with_sensor_twist",
 ]
