@@ -233,3 +233,76 @@ def identify_wing_admissible(model: rom.ModalROM, test: StaticTest | None = None
     check = wing_monotone_check(fit.model, max_load_factor=max_load_factor)
     fit.model = fit.model.with_meta(monotone_check=check)
     return fit, check
+
+
+# ----------------------------------------------------------------------------- torsion (issue 21 point 1)
+def wing_torque_distribution() -> dict:
+    """{area<i>:ry: share} of a torque spread like a uniform section pitching moment (q c^2 Cm per unit span,
+    i.e. in proportion to strip area x chord of :class:`rom.aero.WingPlanform`), shares summing to 1."""
+    from rom.aero import TWIST_DOFS, WingPlanform
+
+    pf = WingPlanform()
+    edges, y = pf.stations()
+    w = pf.chord(y) ** 2 * np.diff(edges)
+    return {d: float(s) for d, s in zip(TWIST_DOFS, w / w.sum())}
+
+
+def wing_torsion_check(model: rom.ModalROM, article=None, torque_nm: float = 10.0, freq_tol: float = 0.05) -> dict:
+    """Consistency check of a wing ROM's twist rows (measured from sensor pairs, :func:`rom.aero.with_sensor_twist`)
+    against the stand-in article's true rotations (the article is the reference; its FE model is synthetic).
+
+    * Modes: each torsion mode of ``model`` (:func:`rom.aero.torsion_modes`) is matched to the article's mode of the
+      nearest frequency (within ``freq_tol``); its ``area<i>:ry`` rows against the article's (sign aligned):
+      relative error ||theta_rom - theta_art|| / ||theta_art|| and MAC.
+    * Static twist: ``torque_nm`` spread over the strips like a uniform pitching moment
+      (:func:`wing_torque_distribution`), applied at ``area<i>:ry``: the ROM's linear static twist
+      (phi Omega^-2 phi^T f; its modes only) against the article's FE solution (all its DOFs), at the six strips.
+
+    Returns {"torsion_modes": [...], "static_twist": {...}, "reference": ...}."""
+    from rom.aero import TWIST_DOFS, torsion_modes
+
+    if article is None:
+        import rom.articles as articles
+
+        article = articles.wing_article()
+    missing = [d for d in TWIST_DOFS if d not in model.dofs]
+    if missing:
+        raise ValueError(f"model has no twist rows {missing}; build them with rom.aero.with_sensor_twist")
+    n_art = 12
+    truth = article.modal_rom(n_art, list(TWIST_DOFS))
+    f_art = np.asarray(truth.omega) / (2 * np.pi)
+    tt_all = np.asarray(truth.phi)
+    phi = np.asarray(model.phi)
+    rows = [model.dof_index(d) for d in TWIST_DOFS]
+    modes = []
+    for r in torsion_modes(model):
+        f = float(model.omega[r]) / (2 * np.pi)
+        k = int(np.argmin(np.abs(f_art - f)))
+        tw, tt = phi[rows, r], tt_all[:, k]
+        s = 1.0 if tw @ tt >= 0 else -1.0
+        mac = float((tw @ tt) ** 2 / ((tw @ tw) * (tt @ tt)))
+        modes.append({"mode": r + 1, "frequency_hz": f, "article_mode": k + 1, "article_frequency_hz": float(f_art[k]),
+                      "frequency_matched": bool(abs(f_art[k] - f) <= freq_tol * f_art[k]),
+                      "twist_rel_error": float(np.linalg.norm(s * tw - tt) / np.linalg.norm(tt)), "mac": mac})
+    share = wing_torque_distribution()
+    torque = np.array([share[d] for d in TWIST_DOFS]) * float(torque_nm)
+    f_rom = np.zeros(model.n_dofs)
+    f_rom[rows] = torque
+    w2 = np.asarray(model.omega) ** 2
+    rom_twist = phi[rows] @ ((phi.T @ f_rom) / w2)
+    fe = np.asarray(article.load_vector({d: [t] for d, t in zip(TWIST_DOFS, torque)}))[0]
+    k_fe = np.asarray(article.tangent_stiffness(np.zeros(article.n_free)))
+    art_twist = article.observation_matrix(TWIST_DOFS) @ np.linalg.solve(k_fe, fe)
+    rel = np.abs(rom_twist - art_twist) / np.abs(art_twist[-1])
+    return {
+        "torsion_modes": modes,
+        "static_twist": {
+            "torque_nm": float(torque_nm), "distribution": "uniform section pitching moment (strip area x chord)",
+            "rom_twist_deg": np.degrees(rom_twist).tolist(), "article_twist_deg": np.degrees(art_twist).tolist(),
+            "tip_strip_rel_error": float(abs(rom_twist[-1] - art_twist[-1]) / abs(art_twist[-1])),
+            "max_error_rel_to_tip_strip": float(rel.max()),
+            "rom_modes": int(model.n_modes),
+        },
+        "reference": "the virtual wing article's FE rotations (synthetic stand-in truth): a consistency check of the "
+                     "sensor-pair twist identification, not a validation against a measured wing",
+    }

@@ -226,6 +226,13 @@ class FlightSystem(eqx.Module):
             return jnp.zeros(())
         return self.strip.tip_z_row @ self.wing.displacement(qw)
 
+    def tip_twist(self, qw):
+        """Elastic twist (rad, nose-up) of the outermost strip (area6); zero for the rigid wing or a wing ROM
+        without twist rows."""
+        if self.wing is None:
+            return jnp.zeros(())
+        return self.strip.twist_rows[-1] @ self.wing.displacement(qw)
+
 
 def flight_system(
     wing: Optional[ModalROM] = None,
@@ -858,7 +865,7 @@ def _fly_impl(sys, mission, ap, dt, n_steps, jacobian_every=25):
         st_new = jax.tree.map(lambda a, b: jnp.where(frozen, a, b), st, st_new)
         ld = info.loads
         tip = sys.tip_deflection(new.qw)
-        twist = (jnp.zeros(()) if sys.rigid else sys.strip.twist_rows[-1] @ sys.wing.displacement(new.qw))
+        twist = sys.tip_twist(new.qw)
         rec = dict(t=t + dt, rb=new.rb, airspeed=ld.airspeed, alpha=ld.alpha, load_factor=ld.load_factor,
                    wing_lift=ld.wing_lift, wing_drag=ld.wing_drag, wing_moment=ld.wing_moment, tip_z=tip,
                    tip_twist=twist, root_moment=sys.root_bending_moment(ld, new.qw, new.vw), elevator=elev,

@@ -155,7 +155,7 @@ def gust_response(wing: ModalROM | None, case: GustCase, setup: GustSetup | None
             sys, st, k * dt, dt, coeffs, tr.elevator, tr.thrust, lhs, differentiable=differentiable
         )
         ld = info.loads
-        rec = dict(tip_z=sys.tip_deflection(new.qw), root_moment=sys.root_bending_moment(ld, new.qw, new.vw),
+        rec = dict(tip_z=sys.tip_deflection(new.qw), tip_twist=sys.tip_twist(new.qw), root_moment=sys.root_bending_moment(ld, new.qw, new.vw),
                    load_factor=ld.load_factor, wing_lift=ld.wing_lift, alpha=ld.alpha,
                    iterations=info.iterations, converged=info.converged, q=new.qw, dof_force=ld.dof_force)
         return new, rec
@@ -175,7 +175,8 @@ def gust_peak_outputs(wing: ModalROM | None, case: GustCase, setup: GustSetup | 
 
     Keys: ``max_tip_deflection_m`` (peak upward tip displacement), ``tip_increment_m``
     (peak minus trim), ``max_root_moment_nm``, ``root_moment_increment_nm``,
-    ``max_load_factor``, ``min_load_factor``, ``max_coupling_iterations``,
+    ``max_load_factor``, ``min_load_factor``, ``max_tip_twist_rad`` / ``min_tip_twist_rad`` (outermost strip,
+    nose-up), ``max_coupling_iterations``,
     ``converged`` (every step and the trim), ``gust_velocity_m_s`` (U_ds * amplitude, TAS); for
     :func:`rom.gust_validity`: ``q_max``/``q_min`` (l,) modal extremes, ``dof_force_max``/``dof_force_min``
     (n_dof,) load extremes at the ROM DOFs and ``dof_force_at_peak`` (the loads at the peak load factor).
@@ -190,6 +191,9 @@ def gust_peak_outputs(wing: ModalROM | None, case: GustCase, setup: GustSetup | 
         "root_moment_increment_nm": mom - r["trim_root_moment"],
         "max_load_factor": jnp.max(r["load_factor"]),
         "min_load_factor": jnp.min(r["load_factor"]),
+        # elastic twist of the outermost strip (rad, nose-up; zero without twist rows)
+        "max_tip_twist_rad": jnp.max(r["tip_twist"]),
+        "min_tip_twist_rad": jnp.min(r["tip_twist"]),
         "max_coupling_iterations": jnp.max(r["iterations"]),
         "converged": jnp.all(r["converged"]) & r["trim_converged"],
         "gust_velocity_m_s": r["gust_velocity_m_s"],

@@ -92,6 +92,9 @@ def study(wing=None, quick: bool = False, dt=None, log=print, variants=tuple(VAR
             "legs": holds,
             "max_lift_n": float(np.max(res.wing_lift[alive])),
             "max_tip_deflection_mm": float(1e3 * np.max(np.abs(res.tip_z[alive]))),
+            # elastic twist of the outermost strip (nose-up deg; zero without twist rows)
+            "tip_twist_range_deg": [float(np.degrees(np.min(res.tip_twist[alive]))),
+                                    float(np.degrees(np.max(res.tip_twist[alive])))],
             "max_root_moment_nm": float(np.max(res.root_moment[alive])),
             "max_load_factor": float(np.max(res.load_factor[alive])),
             "max_coupling_iterations": int(np.max(res.iterations)),
