@@ -155,7 +155,8 @@ def gust_response(wing: ModalROM | None, case: GustCase, setup: GustSetup | None
             sys, st, k * dt, dt, coeffs, tr.elevator, tr.thrust, lhs, differentiable=differentiable
         )
         ld = info.loads
-        rec = dict(tip_z=sys.tip_deflection(new.qw), tip_twist=sys.tip_twist(new.qw), root_moment=sys.root_bending_moment(ld, new.qw, new.vw),
+        rec = dict(tip_z=sys.tip_deflection(new.qw), tip_twist=sys.tip_twist(new.qw),
+                   root_moment=sys.root_bending_moment(ld, new.qw, new.vw),
                    load_factor=ld.load_factor, wing_lift=ld.wing_lift, alpha=ld.alpha,
                    iterations=info.iterations, converged=info.converged, q=new.qw, dof_force=ld.dof_force)
         return new, rec
