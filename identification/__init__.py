@@ -90,6 +90,8 @@ from ._wing_studies import wing_monotone_check as wing_monotone_check
 from ._wing_studies import wing_recovery_check as wing_recovery_check
 from ._wing_studies import wing_recovery_patterns as wing_recovery_patterns
 from ._wing_studies import wing_table_test as wing_table_test
+from ._wing_studies import wing_torque_distribution as wing_torque_distribution
+from ._wing_studies import wing_torsion_check as wing_torsion_check
 
 # The public names (what the API reference documents).
 __all__ = [
@@ -170,6 +172,8 @@ __all__ = [
     "wing_recovery_check",
     "wing_recovery_patterns",
     "wing_table_test",
+    "wing_torque_distribution",
+    "wing_torsion_check",
     "write_static_test",
     "write_uff_frf",
     "write_uff_modes",
