@@ -15,10 +15,12 @@ from rom.cli.stages import _wing
 
 @pytest.fixture(scope="module")
 def identified():
-    """Modes 1-4 of the virtual wing article at tip:z + the six areas, Table 3 fitted with the structural prior
-    and the tip deflection kept monotone (what the static-identification stage delivers)."""
+    """Modes 1-4 of the virtual wing article at tip:z + the six areas, with the twist rows measured from its
+    leading/trailing-edge sensor pairs (issue 21 point 1), Table 3 fitted with the structural prior and the tip
+    deflection kept monotone (what the static-identification stage delivered before the admissible fit)."""
     lin, note = identification.wing_flight_linear()
-    assert "article" in note and lin.dofs == rom.FLIGHT_DOFS and lin.n_modes == 4
+    assert "article" in note and lin.dofs == rom.FLIGHT_DOFS + ("tip:ry",) + rom.aero.TWIST_DOFS
+    assert lin.n_modes == 4
     test = identification.wing_table_test()
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")

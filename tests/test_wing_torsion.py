@@ -125,6 +125,20 @@ def test_static_twist_of_a_typical_section_against_its_closed_form(cm0, alpha_de
         assert theta / (m0 / k_theta) == pytest.approx(1 / (1 - q_over_qd), rel=1e-9)
 
 
+def test_strip_divergence_pressure_of_a_typical_section():
+    """rom.aero.strip_divergence_pressure against q_D = k_theta / (CLa E) (closed form, as above)."""
+    k_theta, cla = 1500.0, 4.6
+    pf = aero.WingPlanform()
+    _, y = pf.stations()
+    e_sum = np.sum(pf.half_area_m2 * pf.schrenk_fractions() * (pf.elastic_axis - 0.25) * pf.chord(y))
+    d = aero.strip_divergence_pressure(_typical_section(k_theta), _linear_tables(cla, -4.0, -0.095))
+    assert d["converged"] and d["dynamic_pressure_pa"] == pytest.approx(k_theta / (cla * e_sum), rel=1e-9)
+    # a section whose elastic axis is at the aerodynamic centre cannot diverge
+    d0 = aero.strip_divergence_pressure(_typical_section(k_theta), _linear_tables(cla, -4.0, -0.095),
+                                        aero.WingPlanform(elastic_axis=0.25))
+    assert d0["dynamic_pressure_pa"] is None
+
+
 def test_pitching_moment_generalized_force_is_the_virtual_work_derivative(flight_linear):
     """phi^T f of the strip loads (lift at the DOFs' plunge rows, torsion L e c + M_c/4 at the twist rows) is the
     derivative of the virtual work of the frozen loads: each strip's lift acting at its aerodynamic centre

@@ -57,7 +57,14 @@ from ._tables import (
                        section_coefficients,
                        wing_coefficients,
 )
-from ._twist import TWIST_DOFS, pair_twist, station_twist, torsion_modes, with_sensor_twist
+from ._twist import (
+                       TWIST_DOFS,
+                       pair_twist,
+                       station_twist,
+                       strip_divergence_pressure,
+                       torsion_modes,
+                       with_sensor_twist,
+)
 from ._wing_standin import cantilever_bending_shape, cantilever_beta, standin_wing_rom, static_test_loads
 
 __all__ = [
@@ -100,6 +107,7 @@ __all__ = [
     "standin_wing_rom",
     "static_test_loads",
     "station_twist",
+    "strip_divergence_pressure",
     "strip_loads",
     "strip_model",
     "theodorsen",

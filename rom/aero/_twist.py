@@ -125,3 +125,52 @@ def torsion_modes(model, rtol: float = 0.1):
         if big > 0 and t >= rtol * big and lever * t > z:
             out.append(r)
     return out
+
+
+def strip_divergence_pressure(model, tables=None, planform: WingPlanform | None = None, alpha_deg: float = 2.0,
+                              iterations: int = 8, rtol: float = 1e-6) -> dict:
+    """Static divergence dynamic pressure (Pa) of a wing ROM with the flight's quasi-steady strips.
+
+    The modal aerodynamic stiffness A = d(phi^T f)/dq at the undeformed wing (twist, bending slope; per unit
+    dynamic pressure, ``alpha_deg`` rigid angle of attack, zero plunge rate) of :func:`rom.aero.strip_loads`
+    with ``tables`` (default: the flight's stand-in tables, clamped at their 200 psf edge); divergence where
+    diag(omega^2) - q A is singular: q_D = 1 / the largest positive real eigenvalue of diag(omega^2)^-1 A.
+    The tables' slopes depend on q (Reynolds number), so q_D is a fixed point (``iterations``, ``rtol``).
+    Returns {"dynamic_pressure_pa" (None if A has no positive real eigenvalue), "sea_level_speed_m_s",
+    "converged", "iterations", "alpha_deg", "note"}."""
+    import jax
+    import jax.numpy as jnp
+
+    from ._strip import dof_forces, strip_loads, strip_model
+    from ._tables import naca4415_standin_tables
+
+    planform = WingPlanform() if planform is None else planform
+    if tables is None:
+        tables = naca4415_standin_tables(span_m=2 * planform.semi_span_m, area_m2=2 * planform.half_area_m2,
+                                         mean_chord_m=planform.mean_chord_m, edge=("clamp", "clamp"))
+    strip = strip_model(model, planform)
+    k = np.asarray(model.omega, float) ** 2
+    lin = model.linear()
+
+    def modal(q, qbar):
+        y = lin.displacement(q)
+        sl = strip_loads(strip, tables, jnp.radians(alpha_deg), qbar, 100.0, y, jnp.zeros_like(y))
+        return lin.modal_load(dof_forces(strip, sl.lift, sl.torsion)) / qbar
+
+    qd, prev, done, it = 4788.0, None, False, 0  # start at 100 psf
+    for it in range(1, iterations + 1):
+        a = np.asarray(jax.jacfwd(modal)(jnp.zeros(model.n_modes), qd))
+        lam = np.linalg.eigvals(a / k[:, None])
+        lam = lam[(np.abs(lam.imag) <= 1e-9 * np.abs(lam).max()) & (lam.real > 0)].real
+        if lam.size == 0:
+            return {"dynamic_pressure_pa": None, "sea_level_speed_m_s": None, "converged": True, "iterations": it,
+                    "alpha_deg": alpha_deg, "note": "no divergence: the strips' aerodynamic stiffness has no "
+                                                    "positive real eigenvalue"}
+        prev, qd = qd, float(1.0 / lam.max())
+        if abs(qd - prev) <= rtol * qd:
+            done = True
+            break
+    return {"dynamic_pressure_pa": qd, "sea_level_speed_m_s": float(np.sqrt(2 * qd / 1.225)), "converged": done,
+            "iterations": it, "alpha_deg": float(alpha_deg),
+            "note": "quasi-steady strips with the flight's tables (lifting-line lift slope, Schrenk loading; "
+                    "coefficients held at the 200 psf edge beyond it), twist and bending-slope feedback"}

@@ -177,6 +177,47 @@ def _wing_admissible_summary(fit, check, cascade_check, model) -> dict:
     }
 
 
+def _wing_torsion(ctx, model) -> tuple[dict, str]:
+    """composite_wing.torsion (issue 21 point 1) and its report text: the twist rows of the delivered wing ROM
+    (from the virtual modal test's leading/trailing-edge sensor pairs), its torsion modes, and
+    :func:`identification.wing_torsion_check` against the wing article's true rotations (a consistency check
+    against the synthetic stand-in, not a validation)."""
+    from rom.aero import TWIST_DOFS, torsion_modes
+
+    if not all(d in model.dofs for d in TWIST_DOFS):
+        why = "the wing ROM has no twist rows (its linear part has no leading/trailing-edge sensor pairs)"
+        return {"carried": False, "reason": why}, f"Torsion: not carried -- {why}."
+    tors = torsion_modes(model)
+    out = {"carried": True, "twist_dofs": list(TWIST_DOFS) + ["tip:ry"],
+           "twist_from": (model.meta.get("torsion") or {}).get("twist_from"),
+           "torsion_modes": [{"mode": r + 1, "frequency_hz": float(model.omega[r]) / (2 * np.pi)} for r in tors]}
+    out["torsion_frequency_hz"] = out["torsion_modes"][0]["frequency_hz"] if tors else None
+    text = (f"Torsion (issue 21 point 1): the wing ROM carries nose-up twist rows {', '.join(TWIST_DOFS)} (strip "
+            "centres) and tip:ry, measured from the virtual modal test's leading/trailing-edge sensor pairs "
+            "(theta = (z_LE - z_TE) / (x_TE - x_LE), 10 % / 80 % chord, elastic axis 35 %; cubic spline to the strip "
+            "centres, rom.aero.with_sensor_twist); torsion modes "
+            + (", ".join(f"{m['mode']} ({m['frequency_hz']:.1f} Hz)" for m in out["torsion_modes"]) or "none") + ".")
+    art = _article(ctx, "wing_article", "wing_article")
+    if art is None:
+        return out, text + " No wing article to check the twist against."
+    try:
+        chk = identification.wing_torsion_check(model, art)
+    except Exception as exc:  # noqa: BLE001 - reported, the stage goes on
+        out["identified_vs_article"] = {"status": f"failed: {type(exc).__name__}: {exc}"}
+        return out, text + f" Check against the article failed: {type(exc).__name__}: {exc}."
+    out["identified_vs_article"] = chk
+    st = chk["static_twist"]
+    text += (" Consistency check against the stand-in article's FE rotations (the reference; synthetic): "
+             + "; ".join(f"mode {m['mode']} vs article mode {m['article_mode']} ({m['article_frequency_hz']:.1f} Hz): "
+                         f"twist shape error {100 * m['twist_rel_error']:.2f} %, MAC {m['mac']:.5f}"
+                         for m in chk["torsion_modes"])
+             + f"; linear static twist under {st['torque_nm']:g} N m spread like a uniform pitching moment: "
+             f"{st['rom_twist_deg'][-1]:.3f} deg at the tip strip (article {st['article_twist_deg'][-1]:.3f} deg, "
+             f"{100 * st['tip_strip_rel_error']:.1f} %; largest strip error {100 * st['max_error_rel_to_tip_strip']:.1f} % "
+             f"of the tip's, {st['rom_modes']} ROM modes).")
+    return out, text
+
+
 def _wing_admissible_note(fit, check, cascade_check, structured) -> str:
     """Report text: the delivered admissible wing ROM against the monotone cascade."""
     def first(c):
@@ -346,6 +387,8 @@ def run(ctx):
             casc_check = identification.wing_monotone_check(structured.model)
             out[name]["static_admissible"] = _wing_admissible_summary(adm, adm_check, casc_check, model)
             wing_notes.append(_wing_admissible_note(adm, adm_check, casc_check, structured))
+            out[name]["torsion"], torsion_text = _wing_torsion(ctx, model)
+            wing_notes.append(torsion_text)
             ok, mono, y_max = identification.unique_equilibrium_check(structured.model, test)
             out[name]["static_structure"]["equilibria_to_3x_test_load"] = {
                 "converged": ok, "tip_increases_up_to_x_test_load": mono, "tip_there_mm": y_max * 1e3}
