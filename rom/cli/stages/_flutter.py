@@ -103,8 +103,9 @@ def stability(ctx) -> tuple[dict, str]:
                     f"{leg['speed_m_s']:g} m/s at {leg['altitude_m']:g} m ({leg['dynamic_pressure_pa']:.0f} Pa)"
                     for leg in beyond
                 )
-                + " -- this stand-in wing would diverge there (linear strip theory); the "
-                "wing ROM flown in the mission does not carry this article's torsion, so the mission does not show it."
+                + " -- this stand-in wing would diverge there by p-k strip theory with the section lift slope; the "
+                "flown wing ROM carries the identified torsion, and the flight's strips (lifting-line lift slope) put "
+                "its static divergence higher (composite_wing.torsion.flown_rom_strip_divergence)."
                 if beyond
                 else "No mission hold leg reaches it."
             )

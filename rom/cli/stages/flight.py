@@ -84,7 +84,8 @@ def run(ctx) -> dict:
     validity = _mission_validity(ctx, wing_used, results.get("nonlinear wing ROM"))
     comparison = _rigid_vs_flexible(ctx, wing_used, results, mission)
     stability = _stability(ctx)
-    return {"composite_wing": dict(stability, rigid_vs_flexible=comparison, mission={
+    torsion = _torsion(ctx, wing_used, nl)
+    return {"composite_wing": dict(stability, torsion=torsion, rigid_vs_flexible=comparison, mission={
         "altitude_hold_error_m": nl["altitude_hold_error_m"],
         "speed_hold_error_m_s": nl["speed_hold_error_m_s"],
         "max_lift_n": nl["max_lift_n"],
@@ -201,6 +202,60 @@ def _rigid_vs_flexible(ctx, wing, results, mission) -> dict:
            + "\n".join(mrows) + "\n" if mrows else "")
     )
     return c
+
+
+def _torsion(ctx, wing, nl) -> dict:
+    """composite_wing.torsion, the flight's part (issue 21 points 1, 6): the mission's tip twist and the
+    aeroelastic stability of the flown wing ROM itself, from its identified twist rows: p-k flutter and divergence
+    (rom.aero.wing_modes_from_rom: Theodorsen strips, section lift slope) and the static divergence of the flight's
+    own quasi-steady strips (rom.aero.strip_divergence_pressure: the tables' lifting-line slope)."""
+    import numpy as np
+
+    import rom
+    from rom import aero
+
+    out = {"mission_tip_twist_range_deg": nl.get("tip_twist_range_deg")}
+    if not all(d in wing.dofs for d in aero.TWIST_DOFS):
+        out["flown_rom_carries_twist"] = False
+        ctx.report.append("\nTorsion: the flown wing ROM has no twist rows; the strips see no elastic twist.\n")
+        return out
+    out["flown_rom_carries_twist"] = True
+    try:
+        speeds = np.arange(10.0, 300.0 + 1e-9, 10.0 if ctx.quick else 5.0)
+        s, _, _ = aero.flutter_summary(aero.wing_modes_from_rom(wing), speeds)
+        out["flown_rom_flutter_speed_m_s"] = s["flutter_speed_m_s"]
+        out["flown_rom_divergence_speed_m_s"] = s["divergence_speed_m_s"]
+        out["flown_rom_p_k_searched_speed_range_m_s"] = s["searched_speed_range_m_s"]
+    except Exception as exc:  # noqa: BLE001 - reported, the mission's keys are still written
+        out["flown_rom_p_k"] = f"failed: {type(exc).__name__}: {exc}"
+    try:
+        out["flown_rom_strip_divergence"] = aero.strip_divergence_pressure(wing)
+    except Exception as exc:  # noqa: BLE001 - reported
+        out["flown_rom_strip_divergence"] = {"dynamic_pressure_pa": None, "note": f"failed: {type(exc).__name__}: {exc}"}
+    mission = rom.Mission()
+    q_legs = [0.5 * float(rom.isa_density(h)) * v**2 for h, v in zip(mission.altitudes_m, mission.speeds_m_s)]
+    qd = out["flown_rom_strip_divergence"].get("dynamic_pressure_pa")
+    out["mission_max_hold_dynamic_pressure_pa"] = max(q_legs)
+    out["mission_max_hold_q_over_strip_divergence_q"] = None if qd is None else max(q_legs) / qd
+    tw = nl.get("tip_twist_range_deg") or [float("nan")] * 2
+
+    def fmt(v, unit=" m/s"):
+        return "none in the searched range" if v is None else f"{v:.1f}{unit}"
+
+    ctx.report.append(
+        "\n### Torsion in flight (issue 21 points 1, 6)\n\n"
+        "The flown wing ROM carries the twist measured from the virtual modal test's leading/trailing-edge sensor pairs "
+        "(see the static-identification section): elastic twist changes each strip's angle of attack, and the pitching "
+        "moment about the elastic axis (Cm about the quarter chord + lift x (elastic axis - quarter chord)) loads the "
+        f"twist rows. Mission tip-strip twist {tw[0]:.2f} .. {tw[1]:.2f} deg (nose-up positive; the camber moment "
+        "twists the wing nose-down at speed). Flown ROM, p-k (Theodorsen, section lift slope): flutter "
+        f"{fmt(out.get('flown_rom_flutter_speed_m_s'))}, divergence {fmt(out.get('flown_rom_divergence_speed_m_s'))}; "
+        "the flight's own quasi-steady strips (lifting-line lift slope of the tables): static divergence at "
+        + ("no dynamic pressure" if qd is None else
+           f"{qd:.0f} Pa ({out['flown_rom_strip_divergence']['sea_level_speed_m_s']:.0f} m/s at sea level); the "
+           f"mission's highest hold leg reaches {100 * out['mission_max_hold_q_over_strip_divergence_q']:.0f} % of it")
+        + ".\n")
+    return out
 
 
 def _stability(ctx) -> dict:

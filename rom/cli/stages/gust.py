@@ -51,7 +51,15 @@ def run(ctx) -> dict:
         f"({c['gust_velocity_m_s']:.1f} m/s TAS) at {c['speed_m_s']:.0f} m/s. Figure: gust/gust_envelope.png.\n"
     )
     validity = _gust_validity(ctx, run_, res)
-    return {"composite_wing": {"gust": {
+    twist = None
+    if res is not None and "max_tip_twist_rad" in res:
+        ok = np.asarray(res["converged"], bool)
+        if ok.any():
+            twist = [float(np.degrees(np.min(np.asarray(res["min_tip_twist_rad"])[ok]))),
+                     float(np.degrees(np.max(np.asarray(res["max_tip_twist_rad"])[ok])))]
+            ctx.report.append(f"Gust tip-strip twist (converged cases): {twist[0]:.2f} .. {twist[1]:.2f} deg "
+                              "(nose-up positive; zero for a wing ROM without twist rows).\n")
+    return {"composite_wing": {"torsion": {"gust_tip_twist_range_deg": twist}, "gust": {
         "cases": summary["cases"],
         "max_root_moment_nm": summary["max_root_moment_nm"],
         "max_tip_deflection_mm": summary["max_tip_deflection_mm"],
