@@ -169,8 +169,17 @@ def test_identified_wing_flies_the_quick_mission_and_gusts(admissible, tmp_path)
     # the stiffening wing deflects less than its linear part (quick mission: ~100 vs ~155 mm)
     li = ctx.artifacts["flight_summary"]["variants"]["linear wing ROM"]
     assert 40.0 < m["max_tip_deflection_mm"] < li["max_tip_deflection_mm"]
-    g = gust.run(ctx)["composite_wing"]["gust"]
-    assert g["source"] == "identified" and g["failed_cases"] == 0 and g["cases"] == 16
+    # issue 21 points 1, 6: the mission flies the twist rows; at speed the camber moment twists the tip nose-down
+    tor = cw["torsion"]
+    assert tor["flown_rom_carries_twist"] and tor["mission_tip_twist_range_deg"][0] < -1.0
+    assert tor["mission_max_hold_q_over_strip_divergence_q"] < 1.0
+    gw = gust.run(ctx)["composite_wing"]
+    g = gw["gust"]
+    # with torsion the sharpest full-amplitude gust at 130 m/s (beyond the published 102.8 m/s) takes the tip strips
+    # past the tables' -12 deg edge and may fail to converge: flagged, and only failures within the envelope count
+    assert g["source"] == "identified" and g["cases"] == 16
+    assert g["failed_cases"] == g["failed_cases_beyond_published_max_speed"] <= 2
+    assert gw["torsion"]["gust_tip_twist_range_deg"][0] < -5.0
     assert g["max_root_moment_nm"] > 0 and g["max_tip_deflection_mm"] > 0
     # issue 21 point 2: both carry a verdict against the identified range; 1 g already reaches Table 3's tip
     for v in (m["validity"], g["validity"]):

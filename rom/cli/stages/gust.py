@@ -25,12 +25,23 @@ def run(ctx) -> dict:
                 raise
             return None, {"error": str(exc)}
 
-    run_ = run_with_wing(ctx, "gust sweep", study, ok=lambda r: "error" not in r[1] and not r[1]["failed_cases"],
-                         why=lambda r: r[1].get("error") or f"{len(r[1]['failed_cases'])} of {r[1]['cases']} "
-                                                             "cases did not converge")
+    import rom
+
+    v_max = rom.seed_data("composite_wing")["aircraft"]["max_speed_km_h"] / 3.6
+
+    def failed_within(r):
+        """Failed cases at or below the aircraft's published maximum speed (issue 21 point 3: what lies beyond the
+        envelope is flagged, not hidden): the torsion-carrying wing twists nose-down by ~12 deg at 130 m/s, and a
+        sharp gust there takes the tip strips past the tables' -12 deg edge, where the coupling can fail."""
+        return [i for i in r[1]["failed_cases"] if float(r[0]["speed_m_s"][i]) <= v_max + 1e-9]
+
+    run_ = run_with_wing(ctx, "gust sweep", study, ok=lambda r: "error" not in r[1] and not failed_within(r),
+                         why=lambda r: r[1].get("error") or f"{len(failed_within(r))} of {r[1]['cases']} "
+                                                             "cases within the published envelope did not converge")
     if run_.fell_back and run_.failed[0] is not None:
         gust.write_outputs(ctx.out / "gust_identified", *run_.failed, overwrite=True)
     res, summary = run_.result
+    beyond = [] if res is None else [i for i in summary["failed_cases"] if float(res["speed_m_s"][i]) > v_max + 1e-9]
     summary = dict(summary, wing_source=run_.source, wing=run_.wing)  # "source" stays: the aircraft is a stand-in
     fallback, source = run_.note, run_.wing
     gust.write_outputs(ctx.out / "gust", res, summary, overwrite=True)
@@ -42,7 +53,8 @@ def run(ctx) -> dict:
         f"{' (quick mode: 16 cases, coarser step)' if ctx.quick else ''}.\n\n"
         "| quantity | value | target |\n|---|---|---|\n"
         f"| cases in one vmap | {summary['cases']} | >= 256 (full run) |\n"
-        f"| failed cases | {len(summary['failed_cases'])} | 0 |\n"
+        f"| failed cases | {len(summary['failed_cases'])} ({len(beyond)} beyond the published maximum speed "
+        f"{v_max:.1f} m/s) | 0 within the envelope |\n"
         f"| max root bending moment (N m) | {summary['max_root_moment_nm']:.0f} | - |\n"
         f"| max tip deflection (mm) | {summary['max_tip_deflection_mm']:.1f} | - |\n"
         f"| load factor range | {summary['min_load_factor']:.2f} .. {summary['max_load_factor']:.2f} | - |\n"
@@ -65,6 +77,8 @@ def run(ctx) -> dict:
         "max_tip_deflection_mm": summary["max_tip_deflection_mm"],
         "max_load_factor": summary["max_load_factor"],
         "failed_cases": len(summary["failed_cases"]),
+        "failed_cases_beyond_published_max_speed": len(beyond),
+        "published_max_speed_m_s": v_max,
         "wing": source,
         "source": run_.source,
         "fallback": run_.fell_back,
