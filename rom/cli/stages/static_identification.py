@@ -11,7 +11,10 @@ direction only a few coefficient combinations are determined, which the
 identifiability report says, and a small zero-mean prior fixes the rest.
 
 The wing ROM (``ctx.artifacts["wing_rom"]``, flown by the flight and gust
-stages) is modes 1-4 at ``tip:z`` and the six load areas, identified from
+stages) is modes 1-4 at ``tip:z`` and the six load areas, with nose-up twist
+rows ``tip:ry`` / ``area<i>:ry`` measured from the virtual modal test's
+leading/trailing-edge sensor pairs (issue 21 point 1; :func:`rom.aero.with_sensor_twist`,
+checked against the article's rotations in ``composite_wing.torsion``), identified from
 Table 3 with :func:`identification.identify_wing_admissible` (issue 21 point 2;
 :func:`identification.fit_static_admissible`, as for the landing gear): a
 conservative potential in the modes the test drives, tangent stiffness positive
