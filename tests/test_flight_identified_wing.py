@@ -116,10 +116,21 @@ def test_trim_of_the_identified_wing_is_the_static_solution(identified):
     np.testing.assert_allclose(np.asarray(tr.qw), np.asarray(q_static), rtol=1e-6, atol=1e-12)
     # on the tested branch: near the table's deflection at the half-wing lift (within 25 %: the flight's
     # Schrenk loading sits further outboard than the test's area shares), not the unstructured fit's
-    # spurious ~0.3 m equilibrium
+    # spurious ~0.3 m equilibrium.  With the twist rows (issue 21 point 1) the camber moment twists the tip
+    # nose-down at 100 m/s (wash-out), moving the lift inboard, so this comparison is made on the same ROM with its
+    # twist rows zeroed (the bending-only branch); the twisting wing bends less than it, still upward
     lift = float(tr.loads.wing_lift)
-    table = np.interp(lift, test.load_axis(), test.displacement_matrix()[:, 0])
-    assert 700.0 < lift < 1080.0 and abs(tip - table) < 0.25 * table
+    twist_rows = [fit.model.dof_index(d) for d in ("tip:ry",) + rom.aero.TWIST_DOFS]
+    phi_flat = np.asarray(fit.model.phi).copy()
+    phi_flat[twist_rows] = 0.0
+    flat = rom.ModalROM(fit.model.omega, fit.model.zeta, phi_flat, fit.model.dofs, fit.model.quadratic,
+                        fit.model.cubic, meta=fit.model.meta)
+    fs_flat = rom.flight_system(flat)
+    tr_flat = rom.trim(fs_flat, 100.0, 1000.0)
+    tip_flat, lift_flat = float(fs_flat.tip_deflection(tr_flat.qw)), float(tr_flat.loads.wing_lift)
+    table = np.interp(lift_flat, test.load_axis(), test.displacement_matrix()[:, 0])
+    assert bool(tr_flat.converged) and 700.0 < lift_flat < 1080.0 and abs(tip_flat - table) < 0.25 * table
+    assert 700.0 < lift < 1080.0 and 0.0 < tip < tip_flat and float(fs.tip_twist(tr.qw)) < 0.0
 
 
 def _ctx_with(wing):
