@@ -110,7 +110,8 @@ def wing_rom(artifacts):
     model = _need(artifacts, "wing_rom", "identified wing ROM")
     text = (f"{SYNTHETIC} linear part, {PUBLISHED} nonlinear stiffness. The wing ROM that the flight and gust "
             "stages of `python -m rom reproduce` (full run) fly: modes 1-4 identified from the virtual modal test "
-            "of the calibrated synthetic stand-in wing article at tip:z and area1..6:z, nonlinear stiffness "
+            "of the calibrated synthetic stand-in wing article at tip:z and area1..6:z, with nose-up twist rows "
+            "tip:ry and area1..6:ry measured from its leading/trailing-edge sensor pairs, nonlinear stiffness "
             "fitted to seed 001 Table 3 (published static test; the six-area load shares are a stand-in) by "
             "identification.identify_wing_admissible (conservative potential, tangent positive definite within "
             f"+-4 g, order by AICc). Produced by `{REGENERATE}`.")
