@@ -96,15 +96,54 @@ def check_composite_wing(s):
     """02: composite wing, from the virtual article's modal test to flutter."""
     assert s["f1_article_hz"] == pytest.approx(30.03, rel=0.05)  # seed 001 Table 2 first mode
     assert abs(s["first_frequency_error_pct"]) < 1.0
-    assert s["static_rms_mm"] < s["static_rms_linear_mm"] and s["static_rms_mm"] <= 0.26  # Table 3, issue 5 target
+    # Table 3: the flown (admissible) ROM within 0.35 mm; the papers' 0.26 mm (issue 5 target) by the cascade it replaced
+    assert s["static_rms_mm"] < 0.35 and s["static_rms_mm"] < s["static_rms_linear_mm"] / 10
+    assert s["static_rms_cascade_mm"] <= 0.26
     assert s["landed"] and 200.0 < s["max_lift_n"] < 5000.0  # seed Fig. 19: ~1400 N peak wing lift
-    assert s["gust_cases"] == 16 == s["gust_converged"] and s["gust_wing"] == "identified wing ROM"
+    # the torsion ROM flies every gust within the published envelope; failures only beyond 370 km/h (flagged)
+    assert s["gust_wing"] == "identified wing ROM"
+    assert s["gust_cases"] == 16 == s["gust_converged"] + s["gust_failed_beyond_published_max_speed"]
+    assert s["gust_converged"] >= 12
     assert s["max_root_moment_nm"] > 0
     # the printed 9-step profile holds 150 m/s, beyond the published 370 km/h: flagged, not changed
     assert s["legs_beyond_published_max_speed"] == 1 and s["max_dynamic_pressure_psf"] > 0
     # the method's benchmark: Goland (1945) strip theory, 137.2 m/s and 70.7 rad/s
     assert s["goland_flutter_speed_m_s"] == pytest.approx(137.2, rel=0.03)
     assert s["goland_flutter_frequency_rad_s"] == pytest.approx(70.7, rel=0.03)
+    # issue 21.2: the tested range is Table 3's (largest 72 mm measured, 1080 N); the admissible ROM extrapolates
+    # monotonically to 4 g along both load paths, the cascade's tip turns over (issue 21's finding)
+    assert s["tested_load_n"] == pytest.approx(1080.0) and 60.0 < s["tested_tip_mm"] < 85.0
+    assert s["monotone_0_4g"] == {"admissible": True, "cascade": False}
+    assert all(b > a for t in s["monotone_tip_mm"].values() for a, b in zip(t, t[1:]))
+    # issue 21.1: the torsion mode from the sensor pairs vs the stand-in article's FE rotations (mode 2, ~93 Hz)
+    t = s["torsion"]
+    assert t["flown_modes"] == [2] and t["frequency_hz"] == pytest.approx(t["article_frequency_hz"], rel=0.01)
+    assert t["twist_shape_error_pct"] < 3.0 and t["mac"] > 0.99 and t["static_tip_twist_error_pct"] < 3.0
+    assert t["mission_tip_twist_range_deg"][0] < 0.0  # the camber moment twists the wing nose-down at speed
+    # issue 21.4: rigid vs linear-flexible vs nonlinear-flexible at 1 g trim
+    r = s["rigid_vs_flexible"]
+    assert r["all_converged"] and r["trim_tip_mm"]["rigid"] == [0.0] * 3  # a rigid wing does not deflect
+    w2 = r["half_wing_weight_share_n"]
+    for k in ("rigid", "linear", "nonlinear"):  # 1 g: each half-wing carries about half the weight (tail aside)
+        assert all(0.9 * w2 < lift < 1.2 * w2 for lift in r["trim_lift_n"][k])
+    for k in ("linear", "nonlinear"):
+        # wash-out: the twisting wing needs more angle of attack than the rigid one, increasingly with speed,
+        # lifts less at the rigid wing's trim state, and bends up by tens of mm
+        d = [a - b for a, b in zip(r["trim_alpha_deg"][k], r["trim_alpha_deg"]["rigid"])]
+        assert all(x > 0.05 for x in d) and all(b > a for a, b in zip(d, d[1:]))
+        assert all(ratio < 1.0 for ratio in r["lift_ratio_at_rigid_alpha"][k])
+        assert all(5.0 < tip < 150.0 for tip in r["trim_tip_mm"][k])
+    # the nonlinear ROM stiffens: at 50 m/s (largest lift) its tip is below the linear one's
+    assert r["trim_tip_mm"]["nonlinear"][0] < r["trim_tip_mm"]["linear"][0]
+    # issue 21.2: verdicts of the mission and the gusts against the identified range (both beyond Table 3)
+    for key in ("mission_validity", "gust_validity"):
+        v = s[key]
+        assert v["verdict"] in ("inside", "extrapolated", "invalid")
+        assert (v["verdict"] == "inside") == (v["tip_deflection_ratio"] <= 1.0 and v["area_load_ratio"] <= 1.0)
+    assert s["gust_validity"]["max_load_factor"] > 1.0 and s["mission_validity"]["max_load_factor"] > 1.0
+    # the flown ROM's p-k divergence vs the article's (consistency, same stand-in) and the strips' static divergence
+    assert s["flown_rom_divergence_speed_m_s"] == pytest.approx(s["wing_divergence_speed_m_s"], rel=0.1)
+    assert 0.0 < s["mission_max_hold_q_over_strip_divergence_q"] < 1.0
 
 
 def check_discrepancy_diagnosis(s):
