@@ -15,10 +15,12 @@ from rom.cli.stages import _wing
 
 @pytest.fixture(scope="module")
 def identified():
-    """Modes 1-4 of the virtual wing article at tip:z + the six areas, Table 3 fitted with the structural prior
-    and the tip deflection kept monotone (what the static-identification stage delivers)."""
+    """Modes 1-4 of the virtual wing article at tip:z + the six areas, with the twist rows measured from its
+    leading/trailing-edge sensor pairs (issue 21 point 1), Table 3 fitted with the structural prior and the tip
+    deflection kept monotone (what the static-identification stage delivered before the admissible fit)."""
     lin, note = identification.wing_flight_linear()
-    assert "article" in note and lin.dofs == rom.FLIGHT_DOFS and lin.n_modes == 4
+    assert "article" in note and lin.dofs == rom.FLIGHT_DOFS + ("tip:ry",) + rom.aero.TWIST_DOFS
+    assert lin.n_modes == 4
     test = identification.wing_table_test()
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
@@ -114,10 +116,21 @@ def test_trim_of_the_identified_wing_is_the_static_solution(identified):
     np.testing.assert_allclose(np.asarray(tr.qw), np.asarray(q_static), rtol=1e-6, atol=1e-12)
     # on the tested branch: near the table's deflection at the half-wing lift (within 25 %: the flight's
     # Schrenk loading sits further outboard than the test's area shares), not the unstructured fit's
-    # spurious ~0.3 m equilibrium
+    # spurious ~0.3 m equilibrium.  With the twist rows (issue 21 point 1) the camber moment twists the tip
+    # nose-down at 100 m/s (wash-out), moving the lift inboard, so this comparison is made on the same ROM with its
+    # twist rows zeroed (the bending-only branch); the twisting wing bends less than it, still upward
     lift = float(tr.loads.wing_lift)
-    table = np.interp(lift, test.load_axis(), test.displacement_matrix()[:, 0])
-    assert 700.0 < lift < 1080.0 and abs(tip - table) < 0.25 * table
+    twist_rows = [fit.model.dof_index(d) for d in ("tip:ry",) + rom.aero.TWIST_DOFS]
+    phi_flat = np.asarray(fit.model.phi).copy()
+    phi_flat[twist_rows] = 0.0
+    flat = rom.ModalROM(fit.model.omega, fit.model.zeta, phi_flat, fit.model.dofs, fit.model.quadratic,
+                        fit.model.cubic, meta=fit.model.meta)
+    fs_flat = rom.flight_system(flat)
+    tr_flat = rom.trim(fs_flat, 100.0, 1000.0)
+    tip_flat, lift_flat = float(fs_flat.tip_deflection(tr_flat.qw)), float(tr_flat.loads.wing_lift)
+    table = np.interp(lift_flat, test.load_axis(), test.displacement_matrix()[:, 0])
+    assert bool(tr_flat.converged) and 700.0 < lift_flat < 1080.0 and abs(tip_flat - table) < 0.25 * table
+    assert 700.0 < lift < 1080.0 and 0.0 < tip < tip_flat and float(fs.tip_twist(tr.qw)) < 0.0
 
 
 def _ctx_with(wing):
@@ -167,8 +180,17 @@ def test_identified_wing_flies_the_quick_mission_and_gusts(admissible, tmp_path)
     # the stiffening wing deflects less than its linear part (quick mission: ~100 vs ~155 mm)
     li = ctx.artifacts["flight_summary"]["variants"]["linear wing ROM"]
     assert 40.0 < m["max_tip_deflection_mm"] < li["max_tip_deflection_mm"]
-    g = gust.run(ctx)["composite_wing"]["gust"]
-    assert g["source"] == "identified" and g["failed_cases"] == 0 and g["cases"] == 16
+    # issue 21 points 1, 6: the mission flies the twist rows; at speed the camber moment twists the tip nose-down
+    tor = cw["torsion"]
+    assert tor["flown_rom_carries_twist"] and tor["mission_tip_twist_range_deg"][0] < -1.0
+    assert tor["mission_max_hold_q_over_strip_divergence_q"] < 1.0
+    gw = gust.run(ctx)["composite_wing"]
+    g = gw["gust"]
+    # with torsion the sharpest full-amplitude gust at 130 m/s (beyond the published 102.8 m/s) takes the tip strips
+    # past the tables' -12 deg edge and may fail to converge: flagged, and only failures within the envelope count
+    assert g["source"] == "identified" and g["cases"] == 16
+    assert g["failed_cases"] == g["failed_cases_beyond_published_max_speed"] <= 2
+    assert gw["torsion"]["gust_tip_twist_range_deg"][0] < -5.0
     assert g["max_root_moment_nm"] > 0 and g["max_tip_deflection_mm"] > 0
     # issue 21 point 2: both carry a verdict against the identified range; 1 g already reaches Table 3's tip
     for v in (m["validity"], g["validity"]):
