@@ -31,11 +31,25 @@ def etdrk4_coefficients(omega, zeta, dt):
     return itg.ETDRK4().init(itg.LinearModalTerm(omega, zeta), dt)
 
 
+def free_coefficients(dt):
+    """ETDRK4 coefficients (c_half, b1, b2, b4) of a state without a linear part.
+
+    They are the velocity column of ``integrators.ETDRK4.init``'s coefficients
+    in the limit of a mode without stiffness or damping (omega, zeta -> 0):
+    dt/2, dt/6, dt/3, dt/6, with which the Cox-Matthews stages reduce to the
+    classical RK4 stages.  Internal states of hysteretic laws (Bouc-Wen z) use
+    them, in the same stages as the modal state.
+    """
+    return 0.5 * dt, dt / 6.0, dt / 3.0, dt / 6.0
+
+
 def modal_rhs_fn(omega, zeta, gamma_fn, laws, values, rows, smoothing, dt):
-    """n(q, v, p) such that q'' = -2 zeta omega v - omega^2 q + n (load p included).
+    """n(q, v, z, p) -> (n, z') such that q'' = -2 zeta omega v - omega^2 q + n (load p included).
 
     ``laws``/``smoothing``: tuples of law names / widths (static); ``values``: tuple
-    of parameter vectors; ``rows``: (E, l) mode-shape rows at the force DOFs.
+    of parameter vectors; ``rows``: (E, l) mode-shape rows at the force DOFs;
+    ``z`` (E,): the internal states of the forces (used by hysteretic laws, whose
+    rate is ``z'``; 0 for the others).
     """
     specs = [rom.get_law(name) for name in laws]
     masses = [v[s.added_mass_index] if s.added_mass_index is not None else None for s, v in zip(specs, values)]
@@ -47,65 +61,80 @@ def modal_rhs_fn(omega, zeta, gamma_fn, laws, values, rows, smoothing, dt):
             if m is not None:
                 mass = mass + m * jnp.outer(r, r)
 
-    def rhs(q, v, p):
+    def rhs(q, v, z, p):
         lin = -2.0 * zeta * omega * v - omega**2 * q
         total = p - gamma_fn(q)
-        for spec, val, r, eps in zip(specs, values, rows, smoothing):
+        rates = []
+        for i, (spec, val, r, eps) in enumerate(zip(specs, values, rows, smoothing)):
+            if spec.state_rate is not None:
+                total = total + r * spec.force(val, jnp.dot(r, q), z[i], eps, 0.0)
+                rates.append(spec.state_rate(val, z[i], jnp.dot(r, v)))
+                continue
+            rates.append(jnp.zeros((), q.dtype))
             if spec.name == "mass_change" or spec.name == "none":
                 continue
             dt_mass = jnp.dot(r, r) * dt
             total = total + r * spec.force(val, jnp.dot(r, q), jnp.dot(r, v), eps, dt_mass)
+        zdot = jnp.stack(rates) if rates else jnp.zeros(0, q.dtype)
         if has_mass:
             acc = jnp.linalg.solve(mass, lin + total)
-            return acc - lin
-        return total
+            return acc - lin, zdot
+        return total, zdot
 
     return rhs
 
 
 def integrate_augmented(omega, zeta, gamma_fn, laws, values, rows, smoothing, loads, dt_save,
-                        substeps: int = 1, q0=None, v0=None):
-    """(q, v) at the save times under modal loads (T, l) linear between samples."""
+                        substeps: int = 1, q0=None, v0=None, return_z: bool = False):
+    """(q, v) at the save times under modal loads (T, l) linear between samples.
+
+    The internal states z (E,) of hysteretic laws start at 0 and are stepped in
+    the same ETDRK4 stages (:func:`free_coefficients`); ``return_z`` adds them,
+    (T, E), to the result.
+    """
     dtype = omega.dtype
     n_modes = omega.shape[0]
     q0 = jnp.zeros(n_modes, dtype) if q0 is None else jnp.asarray(q0, dtype)
     v0 = jnp.zeros(n_modes, dtype) if v0 is None else jnp.asarray(v0, dtype)
+    z0 = jnp.zeros(len(laws), dtype)
     dt = dt_save / substeps
     full, half, c_half, b1, b2, b4 = etdrk4_coefficients(omega, zeta, dt)
+    zc, zb1, zb2, zb4 = free_coefficients(dt)
     n = modal_rhs_fn(omega, zeta, gamma_fn, laws, values, rows, smoothing, dt)
 
     def prop(mat, q, v):
         return mat[:, 0, 0] * q + mat[:, 0, 1] * v, mat[:, 1, 0] * q + mat[:, 1, 1] * v
 
-    def step(q0_, v0_, p0, p1):
+    def step(q0_, v0_, z0_, p0, p1):
         pm = 0.5 * (p0 + p1)
-        n_u = n(q0_, v0_, p0)
+        n_u, g_u = n(q0_, v0_, z0_, p0)
         hq, hv = prop(half, q0_, v0_)
-        aq, av = hq + c_half[:, 0] * n_u, hv + c_half[:, 1] * n_u
-        n_a = n(aq, av, pm)
-        bq, bv = hq + c_half[:, 0] * n_a, hv + c_half[:, 1] * n_a
-        n_b = n(bq, bv, pm)
+        aq, av, az = hq + c_half[:, 0] * n_u, hv + c_half[:, 1] * n_u, z0_ + zc * g_u
+        n_a, g_a = n(aq, av, az, pm)
+        bq, bv, bz = hq + c_half[:, 0] * n_a, hv + c_half[:, 1] * n_a, z0_ + zc * g_a
+        n_b, g_b = n(bq, bv, bz, pm)
         haq, hav = prop(half, aq, av)
         w = 2.0 * n_b - n_u
-        cq, cv = haq + c_half[:, 0] * w, hav + c_half[:, 1] * w
-        n_c = n(cq, cv, p1)
+        cq, cv, cz = haq + c_half[:, 0] * w, hav + c_half[:, 1] * w, az + zc * (2.0 * g_b - g_u)
+        n_c, g_c = n(cq, cv, cz, p1)
         fq, fv = prop(full, q0_, v0_)
         nab = n_a + n_b
         return (fq + b1[:, 0] * n_u + b2[:, 0] * nab + b4[:, 0] * n_c,
-                fv + b1[:, 1] * n_u + b2[:, 1] * nab + b4[:, 1] * n_c)
+                fv + b1[:, 1] * n_u + b2[:, 1] * nab + b4[:, 1] * n_c,
+                z0_ + zb1 * g_u + zb2 * (g_a + g_b) + zb4 * g_c)
 
     def interval(carry, xs):
-        q, v = carry
+        q, v, z = carry
         pa, pb = xs
-        if substeps == 1:
-            q, v = step(q, v, pa, pb)
-        else:
-            for i in range(substeps):
-                q, v = step(q, v, pa + (i / substeps) * (pb - pa), pa + ((i + 1) / substeps) * (pb - pa))
-        return (q, v), (q, v)
+        for i in range(substeps):
+            q, v, z = step(q, v, z, pa + (i / substeps) * (pb - pa), pa + ((i + 1) / substeps) * (pb - pa))
+        return (q, v, z), (q, v, z)
 
-    _, (qs, vs) = jax.lax.scan(interval, (q0, v0), (loads[:-1], loads[1:]))
-    return jnp.concatenate([q0[None], qs]), jnp.concatenate([v0[None], vs])
+    _, (qs, vs, zs) = jax.lax.scan(interval, (q0, v0, z0), (loads[:-1], loads[1:]))
+    q, v = jnp.concatenate([q0[None], qs]), jnp.concatenate([v0[None], vs])
+    if return_z:
+        return q, v, jnp.concatenate([z0[None], zs])
+    return q, v
 
 
 class AugmentedResponse(eqx.Module):
@@ -117,6 +146,7 @@ class AugmentedResponse(eqx.Module):
     v: Float[Array, "T l"]
     finite: bool = eqx.field(static=True, default=True)
     a: Float[Array, "T n"] | None = None  # physical accelerations from the equation of motion
+    z: Float[Array, "T e"] | None = None  # internal states of the extra forces (hysteretic laws; 0 otherwise)
 
 
 def simulate_augmented(augmented, forces, dt: float, *, substeps: int = 1, q0=None, v0=None,
@@ -143,13 +173,14 @@ def simulate_augmented(augmented, forces, dt: float, *, substeps: int = 1, q0=No
     laws = tuple(e.law for e in ef)
     values = tuple(e.values for e in ef)
     smoothing = tuple(e.smoothing for e in ef)
-    q, v = _integrate_jit(model.omega, model.zeta, model, laws, values, augmented.phi_rows(), smoothing,
-                          model.modal_load(forces), jnp.asarray(dt, model.omega.dtype), substeps, q0, v0)
+    q, v, z = _integrate_jit(model.omega, model.zeta, model, laws, values, augmented.phi_rows(), smoothing,
+                             model.modal_load(forces), jnp.asarray(dt, model.omega.dtype), substeps, q0, v0)
     y = model.displacement(q)
     n = modal_rhs_fn(model.omega, model.zeta, model.gamma, laws, values, augmented.phi_rows(), smoothing,
                      dt / substeps)
     om, ze = model.omega, model.zeta
-    qdd = jax.vmap(lambda q_, v_, p_: n(q_, v_, p_) - 2.0 * ze * om * v_ - om**2 * q_)(q, v, model.modal_load(forces))
+    qdd = jax.vmap(lambda q_, v_, z_, p_: n(q_, v_, z_, p_)[0] - 2.0 * ze * om * v_ - om**2 * q_)(
+        q, v, z, model.modal_load(forces))
     a = qdd @ model.phi.T
     finite = bool(jnp.all(jnp.isfinite(y)))
     if throw and not finite:
@@ -158,13 +189,13 @@ def simulate_augmented(augmented, forces, dt: float, *, substeps: int = 1, q0=No
             f"try more substeps or a wider smoothing"
         )
     t = jnp.arange(forces.shape[0]) * dt
-    return AugmentedResponse(t, y, q, v, finite, a)
+    return AugmentedResponse(t, y, q, v, finite, a, z)
 
 
 @eqx.filter_jit
 def _integrate_jit(omega, zeta, model, laws, values, rows, smoothing, loads, dt, substeps, q0, v0):
     return integrate_augmented(omega, zeta, model.gamma, laws, values, rows, smoothing, loads, dt,
-                               substeps, q0, v0)
+                               substeps, q0, v0, return_z=True)
 
 
 def integrate_switched(omega, zeta, gamma_fn, law_names, law_index, values, row, eps, loads, dt_save,
@@ -180,22 +211,24 @@ def integrate_switched(omega, zeta, gamma_fn, law_names, law_index, values, row,
     the middle of a recording, sample 0 included).  The one-term case of
     :func:`integrate_terms`; returns q (T, l).
     """
-    q, _ = integrate_terms(omega, zeta, gamma_fn, law_names, jnp.asarray(law_index)[None], jnp.asarray(values)[None],
-                           jnp.asarray(row)[None], jnp.asarray(eps)[None], loads, dt_save, substeps, restart,
-                           q_start, v_start)
+    q, _, _ = integrate_terms(omega, zeta, gamma_fn, law_names, jnp.asarray(law_index)[None],
+                              jnp.asarray(values)[None], jnp.asarray(row)[None], jnp.asarray(eps)[None], loads,
+                              dt_save, substeps, restart, q_start, v_start)
     return q
 
 
 def terms_force(law_names, law_index, values, rows, eps, dt):
-    """(force(q, v) -> modal extra force (l,), inverse mass matrix (l, l)) of K switched terms.
+    """(force(q, v, z) -> modal extra force (l,), inverse mass matrix (l, l), rate(z, v) -> z' (K,)) of K terms.
 
     ``law_index`` (K,) traced indices into ``law_names``; ``values`` (K, P);
     ``rows`` (K, l) mode-shape rows at the terms' DOFs; ``eps`` (K,) surrogate
     widths; ``dt`` the integration step (friction's stability floor, see
     ``rom._extra_forces``).  Added masses give the constant mass matrix
     I + sum_k m_k phi_k^T phi_k, inverted once (no iteration in the time loop).
+    ``z`` (K,) are the terms' internal states: the Bouc-Wen variable of a
+    ``bouc_wen`` term (rate v - beta |v| z - gamma v |z|), identically 0 for the others.
     """
-    w, gap, m_add = jax.vmap(lambda i, v: _law_weights(law_names, i, v))(law_index, values)
+    w, gap, m_add, hyst = jax.vmap(lambda i, v: _law_weights(law_names, i, v))(law_index, values)
     rr = jnp.sum(rows**2, axis=1)
     eps_v = jnp.maximum(eps, jnp.abs(w[:, 4]) * rr * dt)
     eps_v = jnp.where(eps_v > 0, eps_v, 1.0)
@@ -204,62 +237,76 @@ def terms_force(law_names, law_index, values, rows, eps, dt):
     n_modes = rows.shape[1]
     minv = jnp.linalg.inv(jnp.eye(n_modes, dtype=rows.dtype) + (rows.T * m_add) @ rows)
 
-    def force(q, v):
+    def force(q, v, z):
         y = rows @ q
         vv = rows @ v
         bil = jnp.where(exact_y, jnp.maximum(jnp.abs(y) - gap, 0.0) * jnp.sign(y),
                         eps_y * jnp.logaddexp((jnp.abs(y) - gap) / eps_y, 0.0) * jnp.tanh(y / eps_y))
         f = -(w[:, 0] * y + w[:, 1] * vv + w[:, 2] * y**2 + w[:, 3] * y**3 + w[:, 4] * jnp.tanh(vv / eps_v)
-              + w[:, 5] * jnp.abs(vv) * vv + w[:, 6] * bil)
+              + w[:, 5] * jnp.abs(vv) * vv + w[:, 6] * bil + w[:, 7] * z)
         return rows.T @ f
 
-    return force, minv
+    def rate(z, v):
+        vv = rows @ v
+        return hyst[:, 0] * (vv - hyst[:, 1] * jnp.abs(vv) * z - hyst[:, 2] * vv * jnp.abs(z))
+
+    return force, minv, rate
 
 
 def integrate_terms(omega, zeta, gamma_fn, law_names, law_index, values, rows, eps, loads, dt_save,
                     substeps: int = 1, restart=None, q_start=None, v_start=None):
-    """K extra forces with traced laws (see :func:`integrate_switched`); returns (q, v), each (T, l)."""
+    """K extra forces with traced laws (see :func:`integrate_switched`); returns (q, v, z): (T, l), (T, l), (T, K).
+
+    z are the terms' internal states (Bouc-Wen), stepped in the same ETDRK4
+    stages as the modal state (:func:`free_coefficients`); they start at 0 at
+    every record start and segment start.
+    """
     dtype = omega.dtype
     n_modes = omega.shape[0]
+    n_terms = law_index.shape[0]
     dt = dt_save / substeps
     full, half, c_half, b1, b2, b4 = etdrk4_coefficients(omega, zeta, dt)
-    force, minv = terms_force(law_names, law_index, values, rows, eps, dt)
+    zc, zb1, zb2, zb4 = free_coefficients(dt)
+    force, minv, rate = terms_force(law_names, law_index, values, rows, eps, dt)
 
-    def n(q, v, p):
+    def n(q, v, z, p):
         lin = -2.0 * zeta * omega * v - omega**2 * q
-        return minv @ (lin + p - gamma_fn(q) + force(q, v)) - lin
+        return minv @ (lin + p - gamma_fn(q) + force(q, v, z)) - lin, rate(z, v)
 
     def prop(mat, q, v):
         return mat[:, 0, 0] * q + mat[:, 0, 1] * v, mat[:, 1, 0] * q + mat[:, 1, 1] * v
 
-    def step(q0_, v0_, p0, p1):
+    def step(q0_, v0_, z0_, p0, p1):
         pm = 0.5 * (p0 + p1)
-        n_u = n(q0_, v0_, p0)
+        n_u, g_u = n(q0_, v0_, z0_, p0)
         hq, hv = prop(half, q0_, v0_)
-        aq, av = hq + c_half[:, 0] * n_u, hv + c_half[:, 1] * n_u
-        n_a = n(aq, av, pm)
-        bq, bv = hq + c_half[:, 0] * n_a, hv + c_half[:, 1] * n_a
-        n_b = n(bq, bv, pm)
+        aq, av, az = hq + c_half[:, 0] * n_u, hv + c_half[:, 1] * n_u, z0_ + zc * g_u
+        n_a, g_a = n(aq, av, az, pm)
+        bq, bv, bz = hq + c_half[:, 0] * n_a, hv + c_half[:, 1] * n_a, z0_ + zc * g_a
+        n_b, g_b = n(bq, bv, bz, pm)
         haq, hav = prop(half, aq, av)
         w = 2.0 * n_b - n_u
-        n_c = n(haq + c_half[:, 0] * w, hav + c_half[:, 1] * w, p1)
+        n_c, g_c = n(haq + c_half[:, 0] * w, hav + c_half[:, 1] * w, az + zc * (2.0 * g_b - g_u), p1)
         fq, fv = prop(full, q0_, v0_)
         nab = n_a + n_b
         return (fq + b1[:, 0] * n_u + b2[:, 0] * nab + b4[:, 0] * n_c,
-                fv + b1[:, 1] * n_u + b2[:, 1] * nab + b4[:, 1] * n_c)
+                fv + b1[:, 1] * n_u + b2[:, 1] * nab + b4[:, 1] * n_c,
+                z0_ + zb1 * g_u + zb2 * (g_a + g_b) + zb4 * g_c)
 
     z = jnp.zeros(n_modes, dtype)
+    z_rest = jnp.zeros(n_terms, dtype)
     restart = jnp.zeros(loads.shape[0], bool) if restart is None else restart
     started = q_start is not None or v_start is not None
 
     def interval(carry, xs):
-        q, v = carry
+        q, v, zz = carry
         pa, pb, fresh = xs[:3]
         for i in range(substeps):
-            q, v = step(q, v, pa + (i / substeps) * (pb - pa), pa + ((i + 1) / substeps) * (pb - pa))
+            q, v, zz = step(q, v, zz, pa + (i / substeps) * (pb - pa), pa + ((i + 1) / substeps) * (pb - pa))
         q = jnp.where(fresh, xs[3] if started else 0.0, q)
         v = jnp.where(fresh, xs[4] if started else 0.0, v)
-        return (q, v), (q, v)
+        zz = jnp.where(fresh, 0.0, zz)
+        return (q, v, zz), (q, v, zz)
 
     if started:
         q_start = jnp.zeros_like(loads) if q_start is None else jnp.asarray(q_start, dtype)
@@ -269,41 +316,50 @@ def integrate_terms(omega, zeta, gamma_fn, law_names, law_index, values, rows, e
     else:
         q_first = v_first = z
         xs = (loads[:-1], loads[1:], restart[1:])
-    _, (qs, vs) = jax.lax.scan(interval, (q_first, v_first), xs)
-    return jnp.concatenate([q_first[None], qs]), jnp.concatenate([v_first[None], vs])
+    _, (qs, vs, zs) = jax.lax.scan(interval, (q_first, v_first, z_rest), xs)
+    return (jnp.concatenate([q_first[None], qs]), jnp.concatenate([v_first[None], vs]),
+            jnp.concatenate([z_rest[None], zs]))
 
 
-def terms_acceleration(omega, zeta, gamma_fn, law_names, law_index, values, rows, eps, q, v, loads, dt):
-    """Modal accelerations (T, l) from the equation of motion at the states (q, v) and loads (T, l).
+def terms_acceleration(omega, zeta, gamma_fn, law_names, law_index, values, rows, eps, q, v, loads, dt, z=None):
+    """Modal accelerations (T, l) from the equation of motion at the states (q, v, z) and loads (T, l).
 
     q'' = M^-1 (phi^T f - 2 zeta omega q' - omega^2 q - gamma(q) + extra forces): what an
     accelerometer sees (phi q''), without differentiating a simulated or measured signal.
+    ``z`` (T, K): the terms' internal states from :func:`integrate_terms` (0 if None).
     """
-    force, minv = terms_force(law_names, law_index, values, rows, eps, dt)
+    force, minv, _ = terms_force(law_names, law_index, values, rows, eps, dt)
+    z = jnp.zeros((q.shape[0], law_index.shape[0]), q.dtype) if z is None else z
 
-    def one(q_, v_, p_):
-        return minv @ (p_ - 2.0 * zeta * omega * v_ - omega**2 * q_ - gamma_fn(q_) + force(q_, v_))
+    def one(q_, v_, z_, p_):
+        return minv @ (p_ - 2.0 * zeta * omega * v_ - omega**2 * q_ - gamma_fn(q_) + force(q_, v_, z_))
 
-    return jax.vmap(one)(q, v, loads)
+    return jax.vmap(one)(q, v, z, loads)
 
 
 _FEATURE_OF = {"linear_stiffness": 0, "viscous_damping": 1, "quadratic_stiffness": 2, "cubic_stiffness": 3,
                "coulomb_friction": 4, "quadratic_damping": 5, "bilinear_stiffness": 6}
+N_FEATURES = 8  # the seven above and the Bouc-Wen state z
 
 
 def _law_weights(law_names, law_index, values):
-    """Feature weights (7,), clearance gap and added mass of the law ``law_names[law_index]``."""
-    rows_w, gaps, masses = [], [], []
+    """Feature weights (8,), clearance gap, added mass and state rate (on, beta, gamma) of ``law_names[law_index]``."""
+    rows_w, gaps, masses, hyst = [], [], [], []
     for name in law_names:
         spec = rom.get_law(name)
-        w = jnp.zeros(7, values.dtype)
+        w = jnp.zeros(N_FEATURES, values.dtype)
         gap = jnp.zeros((), values.dtype)
         mass = jnp.zeros((), values.dtype)
+        h = jnp.zeros(3, values.dtype)
         if name == "bilinear_stiffness":
             w = w.at[6].set(values[1])
             gap = values[0]
         elif name == "mass_change":
             mass = values[0]
+        elif name == "bouc_wen":  # -(alpha k y + (1 - alpha) k z)
+            k, alpha = values[0], values[1]
+            w = w.at[0].set(alpha * k).at[7].set((1.0 - alpha) * k)
+            h = jnp.stack([jnp.ones((), values.dtype), values[2], values[3]])
         elif name in _FEATURE_OF:
             w = w.at[_FEATURE_OF[name]].set(values[0])
         elif name != "none":
@@ -311,4 +367,6 @@ def _law_weights(law_names, law_index, values):
         rows_w.append(w)
         gaps.append(gap)
         masses.append(mass)
-    return jnp.stack(rows_w)[law_index], jnp.stack(gaps)[law_index], jnp.stack(masses)[law_index]
+        hyst.append(h)
+    return (jnp.stack(rows_w)[law_index], jnp.stack(gaps)[law_index], jnp.stack(masses)[law_index],
+            jnp.stack(hyst)[law_index])

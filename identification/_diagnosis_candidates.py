@@ -35,7 +35,9 @@ from ._augmented import integrate_augmented  # noqa: F401  (re-exported for olde
 from ._least_squares import levenberg_marquardt
 
 FITTED_LAWS = ("linear_stiffness", "viscous_damping", "quadratic_stiffness", "cubic_stiffness",
-               "coulomb_friction", "quadratic_damping", "bilinear_stiffness", "mass_change")
+               "coulomb_friction", "quadratic_damping", "bilinear_stiffness", "mass_change", "bouc_wen")
+# bouc_wen (hysteretic joint, rom._extra_forces): A = 1 and n = 1 fixed; fitted k (> 0), alpha in (0, 1),
+# beta > 0 and gamma with |gamma| <= beta (stable, softening loops): 4 parameters in the information criterion.
 
 
 def _sp(x):
@@ -60,6 +62,9 @@ def _transform(law, theta):
         return _sp(theta)
     if law == "bilinear_stiffness":
         return jnp.stack([jax.nn.sigmoid(theta[0]), _sp(theta[1])])
+    if law == "bouc_wen":  # k, alpha, beta, gamma = beta tanh(.)
+        beta = _sp(theta[2])
+        return jnp.stack([_sp(theta[0]), jax.nn.sigmoid(theta[1]), beta, beta * jnp.tanh(theta[3])])
     raise ValueError(law)
 
 
@@ -76,6 +81,9 @@ def _starts(law) -> np.ndarray:
         return _sp_inv(np.array([0.003, 0.03, 0.3]))[:, None]
     if law == "bilinear_stiffness":
         return np.array([[_logit(g), _sp_inv(k)] for g in (0.3, 0.7) for k in (0.5, 3.0)])
+    if law == "bouc_wen":  # initial stiffness k, alpha, yield displacement z_u = 1 / (beta + gamma) (x y_max)
+        return np.array([[_sp_inv(k), _logit(a), _sp_inv(1.0 / (1.5 * zu)), np.arctanh(0.5)]
+                         for k in (0.3, 1.0) for a in (0.2, 0.6) for zu in (0.15, 0.5)])
     raise ValueError(law)
 
 
@@ -231,6 +239,7 @@ def law_scale(law, s) -> np.ndarray:
         "quadratic_damping": [s["c_eff"] / s["v_max"]],
         "bilinear_stiffness": [s["y_max"], s["k_eff"]],
         "mass_change": [s["m_eff"]],
+        "bouc_wen": [s["k_eff"], 1.0, 1.0 / s["y_max"], 1.0 / s["y_max"]],
     }[law], dtype=float)
 
 
@@ -251,7 +260,22 @@ def reduced_law(law, params, s, gap_tol: float = 0.05):
     bilinear_stiffness with its gap under ``gap_tol`` x the DOF's response amplitude
     is a linear stiffness k = k_contact (exact at gap = 0); one whose gap exceeds
     the largest response never touches: nothing.
+
+    bouc_wen (A = n = 1) is a linear stiffness k when its hysteretic share is
+    negligible (1 - alpha < ``gap_tol``: exact at alpha = 1) or when it never
+    yields ((beta + gamma) y_max < ``gap_tol``: then z = y to that order, the force
+    is -k y); with a yield displacement z_u = 1 / (beta + gamma) under ``gap_tol`` x
+    y_max and a negligible elastic share (alpha k < ``gap_tol`` x the DOF's static
+    stiffness) it is a Coulomb friction of force (1 - alpha) k z_u (exact as z_u -> 0).
     """
+    if law == "bouc_wen":
+        k, alpha = params["k"], params["alpha"]
+        rate = params["beta"] + params["gamma"]
+        if 1.0 - alpha < gap_tol or rate * s["y_max"] < gap_tol:
+            return "linear_stiffness", {"k": k}
+        if 1.0 < gap_tol * rate * s["y_max"] and alpha * k < gap_tol * s["k_eff"]:
+            return "coulomb_friction", {"force": (1.0 - alpha) * k / rate}
+        return None
     if law == "bilinear_stiffness":
         if params["gap"] < gap_tol * s["y_max"]:
             return "linear_stiffness", {"k": params["k_contact"]}
@@ -273,10 +297,14 @@ def theta_for(law, params, s) -> np.ndarray:
     elif law == "bilinear_stiffness":
         g = min(max(v[0], 1e-6), 1 - 1e-6)
         out[:2] = [_logit(g), _sp_inv(max(v[1], 1e-9))]
+    elif law == "bouc_wen":
+        a = min(max(v[1], 1e-6), 1 - 1e-6)
+        beta = max(v[2], 1e-9)
+        out[:4] = [_sp_inv(max(v[0], 1e-9)), _logit(a), _sp_inv(beta), np.arctanh(np.clip(v[3] / beta, -0.999, 0.999))]
     return out
 
 
-P_MAX = 2  # longest parameter vector among the fitted laws
+P_MAX = 4  # longest parameter vector among the fitted laws (bouc_wen)
 SWITCH_LAWS = ("none",) + FITTED_LAWS
 
 
@@ -454,12 +482,12 @@ def _residual_from_data(data, which: str, st: _Static):
             v_start = data["v_start_train"].at[pos].add(init[:, l:])
         else:
             q_start = v_start = None
-        q, v = integrate_terms(om, ze, model.gamma, SWITCH_LAWS, law_idx, values, rows, eps, loads, dt,
-                               st.substeps, data["restart_" + which], q_start, v_start)
+        q, v, z = integrate_terms(om, ze, model.gamma, SWITCH_LAWS, law_idx, values, rows, eps, loads, dt,
+                                  st.substeps, data["restart_" + which], q_start, v_start)
         parts = [q @ phi.T, v @ phi.T]
         if st.need_a:
             acc = terms_acceleration(om, ze, model.gamma, SWITCH_LAWS, law_idx, values, rows, eps, q, v, loads,
-                                     dt / st.substeps)
+                                     dt / st.substeps, z)
             parts.append(acc @ phi.T)
         else:
             parts.append(jnp.zeros_like(parts[0]))

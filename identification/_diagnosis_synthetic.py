@@ -67,7 +67,16 @@ def draw_parameters(rng, law: str, s: dict) -> dict:
         "bilinear_stiffness": lambda: {"gap": rng.uniform(0.3, 0.6) * s["y_max"],
                                        "k_contact": rng.uniform(0.5, 2.0) * s["k_eff"]},
         "mass_change": lambda: {"m": sign * rng.uniform(0.1, 0.4) * s["m_eff"]},
+        "bouc_wen": lambda: _bouc_wen_parameters(rng, s),
     }[law]()
+
+
+def _bouc_wen_parameters(rng, s: dict) -> dict:
+    """A hysteretic joint: initial stiffness 0.3-0.8 k_eff, alpha 0.1-0.4, yield displacement 0.15-0.4 y_max."""
+    z_u = rng.uniform(0.15, 0.4) * s["y_max"]
+    r = rng.uniform(0.5, 0.8)  # beta / (beta + gamma)
+    return {"k": rng.uniform(0.3, 0.8) * s["k_eff"], "alpha": rng.uniform(0.1, 0.4), "beta": r / z_u,
+            "gamma": (1 - r) / z_u}
 
 
 def truth_smoothing(law: str, s: dict) -> float:

@@ -395,6 +395,10 @@ class DropRig(eqx.Module):
         if not isinstance(model, ModalROM):
             raise TypeError(f"model must be a rom.ModalROM or rom.AugmentedROM, got {type(model).__name__}")
         extra_forces = AugmentedROM(model, extra_forces).extra_forces  # its checks (types, DOFs)
+        stateful = [f.law for f in extra_forces if f.hysteretic]
+        if stateful:
+            raise ValueError(f"extra_forces: the drop rig does not integrate the internal state of {stateful} "
+                             f"(hysteretic laws); simulate them with identification.simulate_augmented")
         if "wheel:z" not in model.dofs:
             raise ValueError(
                 f"the drop model needs the wheel-junction DOF 'wheel:z' (vertical, where the tire acts); "

@@ -19,7 +19,20 @@ law                    parameters         force at the DOF
 ``quadratic_damping``  c2 (N s^2/m^2)     -c2 |v| v
 ``bilinear_stiffness`` gap (m), k_contact -k_contact (|y| - gap)+ sign(y)
 ``mass_change``        m (kg)             -m a
+``bouc_wen``           k (N/m), alpha,    -(alpha k y + (1 - alpha) k z), hysteretic
+                       beta, gamma (1/m)  state z' = v - beta |v| z - gamma v |z|
 =====================  =================  =========================================
+
+``bouc_wen`` is the Bouc-Wen hysteretic joint with A = 1 and exponent n = 1
+(fixed; z' = A v - beta |v| |z|^(n-1) z - gamma v |z|^n in general).  Its
+internal state z (m) starts at 0 with the structure at rest and is integrated
+with the modal state (``identification.simulate_augmented``).  Limits: at small
+amplitude (beta + gamma) |y| << 1 z tracks y and the law is a linear stiffness
+k; alpha = 1 is a linear stiffness k at any amplitude; on a loading branch z
+saturates at z_u = 1 / (beta + gamma) (the yield displacement), so with
+alpha = 0 and z_u -> 0 it is a Coulomb friction of force k z_u.  Laws with an
+internal state carry ``state_rate`` (z' = state_rate(values, z, v)) and their
+``force`` takes z in place of v: force(values, y, z, smoothing, dt_mass).
 
 Smooth surrogates (needed for gradient-based fitting through a simulation):
 
@@ -119,6 +132,17 @@ def _mass_change(p, y, v, smoothing, dt_mass):
     return jnp.zeros_like(y)  # -m a: resolved by the simulation through added_mass
 
 
+def _bouc_wen(p, y, z, smoothing, dt_mass):
+    k, alpha = p[0], p[1]
+    return -(alpha * k * y + (1.0 - alpha) * k * z)
+
+
+def _bouc_wen_rate(p, z, v):
+    """z' of the Bouc-Wen state (A = 1, n = 1)."""
+    beta, gamma = p[2], p[3]
+    return v - beta * jnp.abs(v) * z - gamma * v * jnp.abs(z)
+
+
 @dataclass(frozen=True)
 class Law:
     """A named force law: parameter names, units and the (smoothed) force."""
@@ -130,6 +154,7 @@ class Law:
     description: str
     smooth: bool = True  # False: a smoothing width is used by the surrogate
     added_mass_index: int | None = None  # parameter that is an added mass (kg)
+    state_rate: Callable | None = None  # internal state z: z' = state_rate(values, z, v); force takes z for v
 
 
 LAWS: dict[str, Law] = {
@@ -146,6 +171,9 @@ LAWS: dict[str, Law] = {
         Law("bilinear_stiffness", ("gap", "k_contact"), ("m", "N/m"), _bilinear_stiffness,
             "f = -k_contact (|y| - gap)+ sign(y) (surrogate: softplus/tanh of width eps_y)", smooth=False),
         Law("mass_change", ("m",), ("kg",), _mass_change, "f = -m a", added_mass_index=0),
+        Law("bouc_wen", ("k", "alpha", "beta", "gamma"), ("N/m", "-", "1/m", "1/m"), _bouc_wen,
+            "f = -(alpha k y + (1 - alpha) k z), z' = v - beta |v| z - gamma v |z| (Bouc-Wen, A = 1, n = 1)",
+            state_rate=_bouc_wen_rate),
     )
 }
 
@@ -201,8 +229,17 @@ class ExtraForce(eqx.Module):
         return {k: float(v) for k, v in zip(self.spec.parameters, np.asarray(self.values))}
 
     def force(self, y, v, dt_mass=0.0):
-        """Force (N) at the DOF, without the -m a part of ``mass_change``."""
+        """Force (N) at the DOF, without the -m a part of ``mass_change``.
+
+        For a law with an internal state (``spec.state_rate``, e.g. ``bouc_wen``) pass
+        that state z in place of v.
+        """
         return self.spec.force(self.values, y, v, self.smoothing, dt_mass)
+
+    @property
+    def hysteretic(self) -> bool:
+        """True for a law with an internal state (integrated with the modal state)."""
+        return self.spec.state_rate is not None
 
     @property
     def added_mass(self):
