@@ -11,7 +11,10 @@
    (output and input offsets, each record's initial state; frequencies, damping
    and input scale too for an identified baseline).  Channels may be any mix of
    y:, v: and a:; the model is compared in the measured quantity (accelerations
-   from the equation of motion, nothing integrated or differentiated).
+   from the equation of motion, nothing integrated or differentiated).  Channels
+   may also sit at sensor points that are not model DOFs, when their mode-shape
+   rows are given (``sensors``: the model file's ``sensors`` block or a sensor
+   CSV, see ``rom._io``): the model's output there is that row times q, v, q''.
 3. Localisation from several views: residual time windows, residual spectrum
    and FRF resonance shifts, residual against amplitude, and the
    Masri-Caughey restoring force at every DOF (when displacements are measured
@@ -97,6 +100,7 @@ class Diagnosis:
     rounds: list = field(default_factory=list)
     alternatives: list = field(default_factory=list)
     channels: list = field(default_factory=list)
+    sensors: list = field(default_factory=list)  # channel points that are not model DOFs (rows given)
 
     @property
     def significant(self) -> bool:
@@ -143,6 +147,7 @@ class Diagnosis:
             "rounds": _jsonable(self.rounds),
             "alternatives": _jsonable(self.alternatives),
             "channels": self.channels,
+            "sensors": list(self.sensors),
             "candidates": [c.to_dict() for c in self.candidates],
             "noise_sigma": self.noise_sigma,
             "timings_s": self.timings,
@@ -306,8 +311,13 @@ def _channel_set(r):
     return sorted(f"{k}:{d}" for k, d in channels_of(r))
 
 
-def check_recordings(model, recordings, name="recordings", min_cycles: float = 10.0, min_samples: int = 256):
-    """Raise ValueError with a clear message for recordings the diagnosis cannot use."""
+def check_recordings(model, recordings, name="recordings", min_cycles: float = 10.0, min_samples: int = 256,
+                     sensors=()):
+    """Raise ValueError with a clear message for recordings the diagnosis cannot use.
+
+    ``sensors``: names of output points that are not model DOFs but have mode-shape
+    rows (``model`` then already carries them as rows); inputs must be at model DOFs.
+    """
     if not recordings:
         raise ValueError(f"{name}: at least one recording is needed")
     dt = recordings[0].dt
@@ -315,12 +325,18 @@ def check_recordings(model, recordings, name="recordings", min_cycles: float = 1
     for i, r in enumerate(recordings):
         label = f"{name}[{i}]"
         if model is not None:
-            extra = sorted((set(r.outputs) | set(r.velocities) | set(r.accelerations) | set(r.inputs))
-                           - set(model.dofs))
+            points = set(model.dofs) - set(sensors)
+            extra = sorted((set(r.outputs) | set(r.velocities) | set(r.accelerations)) - set(model.dofs))
             if extra:
                 raise ValueError(
-                    f"{label} has channels at DOFs {extra} that the model does not have; model DOFs are "
-                    f"{list(model.dofs)} (recordings and model must name the same DOFs)")
+                    f"{label} has channels at {extra}, neither model DOFs {sorted(points)} nor sensors with a "
+                    f"mode-shape row {sorted(sensors)}; give each such point its row (one value per mode) in the "
+                    f"model file's 'sensors' block ({{\"{extra[0]}\": [...]}}) or in a sensor CSV "
+                    f"(--sensors FILE: header 'name' then one column per mode)")
+            bad_in = sorted(set(r.inputs) - points)
+            if bad_in:
+                raise ValueError(f"{label} has inputs u: at {bad_in}, not model DOFs {sorted(points)}; forces must "
+                                 f"act at model DOFs")
         if not r.inputs:
             raise ValueError(f"{label} has no input channels (u:<dof>, N); the free-run simulation needs the "
                              f"recorded forces")
@@ -421,6 +437,7 @@ def diagnose(
     substeps: int = 1,
     progress=print,
     synthetic: bool = False,
+    sensors: dict | None = None,
 ) -> Diagnosis:
     """Diagnose what a ROM lacks against recordings (see module docstring).
 
@@ -443,6 +460,10 @@ def diagnose(
             ``segment_problem``); the best (law, DOF) pairs are then fitted jointly
             on the full records (``polish_steps`` LM steps), from which every
             reported number comes.
+        sensors: output points that are not model DOFs: name -> mode-shape row (one
+            value per mode of ``model``; same normalisation as ``model.phi``).  Default:
+            the model file's ``sensors`` block (``rom._io.sensor_rows``), if any.
+            Recordings may then carry y:/v:/a: channels there; laws act at model DOFs.
     """
     say = progress or (lambda *_: None)
     th = thresholds or Thresholds()
@@ -462,6 +483,21 @@ def diagnose(
         validation = [recordings[-1]]
         recordings = recordings[:-1]
     baseline_source = "given model"
+    if model is None and sensors:
+        raise ValueError("sensors: mode-shape rows belong to a given model's modes; pass model= (without a model "
+                         "every measured point is a DOF of the identified baseline)")
+    sensor_rows = {}
+    if model is not None:
+        from rom._io import check_sensor_rows
+        from rom._io import sensor_rows as _file_sensors
+
+        sensor_rows = (check_sensor_rows({k: np.asarray(v, float) for k, v in dict(sensors).items()}, model, "sensors")
+                       if sensors else _file_sensors(model))
+    if sensor_rows:
+        model_dofs = list(model.dofs)
+        model = rom.ModalROM(model.omega, model.zeta,
+                             np.vstack([np.asarray(model.phi)] + [sensor_rows[k][None] for k in sensor_rows]),
+                             model_dofs + list(sensor_rows), model.quadratic, model.cubic, model.meta)
     if model is None:
         check_recordings(None, recordings + validation)
         t0 = time.perf_counter()
@@ -470,9 +506,9 @@ def diagnose(
         timings["baseline_identification"] = round(time.perf_counter() - t0, 2)
         refit_linear = True if refit_linear is None else refit_linear
     refit_linear = bool(refit_linear)
-    dt = check_recordings(model, recordings, "recordings", min_cycles=th.min_cycles)
+    dt = check_recordings(model, recordings, "recordings", min_cycles=th.min_cycles, sensors=tuple(sensor_rows))
     if validation:
-        check_recordings(model, validation, "validation", min_cycles=th.min_cycles)
+        check_recordings(model, validation, "validation", min_cycles=th.min_cycles, sensors=tuple(sensor_rows))
         if abs(validation[0].dt - dt) > 1e-9 * dt or _channel_set(validation[0]) != _channel_set(recordings[0]):
             raise ValueError("validation recordings must have the sample step and output channels of the training ones")
     if isinstance(laws, str):
@@ -482,9 +518,11 @@ def diagnose(
         if laws_name != "none" and laws_name not in cand.FITTED_LAWS:
             raise ValueError(f"laws: {laws_name!r} has no fitted form; choose from {cand.FITTED_LAWS}")
     laws = tuple(law_ for law_ in laws if law_ != "none")  # 'none' is the baseline itself
-    dofs = list(model.dofs if dofs is None else dofs)
+    dofs = [d for d in model.dofs if d not in sensor_rows] if dofs is None else list(dofs)
     for d in dofs:
         model.dof_index(d)
+        if d in sensor_rows:
+            raise ValueError(f"dofs: {d!r} is a sensor point, not a model DOF; laws act at model DOFs")
 
     chans, sel, y_train = _output_matrix(model, recordings)
     _, _, y_val = _output_matrix(model, validation) if validation else (None, None, [])
@@ -718,13 +756,29 @@ def diagnose(
         "y_after": channel_outputs_of(augmented.model, sel, simulate_augmented(augmented, f_show, dt, throw=False))
         + off_a, "label": "validation" if validation else "training"}
     alternatives = [a for r in rounds for a in r["alternatives"]]
+    if sensor_rows:  # the returned models keep the model's DOFs; the (refitted) sensor rows go to 'sensors'
+        model_b = _without_sensors(model_b, list(sensor_rows))
+        augmented = rom.AugmentedROM(_without_sensors(augmented.model, list(sensor_rows)), augmented.extra_forces)
     return Diagnosis(baseline=model_b, baseline_source=baseline_source,
                      noise_sigma={d: float(s) for d, s in zip(outs, sigma)}, noise_floor=floor,
                      baseline_fit=base_fit, mismatch=mismatch, candidates=round1, missing_physics=chosen,
                      augmented=augmented, augmented_fit=aug_fit, views=view_data, timings=timings,
                      recordings=recordings, validation=validation, synthetic=synthetic, explained=explained,
                      residual_over_noise=float(ron), unexplained=unexplained, rounds=rounds,
-                     alternatives=alternatives, channels=outs)
+                     alternatives=alternatives, channels=outs, sensors=list(sensor_rows))
+
+
+def _without_sensors(model, names):
+    """The model without its trailing sensor rows, which are kept in its ``sensors`` block (meta extra_fields)."""
+    from rom._io import SENSORS_FIELD
+
+    n = model.n_dofs - len(names)
+    phi = np.asarray(model.phi)
+    meta = dict(model.meta)
+    extra = dict(meta.get("extra_fields") or {})
+    extra[SENSORS_FIELD] = {k: phi[n + i].tolist() for i, k in enumerate(names)}
+    meta["extra_fields"] = extra
+    return rom.ModalROM(model.omega, model.zeta, phi[:n], list(model.dofs)[:n], model.quadratic, model.cubic, meta)
 
 
 def channel_outputs_of(model, sel, resp):

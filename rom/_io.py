@@ -9,6 +9,16 @@ modal-rom/1::
 Unknown top-level keys are kept in ``meta["extra_fields"]`` on load so that later
 minor additions (e.g. ``extra_forces``) never make an old reader fail.
 
+Optional ``sensors`` block (an addition old readers keep in ``meta["extra_fields"]``):
+measurement points that are not model DOFs, each with its mode-shape row (one value
+per mode, same normalisation as ``phi``), so recordings may carry ``y:``/``v:``/``a:``
+channels there::
+
+    "sensors": {"p07:z": [0.12, -0.31], ...}
+
+:func:`sensor_rows` reads it; :func:`read_sensors` reads the same rows from a sensor CSV
+(header ``name`` then one column per mode, one sensor per line).
+
 Recording CSV: optional ``#`` comment lines, then a header.  Column ``t`` (s,
 uniform), ``u:<dof>`` force (N), ``y:<dof>`` displacement (m), optional
 ``v:<dof>`` (m/s) and ``a:<dof>`` (m/s^2).  Inputs are piecewise linear between
@@ -148,6 +158,61 @@ def save_model(path, model: ModalROM, overwrite: bool = False) -> Path:
 def load_model(path) -> ModalROM:
     """Read a ``modal-rom/1`` JSON file."""
     return model_from_dict(read_json(path, "modal-rom/1 model"), str(path))
+
+
+# ---------------------------------------------------------------- sensors (non-DOF measurement points)
+SENSORS_FIELD = "sensors"
+
+
+def check_sensor_rows(rows: dict, model: ModalROM, source: str) -> dict:
+    """``rows`` (name -> row) checked against ``model``: names not model DOFs, one finite value per mode."""
+    out = {}
+    for name, row in rows.items():
+        if name in model.dofs:
+            raise ValueError(f"{source}: sensor {name!r} is a model DOF (its row is phi's); sensors are points that "
+                             f"are not model DOFs")
+        r = np.asarray(row, dtype=float)
+        if r.shape != (model.n_modes,) or not np.all(np.isfinite(r)):
+            raise ValueError(f"{source}: sensor {name!r} has mode-shape row {r.tolist()}; expected one finite "
+                             f"value per mode ({model.n_modes})")
+        out[name] = r
+    return out
+
+
+def sensor_rows(model: ModalROM, source: str = "model") -> dict:
+    """Sensor name -> mode-shape row (l,) from the model file's optional ``sensors`` block ({} if none)."""
+    block = (model.meta.get("extra_fields") or {}).get(SENSORS_FIELD)
+    if block is None:
+        return {}
+    if not isinstance(block, dict) or not all(isinstance(k, str) and k for k in block):
+        raise ValueError(f"{source}: {SENSORS_FIELD!r} must be an object mapping sensor names to mode-shape rows, "
+                         f'e.g. {{"p07:z": [0.12, -0.31]}} (one value per mode)')
+    rows = {k: _numeric(v, f"{source}: {SENSORS_FIELD}[{k!r}]", 1) for k, v in block.items()}
+    return check_sensor_rows(rows, model, source)
+
+
+def read_sensors(path, model: ModalROM) -> dict:
+    """Sensor name -> mode-shape row (l,) from a sensor CSV: header ``name`` then one column per mode.
+
+    ``#`` comment lines are skipped; errors name the file, the line and the expected form.
+    """
+    expected = f"'name' then {model.n_modes} mode columns (one value per mode of the model)"
+    _, lines, parsed, header = csv_table(path, read_text(path, "sensor CSV"), expected)
+    if not header or header[0] != "name" or len(header) != model.n_modes + 1:
+        raise ValueError(f"{path}: header line {lines[0][0]} is {','.join(header)!r}; expected {expected}")
+    out = {}
+    for (lineno, _), row in zip(lines[1:], parsed[1:]):
+        if len(row) != len(header):
+            raise ValueError(f"{path}: line {lineno} has {len(row)} values; expected {expected}")
+        name = row[0].strip()
+        if not name:
+            raise ValueError(f"{path}: line {lineno} has no sensor name in column 'name'")
+        if name in out:
+            raise ValueError(f"{path}: line {lineno} repeats sensor {name!r}")
+        out[name] = numeric_table(path, header[1:], [row[1:]], [lineno])[0]
+    if not out:
+        raise ValueError(f"{path}: no sensor lines after the header (expected {expected})")
+    return check_sensor_rows(out, model, str(path))
 
 
 # ---------------------------------------------------------------- recordings

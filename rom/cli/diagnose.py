@@ -30,6 +30,9 @@ def add_arguments(p):
     p.add_argument("--laws", nargs="*", default=None, help="candidate laws (default: the whole library)")
     p.add_argument("--max-terms", type=int, default=3,
                    help="most laws added, one per round, all refitted jointly (default 3)")
+    p.add_argument("--sensors", default=None,
+                   help="sensor CSV: mode-shape rows of measurement points that are not model DOFs (header 'name' "
+                        "then one column per mode); needs --model (default: the model file's 'sensors' block)")
     p.add_argument("--synthetic", action="store_true", help="label outputs as synthetic stand-in data")
     p.add_argument("--overwrite", action="store_true", help="replace existing output files")
 
@@ -54,12 +57,16 @@ def run(args) -> int:
     outs.plan(*[out / name for name in FILES])
     say_replaced(outs)
     model = rom.load_model(args.model) if args.model else None
+    if args.sensors and model is None:
+        raise ValueError("--sensors: mode-shape rows belong to a model's modes; give --model too")
+    sensors = rom._io.read_sensors(args.sensors, model) if args.sensors else None
     recs = [identification.read_recording_any(p) for p in args.recording]
     val = [identification.read_recording_any(p) for p in args.validate]
     synthetic = args.synthetic or any("synthetic" in c.lower() for r in recs + val for c in r.comments)
     kw = {} if args.laws is None else {"laws": tuple(args.laws)}
     with outs:  # all outputs or none
-        diag = identification.diagnose(recs, val or None, model, synthetic=synthetic, max_terms=args.max_terms, **kw)
+        diag = identification.diagnose(recs, val or None, model, synthetic=synthetic, max_terms=args.max_terms,
+                                       sensors=sensors, **kw)
         rom._files.atomic_write_text(
             out / "diagnosis.json", json.dumps(diag.to_dict(), indent=1) + "\n", args.overwrite
         )
