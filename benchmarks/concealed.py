@@ -17,11 +17,14 @@ refitting through the simulation -- run in the same process on the same cases.
     python benchmarks/concealed.py --campaign [--quick] [--cases N]  # issue 20 categories (below)
 
 ``--campaign`` runs the categories of a test campaign instead (concealed_campaign.json):
-two effects at two DOFs, accelerometer-only recordings, 3-5 % noise, an effect
-outside the vocabulary (Bouc-Wen hysteresis from ``hysteretic_case``) and controls
+two effects at two DOFs, accelerometer-only recordings, 3-5 % noise, hysteresis
+(a Bouc-Wen joint from ``hysteretic_case``, simulated by its own RK4) diagnosed with the
+whole library (``hysteresis``: bouc_wen must be named) and the same kind of case
+diagnosed with the library WITHOUT bouc_wen (``out_of_vocabulary``: the effect is
+then outside the vocabulary and must be flagged ``explained: false``), and controls
 (displacement and accelerometer).  Reported per category: both effects named,
-top-1 share (accelerometer-only against displacement), out-of-vocabulary cases
-flagged ``explained: false``, false alarms, residual over noise.
+top-1 share (accelerometer-only against displacement), hysteresis named,
+out-of-vocabulary cases flagged ``explained: false``, false alarms, residual over noise.
     python benchmarks/concealed.py --resummarise FILE.json
 
 Writes benchmarks/results/concealed.json (or concealed_quick.json with --quick),
@@ -51,13 +54,15 @@ from rom._files import atomic_write_text  # noqa: E402
 rom.configure()  # float64, one CPU device per core
 
 LAWS = identification.FITTED_LAWS
+LAWS_WITHOUT_HYSTERESIS = tuple(law for law in LAWS if law != "bouc_wen")  # out-of-vocabulary category
 
 
-def diagnose_case(case):
+def diagnose_case(case, laws=LAWS):
     """(diagnosis or None, error message or None, seconds): a failing case is reported, the sweep goes on."""
     t0 = time.perf_counter()
     try:
-        diag = identification.diagnose(case["train"], case["validation"], case["model"], progress=None, synthetic=True)
+        diag = identification.diagnose(case["train"], case["validation"], case["model"], laws=laws, progress=None,
+                                       synthetic=True)
         err = None
     except Exception as exc:
         diag, err = None, f"{type(exc).__name__}: {exc}"
@@ -231,6 +236,9 @@ def _campaign_cases(n, quick):
                                       n_samples=n_samples, noise=0.03 + 0.02 * (i % 3) / 2)))
         seed += 1
     for i in range(n):
+        out.append(("hysteresis", dict(seed=seed, hysteretic=True, n_modes=modes or 2, n_samples=n_samples)))
+        seed += 1
+    for i in range(n):
         out.append(("out_of_vocabulary", dict(seed=seed, hysteretic=True, n_modes=modes or 2, n_samples=n_samples)))
         seed += 1
     for i in range(max(1, n // 2) if quick else n):
@@ -249,15 +257,18 @@ def campaign(args):
         "concealed_campaign_quick.json" if args.quick else "concealed_campaign.json")
     for i, (cat, kw) in enumerate(plan, 1):
         kw = dict(kw)
+        laws = LAWS
         if kw.pop("hysteretic", False):
             case = identification._diagnosis_synthetic.hysteretic_case(kw.pop("seed"), **kw)
-            expected = []
+            expected = [("bouc_wen", case["dof"])] if cat == "hysteresis" else []
+            if cat == "out_of_vocabulary":
+                laws = LAWS_WITHOUT_HYSTERESIS
         else:
             case = identification.concealed_case(kw.pop("seed"), kw.pop("law"), **kw)
             expected = [] if case["law"] == "none" else [(case["law"], case["dof"])]
             if case.get("second"):
                 expected.append((case["second"], case["second_dof"]))
-        diag, err, secs = diagnose_case(case)
+        diag, err, secs = diagnose_case(case, laws)
         row = {"category": cat, "law": case["law"], "second": case.get("second"), "dof": case["dof"],
                "second_dof": case.get("second_dof"), "noise": case["noise"], "n_modes": case["n_modes"],
                "measured": case.get("measured", "y"), "expected": expected, "seconds": secs, "error": err}
@@ -295,6 +306,7 @@ def _write_campaign(path, args, rows, n_planned, total, final):
         "displacement_top1_share": share("displacement", "all_named"),
         "accelerometer_top1_share": share("accelerometer", "all_named"),
         "noise_3_5_top1_share": share("noise_3_5", "all_named"),
+        "hysteresis_named_share": share("hysteresis", "all_named"),
         "out_of_vocabulary_flagged_share": (sum(r["explained"] is False for r in oov) / len(oov)) if oov else None,
         "target_out_of_vocabulary_flagged": 0.9,
         "false_alarms": sum(bool(r.get("found")) for r in ctrl),

@@ -168,10 +168,12 @@ def concealed_case(seed: int, law: str, n_modes: int | None = None, n_samples: i
 
 def hysteretic_case(seed: int, n_modes: int = 2, n_samples: int = 3000, noise: float | None = None,
                     strength: float = 0.5, yield_fraction: float = 0.3, measured: str = "y"):
-    """A case with an effect OUTSIDE the diagnosis vocabulary: a Bouc-Wen hysteretic joint at one DOF.
+    """A Bouc-Wen hysteretic joint at one DOF, simulated independently of the diagnosis.
 
     f = -k_h z, z' = v - beta (|v| z + v |z|) (n = 1, A = 1, beta = gamma), so z saturates
-    at z_max = 1 / (2 beta); k_h = ``strength`` x the DOF's static stiffness, z_max =
+    at z_max = 1 / (2 beta): the vocabulary's ``bouc_wen`` with k = k_h, alpha = 0,
+    beta = gamma (outside the vocabulary when diagnosed with ``bouc_wen`` left out of
+    ``laws``).  k_h = ``strength`` x the DOF's static stiffness, z_max =
     ``yield_fraction`` x its linear response amplitude.  Integrated here by classical
     RK4 on (q, q', z) at 8 steps per sample (not by the diagnosis' integrator).
     Returns the dict of :func:`concealed_case` with ``law = "bouc_wen"``.

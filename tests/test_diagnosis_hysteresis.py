@@ -154,3 +154,41 @@ def test_drop_rig_refuses_a_hysteretic_law_clearly():
     bw = rom.ExtraForce("bouc_wen", "wheel:z", k=1e5, alpha=0.5, beta=100.0, gamma=50.0)
     with pytest.raises(ValueError, match="internal state"):
         rom.DropRig.from_model(rom.AugmentedROM(gear, [bw]))
+
+
+# -- the diagnosis: synthetic stand-in recordings (concealed_case), 2 modes, 3 DOFs, 1600 + 800 training samples,
+# 800 held out, 2 % noise; both cases share shapes, so the fit compiles once for the two tests.
+VOCAB = ("cubic_stiffness", "coulomb_friction", "bouc_wen")
+
+
+def _diagnose(seed, law):
+    case = identification.concealed_case(seed, law, n_modes=2, n_samples=1600, noise=0.02)
+    diag = identification.diagnose(case["train"], case["validation"], case["model"], laws=VOCAB, progress=None,
+                                   synthetic=True)
+    return case, diag
+
+
+@pytest.mark.slow  # ~7 min on 2 loaded cores (three fits compile); ~2 min on a quiet machine
+def test_bouc_wen_joint_is_named_and_recovered():
+    """Bouc-Wen joint (k, alpha, beta, gamma drawn by the generator): named over cubic and friction, parameters
+    within 5 % (gamma 10 %), the repaired held-out residual consistent with the 2 % noise."""
+    case, diag = _diagnose(21, "bouc_wen")
+    assert [c.name for c in diag.missing_physics] == ["bouc_wen"]
+    top = diag.missing_physics[0]
+    assert top.dof == case["dof"]
+    p, true = diag.augmented.extra_forces[0].parameters, case["parameters"]
+    for name in ("k", "alpha", "beta"):
+        assert p[name] == pytest.approx(true[name], rel=0.05), name
+    assert p["gamma"] == pytest.approx(true["gamma"], rel=0.10)
+    assert p["beta"] + p["gamma"] == pytest.approx(true["beta"] + true["gamma"], rel=0.05)  # 1 / yield displacement
+    assert diag.explained and diag.residual_over_noise < 1.2
+    assert diag.to_dict()["augmented"]["extra_forces"][0]["law"] == "bouc_wen"
+
+
+@pytest.mark.slow  # as above (compiled once with the test before when run together)
+def test_no_false_hysteresis_on_friction():
+    """Coulomb friction (no hysteretic state): the diagnosis names friction, not Bouc-Wen."""
+    case, diag = _diagnose(22, "coulomb_friction")
+    assert [c.name for c in diag.missing_physics] == ["coulomb_friction"]
+    assert diag.missing_physics[0].dof == case["dof"]
+    assert diag.explained
