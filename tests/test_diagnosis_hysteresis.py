@@ -14,7 +14,7 @@ from scipy.integrate import solve_ivp
 import identification
 import rom
 from identification._augmented import etdrk4_coefficients, free_coefficients, integrate_terms
-from identification._diagnosis_candidates import P_MAX, SWITCH_LAWS, reduced_law
+from identification._diagnosis_candidates import P_MAX, SWITCH_LAWS, _transform, law_scale, reduced_law, theta_for
 
 OM, ZE = 2 * np.pi * 3.0, 0.02
 K, ALPHA, Z_U = 0.5 * OM**2, 0.2, 0.02
@@ -137,6 +137,11 @@ def test_reductions_and_switched_form():
     fr = reduced_law("bouc_wen", dict(k=1e3 * OM**2, alpha=1e-6, beta=5e3, gamma=5e3), s)
     assert fr[0] == "coulomb_friction" and fr[1]["force"] == pytest.approx(1e3 * OM**2 / 1e4, rel=1e-5)
     assert reduced_law("bouc_wen", dict(k=K, alpha=ALPHA, beta=BETA, gamma=GAMMA), s) is None
+    # the fitted form: theta_for inverts scale x transform (gamma = beta tanh(theta_3) keeps |gamma| <= beta)
+    params = dict(k=K, alpha=ALPHA, beta=BETA, gamma=-0.5 * BETA)
+    th = theta_for("bouc_wen", params, s)
+    vals = law_scale("bouc_wen", s) * np.asarray(_transform("bouc_wen", jnp.asarray(th)))
+    np.testing.assert_allclose(vals, list(params.values()), rtol=1e-10)
 
     # consistency check between our two steppers (traced law index vs the named law)
     _, aug = _oscillator()
