@@ -494,10 +494,7 @@ def diagnose(
         sensor_rows = (check_sensor_rows({k: np.asarray(v, float) for k, v in dict(sensors).items()}, model, "sensors")
                        if sensors else _file_sensors(model))
     if sensor_rows:
-        model_dofs = list(model.dofs)
-        model = rom.ModalROM(model.omega, model.zeta,
-                             np.vstack([np.asarray(model.phi)] + [sensor_rows[k][None] for k in sensor_rows]),
-                             model_dofs + list(sensor_rows), model.quadratic, model.cubic, model.meta)
+        model = with_sensors(model, sensor_rows)
     if model is None:
         check_recordings(None, recordings + validation)
         t0 = time.perf_counter()
@@ -766,6 +763,13 @@ def diagnose(
                      recordings=recordings, validation=validation, synthetic=synthetic, explained=explained,
                      residual_over_noise=float(ron), unexplained=unexplained, rounds=rounds,
                      alternatives=alternatives, channels=outs, sensors=list(sensor_rows))
+
+
+def with_sensors(model, rows: dict):
+    """The model with one output row per sensor appended (name -> mode-shape row): its outputs there are row @ q."""
+    return rom.ModalROM(model.omega, model.zeta, np.vstack([np.asarray(model.phi)] + [np.asarray(r)[None] for r in
+                                                                                    rows.values()]),
+                        list(model.dofs) + list(rows), model.quadratic, model.cubic, model.meta)
 
 
 def _without_sensors(model, names):

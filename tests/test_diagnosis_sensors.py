@@ -86,6 +86,27 @@ def test_channel_without_a_row_is_refused_clearly():
         identification.diagnose(train, val, None, sensors=rows, progress=None)
 
 
+def test_sensor_outputs_of_the_extended_model():
+    """What the diagnosis compares at a sensor: the extended model's output = row x (q, v, q'') of the same run."""
+    from identification._diagnosis import with_sensors
+
+    m = _model()
+    rows = {"p01:z": np.array([0.05, 0.4]), "p02:z": np.array([-0.2, 0.1])}
+    truth = rom.AugmentedROM(m, [rom.ExtraForce("cubic_stiffness", "s02:z", k3=1e7)])
+    ext = rom.AugmentedROM(with_sensors(m, rows), truth.extra_forces)
+    dt, n = 0.005, 400
+    f = np.zeros((n, 3))
+    f[:, 0] = np.sin(2 * np.pi * 3.0 * np.arange(n) * dt)
+    base = identification.simulate_augmented(truth, f, dt)
+    got = identification.simulate_augmented(ext, np.hstack([f, np.zeros((n, 2))]), dt)
+    qdd = np.asarray(base.a) @ np.linalg.pinv(np.asarray(m.phi)).T
+    for i, r in enumerate(rows.values()):
+        np.testing.assert_allclose(np.asarray(got.y)[:, 3 + i], np.asarray(base.q) @ r, rtol=1e-12, atol=1e-15)
+        np.testing.assert_allclose(np.asarray(got.a)[:, 3 + i], qdd @ r, rtol=1e-9, atol=1e-12)
+    np.testing.assert_allclose(np.asarray(got.y)[:, :3], np.asarray(base.y), rtol=1e-12, atol=1e-15)
+
+
+@pytest.mark.slow  # ~8 min on 2 loaded cores (three fits compile); the measurement model is tested by default above
 def test_non_dof_sensors_recover_the_law(tmp_path):
     """Accelerometers at non-DOF points only: the concealed law, its DOF and parameter (5 %), residual = noise."""
     case, rows, train, val = _sensor_case()
@@ -96,7 +117,7 @@ def test_non_dof_sensors_recover_the_law(tmp_path):
     assert diag.augmented.model.dofs == case["model"].dofs  # laws at model DOFs; rows kept in 'sensors'
     rom.save_augmented(tmp_path / "aug.json", diag.augmented)
     back = rom.load_augmented(tmp_path / "aug.json")
-    assert set(sensor_rows(back)) == set(rows)
+    assert set(sensor_rows(back.model)) == set(rows)
 
 
 @pytest.mark.slow
