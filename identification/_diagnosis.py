@@ -329,14 +329,14 @@ def check_recordings(model, recordings, name="recordings", min_cycles: float = 1
             extra = sorted((set(r.outputs) | set(r.velocities) | set(r.accelerations)) - set(model.dofs))
             if extra:
                 raise ValueError(
-                    f"{label} has channels at {extra}, neither model DOFs {sorted(points)} nor sensors with a "
-                    f"mode-shape row {sorted(sensors)}; give each such point its row (one value per mode) in the "
-                    f"model file's 'sensors' block ({{\"{extra[0]}\": [...]}}) or in a sensor CSV "
+                    f"{label} has channels at {extra} that the model does not have: neither model DOFs "
+                    f"{sorted(points)} nor sensors with a mode-shape row {sorted(sensors)}; give each such point "
+                    f"its row (one value per mode) in the model file's 'sensors' block ({{\"{extra[0]}\": [...]}}) or in a sensor CSV "
                     f"(--sensors FILE: header 'name' then one column per mode)")
             bad_in = sorted(set(r.inputs) - points)
             if bad_in:
-                raise ValueError(f"{label} has inputs u: at {bad_in}, not model DOFs {sorted(points)}; forces must "
-                                 f"act at model DOFs")
+                raise ValueError(f"{label} has inputs u: at {bad_in} that the model does not have as DOFs "
+                                 f"{sorted(points)}; forces must act at model DOFs")
         if not r.inputs:
             raise ValueError(f"{label} has no input channels (u:<dof>, N); the free-run simulation needs the "
                              f"recorded forces")
