@@ -130,3 +130,20 @@ def test_non_dof_sensors_as_good_as_dof_channels():
     _check_recovery(case, at_dofs, 0.05)
     assert at_pts.missing_physics[0].parameters["k3"] == pytest.approx(
         at_dofs.missing_physics[0].parameters["k3"], rel=0.05)
+
+
+def test_cli_sensor_file_errors(tmp_path, capsys):
+    """``diagnose --sensors``: a bad sensor CSV or a missing --model is a usage error naming the file / option."""
+    from rom.cli import main
+
+    m = _model()
+    rom.save_model(tmp_path / "m.json", m)
+    t = np.arange(300) * 0.005
+    rec = rom.Recording(t, {"s01:z": np.sin(t)}, accelerations={"p01:z": np.cos(t)})
+    rom.write_recording(tmp_path / "r.csv", rec)
+    (tmp_path / "s.csv").write_text("name,mode1\np01:z,0.1\n")
+    base = ["diagnose", "--recording", str(tmp_path / "r.csv"), "--sensors", str(tmp_path / "s.csv")]
+    assert main(base + ["--model", str(tmp_path / "m.json"), "--out", str(tmp_path / "o1")]) == 2
+    assert "s.csv: header line 1" in capsys.readouterr().err
+    assert main(base + ["--out", str(tmp_path / "o2")]) == 2
+    assert "give --model too" in capsys.readouterr().err
