@@ -67,7 +67,16 @@ def draw_parameters(rng, law: str, s: dict) -> dict:
         "bilinear_stiffness": lambda: {"gap": rng.uniform(0.3, 0.6) * s["y_max"],
                                        "k_contact": rng.uniform(0.5, 2.0) * s["k_eff"]},
         "mass_change": lambda: {"m": sign * rng.uniform(0.1, 0.4) * s["m_eff"]},
+        "bouc_wen": lambda: _bouc_wen_parameters(rng, s),
     }[law]()
+
+
+def _bouc_wen_parameters(rng, s: dict) -> dict:
+    """A hysteretic joint: initial stiffness 0.3-0.8 k_eff, alpha 0.1-0.4, yield displacement 0.15-0.4 y_max."""
+    z_u = rng.uniform(0.15, 0.4) * s["y_max"]
+    r = rng.uniform(0.5, 0.8)  # beta / (beta + gamma)
+    return {"k": rng.uniform(0.3, 0.8) * s["k_eff"], "alpha": rng.uniform(0.1, 0.4), "beta": r / z_u,
+            "gamma": (1 - r) / z_u}
 
 
 def truth_smoothing(law: str, s: dict) -> float:
@@ -159,10 +168,12 @@ def concealed_case(seed: int, law: str, n_modes: int | None = None, n_samples: i
 
 def hysteretic_case(seed: int, n_modes: int = 2, n_samples: int = 3000, noise: float | None = None,
                     strength: float = 0.5, yield_fraction: float = 0.3, measured: str = "y"):
-    """A case with an effect OUTSIDE the diagnosis vocabulary: a Bouc-Wen hysteretic joint at one DOF.
+    """A Bouc-Wen hysteretic joint at one DOF, simulated independently of the diagnosis.
 
     f = -k_h z, z' = v - beta (|v| z + v |z|) (n = 1, A = 1, beta = gamma), so z saturates
-    at z_max = 1 / (2 beta); k_h = ``strength`` x the DOF's static stiffness, z_max =
+    at z_max = 1 / (2 beta): the vocabulary's ``bouc_wen`` with k = k_h, alpha = 0,
+    beta = gamma (outside the vocabulary when diagnosed with ``bouc_wen`` left out of
+    ``laws``).  k_h = ``strength`` x the DOF's static stiffness, z_max =
     ``yield_fraction`` x its linear response amplitude.  Integrated here by classical
     RK4 on (q, q', z) at 8 steps per sample (not by the diagnosis' integrator).
     Returns the dict of :func:`concealed_case` with ``law = "bouc_wen"``.
