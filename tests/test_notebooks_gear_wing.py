@@ -25,5 +25,6 @@ def test_landing_gear_notebook(tmp_path):
 def test_composite_wing_notebook(tmp_path):
     from test_notebooks_saved import check_fresh_run
 
-    # stabilisation, FRF fit, MAC, static fit, flight state, wing loads, gust envelope, two V-g/V-f diagrams
-    check_fresh_run("02_composite_wing.ipynb", tmp_path, min_images=9)
+    # stabilisation, FRF fit, MAC, static fit + 0-4 g monotone check, torsion modes, flight state, wing loads,
+    # rigid vs flexible, gust envelope, three V-g/V-f diagrams (article, Goland, flown ROM)
+    check_fresh_run("02_composite_wing.ipynb", tmp_path, min_images=12)
