@@ -150,8 +150,10 @@ def _table_total(validity: dict) -> float | None:
     return float(sum(loads.values())) if loads else None
 
 
-def _verdict(wing: ModalROM, q_rows, force_rows, peak_force, tip_max_m, extra: dict, n_path: int = 21) -> dict:
-    """validity_verdict + tip deflection and half-wing load over the static test's largest."""
+def _verdict(wing: ModalROM, q_rows, force_rows, peak_force, tip_max_m, extra: dict, n_path: int = 21,
+             tip_min_m=None) -> dict:
+    """validity_verdict + tip deflection (largest upward, and downward when given) and half-wing load over the
+    static test's largest."""
     validity = wing.meta.get("validity") or {}
     path = None
     if peak_force is not None and np.all(np.isfinite(peak_force)):
@@ -162,6 +164,13 @@ def _verdict(wing: ModalROM, q_rows, force_rows, peak_force, tip_max_m, extra: d
     out["max_tip_deflection_mm"] = float(1e3 * tip_max_m)
     out["tested_tip_deflection_mm"] = None if tip_tested is None else float(1e3 * tip_tested)
     out["tip_deflection_ratio"] = (None if not tip_tested else float(tip_max_m / tip_tested))
+    out["min_tip_deflection_mm"] = None if tip_min_m is None else float(1e3 * tip_min_m)
+    if tip_min_m is not None and tip_tested and tip_min_m < -1e-3 * abs(tip_tested):
+        # the static test only loaded the wing upward: a downward tip is on the untested side of zero
+        out["messages"] = list(out["messages"]) + [
+            f"the tip goes down to {1e3 * tip_min_m:.1f} mm, on the side of zero the static test never loaded"]
+        if out["verdict"] == "inside":
+            out["verdict"] = "extrapolated"
     peak_total = None if peak_force is None else float(np.sum(peak_force))
     out["peak_area_load_n"] = peak_total
     out["tested_area_load_n"] = total
@@ -191,7 +200,8 @@ def mission_validity(wing: ModalROM, res) -> dict:
     tip = np.asarray(res.tip_z)[alive]
     n = np.asarray(res.load_factor)[alive]
     return _verdict(wing, q, f, f[k], float(np.nanmax(tip)),
-                    {"max_load_factor": float(np.nanmax(n)), "time_of_peak_lift_s": float(t[alive][k])})
+                    {"max_load_factor": float(np.nanmax(n)), "time_of_peak_lift_s": float(t[alive][k])},
+                    tip_min_m=float(np.nanmin(tip)))
 
 
 def gust_validity(wing: ModalROM, sweep: dict) -> dict:

@@ -311,9 +311,14 @@ def validity_verdict(model: ModalROM, q, forces=None, load_path=None, margin: fl
         verdict = "invalid"
     elif (max_q is not None and max_q > 1 + margin) or any(v > 1 + margin for v in load_ratio.values()):
         verdict = "extrapolated"
-        worst = max([max_q or 0.0] + list(load_ratio.values()))
-        msgs.append(f"the run reaches {worst:.3g}x the identified range"
-                    + (" (a side of zero the test never loaded)" if not np.isfinite(worst) else ""))
+        every = [max_q or 0.0] + list(load_ratio.values())
+        worst = max(every)
+        if np.isfinite(worst):
+            msgs.append(f"the run reaches {worst:.3g}x the identified range")
+        else:
+            tested = max((v for v in every if np.isfinite(v)), default=0.0)
+            msgs.append("the run goes to a side of zero the test never loaded (on the tested sides it reaches "
+                        f"{tested:.3g}x the identified range)")
     else:
         verdict = "inside"
     as_json = lambda v: None if v is None else (float(v) if np.isfinite(v) else "inf")  # noqa: E731

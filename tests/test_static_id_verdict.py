@@ -42,3 +42,5 @@ def test_amplitude_ratio_and_opposite_side():
     opposite = rom.validity_verdict(model, np.array([[0.0], [-0.005]]), forces=np.array([[0.0], [-50.0]]))
     assert opposite["max_modal_amplitude_ratio"] == "inf" and opposite["load_ratio"]["wheel:z"] == "inf"
     assert opposite["verdict"] == "extrapolated"
+    assert any("side of zero the test never loaded" in m for m in opposite["messages"])
+    assert not any("infx" in m for m in opposite["messages"])
