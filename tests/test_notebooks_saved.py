@@ -213,7 +213,7 @@ def check_oleo_strut(s):
     """The user scenario of notebook 06: physics of the strut drop, against the energy balance, the plain rig
     (an independent assembly) and finite differences."""
     assert s["all_converged"]
-    assert s["energy_balance_error_max"] < 2e-3
+    assert s["energy_balance_error_max"] < 1e-4
     assert all(0.6 < e < 0.98 for e in s["efficiency"])  # oleo-pneumatic struts: about 0.75-0.9
     assert all(a < b for a, b in zip(s["max_stroke_mm"], s["max_stroke_mm"][1:]))  # higher drop, more stroke
     assert s["locked_peak_tire_force_n"] == pytest.approx(s["plain_rig_peak_tire_force_n"], rel=0.02)

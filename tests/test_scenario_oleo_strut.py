@@ -158,7 +158,7 @@ def test_energy_balance_and_convergence(batch):
     assert float(jnp.max(rec["start_residual"])) < 1e-9
     scale = 128.0 * 9.80665 * (0.4 + 0.2)  # m g (h + travel)
     err = jnp.max(jnp.abs(rec["balance"] - rec["balance0"]), axis=0) / scale
-    assert float(jnp.max(err)) < 2e-3, err
+    assert float(jnp.max(err)) < 1e-4, err
     # the strut strokes, more for a larger orifice (less damping) and a higher drop; the locked one does not
     stroke = np.asarray(obs["stroke"])
     assert 0.02 < stroke[1] < 0.2
