@@ -229,18 +229,21 @@ def dof_scales(model, y_sim_list, v_sim_list):
     return out
 
 
+_LAW_SCALES = {  # the natural size of each parameter, from the DOF's scales (only the law's own are read)
+    "linear_stiffness": lambda s: [s["k_eff"]],
+    "viscous_damping": lambda s: [s["c_eff"]],
+    "quadratic_stiffness": lambda s: [s["k_eff"] / s["y_max"]],
+    "cubic_stiffness": lambda s: [s["k_eff"] / s["y_max"] ** 2],
+    "coulomb_friction": lambda s: [s["k_eff"] * s["y_rms"]],
+    "quadratic_damping": lambda s: [s["c_eff"] / s["v_max"]],
+    "bilinear_stiffness": lambda s: [s["y_max"], s["k_eff"]],
+    "mass_change": lambda s: [s["m_eff"]],
+    "bouc_wen": lambda s: [s["k_eff"], 1.0, 1.0 / s["y_max"], 1.0 / s["y_max"]],
+}
+
+
 def law_scale(law, s) -> np.ndarray:
-    return np.asarray({
-        "linear_stiffness": [s["k_eff"]],
-        "viscous_damping": [s["c_eff"]],
-        "quadratic_stiffness": [s["k_eff"] / s["y_max"]],
-        "cubic_stiffness": [s["k_eff"] / s["y_max"] ** 2],
-        "coulomb_friction": [s["k_eff"] * s["y_rms"]],
-        "quadratic_damping": [s["c_eff"] / s["v_max"]],
-        "bilinear_stiffness": [s["y_max"], s["k_eff"]],
-        "mass_change": [s["m_eff"]],
-        "bouc_wen": [s["k_eff"], 1.0, 1.0 / s["y_max"], 1.0 / s["y_max"]],
-    }[law], dtype=float)
+    return np.asarray(_LAW_SCALES[law](s), dtype=float)
 
 
 def law_smoothing(law, s) -> float:
