@@ -910,7 +910,8 @@ def mission_envelope(res: MissionResult, mission: Mission, tables: AeroTables | 
     ``max_speed_m_s``: the published maximum speed (default: seed 001, 370 km/h). Hold legs whose target
     speed exceeds it are listed (the papers' 9-step profile is flown as printed and flagged, not changed);
     the flown airspeed and the dynamic pressure (0.5 rho(H) V^2, the tables' axis) are compared with it and
-    with the table's q range, whose edge policy is reported with the count of steps beyond it.
+    with the table's q range, whose edge policy is reported with the count of steps beyond it; so are the steps
+    where a strip's converged angle of attack left the table's alpha axis (``MissionResult.table_saturated``).
     """
     from ._data import seed_data
     from .aero import PSF_PA
@@ -936,4 +937,10 @@ def mission_envelope(res: MissionResult, mission: Mission, tables: AeroTables | 
         outside = (q_psf < lo) | (q_psf > hi)
         out.update({"table_q_range_psf": [lo, hi], "table_q_policy": tables.table.edge[0],
                     "steps_beyond_table_q": int(outside.sum()), "time_beyond_table_q_s": float(outside.sum() * dt)})
+        # strips whose converged angle of attack (with twist and bending slope) left the table's alpha axis
+        a_lo, a_hi = tables.table.ranges[1]
+        saturated = np.asarray(res.table_saturated, bool)[alive]
+        out.update({"table_alpha_range_deg": [a_lo, a_hi], "table_alpha_policy": tables.table.edge[1],
+                    "steps_with_strips_beyond_table_alpha": int(saturated.sum()),
+                    "time_with_strips_beyond_table_alpha_s": float(saturated.sum() * dt)})
     return out

@@ -34,6 +34,11 @@ def test_mission_envelope_flags_legs_above_the_published_speed_and_the_table_ran
     assert env["table_q_policy"] == "clamp" and env["table_q_range_psf"] == [0.0, 200.0]
     assert env["steps_beyond_table_q"] == 8  # 150 m/s samples up to touchdown at t = 8.5 s
     assert env["time_above_published_max_speed_s"] == pytest.approx(4.0)
+    assert env["table_alpha_range_deg"] == [-12.0, 24.0] and env["steps_with_strips_beyond_table_alpha"] == 0
+    saturated = eqx.tree_at(lambda r: r.table_saturated, res, np.asarray(t > 8.0))  # 8.5 s flown, 9 s after touchdown
+    env = rom.mission_envelope(saturated, rom.Mission(), tables)
+    assert env["steps_with_strips_beyond_table_alpha"] == 1
+    assert env["time_with_strips_beyond_table_alpha_s"] == pytest.approx(0.5)
     with pytest.raises(ValueError, match="table_q_policy"):
         rom.flight_system(table_q_policy="silent")
 
