@@ -822,7 +822,7 @@ def _touchdown(term: DropTerm, rig: DropRig, case: DropCase, settings: DropSetti
 def _scan_steps(rig: DropRig, case: DropCase, settings: DropSettings, record: bool, lift_force: bool = True):
     """The coupled integration (one case, or cases on trailing axes); observed, saved histories, constants."""
     term = drop_term(rig, case, settings, lift_force, cases_last=True)
-    batch = _case_batch(rig, case)
+    batch = term.m_total.shape  # drop_term broadcasts the rigid leaves to the cases' batch
     dtype = rig.omega.dtype
     state0, forces0, v0 = _touchdown(term, rig, case, settings, batch)
     dt = jnp.asarray(settings.dt, dtype)
