@@ -74,18 +74,11 @@ def _cantilever_mode(beta, xi):
 def wing_load_distribution() -> dict:
     """Share of the total load on each of the six areas (Fig. 9 of seed 001; not published, so a STAND-IN).
 
-    The virtual wing article's ``rom.articles.WING_LOAD_FRACTIONS`` when available (so the table and the
-    article's own static test share one distribution), else proportional to the local chord."""
-    try:
-        from .articles import WING_LOAD_FRACTIONS
+    The virtual wing article's ``rom.articles.WING_LOAD_FRACTIONS``, so the table and the article's own static
+    test share one distribution."""
+    from .articles import WING_LOAD_FRACTIONS
 
-        return {d: float(f) for d, f in zip(WING_AREAS, WING_LOAD_FRACTIONS)}
-    except ImportError:
-        pass
-    xi = (np.arange(6) + 0.5) / 6
-    chord = 0.600 + (0.270 - 0.600) * xi
-    share = chord / chord.sum()
-    return {d: float(s) for d, s in zip(WING_AREAS, share)}
+    return {d: float(f) for d, f in zip(WING_AREAS, WING_LOAD_FRACTIONS)}
 
 
 def wing_stand_in(n_modes: int = 4) -> ModalROM:

@@ -41,15 +41,6 @@ USAGE_ERRORS = (ValueError, TypeError, KeyError, IndexError, FileExistsError, Fi
                 NotADirectoryError, PermissionError)
 
 
-def _load(name):
-    try:
-        return importlib.import_module(f"rom.cli.{name}")
-    except ModuleNotFoundError as exc:
-        if exc.name == f"rom.cli.{name}":
-            return None
-        raise
-
-
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="python -m rom",
@@ -60,9 +51,7 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--debug", action="store_true", help="print the traceback of an error")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
     for name in COMMANDS:
-        mod = _load(name)
-        if mod is None:
-            continue
+        mod = importlib.import_module(f"rom.cli.{name}")
         p = sub.add_parser(name, help=mod.HELP, description=getattr(mod, "DESCRIPTION", mod.HELP),
                            epilog=getattr(mod, "EPILOG", None), formatter_class=argparse.RawDescriptionHelpFormatter)
         mod.add_arguments(p)

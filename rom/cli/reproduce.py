@@ -100,13 +100,7 @@ def run(args) -> int:
         for i, name in enumerate(STAGES, 1):
             if args.only is not None and name not in args.only:
                 continue
-            try:
-                mod = importlib.import_module(f"rom.cli.stages.{name}")
-            except ModuleNotFoundError as exc:
-                if exc.name == f"rom.cli.stages.{name}":
-                    summary["stages"][name] = {"status": "not implemented"}
-                    continue
-                raise
+            mod = importlib.import_module(f"rom.cli.stages.{name}")
             print(f"[{i}/{len(STAGES)}] {mod.TITLE}", flush=True)
             mark = profile.mark() if profile else None
             t0 = time.perf_counter()

@@ -239,10 +239,8 @@ def gust_scenario(wing=None, gradient_length_m=30.0, amplitude=1.0, speed_m_s=25
     "case.speed_m_s", "case.amplitude", "wing.omega", "wing.zeta".  ``wing`` defaults to the
     synthetic stand-in wing (``rom.aero.standin_wing_rom``); ``failed`` = not converged.
     """
-    try:
-        from .. import _gust
-    except ImportError as exc:  # the gust model is another issue's; say so plainly
-        raise ValueError(f"the gust scenario needs rom._gust (issue 7), which is not importable: {exc}") from None
+    from .. import _gust
+
     if wing is None:
         from ..aero._wing_standin import standin_wing_rom
 

@@ -12,13 +12,8 @@ def _article(ctx):
     art = ctx.artifacts.get("landing_gear_article")
     if art is not None:
         return art
-    try:
-        from rom.articles import landing_gear_article
-    except ImportError:
-        try:
-            from rom.articles._landing_gear import landing_gear_article
-        except ImportError:
-            return None
+    from rom.articles import landing_gear_article
+
     try:
         return landing_gear_article()
     except Exception as exc:  # noqa: BLE001 -- the comparison is optional; the drop still runs
