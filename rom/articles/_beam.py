@@ -247,24 +247,8 @@ class StaticSolution(NamedTuple):
 
 
 def _newton(model, f, u0, max_iter=40, rtol=1e-9):
-    """Newton on f_int(u) = f from u0: (u, iterations, residual norm before the last update), all float."""
-    scale = jnp.maximum(jnp.linalg.norm(f), 1e-6)
-
-    def cond(state):
-        _, it, res = state
-        return (it < max_iter) & (res > rtol * scale)
-
-    def body(state):
-        u, it, _ = state
-        fint, k = model.force_and_stiffness(u)
-        r = fint - f
-        return u - jnp.linalg.solve(k, r), it + 1.0, jnp.linalg.norm(r)
-
-    return jax.lax.while_loop(cond, body, (u0, jnp.zeros((), u0.dtype), jnp.array(jnp.inf, u0.dtype)))
-
-
-def _newton_with_stiffness(model, f, u0, max_iter=40, rtol=1e-9):
-    """As _newton, also returning the tangent stiffness of the last iterate (for the implicit tangent)."""
+    """Newton on f_int(u) = f from u0: (u, tangent stiffness of the last iterate (for the implicit tangent),
+    iterations, residual norm before the last update)."""
     scale = jnp.maximum(jnp.linalg.norm(f), 1e-6)
 
     def cond(state):
@@ -290,7 +274,8 @@ def _converged(f, res, rtol=1e-9):
 
 @jax.custom_jvp
 def _equilibrium(model, f, u0):
-    return _newton(model, f, u0)
+    u, _, it, res = _newton(model, f, u0)
+    return u, it, res
 
 
 @_equilibrium.defjvp
@@ -298,7 +283,7 @@ def _equilibrium_jvp(primals, tangents):
     # implicit function theorem: K du = df - (d f_int / d model) dmodel; u0 has no influence
     model, f, u0 = primals
     dmodel, df, _ = tangents
-    u, k, it, res = _newton_with_stiffness(model, f, u0)
+    u, k, it, res = _newton(model, f, u0)
     _, dfint = jax.jvp(lambda m: m.internal_force(u), (model,), (dmodel,))
     du = jnp.linalg.solve(k, df - dfint)  # K of the last iterate: within the Newton tolerance of K(u*)
     return (u, it, res), (du, jnp.zeros_like(it), jnp.zeros_like(res))
