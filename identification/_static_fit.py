@@ -36,6 +36,7 @@ import jax.numpy as jnp
 import numpy as np
 import optimistix as optx
 
+import integrators
 import rom
 from rom import _polynomial as poly
 from rom._validity import validity_range
@@ -65,35 +66,33 @@ def _tangent(q, omega, a, b):
     return jac
 
 
-_HALVINGS = 2.0 ** -np.arange(12)  # NumPy: an import makes no JAX array (it would start the backend)
+_HALVINGS = tuple(2.0 ** -np.arange(12))  # damping: step lengths 1, 1/2, ... so ||R|| never grows
+
+
+def _residual_of_loads(q, coefficients):
+    omega, a, b, p = coefficients
+    return _residual(q, omega, a, b, p)
+
+
+def _residual_and_tangent(q, coefficients):
+    omega, a, b, p = coefficients
+    return _residual(q, omega, a, b, p), _tangent(q, omega, a, b)
+
+
+def _max_abs(r):
+    return jnp.max(jnp.abs(r))
 
 
 def _newton_one(omega, a, b, p, q0, tol, max_iterations):
-    """Damped Newton for one load: backtracking over step lengths 1, 1/2, ... so ||R|| never grows."""
+    """Damped Newton for one load (integrators.newton_root, max-norm, backtracking): (q, iterations).
+
+    q is differentiable in (omega, a, b, p) by the implicit-function theorem:
+    R(q*, theta) = 0  =>  dq* = -(dR/dq)^{-1} (dR/dtheta . dtheta); the guess q0 gets no derivative."""
     scale = jnp.max(jnp.abs(p)) + jnp.max(omega**2 * jnp.abs(q0)) + 1e-300
-
-    def norm(q):
-        return jnp.max(jnp.abs(_residual(q, omega, a, b, p)))
-
-    def cond(state):
-        q, it, res, step = state
-        return (it < max_iterations) & (res > tol * scale) & (step > 0)
-
-    def body(state):
-        q, it, res, _ = state
-        dq = -jnp.linalg.solve(_tangent(q, omega, a, b), _residual(q, omega, a, b, p))
-        halvings = jnp.asarray(_HALVINGS)
-        trial = jax.vmap(lambda s: norm(q + s * dq))(halvings)
-        trial = jnp.where(jnp.isfinite(trial), trial, jnp.inf)
-        ok = trial < res
-        k = jnp.argmax(ok)
-        accept = jnp.any(ok)
-        step = jnp.where(accept, halvings[k], 0.0)
-        q_new = jnp.where(accept, q + step * dq, q)
-        return q_new, it + 1, jnp.where(accept, trial[k], res), step
-
-    q, it, res, _ = jax.lax.while_loop(cond, body, (q0, 0, norm(q0), jnp.asarray(1.0, q0.dtype)))
-    return q, it
+    sol = integrators.newton_root(_residual_of_loads, q0, (omega, a, b, p), tol=tol * scale,
+                                  max_steps=max_iterations, residual_and_jacobian=_residual_and_tangent,
+                                  norm=_max_abs, step_lengths=_HALVINGS)
+    return sol.value, sol.iterations
 
 
 def _continuation(omega, a, b, p, tol, max_iterations, steps):
@@ -111,34 +110,15 @@ def _continuation(omega, a, b, p, tol, max_iterations, steps):
     return q, its
 
 
-def _make_implicit_solve(tol, max_iterations, steps):
-    """q*(omega, a, b, p; q0) with the derivative of the implicit function theorem:
-    R(q*, theta) = 0  =>  dq* = -(dR/dq)^{-1} (dR/dtheta . dtheta).
+def _solver(tol=1e-12, max_iterations=60, steps=4):
+    """q*(omega, a, b, p; q0), (q, iterations): ``steps == 1``: damped Newton from the guess q0 (a warm
+    start); ``steps > 1``: load continuation from zero (q0 unused)."""
 
-    ``steps == 1``: damped Newton from the guess q0 (a warm start; its tangent
-    is ignored, the solution does not depend on it); ``steps > 1``: load
-    continuation from zero (q0 unused)."""
-
-    @jax.custom_jvp
     def solve(omega, a, b, p, q0):
         if steps == 1:
             q, it = _newton_one(omega, a, b, p, q0, tol, max_iterations)
             return q, it.astype(p.dtype)
         return _continuation(omega, a, b, p, tol, max_iterations, steps)
-
-    @solve.defjvp
-    def solve_jvp(primals, tangents):
-        q, its = solve(*primals)
-        omega, a, b, p, _ = primals
-        d_omega, d_a, d_b, d_p, _ = tangents
-        # R is linear in (omega^2, a, b, p): its directional derivative with q held fixed
-        dr = 2.0 * omega * d_omega * q - d_p
-        if a is not None:
-            dr = dr + d_a @ poly.monomials(q, 2)
-        if b is not None:
-            dr = dr + d_b @ poly.monomials(q, 3)
-        dq = -jnp.linalg.solve(_tangent(q, omega, a, b), dr)
-        return (q, its), (dq, jnp.zeros_like(its))
 
     return solve
 
@@ -151,16 +131,6 @@ def _unrolled_solve(omega, a, b, p, iterations):
         return q - jnp.linalg.solve(_tangent(q, omega, a, b), _residual(q, omega, a, b, p))
 
     return jax.lax.fori_loop(0, iterations, body, p / omega**2)
-
-
-_SOLVERS: dict = {}
-
-
-def _solver(tol=1e-12, max_iterations=60, steps=4):
-    key = (tol, max_iterations, steps)
-    if key not in _SOLVERS:
-        _SOLVERS[key] = _make_implicit_solve(tol, max_iterations, steps)
-    return _SOLVERS[key]
 
 
 @eqx.filter_jit

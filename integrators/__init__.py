@@ -35,6 +35,8 @@ from ._integrate import integrate as integrate
 from ._parallel import shard_cases as shard_cases
 from ._parallel import sharded_vmap as sharded_vmap
 from ._results import RESULTS as RESULTS
+from ._root import RootSolution as RootSolution
+from ._root import newton_root as newton_root
 from ._solution import Solution as Solution
 from ._solver import ETDRK4 as ETDRK4
 from ._solver import AbstractImplicitSolver as AbstractImplicitSolver
@@ -75,7 +77,9 @@ __all__ = [
     "integrate_coupled",
     "LinearModalTerm",
     "ModalTerm",
+    "newton_root",
     "RESULTS",
+    "RootSolution",
     "shard_cases",
     "sharded_vmap",
     "Solution",

@@ -14,6 +14,8 @@ class RESULTS(eqx.Enumeration):
         "tolerance within max_newton_iterations."
     )
     nonfinite_state = "The state became NaN or infinite."
+    root_not_converged = "Newton's method for a nonlinear equation did not meet its tolerance within max_steps."
+    root_stalled = "No step length along the Newton direction reduced the residual (damped Newton stalled)."
 
 
 def where_results(pred, a: RESULTS, b: RESULTS) -> RESULTS:

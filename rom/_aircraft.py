@@ -51,16 +51,6 @@ from .aero._strip import dof_forces
 G0 = 9.80665
 
 
-def _twice(f):
-    """x -> (f(x), f(x)) with one evaluation (value and Jacobian from one jacfwd trace)."""
-
-    def g(x):
-        y = f(x)
-        return y, y
-
-    return g
-
-
 def _stop(tree):
     """stop_gradient on the array leaves only (python-number settings stay python numbers)."""
     return jax.tree.map(lambda x: jax.lax.stop_gradient(x) if eqx.is_array(x) else x, tree)
@@ -458,15 +448,17 @@ def initial_state(sys: FlightSystem, rb, qw=None, vw=None, elevator=0.0, thrust=
 
 @eqx.filter_jit
 def static_deflection(model: ModalROM, forces, iterations: int = 50):
-    """Static ROM solution: q with omega^2 q + gamma(q) = phi^T f (Newton from rest). Returns (q, residual)."""
+    """Static ROM solution: q with omega^2 q + gamma(q) = phi^T f (Newton from rest, at most ``iterations``
+    updates, differentiable by the implicit-function theorem). Returns (q, residual norm, N)."""
     p = model.modal_load(jnp.asarray(forces, model.omega.dtype))
 
-    def body(_, q):
-        r = model.static_force(q) - p
-        jac = jnp.diag(model.omega**2) + model.gamma_jacobian(q)
-        return q - jnp.linalg.solve(jac, r)
+    def residual_and_tangent(q, model_and_load):
+        m, load = model_and_load
+        return m.static_force(q) - load, jnp.diag(m.omega**2) + m.gamma_jacobian(q)
 
-    q = jax.lax.fori_loop(0, iterations, body, jnp.zeros_like(p))
+    q = itg.newton_root(lambda q, ml: residual_and_tangent(q, ml)[0], jnp.zeros_like(p), (model, p),
+                        tol=1e-13 * (jnp.linalg.norm(p) + 1e-300), max_steps=iterations,
+                        residual_and_jacobian=residual_and_tangent).value
     return q, jnp.linalg.norm(model.static_force(q) - p)
 
 
@@ -483,21 +475,21 @@ def static_aeroelastic_solution(sys: FlightSystem, rb, elevator, thrust, iterati
                                 rtol: float = 1e-8) -> StaticAeroelastic:
     """Wing deflection in static equilibrium with its own aerodynamic load at flight state ``rb``.
 
-    Newton with ``iterations`` steps from the undeformed wing; the residual of the result is checked
-    (``converged``), so a failure is reported instead of handing an unconverged shape on."""
+    Newton (at most ``iterations`` updates, differentiable by the implicit-function theorem) from the
+    undeformed wing; the residual of the result is checked (``converged``), so a failure is reported
+    instead of handing an unconverged shape on."""
     if sys.rigid:
         z = jnp.zeros((), rb.dtype)
         return StaticAeroelastic(jnp.zeros((0,), rb.dtype), z, jnp.array(True))
     zero = jnp.zeros(sys.n_modes, rb.dtype)
 
-    def res(q):
-        return sys.wing.static_force(q) - sys.loads(rb, q, zero, elevator, thrust).modal_load
+    def res(q, state=(sys, rb, elevator, thrust)):
+        s, rb_, elev, thr = state
+        return s.wing.static_force(q) - s.loads(rb_, q, zero, elev, thr).modal_load
 
-    def body(_, q):
-        jac, r = jax.jacfwd(_twice(res), has_aux=True)(q)
-        return q - jnp.linalg.solve(jac, r)
-
-    q = jax.lax.fori_loop(0, iterations, body, zero)
+    scale0 = jnp.linalg.norm(sys.loads(rb, zero, zero, elevator, thrust).modal_load)
+    q = itg.newton_root(res, zero, (sys, rb, elevator, thrust), tol=1e-13 * scale0 + 1e-300,
+                        max_steps=iterations).value
     r = jnp.linalg.norm(res(q))
     scale = jnp.linalg.norm(sys.loads(rb, q, zero, elevator, thrust).modal_load)
     ok = jnp.isfinite(r) & jnp.all(jnp.isfinite(q)) & (r <= rtol * scale + 1e-12)
@@ -533,8 +525,8 @@ def trim(sys: FlightSystem, speed, altitude, iterations: int = 40) -> TrimResult
 
     Unknowns: angle of attack, elevator, thrust and (flexible wing) the static
     aeroelastic wing deflection q: omega^2 q + gamma(q) = phi^T f(q).  Newton
-    with a fixed number of iterations, then one implicit-function correction so
-    that derivatives w.r.t. the system (e.g. the cubic stiffness) are exact.
+    (``integrators.newton_root``, at most ``iterations`` updates), whose last, implicit-function update
+    makes derivatives w.r.t. the system (e.g. the cubic stiffness) exact.
     """
     speed = jnp.asarray(speed, jnp.float64)
     altitude = jnp.asarray(altitude, jnp.float64)
@@ -554,21 +546,9 @@ def trim(sys: FlightSystem, speed, altitude, iterations: int = 40) -> TrimResult
         return jnp.concatenate(r), (d, ld)
 
     x0 = jnp.concatenate([jnp.array([0.0, 0.0, 0.3]), jnp.zeros(l)])
-    frozen = _stop(sys)
-
-    def both(y):
-        out = residual(y, frozen)
-        return out[0], out
-
-    def body(_, carry):
-        x, _ = carry
-        jac, (r, _) = jax.jacfwd(both, has_aux=True)(x)
-        return x - jnp.linalg.solve(jac, r), jac
-
-    x, jac = jax.lax.fori_loop(0, iterations, body, (x0, jnp.eye(3 + l)))
-    x, jac = jax.lax.stop_gradient((x, jac))
-    r_live, _ = residual(x, sys)
-    x = x - jnp.linalg.solve(jac, r_live)  # implicit-function correction (value unchanged at convergence)
+    # the residual is in g and in metres of modal deflection; ``ok`` below judges the trim by its
+    # accelerations, whatever the iteration's own flag says
+    x = itg.newton_root(lambda y, sys_: residual(y, sys_)[0], x0, sys, tol=1e-12, max_steps=iterations).value
     alpha, elev, thr, qw = x[0], x[1], x[2] * 1000.0, x[3:]
     rb = _level_rb(alpha, speed, altitude)
     zero = jnp.zeros(l, x.dtype)

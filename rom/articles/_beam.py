@@ -34,6 +34,8 @@ import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, Bool, Float, Int
 
+import integrators
+
 
 # --- rotations ---------------------------------------------------------------
 def _skew(v):
@@ -246,25 +248,15 @@ class StaticSolution(NamedTuple):
     residual: Float[Array, " S"]
 
 
-def _newton(model, f, u0, max_iter=40, rtol=1e-9):
-    """Newton on f_int(u) = f from u0: (u, tangent stiffness of the last iterate (for the implicit tangent),
-    iterations, residual norm before the last update)."""
-    scale = jnp.maximum(jnp.linalg.norm(f), 1e-6)
+def _internal_force_residual(u, model_and_load):
+    model, f = model_and_load
+    return model.internal_force(u) - f
 
-    def cond(state):
-        _, _, it, res = state
-        return (it < max_iter) & (res > rtol * scale)
 
-    def body(state):
-        u, _, it, _ = state
-        fint, k = model.force_and_stiffness(u)
-        r = fint - f
-        return u - jnp.linalg.solve(k, r), k, it + 1.0, jnp.linalg.norm(r)
-
-    n = u0.shape[0]
-    init = (u0, jnp.eye(n, dtype=u0.dtype), jnp.zeros((), u0.dtype), jnp.array(jnp.inf, u0.dtype))
-    u, k, it, res = jax.lax.while_loop(cond, body, init)
-    return u, k, it, res
+def _residual_and_stiffness(u, model_and_load):
+    model, f = model_and_load
+    fint, k = model.force_and_stiffness(u)
+    return fint - f, k
 
 
 def _converged(f, res, rtol=1e-9):
@@ -272,21 +264,13 @@ def _converged(f, res, rtol=1e-9):
     return res <= 1e3 * rtol * jnp.maximum(jnp.linalg.norm(f), 1e-6)
 
 
-@jax.custom_jvp
-def _equilibrium(model, f, u0):
-    u, _, it, res = _newton(model, f, u0)
-    return u, it, res
-
-
-@_equilibrium.defjvp
-def _equilibrium_jvp(primals, tangents):
-    # implicit function theorem: K du = df - (d f_int / d model) dmodel; u0 has no influence
-    model, f, u0 = primals
-    dmodel, df, _ = tangents
-    u, k, it, res = _newton(model, f, u0)
-    _, dfint = jax.jvp(lambda m: m.internal_force(u), (model,), (dmodel,))
-    du = jnp.linalg.solve(k, df - dfint)  # K of the last iterate: within the Newton tolerance of K(u*)
-    return (u, it, res), (du, jnp.zeros_like(it), jnp.zeros_like(res))
+def _equilibrium(model, f, u0, max_iter=40, rtol=1e-9):
+    """Newton on f_int(u) = f from u0 (integrators.newton_root: the tangent stiffness in closed form, the
+    derivative by the implicit-function theorem, u0 none): (u, iterations, residual norm), all float."""
+    sol = integrators.newton_root(_internal_force_residual, u0, (model, f),
+                                  tol=rtol * jnp.maximum(jnp.linalg.norm(f), 1e-6), max_steps=max_iter,
+                                  residual_and_jacobian=_residual_and_stiffness)
+    return sol.value, sol.iterations.astype(u0.dtype), sol.residual
 
 
 def solve_static(model: BeamModel, loads: Float[Array, "S n"], substeps: int = 1) -> StaticSolution:

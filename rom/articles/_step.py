@@ -24,6 +24,8 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+import integrators
+
 from .. import _polynomial as poly
 from .._model import ModalROM
 
@@ -43,31 +45,31 @@ def step_cases(scales) -> np.ndarray:
     return np.stack(cases)
 
 
+def _kkt_residual(z, problem):
+    model, mp, q = problem
+    n = mp.shape[0]
+    return jnp.concatenate([model.internal_force(z[:n]) - mp @ z[n:], mp.T @ z[:n] - q])
+
+
+def _kkt_residual_and_jacobian(z, problem):
+    model, mp, q = problem
+    n = mp.shape[0]
+    fint, k = model.force_and_stiffness(z[:n])
+    r = jnp.concatenate([fint - mp @ z[n:], mp.T @ z[:n] - q])
+    return r, jnp.block([[k, -mp], [mp.T, jnp.zeros((mp.shape[1],) * 2, z.dtype)]])
+
+
 def _condensed_force(model, mass, phi, q, max_iter=12):
     """Modal force lambda with f_int(u) = M phi lambda and phi^T M u = q (Newton on the KKT system)."""
     n, l = phi.shape
     mp = mass @ phi
-
-    def residual(z):
-        u, lam = z[:n], z[n:]
-        return jnp.concatenate([model.internal_force(u) - mp @ lam, mp.T @ u - q])
-
-    def body(state):
-        z, it, _ = state
-        u = z[:n]
-        fint, k = model.force_and_stiffness(u)
-        r = jnp.concatenate([fint - mp @ z[n:], mp.T @ u - q])
-        kkt = jnp.block([[k, -mp], [mp.T, jnp.zeros((l, l))]])
-        return z - jnp.linalg.solve(kkt, r), it + 1, jnp.linalg.norm(r)
-
-    def cond(state):
-        _, it, res = state
-        return (it < max_iter) & (res > 1e-9 * (1.0 + jnp.linalg.norm(q)))
-
     z0 = jnp.concatenate([phi @ q, jnp.zeros(l)])
-    z, it, _ = jax.lax.while_loop(cond, body, (z0, 0, jnp.array(jnp.inf)))
-    res = jnp.linalg.norm(residual(z))
-    return z[n:], res, it
+    sol = integrators.newton_root(_kkt_residual, z0, (model, mp, q),
+                                  tol=1e-9 * (1.0 + jnp.linalg.norm(q)), max_steps=max_iter,
+                                  residual_and_jacobian=_kkt_residual_and_jacobian)
+    z = sol.value
+    res = jnp.linalg.norm(_kkt_residual(z, (model, mp, q)))
+    return z[n:], res, sol.iterations
 
 
 def _modal_forces(model, mass, phi, cases, condense):
