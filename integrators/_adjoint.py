@@ -14,11 +14,14 @@
 from __future__ import annotations
 
 import abc
+from collections.abc import Callable
+from typing import Any
 
 import equinox as eqx
 import jax
 import jax.numpy as jnp
 import numpy as np
+from jaxtyping import Array
 
 from ._linalg import solve_small
 from ._loop import interval_substeps, load_at, replay_substeps, run_intervals, substep_times
@@ -32,7 +35,7 @@ class AbstractAdjoint(eqx.Module):
 
     @abc.abstractmethod
     def loop(self, solver, term, coeffs, q0, v0, state0, loads, *, load_fn, args, t0, dt_save, substeps,
-             n_intervals, progress):
+             n_intervals, progress) -> tuple[Array, Array, Array, Array, Array, Array]:
         """Per save interval end: (q, v, max iterations, all converged, max residual, finite)."""
 
 
@@ -47,12 +50,12 @@ class CheckpointAdjoint(AbstractAdjoint):
     checkpoint: bool = True
 
     def loop(self, solver, term, coeffs, q0, v0, state0, loads, *, load_fn, args, t0, dt_save, substeps,
-             n_intervals, progress):
+             n_intervals, progress) -> tuple[Array, Array, Array, Array, Array, Array]:
         closed = _closed_term(term, t0, q0, args)
-        q, v, _, *stats = run_intervals(solver, closed, coeffs, q0, v0, state0, loads, load_fn=load_fn, args=args,
-                                        t0=t0, dt_save=dt_save, substeps=substeps, n_intervals=n_intervals,
-                                        progress=progress, checkpoint=self.checkpoint)
-        return (q, v, *stats)
+        q, v, _, its, ok, res, finite = run_intervals(
+            solver, closed, coeffs, q0, v0, state0, loads, load_fn=load_fn, args=args, t0=t0, dt_save=dt_save,
+            substeps=substeps, n_intervals=n_intervals, progress=progress, checkpoint=self.checkpoint)[:7]
+        return q, v, its, ok, res, finite
 
 
 class DiscreteAdjoint(AbstractAdjoint):
@@ -78,7 +81,7 @@ class DiscreteAdjoint(AbstractAdjoint):
     store_substeps: bool = False
 
     def loop(self, solver, term, coeffs, q0, v0, state0, loads, *, load_fn, args, t0, dt_save, substeps,
-             n_intervals, progress):
+             n_intervals, progress) -> tuple[Array, Array, Array, Array, Array, Array]:
         if not isinstance(solver, AbstractImplicitSolver):
             raise ValueError(f"DiscreteAdjoint differentiates implicit transition-matrix solvers "
                              f"(integrators.AbstractImplicitSolver, e.g. CacciolaMuscolino) only, got "
@@ -95,9 +98,9 @@ class _ClosedTerm(AbstractModalTerm):
 
     omega: jax.Array
     zeta: jax.Array
-    force_fn: eqx.Module  # force on the implicit modes (all modes when ``modes`` is None)
-    force_and_jacobian_fn: eqx.Module
-    points_fn: eqx.Module | None  # force_fn at a save interval's substep ends at once (DiscreteAdjoint)
+    force_fn: Callable[..., Any]  # force on the implicit modes (all modes when ``modes`` is None)
+    force_and_jacobian_fn: Callable[..., Any]
+    points_fn: Callable[..., Any] | None  # force_fn at a save interval's substep ends at once (DiscreteAdjoint)
     modes: tuple[int, ...] | None = eqx.field(static=True)
 
     def force(self, t, q, args):
@@ -270,9 +273,11 @@ def _discrete_bwd(residuals, grad_obj, perturbed, diff, solver, substeps, n_inte
         lq, lv = lq + gqk, lv + gvk
         t_start = t0 + k.astype(dtype) * dt_save
         if q_implicit is None:
-            _, (q1s, v1s, f1s, jacs), _ = interval_substeps(
+            _, states, _ = interval_substeps(
                 solver, term, coeffs, (qa, va, fa), t_start, pa, pb, dt_save=dt_save, substeps=s,
                 load_fn=load_fn, args=args, keep_substeps=True, with_jacobian=True)
+            assert states is not None  # keep_substeps
+            q1s, v1s, f1s, jacs = states
         else:
             q1s, v1s, f1s, jacs = replay_substeps(solver, term, coeffs, (qa, va, fa), t_start, pa, pb, q_implicit,
                                                   dt_save=dt_save, substeps=s, load_fn=load_fn, args=args)
@@ -280,7 +285,7 @@ def _discrete_bwd(residuals, grad_obj, perturbed, diff, solver, substeps, n_inte
         vp = jnp.concatenate([va[None], v1s])
         ts = substep_times(t_start, dt_save, s, dtype)
         pp = jnp.stack([load_at(ts[i], t_start, pa, pb, dt_save, load_fn, args) for i in range(s + 1)])
-        fp = None if linear else jnp.concatenate([fa[None], f1s])
+        fp = None if fa is None else jnp.concatenate([fa[None], f1s])
         dts_ddt = k.astype(dtype) + jnp.arange(s + 1).astype(dtype) / s  # d ts / d dt_save
 
         def step_bwd(c, jac):
@@ -305,8 +310,8 @@ def _discrete_bwd(residuals, grad_obj, perturbed, diff, solver, substeps, n_inte
             lp1 = g1q * w + g1v * lv
             return (lq0, lv0, None if linear else part(lp0)), (lp0, lp1, w, lv, None if linear else c1)
 
-        n0s = pp[:-1] if linear else pp[:-1] + fp[:-1]
-        m1s = pp[1:] if linear else pp[1:] + fp[1:]
+        n0s = pp[:-1] if fp is None else pp[:-1] + fp[:-1]
+        m1s = pp[1:] if fp is None else pp[1:] + fp[1:]
         # the Jacobians of the re-run's last Newton evaluations: at q1 to within the Newton tolerance
         step_xs = jnp.zeros((s, 0), dtype) if linear else jacs
         (lq, lv, lf), (lp0s, lp1s, ws, lvs, c1s) = jax.lax.scan(step_bwd, (lq, lv, lf), step_xs, reverse=True)
@@ -376,6 +381,7 @@ def _discrete_bwd(residuals, grad_obj, perturbed, diff, solver, substeps, n_inte
                       _sum_to(jnp.stack([dg1q, dg1v], -1), g1.shape))
     loads_bar = None
     if load_fn is None and _any(p_loads):
+        assert ys is not None  # the scan's per-interval load cotangents
         starts, ends = ys
         loads_bar = jnp.zeros_like(loads).at[:-1].add(starts).at[1:].add(ends)
     state0_bar = None if linear else full(lf, jnp.zeros_like(state0))

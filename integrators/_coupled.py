@@ -21,7 +21,6 @@ forces and inertial coupling (a mass matrix shared by z and q) need nothing more
 functions of the end state.  Second order and exact for the linear modal part.
 """
 
-from __future__ import annotations
 
 import abc
 from collections.abc import Callable
@@ -117,6 +116,9 @@ class AbstractCoupledTerm(eqx.Module):
     once) and may be overridden with a closed form.  ``update_scale`` is the size of y below which
     Newton updates count as small in absolute terms (an acceleration for a dropped mass: g).
     """
+
+    omega: eqx.AbstractVar[Float[Array, " l *batch"]]
+    zeta: eqx.AbstractVar[Float[Array, " l *batch"]]
 
     @property
     @abc.abstractmethod

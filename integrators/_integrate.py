@@ -7,6 +7,7 @@ from typing import Any
 import jax
 import jax.numpy as jnp
 import numpy as np
+from jax.core import Tracer
 
 from ._adjoint import AbstractAdjoint, CheckpointAdjoint
 from ._config import is_host_float64, warn_if_float64_disabled, x64_enabled
@@ -17,7 +18,7 @@ from ._term import AbstractModalTerm
 
 
 def _concrete(x) -> bool:
-    return not isinstance(x, jax.core.Tracer)
+    return not isinstance(x, Tracer)
 
 
 def _check_inputs(term, q0, v0, loads, dt_save, substeps, batch):

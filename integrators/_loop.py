@@ -82,7 +82,7 @@ def run_intervals(solver, term, coeffs, q0, v0, state0, loads, *, load_fn, args,
         carry, states, stats = interval_substeps(
             solver, term, coeffs, carry, t_start, p_start, p_end, dt_save=dt_save, substeps=substeps,
             load_fn=load_fn, args=args, keep_substeps=keep_implicit is not None)
-        return carry, (stats, None if states is None else keep_implicit(states[0]))
+        return carry, (stats, None if keep_implicit is None or states is None else keep_implicit(states[0]))
 
     if checkpoint:
         # Reverse mode keeps the state at the save times only and re-runs each save interval's

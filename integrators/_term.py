@@ -6,7 +6,6 @@ polynomial restoring force gamma(q)).  ``p(t)`` is a known load given as samples
 (piecewise linear in time), passed separately to :func:`integrators.integrate`.
 """
 
-from __future__ import annotations
 
 import abc
 from collections.abc import Callable
@@ -25,6 +24,9 @@ class AbstractModalTerm(eqx.Module):
     Subclasses provide ``omega`` (rad/s) and ``zeta`` (each shape (l,)) as fields
     or properties, and ``force``.
     """
+
+    omega: eqx.AbstractVar[Float[Array, " l"]]
+    zeta: eqx.AbstractVar[Float[Array, " l"]]
 
     @abc.abstractmethod
     def force(self, t, q: Float[Array, " l"], args: Any) -> Float[Array, " l"]:
