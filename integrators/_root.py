@@ -71,7 +71,7 @@ def newton_root(
     max_steps: int,
     residual_and_jacobian: Callable[[Any, Any], tuple] | None = None,
     norm: Callable = l2_norm,
-    step_lengths: Sequence[float] | None = None,
+    step_lengths: Sequence[float] | np.ndarray | None = None,
 ) -> RootSolution:
     """Solve ``fn(x, args) = 0`` for x (a vector) from ``x0``.
 

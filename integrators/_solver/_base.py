@@ -46,9 +46,9 @@ def with_implicit_rows(x_sub, into, modes):
 class StepStats(eqx.Module):
     """Per-step diagnostics of an implicit solve (zeros for explicit solvers); per case."""
 
-    iterations: Int[Array, ""]
-    converged: Bool[Array, ""]
-    residual: Float[Array, ""]
+    iterations: Int[Array, " *batch"]
+    converged: Bool[Array, " *batch"]
+    residual: Float[Array, " *batch"]
 
 
 class AbstractModalSolver(eqx.Module):
