@@ -17,6 +17,7 @@ import numpy as np
 from rom._standins import GEAR_DOFS
 
 from ._admissible import fit_static_admissible, sample_posterior
+from ._static_test import StaticTest
 from ._studies import article_static_test, static_response
 
 GEAR_TRAIN_PATHS = {"vertical": {"wheel:z": 1000.0}, "lateral": {"wheel:y": 300.0}}
@@ -131,9 +132,20 @@ DROP_STATIC_LOAD_N = 5000.0
 """Full-scale vertical load (N) of the drop-range static test's ramps: above the article's drop peaks
 (2.6 / 4.1 / 4.3 kN per wheel for A / B / C)."""
 GEAR_DROP_TRAIN_PATHS = {"vertical": {"wheel:z": DROP_STATIC_LOAD_N},
-                         "scrub outward": {"wheel:z": DROP_STATIC_LOAD_N, "wheel:y": SCRUB_RATIO * DROP_STATIC_LOAD_N}}
-"""Training part of the article's drop-range static test (each ramped both ways): the vertical load alone and
-with the outward scrub load."""
+                         "scrub outward": {"wheel:z": DROP_STATIC_LOAD_N, "wheel:y": SCRUB_RATIO * DROP_STATIC_LOAD_N},
+                         "lateral": {"wheel:y": SCRUB_RATIO * DROP_STATIC_LOAD_N}}
+"""Training part of the article's drop-range static test (each ramped both ways): the vertical load alone, with
+the outward scrub load, and the scrub load alone (pure lateral, added 2026-12-18 before the held-out result of
+the revised design was looked at: leaving one path out of two gives only two out-of-path estimates, and a
+lateral ramp both ways is the one training path without the held-out quadrant that informs the terms odd in
+the scrub coordinate)."""
+GEAR_DROP_TRAIN_PATHS_2026_12_17 = {k: GEAR_DROP_TRAIN_PATHS[k] for k in ("vertical", "scrub outward")}
+"""The first design's two training paths (vertical, vertical + outward scrub), kept for its reported numbers."""
+DISCREPANCY_METHODS = ("leave_one_path_out", "training_residual")
+"""Model-form discrepancy of :func:`held_out_drop_check` (see there); ``None`` = the coefficient posterior only."""
+DROP_RANGE_FRACTION = 0.5
+"""Load steps with |F_z| >= this fraction of the static test's largest vertical load are the drop range of the
+leave-one-path-out discrepancy (the drops peak at 2.6-4.3 kN per wheel; the test goes to 5 kN)."""
 GEAR_DROP_HELD_OUT_PATH = {"wheel:z": DROP_STATIC_LOAD_N, "wheel:y": -SCRUB_RATIO * DROP_STATIC_LOAD_N}
 """The held-out part: vertical load with the INWARD scrub load (both ways), the direction the drops load the
 wheel in (see :data:`SCRUB_RATIO`).  The fit never sees it; the drops follow it."""
@@ -174,9 +186,89 @@ def _batched_rig(model, models, factors, participation):
     return scale_stiffness(rig, jnp.asarray(factors, float))
 
 
+def _subset(test: StaticTest, steps, label: str) -> StaticTest:
+    """The load steps ``steps`` of ``test`` as a StaticTest of their own (every load DOF kept)."""
+    steps = np.asarray(steps, int)
+    return StaticTest({d: np.asarray(v)[steps] for d, v in test.loads.items()},
+                      {d: np.asarray(v)[steps] for d, v in test.displacements.items()}, label=label)
+
+
+def leave_one_path_out(linear, train: StaticTest, path_names, n_steps: int, order, *, drop_dof: str = "wheel:z",
+                       fraction: float = DROP_RANGE_FRACTION, **fit_kwargs) -> dict:
+    """Model-form discrepancy from the load DIRECTIONS: leave each training path out, refit, predict it.
+
+    ``train``: the training static test, ramp by ramp (``article_static_test`` with ``patterns``: path j owns
+    steps [2 j n_steps, 2 (j + 1) n_steps), both ways); ``path_names``: its paths in that order; ``order``:
+    (n_modes, terms) of the fit on all paths (each fold refits that order, no new selection);
+    ``fit_kwargs``: the options of that fit (:func:`identification.fit_static_admissible`).
+
+    For each fold the admissible ROM fitted on the other paths predicts the left-out path's static response;
+    at its drop-range steps (|F at ``drop_dof``| >= ``fraction`` x the training test's largest there) the log
+    secant-compliance ratio r = log(||y_article|| / ||y_ROM||) of the measured displacement (= minus the log
+    ratio of the secant stiffnesses) is the out-of-path error.  ``relative_std`` s = RMS of all r over the
+    folds (bias included): the std of the stiffness discrepancy factor exp(s xi).  A fold whose prediction has
+    no converged equilibrium at a drop-range step raises RuntimeError (the spread cannot be estimated).
+    """
+    names = list(path_names)
+    per = 2 * int(n_steps)
+    if train.n_steps != per * len(names):
+        raise ValueError(f"train has {train.n_steps} load steps; {len(names)} paths x 2 ways x n_steps={n_steps} "
+                         f"expected")
+    if len(names) < 2:
+        raise ValueError("leave-one-path-out needs at least two training paths")
+    fz_all = np.abs(np.asarray(train.loads.get(drop_dof, np.zeros(train.n_steps)), float))
+    threshold = fraction * float(fz_all.max())
+    kw = dict(fit_kwargs, order=order)
+    folds, ratios = [], []
+    for j, name in enumerate(names):
+        out_steps = np.arange(j * per, (j + 1) * per)
+        in_steps = np.setdiff1d(np.arange(train.n_steps), out_steps)
+        fitted_on = [n for n in names if n != name]
+        part = _subset(train, in_steps, f"training paths {', '.join(fitted_on)} (fold without {name})")
+        left = _subset(train, out_steps, f"left-out training path {name}")
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            fit = fit_static_admissible(linear, part, **kw)
+        rows = [fit.model.dof_index(d) for d in left.measured_dofs]
+        y, ok = static_response(fit.model, left.force_matrix(fit.model.dofs), rows)
+        meas = left.displacement_matrix()
+        in_range = fz_all[out_steps] >= threshold
+        if not np.all(ok[in_range]):
+            raise RuntimeError(f"leave-one-path-out: the ROM fitted on {fitted_on} has no converged equilibrium at "
+                               f"{int(np.sum(~ok[in_range]))} drop-range step(s) of the left-out path {name!r}")
+        r = np.log(np.linalg.norm(meas[in_range], axis=1) / np.linalg.norm(y[in_range], axis=1))
+        ratios.append(r)
+        folds.append({"left_out": name, "fitted_on": fitted_on, "rms_fit_mm": 1e3 * float(fit.rms),
+                      "rms_left_out_mm": 1e3 * float(np.sqrt(np.mean((y[ok] - meas[ok]) ** 2))),
+                      "converged_left_out": int(ok.sum()), "n_left_out": int(ok.size),
+                      "drop_range_steps": int(in_range.sum()),
+                      "log_secant_compliance_ratio": [float(v) for v in r]})
+    r_all = np.concatenate(ratios)
+    if r_all.size == 0:
+        raise RuntimeError(f"leave-one-path-out: no left-out step reaches the drop range (|{drop_dof}| >= "
+                           f"{threshold:g} N)")
+    return {"relative_std": float(np.sqrt(np.mean(r_all**2))), "mean_log_ratio": float(np.mean(r_all)),
+            "n_errors": int(r_all.size), "drop_range_n": threshold, "folds": folds,
+            "what": ("common stiffness factor exp(s xi), s = RMS over leave-one-path-out folds of the log secant-"
+                     f"compliance ratio article / ROM at the left-out path's drop-range steps (|{drop_dof}| >= "
+                     f"{threshold:g} N); each fold refits the chosen order on the other training paths (the "
+                     "held-out path is never used)")}
+
+
+def _discrepancy_method(discrepancy):
+    """The discrepancy option as a method name or None (True/False: the first design's spelling)."""
+    if discrepancy is True:
+        return "training_residual"
+    if discrepancy is False or discrepancy is None:
+        return None
+    if discrepancy not in DISCREPANCY_METHODS:
+        raise ValueError(f"discrepancy must be one of {DISCREPANCY_METHODS} or None, got {discrepancy!r}")
+    return discrepancy
+
+
 def held_out_drop_check(article, linear=None, train_paths=None, held_out_path=None, cases=None, *,
                         n_steps: int = 4, n_samples: int = 32, level: float = 0.95, seed: int = 0,
-                        discrepancy: bool = True, settings=None, max_modes: int = 2, substeps: int = 2,
+                        discrepancy="leave_one_path_out", settings=None, max_modes: int = 3, substeps: int = 2,
                         **fit_kwargs) -> dict:
     """Identify an admissible ROM on PART of the virtual gear article's drop-range static test, fly the drops
     along the held-out load path, and compare the article's own full-order drop with the ROM's interval.
@@ -184,40 +276,63 @@ def held_out_drop_check(article, linear=None, train_paths=None, held_out_path=No
     The article (``rom.articles``) is a synthetic full-order FE stand-in, not a test: its full-order drop
     (:func:`rom._drop_full.full_order_drop`, same rig, tire and mass) is the reference "measurement".
 
-    Design (fixed before the held-out result was looked at, 2026-12-17):
+    Common to every design:
 
     * Static test: ramps (``n_steps`` each, both ways) along load lines in the wheel's plane to 5 kN
-      (:data:`DROP_STATIC_LOAD_N`), wheel:y and wheel:z measured.  Training = ``train_paths`` (default
-      :data:`GEAR_DROP_TRAIN_PATHS`: vertical, vertical + outward scrub); held out = ``held_out_path``
-      (default :data:`GEAR_DROP_HELD_OUT_PATH`: vertical + inward scrub, the path the drops follow).
+      (:data:`DROP_STATIC_LOAD_N`), wheel:y and wheel:z measured.  Training = ``train_paths``; held out =
+      ``held_out_path`` (default :data:`GEAR_DROP_HELD_OUT_PATH`: vertical + inward scrub, the path the drops
+      follow).  The held-out path never enters a fit, an order selection or a discrepancy.
     * Linear part ``linear``: default the article's exact modes 1-7 at wheel:x/y/z (the modal test; modes 1, 4,
       7 move the wheel in the plane, the others out of it and stay linear).  Order: the first
       1..``max_modes`` driven modes x the potential term sets, chosen by AICc on the training data
       (:func:`identification.fit_static_admissible`, ``fit_kwargs`` passed on; admissible over +-5 kN).
     * Interval: ``n_samples`` draws of the Laplace posterior (noise = the training residual's std) fly
-      ``cases`` (default paper cases A, B, C) as one batched drop per case; with ``discrepancy`` each draw also
-      gets a common stiffness factor exp(s xi), xi ~ N(0, 1), where s is the relative RMS displacement residual
-      of the fit on the TRAINING paths (a model-form discrepancy the coefficient posterior ignores; it is not
-      estimated from the held-out data).  The central ``level`` interval of the successful draws; the
-      posterior-only interval is returned beside it.
+      ``cases`` (default paper cases A, B, C) as one batched drop per case, each draw with a common stiffness
+      factor exp(s xi), xi ~ N(0, 1) (:func:`rom._drop.scale_stiffness`: omega^2, a, b together), a model-form
+      discrepancy the coefficient posterior ignores.  The central ``level`` interval of the successful draws.
+      ``within_interval``: every case's peak tire force and max deflection inside it.
 
-    Measured 2026-12-17 (32 draws, 4 steps per ramp; 906 s on the loaded 2-core machine): it does NOT hold.
-    AICc picks mode 1 with a quartic potential; the fit's RMS on the training paths is 20.4 mm (linear ROM
-    22.0 mm; relative residual s = 18 %), on the held-out static path 16.4 mm.  The ROM is too stiff along the
-    inward-scrub path: peak tire force +8 / +17 / +16 % (A / B / C), max deflection -14 / -22 / -21 %.  The
-    posterior-only interval is 0.1-0.4 % wide (the coefficients are well determined; the misfit is model form,
-    not scatter) and misses everything; with the discrepancy factor the interval is 5-7 % (force) and 16-18 %
-    (deflection) half-width and covers only A's deflection.  Why: a cubic + quartic potential in one or two
-    modes with a positive-definite tangent cannot follow the article's direction-dependent nonlinearity in
-    the drop range (at 5 kN it softens by 57 % with inward scrub, stays near linear with outward scrub and
-    hardens in extension); its training residual says so before the held-out path is looked at.
+    ``discrepancy`` sets s:
+
+    * ``"leave_one_path_out"`` (default): :func:`leave_one_path_out` -- each training path left out in turn,
+      the chosen order refitted on the others, s = RMS log secant-compliance error on the left-out path's
+      drop-range steps.  This is the error the held-out direction asks about (a load direction the fit did
+      not see), estimated from the training directions only.
+    * ``"training_residual"``: s = the relative RMS displacement residual of the fit on the training paths
+      (the first design).  With the default, this interval is flown too and returned beside it
+      (``..._training_residual``), as is the posterior-only one (``..._posterior_only``).
+    * ``None``: the posterior only.
+
+    History (each design written down before its held-out result was looked at):
+
+    1. Design of 2026-12-17: training paths vertical + outward scrub (:data:`GEAR_DROP_TRAIN_PATHS_2026_12_17`),
+       max_modes 2, discrepancy "training_residual".  Measured (32 draws, 4 steps per ramp; 906 s on the
+       loaded 2-core machine): it does NOT hold.  AICc picks mode 1 with a quartic potential; training RMS
+       20.4 mm (linear ROM 22.0 mm; s = 18 %), held-out static path 16.4 mm; peak tire force +8 / +17 / +16 %
+       (A / B / C), max deflection -14 / -22 / -21 %; posterior-only interval 0.1-0.4 % half-width (misses
+       everything); with the discrepancy 5-7 % (force) and 16-18 % (deflection), covering 1 of 6.
+    2. Revised 2026-12-18 (designs fixed at 02:23-02:50 UTC, before any held-out or leave-one-path-out
+       result was seen):
+
+       R1 -- richer form: max_modes 3 (modes 1, 4, 7 and the coupling terms of the cubic / quartic potential).
+       Training data alone settle it: the two- and three-mode candidates fit no better than one mode (2 paths:
+       RMS 20.4-21.7 mm; the three-mode sets are undetermined by the data except the 25-term one on 3 paths,
+       18.6 mm against 17.6 mm for mode 1) and AICc picks the same mode-1 quartic ROM, so R1's held-out
+       result is design 1's (re-measured below as the "training_residual" interval).
+       R2 -- same two training paths, discrepancy "leave_one_path_out".
+       R3 (the default, chosen before its result) -- R2 with a third training path, pure lateral
+       (:data:`GEAR_DROP_TRAIN_PATHS`).
+
+       MEASURED_PLACEHOLDER
 
     Returns a JSON-able dict: per case and quantity (peak tire force N, max deflection mm, peak acceleration
     g, kinematic) the article's value, the ROM's MAP value, its relative error, the interval, its relative
-    half-width, ``covered`` (article inside), the same for the posterior-only interval, and the variance
-    shares of the interval (test scatter / prior / discrepancy, from linear sensitivities over the draws);
-    per case the MAP drop's validity (modal amplitude / load ratios to the identified range); the static
-    RMS on the training and the held-out path; ``within_interval`` (every peak force and deflection covered).
+    half-width, ``covered`` (article inside), the same for the posterior-only interval (and with the default,
+    the training-residual one), and the variance shares of the interval (test scatter / prior / discrepancy,
+    from linear sensitivities over the draws); per case the MAP drop's validity (modal amplitude / load ratios
+    to the identified range); the static RMS on the training and the held-out path; ``discrepancy`` (method,
+    ``relative_std`` s, what it is, for leave-one-path-out the folds and their errors; the training-residual s
+    beside it); ``within_interval``.
     """
     import rom
     from rom._drop import participation_from_article
@@ -227,6 +342,9 @@ def held_out_drop_check(article, linear=None, train_paths=None, held_out_path=No
                                                 GEAR_DROP_HELD_OUT_PATH)
     if not (isinstance(n_samples, (int, np.integer)) and n_samples >= 8):
         raise ValueError(f"n_samples must be an integer >= 8 (posterior draws), got {n_samples!r}")
+    method = _discrepancy_method(discrepancy)
+    if method == "leave_one_path_out" and len(train_paths) < 2:
+        raise ValueError("discrepancy='leave_one_path_out' needs at least two train_paths")
     cases = {k: rom.PAPER_DROP_CASES[k] for k in "ABC"} if cases is None else dict(cases)
     settings = settings or rom.DropSettings(duration=0.2, dt=1e-4, save_every=5)
     dofs = ("wheel:y", "wheel:z")
@@ -243,7 +361,17 @@ def held_out_drop_check(article, linear=None, train_paths=None, held_out_path=No
         fit = fit_static_admissible(lin, train, **kw)
     model = fit.model
     meas = train.displacement_matrix()
-    s_rel = float(np.sqrt(np.mean(np.sum((fit.predicted - meas) ** 2, 1)) / np.mean(np.sum(meas**2, 1))))
+    s_train = float(np.sqrt(np.mean(np.sum((fit.predicted - meas) ** 2, 1)) / np.mean(np.sum(meas**2, 1))))
+    disc_train = {"method": "training_residual", "relative_std": s_train,
+                  "what": "common stiffness factor exp(s xi), s = relative RMS displacement residual of the fit on "
+                          "the training paths (not the held-out data)"}
+    if method == "leave_one_path_out":
+        loo_kw = {k: v for k, v in kw.items() if k not in ("max_modes", "order")}
+        disc = dict(leave_one_path_out(lin, train, list(train_paths), n_steps, (len(fit.modes), fit.terms),
+                                       **loo_kw), method=method, training_residual_relative_std=s_train)
+    else:
+        disc = disc_train if method else None
+    s_rel = disc["relative_std"] if disc else 0.0
     rows = [model.dof_index(d) for d in held.measured_dofs]
     y_held, ok_held = static_response(model, held.force_matrix(model.dofs), rows)
     m_held = held.displacement_matrix()
@@ -254,10 +382,12 @@ def held_out_drop_check(article, linear=None, train_paths=None, held_out_path=No
                            "fewer than 8: no interval")
     rng = np.random.default_rng(seed + 1)
     xi = rng.standard_normal(len(models))
-    factors = np.exp(s_rel * xi) if discrepancy else np.ones(len(models))
     part = participation_from_article(article, model)
-    rig = _batched_rig(model, models, factors, part)
-    rig_post = _batched_rig(model, models, np.ones(len(models)), part)
+    variants = {"": np.exp(s_rel * xi), "_posterior_only": np.ones(len(models))}
+    if method == "leave_one_path_out":
+        variants["_training_residual"] = np.exp(s_train * xi)
+    rigs = {tag: _batched_rig(model, models, f, part) for tag, f in variants.items()}
+    factors = variants[""]
     rec = (model.meta.get("extra_fields") or {})["posterior"]
     cov_d = np.asarray(rec["covariance_scaled_from_data"], float)
     cov_p = np.asarray(rec["covariance_scaled_from_prior"], float)
@@ -269,40 +399,46 @@ def held_out_drop_check(article, linear=None, train_paths=None, held_out_path=No
     g0 = settings.g
     out_cases, within = {}, True
     for name, case in cases.items():
-        res = rom.drop_peak_outputs(rig, case, settings)
-        res_p = rom.drop_peak_outputs(rig_post, case, settings)
-        ok = np.asarray(res["failed"]) == 0
-        ok_p = np.asarray(res_p["failed"]) == 0
+        res = {tag: rom.drop_peak_outputs(r, case, settings) for tag, r in rigs.items()}
+        oks = {tag: np.asarray(r["failed"]) == 0 for tag, r in res.items()}
+        ok = oks[""]
         val = rom.drop_validity(flown, map_res[name], float(case.attitude_deg))
-        entry = {"n_draws": len(models), "n_failed": int(np.sum(~ok)), "n_failed_posterior_only": int(np.sum(~ok_p)),
+        entry = {"n_draws": len(models), "n_failed": int(np.sum(~ok)),
+                 "n_failed_posterior_only": int(np.sum(~oks["_posterior_only"])),
                  "full_order_succeeded": bool(full[name].succeeded), "map_succeeded": bool(map_res[name].succeeded),
                  "validity": {k: val.get(k) for k in ("verdict", "usable", "max_modal_amplitude_ratio",
                                                       "max_load_ratio", "equilibrium_along_load_path", "messages")
                               if k in val}}
+        if "_training_residual" in res:
+            entry["n_failed_training_residual"] = int(np.sum(~oks["_training_residual"]))
         for key, peak, scale in DROP_QUANTITIES:
             sc = (1.0 / g0) if scale is None else scale
             src = {"peak_tire_force_n": "peak_tire_force_n", "max_deflection_mm": "max_deflection_m",
                    "peak_acceleration_g": "peak_acceleration_g"}[key]
             f = 1.0 if key == "peak_acceleration_g" else sc
-            y, y_p = np.asarray(res[src], float) * f, np.asarray(res_p[src], float) * f
+            ys = {tag: np.asarray(r[src], float) * f for tag, r in res.items()}
+            y = ys[""]
             ref = float(full[name].peaks[peak]) * sc
             rom_map = float(map_res[name].peaks[peak]) * sc
             q = {"article_full_order": ref, "rom_map": rom_map,
                  "rel_error_map_pct": 100 * (rom_map - ref) / abs(ref)}
-            for tag, yy, kk in (("", y, ok), ("_posterior_only", y_p, ok_p)):
-                q.update({k + tag: v for k, v in interval_coverage(yy[kk], ref, level).items()})
+            for tag in res:
+                q.update({k + tag: v for k, v in interval_coverage(ys[tag][oks[tag]], ref, level).items()})
             # variance shares: linear sensitivity of the output to (scaled coefficients, log stiffness factor)
             x = np.column_stack([samples, np.log(factors)])[ok]
             xc = x - x.mean(0)
             gs = np.linalg.lstsq(xc, y[ok] - y[ok].mean(), rcond=None)[0]
             gt, gk = gs[:-1], gs[-1]
-            v = np.array([gt @ cov_d @ gt, gt @ cov_p @ gt, (gk * s_rel) ** 2 if discrepancy else 0.0])
+            v = np.array([gt @ cov_d @ gt, gt @ cov_p @ gt, (gk * s_rel) ** 2 if disc else 0.0])
             tot = float(v.sum())
             q["share_test_scatter"], q["share_prior"], q["share_discrepancy"] = (
                 [float(t / tot) for t in v] if tot > 0 else [None] * 3)
             entry[key] = q
         within &= all(entry[k]["covered"] for k in ("peak_tire_force_n", "max_deflection_mm"))
         out_cases[name] = entry
+    n_covered = {tag.lstrip("_") or (method or "posterior_only"): sum(
+        bool(out_cases[c][k]["covered" + tag]) for c in out_cases for k in ("peak_tire_force_n", "max_deflection_mm"))
+        for tag in res}
     return {
         "what": ("held-out drop check: ROM identified on the virtual article's drop-range static test along "
                  f"{', '.join(train_paths)} (each both ways) flies the drops, whose load path (vertical + inward "
@@ -320,11 +456,13 @@ def held_out_drop_check(article, linear=None, train_paths=None, held_out_path=No
         "held_out_static_converged": bool(ok_held.all()),
         "largest_held_out_displacement_mm": 1e3 * float(np.max(np.abs(m_held))),
         "noise_std_mm": 1e3 * float(fit.noise_std),
-        "discrepancy": ({"relative_std": s_rel, "what": "common stiffness factor exp(s xi), s = relative RMS "
-                         "displacement residual of the fit on the training paths (not the held-out data)"}
-                        if discrepancy else None),
+        "discrepancy_method": method,
+        "discrepancy": disc,
         "interval": (f"central {100 * level:.0f} % of {len(models)} posterior draws (Laplace: test scatter + "
-                     "prior)" + (" x the discrepancy factor" if discrepancy else "") + ", one batched drop per case"),
+                     "prior)" + (f" x the discrepancy factor ({method})" if disc else "")
+                     + ", one batched drop per case"),
+        "n_covered": n_covered,
+        "n_checked": 2 * len(out_cases),
         "level": level,
         "n_posterior_draws": int(n_samples),
         "n_admissible_draws": len(models),
