@@ -5,6 +5,7 @@ import numpy as np
 import pytest
 
 import identification
+import rom
 
 
 @pytest.fixture(scope="module")
@@ -53,6 +54,8 @@ def test_held_out_drop_check_rejects_bad_input(article):
         identification.held_out_drop_check(article, n_samples=3)
     with pytest.raises(ValueError, match="level"):
         identification.held_out_drop_check(article, level=1.5)
+    with pytest.raises(ValueError, match="discrepancy"):
+        identification.held_out_drop_check(article, discrepancy="held_out_residual")
 
 
 def test_interval_coverage_flags_a_perturbed_reference():
@@ -67,6 +70,49 @@ def test_interval_coverage_flags_a_perturbed_reference():
     moved = interval_coverage(y, 100.0 * (1 + 3 * inside["half_width_rel_pct"] / 100))
     assert not moved["covered"]
     assert interval_coverage(y[:2], 100.0)["ci"] is None  # too few successful draws: no interval, not covered
+
+
+def _two_path_test(truth, stiffer_lateral=1.0, n_steps=3, load=3000.0):
+    """SYNTHETIC static test of ``truth``: vertical then lateral ramps (``n_steps`` each, both ways, to ``load`` N),
+    ordered as article_static_test orders patterns; ``stiffer_lateral`` divides the lateral path's displacements
+    (a direction-dependent stiffness the one-mode potential cannot follow); 0.01 mm gauge noise."""
+    from identification._studies import static_response
+
+    frac = np.arange(1, n_steps + 1) / n_steps
+    ramp = np.concatenate([frac, -frac]) * load
+    zero = np.zeros_like(ramp)
+    fy, fz = np.concatenate([zero, ramp]), np.concatenate([ramp, zero])
+    forces = np.stack([fy, fz], 1)  # the model's dof order (wheel:y, wheel:z)
+    y, ok = static_response(truth, forces)
+    assert ok.all()
+    y[2 * n_steps:] /= stiffer_lateral
+    y += np.random.default_rng(5).normal(0.0, 1e-5, y.shape)  # 0.01 mm gauge noise
+    return identification.StaticTest({"wheel:y": fy, "wheel:z": fz}, {"wheel:y": y[:, 0], "wheel:z": y[:, 1]},
+                                     label="synthetic two-path test")
+
+
+def test_leave_one_path_out_is_zero_for_an_exact_form_and_sees_a_direction_dependent_stiffness():
+    """Fast: leave-one-path-out on SYNTHETIC data of a known one-mode hardening potential (quartic, +20 % tangent
+    stiffness at 3 kN).  The model form is exact, so each fold (fitted on the other path) predicts the left-out
+    path: s ~ 0.  Negative control: the lateral path made 25 % stiffer (direction dependence the form cannot
+    follow): the fold fitted on it predicts the vertical path too stiff, so the article is more compliant than
+    the ROM (mean log ratio > 0) and s is of the order log 1.25."""
+    from identification._held_out import leave_one_path_out
+
+    w = 2 * np.pi * 34.0
+    lin = rom.ModalROM([w], [0.02], [[0.8], [1.164]], ("wheel:y", "wheel:z"))
+    q3 = 1.164 * 3000.0 / w**2  # linear modal amplitude at 3 kN vertical
+    truth = identification.potential_model(lin, [(0, 0, 0, 0)], [0.2 * w**2 / (4 * q3**2)])
+    kw = dict(admissible_load=3000.0, cross_validate=False)
+    exact = leave_one_path_out(lin, _two_path_test(truth), ["vertical", "lateral"], 3, (1, ("cubic",)), **kw)
+    assert exact["n_errors"] == 4  # the vertical path's |F_z| >= 1.5 kN steps; the lateral path has F_z = 0
+    assert exact["relative_std"] < 1e-3, exact
+    assert [f["left_out"] for f in exact["folds"]] == ["vertical", "lateral"]
+    assert all(f["rms_left_out_mm"] < 0.05 for f in exact["folds"])
+    off = leave_one_path_out(lin, _two_path_test(truth, 1.25), ["vertical", "lateral"], 3, (1, ("cubic",)), **kw)
+    assert off["mean_log_ratio"] > 0.05 and 0.05 < off["relative_std"] < 2 * np.log(1.25), off
+    with pytest.raises(ValueError, match="load steps"):
+        leave_one_path_out(lin, _two_path_test(truth), ["vertical", "lateral", "third"], 3, (1, ("cubic",)), **kw)
 
 
 @pytest.mark.slow  # measured 443 s with 16 draws on the shared 2-core machine (load ~7; mostly compilation)

@@ -598,7 +598,12 @@ def _held_out_drop(ctx, art, held) -> str:
                 f"static RMS on the training paths {r['rms_train_mm']:.2f} mm (its fitting data), on the held-out "
                 f"path {r['rms_held_out_static_mm']:.2f} mm (displacements up to "
                 f"{r['largest_held_out_displacement_mm']:.0f} mm). Interval: {r['interval']}"
-                + (f" (discrepancy s = {100 * disc['relative_std']:.1f} % from the training residuals)" if disc else "")
+                + (f" (discrepancy s = {100 * disc['relative_std']:.1f} %, "
+                   + ("leave one training path out: refitted on the other paths, the log secant-compliance error on "
+                      f"the left-out path's drop-range steps; the training-residual s would be "
+                      f"{100 * disc['training_residual_relative_std']:.1f} %)"
+                      if disc.get("method") == "leave_one_path_out" else "from the training residuals)")
+                   if disc else "")
                 + ". " + "; ".join(cells) + f". Within its own interval: **{r['within_interval']}**"
                 + ("." if r["within_interval"] else
                    " (a miss is the ROM's model-form error on a load direction it never saw: the admissible "
