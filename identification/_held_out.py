@@ -316,14 +316,29 @@ def held_out_drop_check(article, linear=None, train_paths=None, held_out_path=No
 
        R1 -- richer form: max_modes 3 (modes 1, 4, 7 and the coupling terms of the cubic / quartic potential).
        Training data alone settle it: the two- and three-mode candidates fit no better than one mode (2 paths:
-       RMS 20.4-21.7 mm; the three-mode sets are undetermined by the data except the 25-term one on 3 paths,
-       18.6 mm against 17.6 mm for mode 1) and AICc picks the same mode-1 quartic ROM, so R1's held-out
-       result is design 1's (re-measured below as the "training_residual" interval).
+       modes 1, 7: 20.4-21.7 mm, modes 1, 7, 4: 20.9-21.6 mm and undetermined; mode 1: 19.7-20.4 mm; 3 paths:
+       17.6-18.7 / 18.0-18.6 mm against 17.3-17.6 mm) and AICc picks the same mode-1 quartic ROM, so R1's
+       held-out result is design 1's (re-measured below as R2's "training_residual" interval).
        R2 -- same two training paths, discrepancy "leave_one_path_out".
        R3 (the default, chosen before its result) -- R2 with a third training path, pure lateral
        (:data:`GEAR_DROP_TRAIN_PATHS`).
 
-       MEASURED_PLACEHOLDER
+       Measured 2026-12-18 (32 draws, 4 steps per ramp, the main job's size; 1104 s for R3 on the loaded 2-core
+       machine, load ~6): NONE holds.  R3: AICc again picks mode 1 + quartic potential (training RMS 17.6 mm
+       on the three paths, linear ROM 18.9 mm; held-out static path 16.4 mm), and the MAP drop is design 1's
+       to the per mille (peak force +8.2 / +17.1 / +16.3 %, max deflection -13.6 / -21.6 / -21.4 %).  The
+       leave-one-path-out s is 11.9 % (12 drop-range errors: vertical left out +0.12 / +0.17 / +0.23 in
+       compression, -0.10 / -0.13 / -0.17 in extension; outward scrub left out -0.02 to -0.09; the lateral
+       path has no drop-range step), SMALLER than the training-residual s (18.1 %).  Half-widths 3.5-4.3 %
+       (force), 10-12 % (deflection); covered: A's deflection only (1 of 6); training-residual interval
+       5.3-6.8 % / 16-18 %, 1 of 6; posterior only 0.06-0.3 %, 0 of 6.  R2_PLACEHOLDER
+       Why it cannot hold with this form: the held-out inward-scrub path is softer than every training
+       direction, so no error measured between training directions (fit residual or left-out path) reaches
+       the held-out one (max deflection there -14 to -22 %; between training directions the largest
+       compliance error is +26 % (log 0.23), their RMS 12 %).  A one-mode potential locks the wheel's y/z
+       displacement ratio to the mode shape, and the two- and three-mode potentials that could rotate it
+       fit the training paths no better under the positive-definite-tangent constraint.  The check is
+       reported as failed; it is not retuned on the held-out result.
 
     Returns a JSON-able dict: per case and quantity (peak tire force N, max deflection mm, peak acceleration
     g, kinematic) the article's value, the ROM's MAP value, its relative error, the interval, its relative
