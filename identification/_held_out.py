@@ -331,7 +331,11 @@ def held_out_drop_check(article, linear=None, train_paths=None, held_out_path=No
        compression, -0.10 / -0.13 / -0.17 in extension; outward scrub left out -0.02 to -0.09; the lateral
        path has no drop-range step), SMALLER than the training-residual s (18.1 %).  Half-widths 3.5-4.3 %
        (force), 10-12 % (deflection); covered: A's deflection only (1 of 6); training-residual interval
-       5.3-6.8 % / 16-18 %, 1 of 6; posterior only 0.06-0.3 %, 0 of 6.  R2_PLACEHOLDER
+       5.3-6.8 % / 16-18 %, 1 of 6; posterior only 0.06-0.3 %, 0 of 6.  R2 (699 s): the same
+       ROM (training RMS 20.4 mm), leave-one-path-out s 11.8 % (vertical left out, fitted on outward scrub alone:
+       the same 6 errors as R3's to 0.002; outward scrub left out: -0.01 to -0.08), training-residual s 18.1 %;
+       half-widths 3.4-4.2 % / 10-12 %, 1 of 6 (A's deflection); its training-residual interval (= R1 = design
+       1, re-measured) 5.3-6.7 % / 15.6-18.2 %, 1 of 6.
        Why it cannot hold with this form: the held-out inward-scrub path is softer than every training
        direction, so no error measured between training directions (fit residual or left-out path) reaches
        the held-out one (max deflection there -14 to -22 %; between training directions the largest

@@ -115,20 +115,30 @@ def test_leave_one_path_out_is_zero_for_an_exact_form_and_sees_a_direction_depen
         leave_one_path_out(lin, _two_path_test(truth), ["vertical", "lateral", "third"], 3, (1, ("cubic",)), **kw)
 
 
-@pytest.mark.slow  # measured 443 s with 16 draws on the shared 2-core machine (load ~7; mostly compilation)
+@pytest.mark.slow  # SLOW_TIME
 def test_held_out_drop_check(article):
     """Issue 19's held-out DROP check (synthetic stand-in article; its full-order drop is the reference).
 
-    Measured 2026-12-17: it does NOT hold (see identification.held_out_drop_check): the admissible potential
-    form cannot follow the article's direction-dependent nonlinearity in the drop range.  This test pins what
-    is measured and why: the training residual already shows the model-form error (> 10 % of the
-    displacements), the coefficient posterior alone is far too narrow to cover the article (the negative
-    control: it ignores model-form error), the training-residual discrepancy widens the interval, and the
-    verdict is the coverage of the peak force and deflection of every case."""
+    Measured 2026-12-17 and, with the revised design (third training path, leave-one-path-out discrepancy,
+    up to three modes), 2026-12-18: it does NOT hold (see identification.held_out_drop_check).  This test pins
+    what is measured and why: the training residual already shows the model-form error (> 10 % of the
+    displacements); the leave-one-path-out discrepancy comes from the training paths only (12 drop-range
+    errors; the lateral path has none) and sees the right sign (the ROM fitted without the vertical path is
+    too stiff in compression, as the ROM is on the held-out path); the coefficient posterior alone is far too
+    narrow to cover the article (the negative control: it ignores model-form error); the verdict is the
+    coverage of the peak force and deflection of every case, and it fails."""
     r = identification.held_out_drop_check(article, n_samples=16)
     assert "synthetic" in r["what"] and r["reference"].startswith("full-order")
-    assert r["held_out_static_converged"] and r["discrepancy"]["relative_std"] > 0.10
+    assert r["held_out_static_converged"] and r["modes"] == [1]
     assert r["rms_train_mm"] > 0.1 * r["largest_held_out_displacement_mm"]
+    d = r["discrepancy"]
+    assert r["discrepancy_method"] == d["method"] == "leave_one_path_out"
+    assert [f["left_out"] for f in d["folds"]] == list(r["train_paths"]) == ["vertical", "scrub outward", "lateral"]
+    assert r["held_out_path"] not in r["train_paths"].values()
+    assert d["n_errors"] == 12 and [f["drop_range_steps"] for f in d["folds"]] == [6, 6, 0]
+    assert all(f["converged_left_out"] == f["n_left_out"] for f in d["folds"])
+    assert min(d["folds"][0]["log_secant_compliance_ratio"][:3]) > 0  # compression: the article more compliant
+    assert 0.05 < d["relative_std"] < d["training_residual_relative_std"] and d["training_residual_relative_std"] > 0.1
     covered = []
     for name, c in r["cases"].items():
         assert c["full_order_succeeded"] and c["map_succeeded"] and c["n_failed"] == 0
@@ -138,9 +148,14 @@ def test_held_out_drop_check(article):
             lo, hi = q["ci"]
             assert q["covered"] == (lo <= q["article_full_order"] <= hi)
             assert q["half_width_rel_pct"] > 5 * q["half_width_rel_pct_posterior_only"]
+            # the smaller s gives the narrower interval (same draws, same xi)
+            assert q["half_width_rel_pct"] < q["half_width_rel_pct_training_residual"]
             assert sum(q[f"share_{s}"] for s in ("test_scatter", "prior", "discrepancy")) == pytest.approx(1.0)
         f = c["peak_tire_force_n"]
         assert not f["covered_posterior_only"]  # negative control: posterior without model-form error misses
         assert f["rom_map"] > f["article_full_order"]  # the ROM is stiffer than the article on the held-out path
         covered += [f["covered"], c["max_deflection_mm"]["covered"]]
-    assert r["within_interval"] == all(covered)
+    assert r["within_interval"] == all(covered) and r["n_covered"]["leave_one_path_out"] == sum(covered)
+    # measured: fails (1 of 6 covered with 32 draws).  If this trips, the check holds now: re-measure with the
+    # main job's 32 draws and update identification.held_out_drop_check's docstring and this test
+    assert not r["within_interval"]
