@@ -336,10 +336,12 @@ def held_out_drop_check(article, linear=None, train_paths=None, held_out_path=No
        the same 6 errors as R3's to 0.002; outward scrub left out: -0.01 to -0.08), training-residual s 18.1 %;
        half-widths 3.4-4.2 % / 10-12 %, 1 of 6 (A's deflection); its training-residual interval (= R1 = design
        1, re-measured) 5.3-6.7 % / 15.6-18.2 %, 1 of 6.
-       Why it cannot hold with this form: the held-out inward-scrub path is softer than every training
-       direction, so no error measured between training directions (fit residual or left-out path) reaches
-       the held-out one (max deflection there -14 to -22 %; between training directions the largest
-       compliance error is +26 % (log 0.23), their RMS 12 %).  A one-mode potential locks the wheel's y/z
+       Why it cannot hold with this form: the held-out inward-scrub path is by far the most nonlinear one.
+       The article's log secant compliance relative to the linear ROM at 5 kN (computed after the runs, to
+       explain them) is +0.52 there in compression (-0.34 in extension), against +0.18 / -0.22 (vertical),
+       -0.08 / -0.10 (outward scrub) and -0.20 / +0.20 (lateral, 4 kN) on the training paths, so no error
+       measured between training directions (fit residual or left-out path) reaches the held-out one (the
+       largest out-of-path error is log 0.23, their RMS 0.12).  A one-mode potential locks the wheel's y/z
        displacement ratio to the mode shape, and the two- and three-mode potentials that could rotate it
        fit the training paths no better under the positive-definite-tangent constraint.  The check is
        reported as failed; it is not retuned on the held-out result.
