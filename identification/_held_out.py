@@ -311,8 +311,9 @@ def held_out_drop_check(article, linear=None, train_paths=None, held_out_path=No
        20.4 mm (linear ROM 22.0 mm; s = 18 %), held-out static path 16.4 mm; peak tire force +8 / +17 / +16 %
        (A / B / C), max deflection -14 / -22 / -21 %; posterior-only interval 0.1-0.4 % half-width (misses
        everything); with the discrepancy 5-7 % (force) and 16-18 % (deflection), covering 1 of 6.
-    2. Revised 2026-12-18 (designs fixed at 02:23-02:50 UTC, before any held-out or leave-one-path-out
-       result was seen):
+    2. Revised 2026-12-18 (designs fixed at 02:23-02:43 UTC, before any held-out or leave-one-path-out
+       result was seen; the last amendment, after only the training-side order selection: the folds refit
+       the chosen order instead of repeating the selection, for compute):
 
        R1 -- richer form: max_modes 3 (modes 1, 4, 7 and the coupling terms of the cubic / quartic potential).
        Training data alone settle it: the two- and three-mode candidates fit no better than one mode (2 paths:
