@@ -115,7 +115,7 @@ def test_leave_one_path_out_is_zero_for_an_exact_form_and_sees_a_direction_depen
         leave_one_path_out(lin, _two_path_test(truth), ["vertical", "lateral", "third"], 3, (1, ("cubic",)), **kw)
 
 
-@pytest.mark.slow  # SLOW_TIME
+@pytest.mark.slow  # measured 858 s with 16 draws on the shared 2-core machine (load ~5; 3 LOO folds, 3 intervals)
 def test_held_out_drop_check(article):
     """Issue 19's held-out DROP check (synthetic stand-in article; its full-order drop is the reference).
 
