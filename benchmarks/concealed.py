@@ -241,11 +241,20 @@ def _campaign_cases(n, quick):
     for i in range(n):
         out.append(("out_of_vocabulary", dict(seed=seed, hysteretic=True, n_modes=modes or 2, n_samples=n_samples)))
         seed += 1
-    for i in range(max(1, n // 2) if quick else n):
+    for i in range(n):
         out.append(("control", dict(seed=seed, law="none", n_modes=modes, n_samples=n_samples,
                                     measured="a" if i % 2 else "y")))
         seed += 1
-    return out
+    # round by round (the i-th case of every category, then the next), so a run cut short covers every
+    # category; a displacement case and its accelerometer twin (same seed) stay together
+    rank, seen = [], {}
+    for cat, kw in out:
+        key = "displacement" if cat == "accelerometer" else cat
+        if cat != "accelerometer":
+            seen[key] = seen.get(key, -1) + 1
+        rank.append(seen[key])
+    order = sorted(range(len(out)), key=lambda j: (rank[j], j))
+    return [out[j] for j in order]
 
 
 def campaign(args):

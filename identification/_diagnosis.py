@@ -40,6 +40,7 @@ import time
 from dataclasses import dataclass, field
 from pathlib import Path
 
+import jax
 import jax.numpy as jnp
 import numpy as np
 
@@ -416,6 +417,7 @@ def _output_matrix(model, recordings):
 
 
 KIND_INDEX = {"y": 0, "v": 1, "a": 2}
+SCREEN_LANES = 64  # most screening lanes per device and call (memory: each holds its free run and its tangents)
 
 
 # ------------------------------------------------------------------ driver
@@ -579,7 +581,10 @@ def diagnose(
         say(f"  screening on {len(screen_problem.y_train)} segments, {screen_problem.n_train_samples} of "
             f"{problem.n_train_samples} samples; the best pairs are fitted jointly on the full records")
     # screening frees only the new term (and the linear parameters): its own, cheaper compiled fit
-    screen_fitter = cand.BatchFitter(screen_problem, n_lanes=max(1, n_refine),
+    # every round screens the same lanes (law x DOF x start) in one call, in chunks of at most SCREEN_LANES
+    n_lanes_screen = max(1, sum(cand.n_starts(law_) for law_ in laws) * len(dofs))
+    n_chunks = -(-n_lanes_screen // (SCREEN_LANES * len(jax.local_devices())))
+    screen_fitter = cand.BatchFitter(screen_problem, n_lanes=-(-n_lanes_screen // n_chunks),
                                      n_free=screen_problem.layout().free([0], lin=refit_linear).size)
     n_screen = screen_problem.n_train
     excess = base_fit.chi2_train / n_train
@@ -623,10 +628,18 @@ def diagnose(
         base_lane = cand.transfer(current.lane, problem, screen_problem)
         free_screen = screen_problem.layout().free([slot], lin=refit_linear)
         screened = []
-        for law in laws:
-            t0 = time.perf_counter()
-            lanes = [dict(ln, newest=slot) for ln in cand.lanes_for(screen_problem, law, dofs, base_lane, slot)]
-            th_, m_, ok_, st_ = screen_fitter.fit(lanes, free_screen, screen_steps)
+        # every law's lanes (law x DOF x start) in one batched call: the vmapped LM's cost per step hardly
+        # grows with the lane count, so one wide batch is several times faster than one call per law
+        t0 = time.perf_counter()
+        per_law = [(law, [dict(ln, newest=slot) for ln in cand.lanes_for(screen_problem, law, dofs, base_lane, slot)])
+                   for law in laws]
+        all_lanes = [ln for _, lanes in per_law for ln in lanes]
+        th_all, m_all, _, _ = screen_fitter.fit(all_lanes, free_screen, screen_steps)
+        t_screen = time.perf_counter() - t0
+        at = 0
+        for law, lanes in per_law:
+            th_, m_ = th_all[at:at + len(lanes)], m_all[at:at + len(lanes)]
+            at += len(lanes)
             best = {}
             for i, ln in enumerate(lanes):
                 c2 = m_[i, 0] if np.isfinite(m_[i, 0]) else np.inf
@@ -637,7 +650,10 @@ def diagnose(
             if best:
                 bd = min(best, key=lambda d: best[d][0])
                 say(f"  round {round_i + 1}: {law:<20s} screened at {len(dofs)} DOFs: best {bd} misfit "
-                    f"{best[bd][0] / n_screen:.4g} x noise ({time.perf_counter() - t0:.1f} s)")
+                    f"{best[bd][0] / n_screen:.4g} x noise")
+        say(f"  round {round_i + 1}: {len(all_lanes)} screening lanes ({len(laws)} laws x {len(dofs)} DOFs x "
+            f"starts) in {t_screen:.1f} s")
+        timings["screening"] = round(timings.get("screening", 0.0) + t_screen, 2)
         screened.sort(key=lambda t: t[0])
         t0 = time.perf_counter()
         # the model so far, refitted by as many more steps, is the control every candidate must beat (else

@@ -87,6 +87,11 @@ def _starts(law) -> np.ndarray:
     raise ValueError(law)
 
 
+def n_starts(law) -> int:
+    """How many starting points :func:`lanes_for` gives ``law`` at each DOF."""
+    return 1 if law == "none" else int(_starts(law).shape[0])
+
+
 KINDS = ("y", "v", "a")  # measured quantities: displacement, velocity, acceleration
 
 
@@ -501,8 +506,26 @@ def _residual_from_data(data, which: str, st: _Static):
     return residual
 
 
-@functools.partial(jax.jit, static_argnames=("st",))
-def _fit_lanes(data, x0, base, free_idx, law_idx, rows, scales, eps, max_steps, *, st):
+@functools.partial(jax.jit, static_argnames=("st", "n_dev"))
+def _fit_lanes(data, x0, base, free_idx, law_idx, rows, scales, eps, max_steps, *, st, n_dev=1):
+    """Every lane's LM fit (vmap); with ``n_dev`` > 1 the lanes are split over that many local devices
+    (``shard_map``: each device runs the same vmapped fit on its share, no communication), so each lane's
+    result is the one it gets alone."""
+    if n_dev == 1:
+        return _fit_lanes_local(data, x0, base, free_idx, law_idx, rows, scales, eps, max_steps, st)
+    from jax.sharding import Mesh
+    from jax.sharding import PartitionSpec as P
+
+    mesh = Mesh(np.array(jax.local_devices()[:n_dev]), ("lanes",))
+
+    def local(lanes, shared):
+        return _fit_lanes_local(shared[0], lanes[0], lanes[1], shared[1], *lanes[2:], shared[2], st)
+
+    return jax.shard_map(local, mesh=mesh, in_specs=(P("lanes"), P()), out_specs=P("lanes"), check_vma=False)(
+        (x0, base, law_idx, rows, scales, eps), (data, free_idx, max_steps))
+
+
+def _fit_lanes_local(data, x0, base, free_idx, law_idx, rows, scales, eps, max_steps, st):
     fn_t = _residual_from_data(data, "train", st)
     has_val = data["y_val"] is not None
     fn_v = _residual_from_data(data, "val", st) if has_val else None
@@ -640,12 +663,16 @@ class BatchFitter:
     """All lanes (laws x DOFs x starts, with the same free-parameter count) through ONE compiled LM.
 
     ``fit(lanes, free_idx)`` takes a fixed number of lanes (padded) so the compiled
-    function is reused for every law, round and refinement pass of a problem's shapes.
+    function is reused for every law, round and refinement pass of a problem's shapes;
+    the lanes of a call are split over ``n_dev`` local devices (default: all of them).
     """
 
-    def __init__(self, problem: FitProblem, n_lanes: int, n_free: int = 0):
+    def __init__(self, problem: FitProblem, n_lanes: int, n_free: int = 0, n_dev: int | None = None):
         self.problem = problem
-        self.n_lanes = n_lanes
+        # lanes are split over the local devices (one CPU device per core after rom.configure()): the lane
+        # count per call is rounded up to a multiple of the device count (padding lanes repeat the last one)
+        self.n_dev = max(1, min(len(jax.local_devices()), n_lanes)) if n_dev is None else int(n_dev)
+        self.n_lanes = -(-n_lanes // self.n_dev) * self.n_dev
         self.n_free = n_free  # free-index vectors are padded to this length (one compile for every pass)
         self._data = _problem_data(problem)
         self._st = _static(problem)
@@ -669,7 +696,7 @@ class BatchFitter:
             base = stack("theta")
             out = _fit_lanes(self._data, base[:, free_idx], base, jnp.asarray(free_idx),
                              stack("law_idx", np.int32), stack("rows"), stack("scales"), stack("eps"),
-                             jnp.asarray(max_steps), st=self._st)
+                             jnp.asarray(max_steps), st=self._st, n_dev=self.n_dev)
             for r, o in zip(res, out):
                 r.append(np.asarray(o))
         return tuple(np.concatenate(r)[:n] for r in res)
