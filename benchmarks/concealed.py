@@ -13,7 +13,7 @@ restoring force at the DOF it locates), i.e. an equation-error verdict without
 refitting through the simulation -- run in the same process on the same cases.
 
     python benchmarks/concealed.py [--quick] [--cases-per-law N] [--controls N] [--spread-dofs]
-    python benchmarks/concealed.py --speed          # 60 000 samples against the whole library
+    python benchmarks/concealed.py --speed          # 60 000 samples, 3 channels, whole library (<= 90 s)
     python benchmarks/concealed.py --campaign [--quick] [--cases N]  # issue 20 categories (below)
 
 ``--campaign`` runs the categories of a test campaign instead (concealed_campaign.json):
@@ -42,6 +42,7 @@ import sys
 import time
 from pathlib import Path
 
+import jax
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
@@ -84,10 +85,20 @@ def peer_sindy(case):
 
 
 def speed_check(args):
-    """A 60 000-sample recording (3 modes, 4 DOFs) against the whole library; target < 300 s on 2 cores."""
-    case = identification.concealed_case(77, "coulomb_friction", n_modes=3, n_samples=60000, single=True)
-    print(f"speed check: {case['train'][0].t.size} samples, {case['model'].n_dofs} DOFs, "
+    """Issue 20 point 8: a 60 000-sample recording with 3 channels against the whole library, target <= 90 s.
+
+    Synthetic stand-in: a 2-mode, 3-DOF structure, displacement measured at its 3 DOFs (3 channels),
+    one stepped training recording of 60 000 samples and a held-out one of 15 000, Coulomb friction
+    concealed.  Reported: wall and process CPU time of ``diagnose`` alone, the load average (the
+    machine may be shared), the stage timings.
+    """
+    n_modes = 2
+    case = identification.concealed_case(77, "coulomb_friction", n_modes=n_modes, n_samples=60000, single=True)
+    rec = case["train"][0]
+    n_channels = len(rec.outputs) + len(rec.velocities) + len(rec.accelerations)
+    print(f"speed check: {rec.t.size} samples, {n_channels} channels, {case['model'].n_dofs} DOFs, "
           f"{case['n_modes']} modes, {len(LAWS)} laws; concealed coulomb_friction at {case['dof']}", flush=True)
+    load_before = os.getloadavg()
     t0 = time.perf_counter()
     c0 = time.process_time()
     diag = identification.diagnose(case["train"], case["validation"], case["model"], synthetic=True)
@@ -95,21 +106,28 @@ def speed_check(args):
     cpu = time.process_time() - c0
     top = diag.missing_physics[0] if diag.missing_physics else None
     print(f"named {diag.named}" + (f" at {top.dof} {top.parameters} (truth {case['dof']} {case['parameters']})"
-                                   if top else "") + f"; {secs:.1f} s wall, {cpu:.1f} s CPU (target < 300 s)")
+                                   if top else "") + f"; {secs:.1f} s wall, {cpu:.1f} s CPU (target <= 90 s); "
+          f"load average {os.getloadavg()}; timings {diag.timings}")
     out = {"benchmark": "concealed-speed", "data": "synthetic stand-in recording",
-           "samples": int(case["train"][0].t.size), "seconds": secs, "cpu_seconds": cpu, "target_seconds": 300,
+           "samples": int(rec.t.size), "channels": n_channels, "n_modes": n_modes,
+           "seconds": secs, "cpu_seconds": cpu, "target_seconds": 90,
+           "within_target": bool(secs <= 90),
            "named": diag.named, "expected": "coulomb_friction", "named_dof": top.dof if top else None,
            "expected_dof": case["dof"], "parameters": top.parameters if top else {},
-           "truth_parameters": case["parameters"],
+           "truth_parameters": case["parameters"], "explained": diag.explained,
+           "residual_over_noise": diag.residual_over_noise,
            "nrmse_validation_before": diag.baseline_fit.nrmse_validation,
            "nrmse_validation_after": diag.augmented_fit.nrmse_validation,
            "timings": diag.timings, "ratios": {},
-           "load_average": os.getloadavg(),
+           "load_average_before": load_before, "load_average": os.getloadavg(),
+           "devices": len(jax.local_devices()),
            "note": "wall and process CPU (user+sys of this process, all threads) for diagnose() alone; the "
-                   "machine is shared, so the CPU time is the better estimate of an idle-machine wall time",
+                   "lanes of each fit are split over one CPU device per core, so CPU time can exceed wall "
+                   "time; on a shared machine (load average above the core count) the wall time is longer "
+                   "than on an idle one",
            "machine": {"platform": platform.platform(), "cpu_count": os.cpu_count()}}
-    path = Path(__file__).parent / "results" / "concealed_speed.json"
-    atomic_write_text(path, json.dumps(out, indent=1) + "\n", overwrite=True)
+    path = Path(args.out) if args.out else Path(__file__).parent / "results" / "concealed_speed.json"
+    atomic_write_text(path, json.dumps(out, indent=1, default=float) + "\n", overwrite=True)
     print(f"wrote {path}")
     return 0
 
@@ -124,7 +142,7 @@ def main(argv=None):
     ap.add_argument("--spread-dofs", action="store_true",
                     help="put the r-th case of each law at DOF number r + (law number) instead of a random DOF")
     ap.add_argument("--speed", action="store_true",
-                    help="only the speed check: one 60 000-sample recording against the whole library")
+                    help="only the speed check: one 60 000-sample, 3-channel recording against the whole library")
     ap.add_argument("--resummarise", metavar="JSON", default=None,
                     help="recompute the summary of an existing results file from its cases (no diagnosis run)")
     ap.add_argument("--campaign", action="store_true",

@@ -417,7 +417,7 @@ def _output_matrix(model, recordings):
 
 
 KIND_INDEX = {"y": 0, "v": 1, "a": 2}
-SCREEN_LANES = 64  # most screening lanes per device and call (memory: each holds its free run and its tangents)
+SCREEN_LANES = 16  # screening lanes per device and call (one vmapped LM each; a wide batch amortises the loop)
 
 
 # ------------------------------------------------------------------ driver
@@ -581,10 +581,9 @@ def diagnose(
         say(f"  screening on {len(screen_problem.y_train)} segments, {screen_problem.n_train_samples} of "
             f"{problem.n_train_samples} samples; the best pairs are fitted jointly on the full records")
     # screening frees only the new term (and the linear parameters): its own, cheaper compiled fit
-    # every round screens the same lanes (law x DOF x start) in one call, in chunks of at most SCREEN_LANES
-    n_lanes_screen = max(1, sum(cand.n_starts(law_) for law_ in laws) * len(dofs))
-    n_chunks = -(-n_lanes_screen // (SCREEN_LANES * len(jax.local_devices())))
-    screen_fitter = cand.BatchFitter(screen_problem, n_lanes=-(-n_lanes_screen // n_chunks),
+    # every round screens all its lanes (law x DOF x start) in calls of SCREEN_LANES per device: a size that
+    # does not depend on the laws, so one compiled screening fit serves every law set of a problem's shapes
+    screen_fitter = cand.BatchFitter(screen_problem, n_lanes=SCREEN_LANES * len(jax.local_devices()),
                                      n_free=screen_problem.layout().free([0], lin=refit_linear).size)
     n_screen = screen_problem.n_train
     excess = base_fit.chi2_train / n_train

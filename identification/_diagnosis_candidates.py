@@ -87,11 +87,6 @@ def _starts(law) -> np.ndarray:
     raise ValueError(law)
 
 
-def n_starts(law) -> int:
-    """How many starting points :func:`lanes_for` gives ``law`` at each DOF."""
-    return 1 if law == "none" else int(_starts(law).shape[0])
-
-
 KINDS = ("y", "v", "a")  # measured quantities: displacement, velocity, acceleration
 
 
