@@ -234,9 +234,9 @@ SINGLE = ["cubic_stiffness", "coulomb_friction", "viscous_damping", "bilinear_st
           "quadratic_damping", "mass_change", "quadratic_stiffness"]
 
 
-def _campaign_cases(n, quick):
+def _campaign_cases(n, quick, n_samples=None):
     """(category, builder) pairs; every builder returns a case dict with ``expected`` (law, dof) pairs."""
-    n_samples = 3000 if quick else 4000
+    n_samples = n_samples or (3000 if quick else 4000)
     modes = 2 if quick else None
     out = []
     seed = 5000
@@ -277,9 +277,10 @@ def _campaign_cases(n, quick):
 
 def campaign(args):
     n = args.cases or (1 if args.quick else 3)
+    args.cases = n
     rows = []
     t_all = time.perf_counter()
-    plan = _campaign_cases(n, args.quick)
+    plan = _campaign_cases(n, args.quick, args.samples)
     path = Path(args.out) if args.out else Path(__file__).parent / "results" / (
         "concealed_campaign_quick.json" if args.quick else "concealed_campaign.json")
     for i, (cat, kw) in enumerate(plan, 1):
@@ -340,13 +341,16 @@ def _write_campaign(path, args, rows, n_planned, total, final):
         "n_controls": len(ctrl),
         "errors": sum(r["error"] is not None for r in rows),
         "median_seconds": float(np.median([r["seconds"] for r in rows])) if rows else None,
+        "n_cases_per_category": {c: sum(r["category"] == c for r in rows) for c in dict.fromkeys(
+            r["category"] for r in rows)},
     }
     out = {"benchmark": "concealed-campaign", "data": "synthetic stand-in recordings (issue 20 categories)",
-           "quick": bool(args.quick), "complete": bool(final), "cases_planned": n_planned, "summary": summary,
+           "quick": bool(args.quick), "complete": bool(final), "cases_planned": n_planned,
+           "settings": {"cases_per_category": args.cases, "samples": args.samples}, "summary": summary,
            "cases": rows, "seconds_total": total, "load_average": os.getloadavg(),
            "machine": {"platform": platform.platform(), "cpu_count": os.cpu_count(),
                        "python": platform.python_version()}}
-    rom.atomic_write_text(path, json.dumps(out, indent=1, default=float) + "\n", overwrite=True)
+    atomic_write_text(path, json.dumps(out, indent=1, default=float) + "\n", overwrite=True)
     return summary
 
 
