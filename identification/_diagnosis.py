@@ -556,8 +556,10 @@ def diagnose(
     L = problem.layout()
     free_joint = L.free(range(L.K), lin=refit_linear, scale=refit_linear, offsets=True, init=True)
     n_refine = 6 if n_refine is None else max(2, int(n_refine))  # the control lane + candidates
-    # the baseline and every joint fit share one compiled fit (n_refine lanes, all slots free)
-    joint_fitter = cand.BatchFitter(problem, n_lanes=max(1, n_refine), n_free=free_joint.size)
+    # the baseline and every joint fit share one compiled fit (all slots free), one lane per device and call:
+    # its many tangents (every free parameter) already batch each lane, and a call of few lanes (the
+    # baseline, the parsimony and backward refits) then pads little
+    joint_fitter = cand.BatchFitter(problem, n_lanes=len(jax.local_devices()), n_free=free_joint.size)
 
     t0 = time.perf_counter()
     lane0 = cand.empty_lane(problem)

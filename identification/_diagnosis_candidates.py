@@ -503,7 +503,8 @@ def _residual_from_data(data, which: str, st: _Static):
 
 @functools.partial(jax.jit, static_argnames=("st", "n_dev"))
 def _fit_lanes(data, x0, base, free_idx, law_idx, rows, scales, eps, max_steps, *, st, n_dev=1):
-    """Every lane's LM fit (vmap); with ``n_dev`` > 1 the lanes are split over that many local devices
+    """Every lane's LM fit (vmap); ``max_steps`` (N,) per lane (0 for padding lanes: a device whose lanes
+    are all padding does no LM step).  With ``n_dev`` > 1 the lanes are split over that many local devices
     (``shard_map``: each device runs the same vmapped fit on its share, no communication), so each lane's
     result is the one it gets alone."""
     if n_dev == 1:
@@ -514,10 +515,10 @@ def _fit_lanes(data, x0, base, free_idx, law_idx, rows, scales, eps, max_steps, 
     mesh = Mesh(np.array(jax.local_devices()[:n_dev]), ("lanes",))
 
     def local(lanes, shared):
-        return _fit_lanes_local(shared[0], lanes[0], lanes[1], shared[1], *lanes[2:], shared[2], st)
+        return _fit_lanes_local(shared[0], lanes[0], lanes[1], shared[1], *lanes[2:], st)
 
     return jax.shard_map(local, mesh=mesh, in_specs=(P("lanes"), P()), out_specs=P("lanes"), check_vma=False)(
-        (x0, base, law_idx, rows, scales, eps), (data, free_idx, max_steps))
+        (x0, base, law_idx, rows, scales, eps, max_steps), (data, free_idx))
 
 
 def _fit_lanes_local(data, x0, base, free_idx, law_idx, rows, scales, eps, max_steps, st):
@@ -535,12 +536,12 @@ def _fit_lanes_local(data, x0, base, free_idx, law_idx, rows, scales, eps, max_s
         return jnp.concatenate([jnp.stack([jnp.sum(rt**2), jnp.sum(rv**2)]),
                                 jnp.sum((rt * sig) ** 2, axis=0), jnp.sum((rv * sig) ** 2, axis=0)])
 
-    def one(x, b, li, rw, sc, e):
+    def one(x, b, li, rw, sc, e, ms):
         args = (b, free_idx, li, rw, sc, e)
-        fit = levenberg_marquardt(fn_t, x, args, max_steps=max_steps)
+        fit = levenberg_marquardt(fn_t, x, args, max_steps=ms)
         return b.at[free_idx].set(fit.theta), metrics(fit.theta, args), fit.converged, fit.steps
 
-    return jax.vmap(one)(x0, base, law_idx, rows, scales, eps)
+    return jax.vmap(one)(x0, base, law_idx, rows, scales, eps, max_steps)
 
 
 def simulate_problem(problem: FitProblem, theta, lane, which="train"):
@@ -681,6 +682,7 @@ class BatchFitter:
         dummy = self.problem.layout().size - 1
         free_idx = np.concatenate([free_idx, np.full(max(0, self.n_free - free_idx.size), dummy, np.int32)])
         padded = lanes + [lanes[-1]] * (-n % self.n_lanes)
+        steps = np.where(np.arange(len(padded)) < n, int(max_steps), 0)  # padding lanes take no step
         res = [[], [], [], []]
         for start in range(0, len(padded), self.n_lanes):
             chunk = padded[start:start + self.n_lanes]
@@ -691,7 +693,8 @@ class BatchFitter:
             base = stack("theta")
             out = _fit_lanes(self._data, base[:, free_idx], base, jnp.asarray(free_idx),
                              stack("law_idx", np.int32), stack("rows"), stack("scales"), stack("eps"),
-                             jnp.asarray(max_steps), st=self._st, n_dev=self.n_dev)
+                             jnp.asarray(steps[start:start + self.n_lanes], jnp.int32), st=self._st,
+                             n_dev=self.n_dev)
             for r, o in zip(res, out):
                 r.append(np.asarray(o))
         return tuple(np.concatenate(r)[:n] for r in res)
