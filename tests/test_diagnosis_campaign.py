@@ -159,3 +159,44 @@ def test_accelerometer_only():
     assert diag.missing_physics[0].parameters["k3"] == pytest.approx(case["parameters"]["k3"], rel=0.05)
     assert diag.explained
     assert all(c.startswith("a:") for c in diag.channels)
+
+
+@pytest.mark.slow  # two compiles of the batched fit (~1-2 min on 2 loaded cores)
+def test_batched_lanes_split_over_devices_give_each_lane_its_own_fit():
+    """Screening lanes in one wide call, split over the local devices and padded, against one lane per call.
+
+    Every lane's Levenberg-Marquardt fit must be the one it gets alone (the speed-up of issue 20 point 8 may
+    not change any result), and the best lane names the concealed cubic stiffness at its DOF with its value.
+    """
+    import jax
+    import jax.numpy as jnp
+
+    from identification import _diagnosis as dmod
+    from identification import _diagnosis_views as views
+    from identification._augmented import simulate_augmented
+
+    case = identification.concealed_case(21, "cubic_stiffness", n_modes=2, n_samples=N, noise=0.005)
+    model, recs = case["model"], case["train"]
+    dt = recs[0].dt
+    _, sel, ys = dmod._output_matrix(model, recs)
+    forces = [r.force_matrix(model.dofs) for r in recs]
+    loads = [model.modal_load(jnp.asarray(f)) for f in forces]
+    sigma = np.sqrt(np.mean([views.noise_std(y, dt) ** 2 for y in ys], axis=0))
+    resp = [simulate_augmented(model, f, dt) for f in forces]
+    scales = cand.dof_scales(model, [np.asarray(r.y) for r in resp], [np.asarray(r.v @ model.phi.T) for r in resp])
+    problem = cand.FitProblem(model, dt, loads, ys, [], [], sel, sigma, scales, n_slots=2)
+    lanes = cand.lanes_for(problem, "cubic_stiffness", model.dofs, cand.empty_lane(problem), 0)  # 3 DOFs x 4 starts
+    free = problem.layout().free([0])
+    n_dev = len(jax.local_devices())
+    wide = cand.BatchFitter(problem, n_lanes=16 * n_dev, n_free=free.size).fit(lanes, free, 12)  # padded 12 -> 16 n_dev
+    alone = cand.BatchFitter(problem, n_lanes=1, n_free=free.size, n_dev=1)
+    picks = [0, 5, len(lanes) - 1]
+    one = [alone.fit([lanes[i]], free, 12) for i in picks]
+    for j, i in enumerate(picks):
+        np.testing.assert_allclose(wide[0][i], one[j][0][0], rtol=1e-9, atol=1e-12)  # full parameter vector
+        np.testing.assert_allclose(wide[1][i], one[j][1][0], rtol=1e-9)  # chi2 and per-channel errors
+        assert wide[3][i] == one[j][3][0]  # LM steps
+    best = int(np.nanargmin(wide[1][:, 0]))
+    assert lanes[best]["dofs"][0] == case["dof"]
+    c = cand.candidate_from_lane(problem, lanes[best], wide[0][best], wide[1][best], wide[2][best], wide[3][best], free)
+    assert c.parameters["k3"] == pytest.approx(case["parameters"]["k3"], rel=0.1)
