@@ -14,7 +14,7 @@ refitting through the simulation -- run in the same process on the same cases.
 
     python benchmarks/concealed.py [--quick] [--cases-per-law N] [--controls N] [--spread-dofs]
     python benchmarks/concealed.py --speed          # 60 000 samples, 3 channels, whole library (<= 90 s)
-    python benchmarks/concealed.py --campaign [--quick] [--cases N]  # issue 20 categories (below)
+    python benchmarks/concealed.py --campaign [--quick] [--cases N] [--samples N]  # issue 20 categories (below)
 
 ``--campaign`` runs the categories of a test campaign instead (concealed_campaign.json):
 two effects at two DOFs, accelerometer-only recordings, 3-5 % noise, hysteresis
