@@ -501,8 +501,27 @@ def _residual_from_data(data, which: str, st: _Static):
     return residual
 
 
-@functools.partial(jax.jit, static_argnames=("st",))
-def _fit_lanes(data, x0, base, free_idx, law_idx, rows, scales, eps, max_steps, *, st):
+@functools.partial(jax.jit, static_argnames=("st", "n_dev"))
+def _fit_lanes(data, x0, base, free_idx, law_idx, rows, scales, eps, max_steps, *, st, n_dev=1):
+    """Every lane's LM fit (vmap); ``max_steps`` (N,) per lane (0 for padding lanes: a device whose lanes
+    are all padding does no LM step).  With ``n_dev`` > 1 the lanes are split over that many local devices
+    (``shard_map``: each device runs the same vmapped fit on its share, no communication), so each lane's
+    result is the one it gets alone."""
+    if n_dev == 1:
+        return _fit_lanes_local(data, x0, base, free_idx, law_idx, rows, scales, eps, max_steps, st)
+    from jax.sharding import Mesh
+    from jax.sharding import PartitionSpec as P
+
+    mesh = Mesh(np.array(jax.local_devices()[:n_dev]), ("lanes",))
+
+    def local(lanes, shared):
+        return _fit_lanes_local(shared[0], lanes[0], lanes[1], shared[1], *lanes[2:], st)
+
+    return jax.shard_map(local, mesh=mesh, in_specs=(P("lanes"), P()), out_specs=P("lanes"), check_vma=False)(
+        (x0, base, law_idx, rows, scales, eps, max_steps), (data, free_idx))
+
+
+def _fit_lanes_local(data, x0, base, free_idx, law_idx, rows, scales, eps, max_steps, st):
     fn_t = _residual_from_data(data, "train", st)
     has_val = data["y_val"] is not None
     fn_v = _residual_from_data(data, "val", st) if has_val else None
@@ -517,12 +536,12 @@ def _fit_lanes(data, x0, base, free_idx, law_idx, rows, scales, eps, max_steps, 
         return jnp.concatenate([jnp.stack([jnp.sum(rt**2), jnp.sum(rv**2)]),
                                 jnp.sum((rt * sig) ** 2, axis=0), jnp.sum((rv * sig) ** 2, axis=0)])
 
-    def one(x, b, li, rw, sc, e):
+    def one(x, b, li, rw, sc, e, ms):
         args = (b, free_idx, li, rw, sc, e)
-        fit = levenberg_marquardt(fn_t, x, args, max_steps=max_steps)
+        fit = levenberg_marquardt(fn_t, x, args, max_steps=ms)
         return b.at[free_idx].set(fit.theta), metrics(fit.theta, args), fit.converged, fit.steps
 
-    return jax.vmap(one)(x0, base, law_idx, rows, scales, eps)
+    return jax.vmap(one)(x0, base, law_idx, rows, scales, eps, max_steps)
 
 
 def simulate_problem(problem: FitProblem, theta, lane, which="train"):
@@ -640,12 +659,16 @@ class BatchFitter:
     """All lanes (laws x DOFs x starts, with the same free-parameter count) through ONE compiled LM.
 
     ``fit(lanes, free_idx)`` takes a fixed number of lanes (padded) so the compiled
-    function is reused for every law, round and refinement pass of a problem's shapes.
+    function is reused for every law, round and refinement pass of a problem's shapes;
+    the lanes of a call are split over ``n_dev`` local devices (default: all of them).
     """
 
-    def __init__(self, problem: FitProblem, n_lanes: int, n_free: int = 0):
+    def __init__(self, problem: FitProblem, n_lanes: int, n_free: int = 0, n_dev: int | None = None):
         self.problem = problem
-        self.n_lanes = n_lanes
+        # lanes are split over the local devices (one CPU device per core after rom.configure()): the lane
+        # count per call is rounded up to a multiple of the device count (padding lanes repeat the last one)
+        self.n_dev = max(1, min(len(jax.local_devices()), n_lanes)) if n_dev is None else int(n_dev)
+        self.n_lanes = -(-n_lanes // self.n_dev) * self.n_dev
         self.n_free = n_free  # free-index vectors are padded to this length (one compile for every pass)
         self._data = _problem_data(problem)
         self._st = _static(problem)
@@ -659,6 +682,7 @@ class BatchFitter:
         dummy = self.problem.layout().size - 1
         free_idx = np.concatenate([free_idx, np.full(max(0, self.n_free - free_idx.size), dummy, np.int32)])
         padded = lanes + [lanes[-1]] * (-n % self.n_lanes)
+        steps = np.where(np.arange(len(padded)) < n, int(max_steps), 0)  # padding lanes take no step
         res = [[], [], [], []]
         for start in range(0, len(padded), self.n_lanes):
             chunk = padded[start:start + self.n_lanes]
@@ -669,7 +693,8 @@ class BatchFitter:
             base = stack("theta")
             out = _fit_lanes(self._data, base[:, free_idx], base, jnp.asarray(free_idx),
                              stack("law_idx", np.int32), stack("rows"), stack("scales"), stack("eps"),
-                             jnp.asarray(max_steps), st=self._st)
+                             jnp.asarray(steps[start:start + self.n_lanes], jnp.int32), st=self._st,
+                             n_dev=self.n_dev)
             for r, o in zip(res, out):
                 r.append(np.asarray(o))
         return tuple(np.concatenate(r)[:n] for r in res)
