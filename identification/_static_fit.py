@@ -96,18 +96,24 @@ def _newton_one(omega, a, b, p, q0, tol, max_iterations):
 
 
 def _continuation(omega, a, b, p, tol, max_iterations, steps):
-    """Newton along the load path p * k / steps (k = 1..steps), each step warm-started."""
+    """Newton along the load path p * k / steps (k = 1..steps), each step warm-started.
+
+    The path is walked on frozen coefficients; only the last solve, warm-started at the path's end,
+    sees the live ones, so the implicit-function derivative is formed once, not once per step."""
+    frozen = jax.lax.stop_gradient((omega, a, b, p))
 
     def step(carry, frac):
         q, its = carry
-        pk = frac * p
-        q0 = jnp.where(frac == 1.0 / steps, pk / omega**2, q * frac / (frac - 1.0 / steps))
-        q_new, it = _newton_one(omega, a, b, pk, q0, tol, max_iterations)
+        om, aa, bb, pp = frozen
+        pk = frac * pp
+        q0 = jnp.where(frac == 1.0 / steps, pk / om**2, q * frac / (frac - 1.0 / steps))
+        q_new, it = _newton_one(om, aa, bb, pk, q0, tol, max_iterations)
         return (q_new, its + it.astype(p.dtype)), None
 
     fracs = jnp.arange(1, steps + 1, dtype=p.dtype) / steps
     (q, its), _ = jax.lax.scan(step, (jnp.zeros_like(p), jnp.zeros((), p.dtype)), fracs)
-    return q, its
+    q, it = _newton_one(omega, a, b, p, q, tol, max_iterations)
+    return q, its + it.astype(p.dtype)
 
 
 def _solver(tol=1e-12, max_iterations=60, steps=4):
