@@ -37,10 +37,6 @@ from _static_id_truth import true_rom  # noqa: E402
 from identification._static_fit import _residual, _residual_and_tangent, _residual_of_loads  # noqa: E402
 
 
-def _max_abs(r):
-    return jnp.max(jnp.abs(r))
-
-
 def workloads(batch: int):
     model, _ = true_rom()
     rng = np.random.default_rng(0)
@@ -49,9 +45,9 @@ def workloads(batch: int):
 
     def ours(b):
         def one(p):
-            return integrators.newton_root(_residual_of_loads, p / om**2, (om, a, b, p), tol=1e-12 * _max_abs(p),
+            return integrators.newton_root(_residual_of_loads, p / om**2, (om, a, b, p), tol=1e-12 * jnp.max(jnp.abs(p)),
                                            max_steps=60, residual_and_jacobian=_residual_and_tangent,
-                                           norm=_max_abs).value
+                                           norm="max").value
         return jnp.sum(jax.vmap(one)(loads) ** 2)
 
     def theirs(b):

@@ -79,10 +79,6 @@ def _residual_and_tangent(q, coefficients):
     return _residual(q, omega, a, b, p), _tangent(q, omega, a, b)
 
 
-def _max_abs(r):
-    return jnp.max(jnp.abs(r))
-
-
 def _newton_one(omega, a, b, p, q0, tol, max_iterations):
     """Damped Newton for one load (integrators.newton_root, max-norm, backtracking): (q, iterations).
 
@@ -91,7 +87,7 @@ def _newton_one(omega, a, b, p, q0, tol, max_iterations):
     scale = jnp.max(jnp.abs(p)) + jnp.max(omega**2 * jnp.abs(q0)) + 1e-300
     sol = integrators.newton_root(_residual_of_loads, q0, (omega, a, b, p), tol=tol * scale,
                                   max_steps=max_iterations, residual_and_jacobian=_residual_and_tangent,
-                                  norm=_max_abs, step_lengths=_HALVINGS)
+                                  norm="max", step_lengths=_HALVINGS)
     return sol.value, sol.iterations
 
 

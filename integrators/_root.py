@@ -22,13 +22,7 @@ from jaxtyping import Array, Float, Int
 
 from ._results import RESULTS
 
-
-def l2_norm(r):
-    return jnp.linalg.norm(r)
-
-
-def max_norm(r):
-    return jnp.max(jnp.abs(r))
+_NORMS = {"l2": jnp.linalg.norm, "max": lambda r: jnp.max(jnp.abs(r))}
 
 
 class RootSolution(eqx.Module):
@@ -70,17 +64,21 @@ def newton_root(
     tol,
     max_steps: int,
     residual_and_jacobian: Callable[[Any, Any], tuple] | None = None,
-    norm: Callable = l2_norm,
+    norm: str = "l2",
     step_lengths: Sequence[float] | np.ndarray | None = None,
 ) -> RootSolution:
     """Solve ``fn(x, args) = 0`` for x (a vector) from ``x0``.
 
-    ``tol``: the iteration stops once ``norm(fn(x, args)) <= tol`` (absolute; callers scale it).
+    ``tol``: the iteration stops once the ``norm`` ("l2" or "max") of ``fn(x, args)`` is <= tol (absolute;
+    callers scale it).
     ``residual_and_jacobian(x, args) -> (R, dR/dx)``: when the Jacobian has a closed form (default:
     forward-mode autodiff of ``fn``).  ``step_lengths``: damping, e.g. 1, 1/2, 1/4, ...: each update
     takes the first length whose residual is smaller than the current one and the iteration stops
     (``RESULTS.root_stalled``) when none is; ``None``: plain Newton.  ``x0`` gets no derivative.
     """
+    if norm not in _NORMS:
+        raise ValueError(f"norm must be one of {sorted(_NORMS)}, got {norm!r}")
+    norm_fn = _NORMS[norm]
     fj = residual_and_jacobian or _residual_and_jacobian_by_jacfwd(fn)
     frozen = jax.tree.map(lambda a: jax.lax.stop_gradient(a) if eqx.is_array(a) else a, args)
     tol = jax.lax.stop_gradient(tol)
@@ -90,7 +88,7 @@ def newton_root(
 
     def cond(state):
         _, r, _, it, stalled = state
-        return (it < max_steps) & (norm(r) > tol) & ~stalled
+        return (it < max_steps) & (norm_fn(r) > tol) & ~stalled
 
     def body(state):
         x, r, jac, it, _ = state
@@ -98,15 +96,15 @@ def newton_root(
         if lengths is None:
             x_new, stalled = x - dx, jnp.asarray(False)
         else:
-            trial = jax.vmap(lambda s: norm(fn(x - s * dx, frozen)))(lengths)
-            better = jnp.where(jnp.isfinite(trial), trial, jnp.inf) < norm(r)
+            trial = jax.vmap(lambda s: norm_fn(fn(x - s * dx, frozen)))(lengths)
+            better = jnp.where(jnp.isfinite(trial), trial, jnp.inf) < norm_fn(r)
             stalled = ~jnp.any(better)
             x_new = jnp.where(stalled, x, x - lengths[jnp.argmax(better)] * dx)
         r_new, jac_new = fj(x_new, frozen)
         return x_new, r_new, jac_new, it + jnp.where(stalled, 0, 1), stalled
 
     x, r, jac, it, stalled = jax.lax.while_loop(cond, body, (x0, r0, j0, jnp.asarray(0), jnp.asarray(False)))
-    res = norm(r)
+    res = norm_fn(r)
     ok = res <= tol
     result = RESULTS.where(ok, RESULTS.successful,
                            RESULTS.where(stalled, RESULTS.root_stalled, RESULTS.root_not_converged))
