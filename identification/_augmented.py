@@ -1,11 +1,10 @@
 """Free-run simulation of a ROM with extra forces that depend on y, v and a at a DOF.
 
-``rom.simulate`` passes only q to the state-dependent force, so velocity- and
-acceleration-dependent laws (damping, friction, added mass) need their own
-stepper.  This is the Cox-Matthews ETDRK4 scheme of ``integrators.ETDRK4`` with
-the stage *velocities* carried too (the integrators' version needs only the
-stage displacements); the linear part of every mode is still propagated exactly
-by ``integrators.transition_matrix`` / ``integrators.forcing_columns``.
+Velocity- and acceleration-dependent laws (damping, friction, added mass) and
+hysteretic ones (an internal state z) are ``integrators.AbstractStateTerm``s,
+stepped by ``integrators.ETDRK4`` through ``integrators.integrate`` (z in the
+same stages as the modal state); the linear part of every mode is propagated
+exactly.
 
 Added mass (``mass_change``) is resolved in closed form at every stage:
 (I + sum_e m_e phi_e^T phi_e) q'' = phi^T f - 2 zeta omega q' - omega^2 q - gamma(q) + sum_e phi_e^T f_e.
@@ -17,6 +16,8 @@ DOFs is a ``vmap`` over rows.
 
 from __future__ import annotations
 
+from collections.abc import Callable
+
 import equinox as eqx
 import jax
 import jax.numpy as jnp
@@ -24,23 +25,6 @@ from jaxtyping import Array, Float
 
 import integrators as itg
 import rom
-
-
-def etdrk4_coefficients(omega, zeta, dt):
-    """Per-mode ETDRK4 coefficients (full, half, c_half, b1, b2, b4): those of ``integrators.ETDRK4.init``."""
-    return itg.ETDRK4().init(itg.LinearModalTerm(omega, zeta), dt)
-
-
-def free_coefficients(dt):
-    """ETDRK4 coefficients (c_half, b1, b2, b4) of a state without a linear part.
-
-    They are the velocity column of ``integrators.ETDRK4.init``'s coefficients
-    in the limit of a mode without stiffness or damping (omega, zeta -> 0):
-    dt/2, dt/6, dt/3, dt/6, with which the Cox-Matthews stages reduce to the
-    classical RK4 stages.  Internal states of hysteretic laws (Bouc-Wen z) use
-    them, in the same stages as the modal state.
-    """
-    return 0.5 * dt, dt / 6.0, dt / 3.0, dt / 6.0
 
 
 def modal_rhs_fn(omega, zeta, gamma_fn, laws, values, rows, smoothing, dt):
@@ -84,57 +68,44 @@ def modal_rhs_fn(omega, zeta, gamma_fn, laws, values, rows, smoothing, dt):
     return rhs
 
 
+class NamedLawTerm(itg.AbstractStateTerm):
+    """The ROM's modal equation with named extra-force laws (``rom.get_law``) at their DOFs.
+
+    ``rows`` (E, l): mode-shape rows at the force DOFs; ``values``: one parameter vector per law;
+    z (E,): the laws' internal states (hysteretic laws; 0 for the others).  ``dt``: the step,
+    friction's stability floor (see ``rom._extra_forces``).
+    """
+
+    omega: Float[Array, " l"]
+    zeta: Float[Array, " l"]
+    gamma_fn: Callable
+    values: tuple
+    rows: Float[Array, "e l"]
+    dt: Float[Array, ""]
+    laws: tuple[str, ...] = eqx.field(static=True)
+    smoothing: tuple[float, ...] = eqx.field(static=True)
+
+    @property
+    def n_internal(self) -> int:
+        return len(self.laws)
+
+    def rhs(self, t, q, v, z, p, args):
+        return modal_rhs_fn(self.omega, self.zeta, self.gamma_fn, self.laws, self.values, self.rows, self.smoothing,
+                            self.dt)(q, v, z, p)
+
+
 def integrate_augmented(omega, zeta, gamma_fn, laws, values, rows, smoothing, loads, dt_save,
                         substeps: int = 1, q0=None, v0=None, return_z: bool = False):
     """(q, v) at the save times under modal loads (T, l) linear between samples.
 
-    The internal states z (E,) of hysteretic laws start at 0 and are stepped in
-    the same ETDRK4 stages (:func:`free_coefficients`); ``return_z`` adds them,
-    (T, E), to the result.
+    The internal states z (E,) of hysteretic laws start at 0; ``return_z`` adds them, (T, E),
+    to the result.  A diverging run is not raised here (``simulate_augmented`` checks).
     """
-    dtype = omega.dtype
-    n_modes = omega.shape[0]
-    q0 = jnp.zeros(n_modes, dtype) if q0 is None else jnp.asarray(q0, dtype)
-    v0 = jnp.zeros(n_modes, dtype) if v0 is None else jnp.asarray(v0, dtype)
-    z0 = jnp.zeros(len(laws), dtype)
-    dt = dt_save / substeps
-    full, half, c_half, b1, b2, b4 = etdrk4_coefficients(omega, zeta, dt)
-    zc, zb1, zb2, zb4 = free_coefficients(dt)
-    n = modal_rhs_fn(omega, zeta, gamma_fn, laws, values, rows, smoothing, dt)
-
-    def prop(mat, q, v):
-        return mat[:, 0, 0] * q + mat[:, 0, 1] * v, mat[:, 1, 0] * q + mat[:, 1, 1] * v
-
-    def step(q0_, v0_, z0_, p0, p1):
-        pm = 0.5 * (p0 + p1)
-        n_u, g_u = n(q0_, v0_, z0_, p0)
-        hq, hv = prop(half, q0_, v0_)
-        aq, av, az = hq + c_half[:, 0] * n_u, hv + c_half[:, 1] * n_u, z0_ + zc * g_u
-        n_a, g_a = n(aq, av, az, pm)
-        bq, bv, bz = hq + c_half[:, 0] * n_a, hv + c_half[:, 1] * n_a, z0_ + zc * g_a
-        n_b, g_b = n(bq, bv, bz, pm)
-        haq, hav = prop(half, aq, av)
-        w = 2.0 * n_b - n_u
-        cq, cv, cz = haq + c_half[:, 0] * w, hav + c_half[:, 1] * w, az + zc * (2.0 * g_b - g_u)
-        n_c, g_c = n(cq, cv, cz, p1)
-        fq, fv = prop(full, q0_, v0_)
-        nab = n_a + n_b
-        return (fq + b1[:, 0] * n_u + b2[:, 0] * nab + b4[:, 0] * n_c,
-                fv + b1[:, 1] * n_u + b2[:, 1] * nab + b4[:, 1] * n_c,
-                z0_ + zb1 * g_u + zb2 * (g_a + g_b) + zb4 * g_c)
-
-    def interval(carry, xs):
-        q, v, z = carry
-        pa, pb = xs
-        for i in range(substeps):
-            q, v, z = step(q, v, z, pa + (i / substeps) * (pb - pa), pa + ((i + 1) / substeps) * (pb - pa))
-        return (q, v, z), (q, v, z)
-
-    _, (qs, vs, zs) = jax.lax.scan(interval, (q0, v0, z0), (loads[:-1], loads[1:]))
-    q, v = jnp.concatenate([q0[None], qs]), jnp.concatenate([v0[None], vs])
-    if return_z:
-        return q, v, jnp.concatenate([z0[None], zs])
-    return q, v
+    term = NamedLawTerm(omega, zeta, gamma_fn, tuple(values), jnp.asarray(rows), jnp.asarray(dt_save / substeps),
+                        tuple(laws), tuple(smoothing))
+    sol = itg.integrate(term, itg.ETDRK4(), loads=loads, dt_save=dt_save, substeps=substeps, q0=q0, v0=v0,
+                        throw=False)
+    return (sol.q, sol.v, sol.z) if return_z else (sol.q, sol.v)
 
 
 class AugmentedResponse(eqx.Module):
@@ -217,108 +188,91 @@ def integrate_switched(omega, zeta, gamma_fn, law_names, law_index, values, row,
     return q
 
 
-def terms_force(law_names, law_index, values, rows, eps, dt):
-    """(force(q, v, z) -> modal extra force (l,), inverse mass matrix (l, l), rate(z, v) -> z' (K,)) of K terms.
+class SwitchedForces(eqx.Module):
+    """K extra forces with traced laws: force(q, v, z) -> modal force (l,), rate(z, v) -> z' (K,), ``minv``.
 
-    ``law_index`` (K,) traced indices into ``law_names``; ``values`` (K, P);
-    ``rows`` (K, l) mode-shape rows at the terms' DOFs; ``eps`` (K,) surrogate
-    widths; ``dt`` the integration step (friction's stability floor, see
-    ``rom._extra_forces``).  Added masses give the constant mass matrix
-    I + sum_k m_k phi_k^T phi_k, inverted once (no iteration in the time loop).
-    ``z`` (K,) are the terms' internal states: the Bouc-Wen variable of a
+    Built by :meth:`build` from ``law_index`` (K,) traced indices into ``law_names``, ``values``
+    (K, P), ``rows`` (K, l) mode-shape rows at the terms' DOFs, ``eps`` (K,) surrogate widths and
+    ``dt`` the integration step (friction's stability floor, see ``rom._extra_forces``).  Added
+    masses give the constant mass matrix I + sum_k m_k phi_k^T phi_k, inverted once (``minv``; no
+    iteration in the time loop).  z (K,) are the terms' internal states: the Bouc-Wen variable of a
     ``bouc_wen`` term (rate v - beta |v| z - gamma v |z|), identically 0 for the others.
     """
-    w, gap, m_add, hyst = jax.vmap(lambda i, v: _law_weights(law_names, i, v))(law_index, values)
-    rr = jnp.sum(rows**2, axis=1)
-    eps_v = jnp.maximum(eps, jnp.abs(w[:, 4]) * rr * dt)
-    eps_v = jnp.where(eps_v > 0, eps_v, 1.0)
-    eps_y = jnp.where(eps > 0, eps, 1.0)
-    exact_y = eps <= 0
-    n_modes = rows.shape[1]
-    minv = jnp.linalg.inv(jnp.eye(n_modes, dtype=rows.dtype) + (rows.T * m_add) @ rows)
 
-    def force(q, v, z):
-        y = rows @ q
-        vv = rows @ v
-        bil = jnp.where(exact_y, jnp.maximum(jnp.abs(y) - gap, 0.0) * jnp.sign(y),
+    weights: Float[Array, "k 8"]
+    gap: Float[Array, " k"]
+    hysteresis: Float[Array, "k 3"]
+    rows: Float[Array, "k l"]
+    eps_v: Float[Array, " k"]
+    eps_y: Float[Array, " k"]
+    exact_y: Array
+    minv: Float[Array, "l l"]
+
+    @classmethod
+    def build(cls, law_names, law_index, values, rows, eps, dt):
+        w, gap, m_add, hyst = jax.vmap(lambda i, v: _law_weights(law_names, i, v))(law_index, values)
+        rr = jnp.sum(rows**2, axis=1)
+        eps_v = jnp.maximum(eps, jnp.abs(w[:, 4]) * rr * dt)
+        eps_v = jnp.where(eps_v > 0, eps_v, 1.0)
+        eps_y = jnp.where(eps > 0, eps, 1.0)
+        n_modes = rows.shape[1]
+        minv = jnp.linalg.inv(jnp.eye(n_modes, dtype=rows.dtype) + (rows.T * m_add) @ rows)
+        return cls(w, gap, hyst, rows, eps_v, eps_y, eps <= 0, minv)
+
+    def force(self, q, v, z):
+        w, gap, eps_y = self.weights, self.gap, self.eps_y
+        y = self.rows @ q
+        vv = self.rows @ v
+        bil = jnp.where(self.exact_y, jnp.maximum(jnp.abs(y) - gap, 0.0) * jnp.sign(y),
                         eps_y * jnp.logaddexp((jnp.abs(y) - gap) / eps_y, 0.0) * jnp.tanh(y / eps_y))
-        f = -(w[:, 0] * y + w[:, 1] * vv + w[:, 2] * y**2 + w[:, 3] * y**3 + w[:, 4] * jnp.tanh(vv / eps_v)
+        f = -(w[:, 0] * y + w[:, 1] * vv + w[:, 2] * y**2 + w[:, 3] * y**3 + w[:, 4] * jnp.tanh(vv / self.eps_v)
               + w[:, 5] * jnp.abs(vv) * vv + w[:, 6] * bil + w[:, 7] * z)
-        return rows.T @ f
+        return self.rows.T @ f
 
-    def rate(z, v):
-        vv = rows @ v
-        return hyst[:, 0] * (vv - hyst[:, 1] * jnp.abs(vv) * z - hyst[:, 2] * vv * jnp.abs(z))
+    def rate(self, z, v):
+        h = self.hysteresis
+        vv = self.rows @ v
+        return h[:, 0] * (vv - h[:, 1] * jnp.abs(vv) * z - h[:, 2] * vv * jnp.abs(z))
 
-    return force, minv, rate
+    def acceleration(self, omega, zeta, gamma_fn, q, v, z, p):
+        """q'' = M^-1 (p - 2 zeta omega q' - omega^2 q - gamma(q) + extra forces)."""
+        return self.minv @ (p - 2.0 * zeta * omega * v - omega**2 * q - gamma_fn(q) + self.force(q, v, z))
+
+
+class SwitchedTerm(itg.AbstractStateTerm):
+    """The ROM's modal equation with the K extra forces of a :class:`SwitchedForces`."""
+
+    omega: Float[Array, " l"]
+    zeta: Float[Array, " l"]
+    gamma_fn: Callable
+    forces: SwitchedForces
+
+    @property
+    def n_internal(self) -> int:
+        return self.forces.rows.shape[0]
+
+    def rhs(self, t, q, v, z, p, args):
+        lin = -2.0 * self.zeta * self.omega * v - self.omega**2 * q
+        return self.forces.minv @ (lin + p - self.gamma_fn(q) + self.forces.force(q, v, z)) - lin, self.forces.rate(z, v)
 
 
 def integrate_terms(omega, zeta, gamma_fn, law_names, law_index, values, rows, eps, loads, dt_save,
                     substeps: int = 1, restart=None, q_start=None, v_start=None):
     """K extra forces with traced laws (see :func:`integrate_switched`); returns (q, v, z): (T, l), (T, l), (T, K).
 
-    z are the terms' internal states (Bouc-Wen), stepped in the same ETDRK4
-    stages as the modal state (:func:`free_coefficients`); they start at 0 at
-    every record start and segment start.
+    z are the terms' internal states (Bouc-Wen); they start at 0 at every record start and
+    segment start (``restart``, the engine's restarts).
     """
     dtype = omega.dtype
-    n_modes = omega.shape[0]
-    n_terms = law_index.shape[0]
-    dt = dt_save / substeps
-    full, half, c_half, b1, b2, b4 = etdrk4_coefficients(omega, zeta, dt)
-    zc, zb1, zb2, zb4 = free_coefficients(dt)
-    force, minv, rate = terms_force(law_names, law_index, values, rows, eps, dt)
-
-    def n(q, v, z, p):
-        lin = -2.0 * zeta * omega * v - omega**2 * q
-        return minv @ (lin + p - gamma_fn(q) + force(q, v, z)) - lin, rate(z, v)
-
-    def prop(mat, q, v):
-        return mat[:, 0, 0] * q + mat[:, 0, 1] * v, mat[:, 1, 0] * q + mat[:, 1, 1] * v
-
-    def step(q0_, v0_, z0_, p0, p1):
-        pm = 0.5 * (p0 + p1)
-        n_u, g_u = n(q0_, v0_, z0_, p0)
-        hq, hv = prop(half, q0_, v0_)
-        aq, av, az = hq + c_half[:, 0] * n_u, hv + c_half[:, 1] * n_u, z0_ + zc * g_u
-        n_a, g_a = n(aq, av, az, pm)
-        bq, bv, bz = hq + c_half[:, 0] * n_a, hv + c_half[:, 1] * n_a, z0_ + zc * g_a
-        n_b, g_b = n(bq, bv, bz, pm)
-        haq, hav = prop(half, aq, av)
-        w = 2.0 * n_b - n_u
-        n_c, g_c = n(haq + c_half[:, 0] * w, hav + c_half[:, 1] * w, az + zc * (2.0 * g_b - g_u), p1)
-        fq, fv = prop(full, q0_, v0_)
-        nab = n_a + n_b
-        return (fq + b1[:, 0] * n_u + b2[:, 0] * nab + b4[:, 0] * n_c,
-                fv + b1[:, 1] * n_u + b2[:, 1] * nab + b4[:, 1] * n_c,
-                z0_ + zb1 * g_u + zb2 * (g_a + g_b) + zb4 * g_c)
-
-    z = jnp.zeros(n_modes, dtype)
-    z_rest = jnp.zeros(n_terms, dtype)
-    restart = jnp.zeros(loads.shape[0], bool) if restart is None else restart
-    started = q_start is not None or v_start is not None
-
-    def interval(carry, xs):
-        q, v, zz = carry
-        pa, pb, fresh = xs[:3]
-        for i in range(substeps):
-            q, v, zz = step(q, v, zz, pa + (i / substeps) * (pb - pa), pa + ((i + 1) / substeps) * (pb - pa))
-        q = jnp.where(fresh, xs[3] if started else 0.0, q)
-        v = jnp.where(fresh, xs[4] if started else 0.0, v)
-        zz = jnp.where(fresh, 0.0, zz)
-        return (q, v, zz), (q, v, zz)
-
-    if started:
-        q_start = jnp.zeros_like(loads) if q_start is None else jnp.asarray(q_start, dtype)
-        v_start = jnp.zeros_like(loads) if v_start is None else jnp.asarray(v_start, dtype)
-        q_first, v_first = q_start[0], v_start[0]
-        xs = (loads[:-1], loads[1:], restart[1:], q_start[1:], v_start[1:])
-    else:
-        q_first = v_first = z
-        xs = (loads[:-1], loads[1:], restart[1:])
-    _, (qs, vs, zs) = jax.lax.scan(interval, (q_first, v_first, z_rest), xs)
-    return (jnp.concatenate([q_first[None], qs]), jnp.concatenate([v_first[None], vs]),
-            jnp.concatenate([z_rest[None], zs]))
+    forces = SwitchedForces.build(law_names, law_index, values, rows, eps, dt_save / substeps)
+    q_start = None if q_start is None else jnp.asarray(q_start, dtype)
+    v_start = None if v_start is None else jnp.asarray(v_start, dtype)
+    sol = itg.integrate(
+        SwitchedTerm(omega, zeta, gamma_fn, forces), itg.ETDRK4(), loads=loads, dt_save=dt_save, substeps=substeps,
+        q0=None if q_start is None else q_start[0], v0=None if v_start is None else v_start[0],
+        restarts=None if restart is None else jnp.asarray(restart, bool), restart_q=q_start, restart_v=v_start,
+        throw=False)
+    return sol.q, sol.v, sol.z
 
 
 def terms_acceleration(omega, zeta, gamma_fn, law_names, law_index, values, rows, eps, q, v, loads, dt, z=None):
@@ -328,13 +282,9 @@ def terms_acceleration(omega, zeta, gamma_fn, law_names, law_index, values, rows
     accelerometer sees (phi q''), without differentiating a simulated or measured signal.
     ``z`` (T, K): the terms' internal states from :func:`integrate_terms` (0 if None).
     """
-    force, minv, _ = terms_force(law_names, law_index, values, rows, eps, dt)
+    forces = SwitchedForces.build(law_names, law_index, values, rows, eps, dt)
     z = jnp.zeros((q.shape[0], law_index.shape[0]), q.dtype) if z is None else z
-
-    def one(q_, v_, z_, p_):
-        return minv @ (p_ - 2.0 * zeta * omega * v_ - omega**2 * q_ - gamma_fn(q_) + force(q_, v_, z_))
-
-    return jax.vmap(one)(q, v, z, loads)
+    return jax.vmap(lambda q_, v_, z_, p_: forces.acceleration(omega, zeta, gamma_fn, q_, v_, z_, p_))(q, v, z, loads)
 
 
 _FEATURE_OF = {"linear_stiffness": 0, "viscous_damping": 1, "quadratic_stiffness": 2, "cubic_stiffness": 3,

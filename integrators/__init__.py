@@ -8,6 +8,8 @@ matrix, seed eqs. 25-29), so stiff high modes cost no step-size restriction.
   Newton-Raphson on the implicit nonlinear part (order 2; exact for linear
   systems under piecewise-linear loads).
 * :class:`ETDRK4`: fourth-order exponential Runge-Kutta on the same closed forms.
+* :class:`AbstractStateTerm`: forces of q' and internal states z with their own rates
+  (hysteresis, lag states, added mass), stepped by :class:`ETDRK4` through :func:`integrate`.
 * :func:`integrate_coupled`: modes coupled to rigid coordinates (a dropped mass, a strut) through
   shared forces and inertia, any term of :class:`AbstractCoupledTerm`; the same scheme, Newton on
   the step's accelerations and modal load.
@@ -44,8 +46,10 @@ from ._solver import AbstractModalSolver as AbstractModalSolver
 from ._solver import CacciolaMuscolino as CacciolaMuscolino
 from ._solver import StepStats as StepStats
 from ._term import AbstractModalTerm as AbstractModalTerm
+from ._term import AbstractStateTerm as AbstractStateTerm
 from ._term import LinearModalTerm as LinearModalTerm
 from ._term import ModalTerm as ModalTerm
+from ._term import StateTerm as StateTerm
 from ._transition import forcing_columns as forcing_columns
 from ._transition import system_matrix as system_matrix
 from ._transition import transition_matrix as transition_matrix
@@ -60,6 +64,7 @@ __all__ = [
     "AbstractImplicitSolver",
     "AbstractModalSolver",
     "AbstractModalTerm",
+    "AbstractStateTerm",
     "CacciolaMuscolino",
     "CheckpointAdjoint",
     "configure",
@@ -83,6 +88,7 @@ __all__ = [
     "shard_cases",
     "sharded_vmap",
     "Solution",
+    "StateTerm",
     "StepStats",
     "system_matrix",
     "transition_matrix",

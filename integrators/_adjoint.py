@@ -27,7 +27,7 @@ from ._linalg import solve_small
 from ._loop import interval_substeps, load_at, replay_substeps, run_intervals, substep_times
 from ._solver import AbstractImplicitSolver
 from ._solver._base import implicit_rows, with_implicit_rows
-from ._term import AbstractModalTerm
+from ._term import AbstractModalTerm, AbstractStateTerm
 
 
 class AbstractAdjoint(eqx.Module):
@@ -35,8 +35,12 @@ class AbstractAdjoint(eqx.Module):
 
     @abc.abstractmethod
     def loop(self, solver, term, coeffs, q0, v0, state0, loads, *, load_fn, args, t0, dt_save, substeps,
-             n_intervals, progress) -> tuple[Array, Array, Array, Array, Array, Array]:
-        """Per save interval end: (q, v, max iterations, all converged, max residual, finite)."""
+             n_intervals, progress, restarts=None) -> tuple[Array, Array, Array, Array, Array, Array, Any]:
+        """Per save interval end: (q, v, max iterations, all converged, max residual, finite, z).
+
+        z: a state term's internal states (None for a modal term); ``restarts`` as in
+        :func:`integrators._loop.run_intervals`.
+        """
 
 
 class CheckpointAdjoint(AbstractAdjoint):
@@ -50,12 +54,15 @@ class CheckpointAdjoint(AbstractAdjoint):
     checkpoint: bool = True
 
     def loop(self, solver, term, coeffs, q0, v0, state0, loads, *, load_fn, args, t0, dt_save, substeps,
-             n_intervals, progress) -> tuple[Array, Array, Array, Array, Array, Array]:
-        closed = _closed_term(term, t0, q0, args)
-        q, v, _, its, ok, res, finite = run_intervals(
+             n_intervals, progress, restarts=None) -> tuple[Array, Array, Array, Array, Array, Array, Any]:
+        stateful = isinstance(term, AbstractStateTerm)
+        # An explicit state term has no Newton loop whose closed-over values would need converting.
+        closed = term if stateful else _closed_term(term, t0, q0, args)
+        q, v, z, its, ok, res, finite = run_intervals(
             solver, closed, coeffs, q0, v0, state0, loads, load_fn=load_fn, args=args, t0=t0, dt_save=dt_save,
-            substeps=substeps, n_intervals=n_intervals, progress=progress, checkpoint=self.checkpoint)[:7]
-        return q, v, its, ok, res, finite
+            substeps=substeps, n_intervals=n_intervals, progress=progress, checkpoint=self.checkpoint,
+            keep_state=stateful, restarts=restarts)[:7]
+        return q, v, its, ok, res, finite, z
 
 
 class DiscreteAdjoint(AbstractAdjoint):
@@ -81,7 +88,9 @@ class DiscreteAdjoint(AbstractAdjoint):
     store_substeps: bool = False
 
     def loop(self, solver, term, coeffs, q0, v0, state0, loads, *, load_fn, args, t0, dt_save, substeps,
-             n_intervals, progress) -> tuple[Array, Array, Array, Array, Array, Array]:
+             n_intervals, progress, restarts=None) -> tuple[Array, Array, Array, Array, Array, Array, Any]:
+        if restarts is not None:
+            raise ValueError("DiscreteAdjoint runs one record from one start; restarts= needs CheckpointAdjoint")
         if not isinstance(solver, AbstractImplicitSolver):
             raise ValueError(f"DiscreteAdjoint differentiates implicit transition-matrix solvers "
                              f"(integrators.AbstractImplicitSolver, e.g. CacciolaMuscolino) only, got "
@@ -90,7 +99,7 @@ class DiscreteAdjoint(AbstractAdjoint):
         closed = _closed_term(term, t0, q0, args, points=substeps)
         closed_load = None if load_fn is None else eqx.filter_closure_convert(load_fn, t0, args)
         diff = (coeffs, closed, closed_load, loads, args, q0, v0, state0, t0, dt_save)
-        return _discrete_loop(diff, solver, substeps, n_intervals, progress, self.store_substeps)
+        return (*_discrete_loop(diff, solver, substeps, n_intervals, progress, self.store_substeps), None)
 
 
 class _ClosedTerm(AbstractModalTerm):

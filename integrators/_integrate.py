@@ -14,7 +14,7 @@ from ._config import is_host_float64, warn_if_float64_disabled, x64_enabled
 from ._results import RESULTS, where_results
 from ._solution import Solution
 from ._solver import AbstractModalSolver, CacciolaMuscolino
-from ._term import AbstractModalTerm
+from ._term import AbstractModalTerm, AbstractStateTerm
 
 
 def _concrete(x) -> bool:
@@ -37,14 +37,33 @@ def _check_inputs(term, q0, v0, loads, dt_save, substeps, batch):
             f"loads must have shape (n_samples >= 2, {n_modes}, *cases) (modal load per sample), got {loads.shape}"
         )
     for name, arr in (("loads", loads), ("q0", q0), ("v0", v0)):
-        if _concrete(arr) and not bool(jnp.all(jnp.isfinite(arr))):
+        # On the host: under an outer jit a jnp test of a concrete constant would itself be traced.
+        if _concrete(arr) and not np.all(np.isfinite(np.asarray(arr))):
             raise ValueError(f"{name} contains NaN or inf")
 
 
 
 
+def _restart_inputs(restarts, restart_q, restart_v, z0, n_total, state_shape, dtype):
+    """(fresh (T, *cases), q (T, l, *cases), v, z0) for the loop, checked against the run's shapes."""
+    fresh = jnp.asarray(restarts)
+    if fresh.dtype != bool or fresh.shape[:1] != (n_total,):
+        raise ValueError(f"restarts must be a bool array of shape ({n_total}, *cases) (one flag per save sample), "
+                         f"got {fresh.dtype} {fresh.shape}")
+    out = []
+    for name, x in (("restart_q", restart_q), ("restart_v", restart_v)):
+        if x is None:
+            out.append(jnp.zeros((n_total,) + state_shape, dtype))
+            continue
+        x = jnp.asarray(x, dtype)
+        if x.shape[:2] != (n_total, state_shape[0]):
+            raise ValueError(f"{name} must have shape ({n_total}, {state_shape[0]}, *cases), got {x.shape}")
+        out.append(jnp.broadcast_to(x, (n_total,) + state_shape))
+    return fresh, out[0], out[1], z0
+
+
 def integrate(
-    term: AbstractModalTerm,
+    term: AbstractModalTerm | AbstractStateTerm,
     solver: AbstractModalSolver | None = None,
     *,
     loads=None,
@@ -55,6 +74,10 @@ def integrate(
     v0=None,
     substeps: int = 1,
     t0=0.0,
+    z0=None,
+    restarts=None,
+    restart_q=None,
+    restart_v=None,
     args: Any = None,
     checkpoint: bool = True,
     adjoint: AbstractAdjoint | None = None,
@@ -86,8 +109,23 @@ def integrate(
     (:class:`CheckpointAdjoint`, the default, built from ``checkpoint``) or the
     hand-written reverse pass of the papers' scheme (:class:`DiscreteAdjoint`,
     reverse mode only, the faster choice for ``jax.grad`` of large batches).
+
+    An :class:`AbstractStateTerm` (velocity-dependent forces, internal states z, a mass
+    matrix) needs an explicit solver (:class:`ETDRK4`); ``z0`` (m, *cases) starts its
+    internal states (zeros by default) and ``Solution.z`` returns them.  ``restarts``
+    (T, *cases) bool marks save samples where a new run starts from ``restart_q`` /
+    ``restart_v`` ((T, l, *cases), zeros by default) with the internal states at ``z0``:
+    several records or segments in one scan (the interval leading to a restart is stepped
+    and discarded; :class:`CheckpointAdjoint` only).
     """
     solver = CacciolaMuscolino() if solver is None else solver
+    stateful = isinstance(term, AbstractStateTerm)
+    if stateful and not solver.steps_state_terms:
+        raise ValueError(
+            f"term is an AbstractStateTerm (forces of q' or internal states), which solver={type(solver).__name__} "
+            f"cannot step; use integrators.ETDRK4(), or state the end-of-step equations as an AbstractCoupledTerm")
+    if not stateful and z0 is not None:
+        raise ValueError("z0 (internal states) is for an AbstractStateTerm; this term has none")
     if not x64_enabled() and any(is_host_float64(x) for x in (term.omega, loads, q0, v0)):
         warn_if_float64_disabled("integrate (given float64 NumPy data)")
     n_modes = term.omega.shape[0]
@@ -133,15 +171,27 @@ def integrate(
     t0 = jnp.asarray(t0, dtype)
     coeffs = solver.init(term, dt, len(batch))
     n_intervals = n_total - 1
+    if stateful:
+        z_shape = (term.n_internal,) + batch
+        z0 = jnp.zeros(z_shape, dtype) if z0 is None else jnp.asarray(z0, dtype)
+        if z0.shape != z_shape and jnp.broadcast_shapes(z0.shape, z_shape) != z_shape:
+            raise ValueError(f"z0 must have shape {z_shape} (internal states first, then case axes), got {z0.shape}")
+        z0 = jnp.broadcast_to(z0, z_shape)
+    if restarts is not None:
+        restarts = _restart_inputs(restarts, restart_q, restart_v, z0, n_total, (n_modes,) + batch, dtype)
+    elif restart_q is not None or restart_v is not None:
+        raise ValueError("restart_q / restart_v need restarts= (which save samples start again)")
 
     if adjoint is None:
         adjoint = CheckpointAdjoint(checkpoint)
     elif not isinstance(adjoint, AbstractAdjoint):
         raise TypeError(f"adjoint must be an AbstractAdjoint (CheckpointAdjoint(), DiscreteAdjoint()), got {adjoint!r}")
-    state0 = solver.init_state(term, t0, q0, args)
-    qs, vs, its, conv, res, finite = adjoint.loop(
+    state0 = z0 if stateful else solver.init_state(term, t0, q0, args)
+    qs, vs, its, conv, res, finite, zs = adjoint.loop(
         solver, term, coeffs, q0, v0, state0, loads, load_fn=load_fn, args=args, t0=t0, dt_save=dt_save_arr,
-        substeps=substeps, n_intervals=n_intervals, progress=progress)
+        substeps=substeps, n_intervals=n_intervals, progress=progress, restarts=restarts)
+    if z0 is not None:
+        zs = jnp.concatenate([z0[None], zs])
     qs = jnp.concatenate([q0[None], qs])
     vs = jnp.concatenate([v0[None], vs])
     its = jnp.concatenate([jnp.zeros((1,) + batch, its.dtype), its])
@@ -158,7 +208,7 @@ def integrate(
     failure = where_results(first_nonfinite, RESULTS.nonfinite_state, RESULTS.newton_not_converged)
     result = where_results(any_bad, failure, RESULTS.successful)
     ts = t0 + jnp.arange(n_total, dtype=dtype) * dt_save_arr
-    sol = Solution(ts, qs, vs, its, conv, res, result, first.astype(jnp.int32))
+    sol = Solution(ts, qs, vs, its, conv, res, result, first.astype(jnp.int32), zs if z0 is not None else None)
     if throw:
         sol = result.error_if(sol, jnp.any(result != RESULTS.successful))
     return sol

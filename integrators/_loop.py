@@ -6,6 +6,7 @@ import jax
 import jax.numpy as jnp
 
 from ._progress import progress_callback
+from ._term import AbstractStateTerm
 
 
 def load_at(t, t_start, p_start, p_end, dt_save, load_fn, args):
@@ -67,14 +68,31 @@ def replay_substeps(solver, term, coeffs, carry, t_start, p_start, p_end, q_impl
     return states
 
 
+def restart_state(solver, term, carry, t, fresh, q_new, v_new, z_new, args):
+    """The carry (q, v, state) replaced where ``fresh`` (per case) by a new start (q_new, v_new) at time t.
+
+    A solver's state restarts with it: a state term's internal states from ``z_new``, a modal
+    solver's hand-over (the force at the step start) from ``init_state`` at the new start.
+    """
+    q, v, state = carry
+    q1, v1 = jnp.where(fresh, q_new, q), jnp.where(fresh, v_new, v)
+    if isinstance(term, AbstractStateTerm):
+        state = jnp.where(fresh, z_new, state)
+    elif state is not None:
+        state = jax.tree.map(lambda new, old: jnp.where(fresh, new, old), solver.init_state(term, t, q1, args), state)
+    return q1, v1, state
+
+
 def run_intervals(solver, term, coeffs, q0, v0, state0, loads, *, load_fn, args, t0, dt_save, substeps,
-                  n_intervals, progress=False, checkpoint=False, keep_state=False, keep_implicit=None):
+                  n_intervals, progress=False, checkpoint=False, keep_state=False, keep_implicit=None, restarts=None):
     """Scan over the save intervals.
 
     Returns per interval end: q, v, (state if ``keep_state``), the largest Newton iteration count, all
     converged, the largest residual and whether the state is finite -- each (n_intervals, ...); with
     ``keep_implicit`` (a function of the stacked substep q), also its value per interval, last.
-    ``checkpoint`` rematerialises each interval's substeps in reverse-mode autodiff.
+    ``checkpoint`` rematerialises each interval's substeps in reverse-mode autodiff.  ``restarts``
+    (fresh (T, *cases), q (T, l, *cases), v, z0): save samples where the run starts again from the
+    given state (several records in one scan); the interval leading there is stepped and discarded.
     """
     dtype = q0.dtype
 
@@ -92,9 +110,12 @@ def run_intervals(solver, term, coeffs, q0, v0, state0, loads, *, load_fn, args,
         substeps_only = jax.checkpoint(substeps_only, policy=jax.checkpoint_policies.nothing_saveable)
 
     def interval(carry, xs):
-        k, p_start, p_end = xs
+        k, p_start, p_end = xs[:3]
         t_start = t0 + k.astype(dtype) * dt_save
         carry, (stats, implicit) = substeps_only(carry, t_start, p_start, p_end)
+        if restarts is not None:
+            fresh, q_new, v_new = xs[3:]
+            carry = restart_state(solver, term, carry, t_start + dt_save, fresh, q_new, v_new, restarts[3], args)
         if progress:
             progress_callback(k, n_intervals)
         q, v, state = carry
@@ -110,5 +131,7 @@ def run_intervals(solver, term, coeffs, q0, v0, state0, loads, *, load_fn, args,
     else:
         empty = jnp.zeros((n_intervals, 0), dtype)
         xs = (ks, empty, empty)
+    if restarts is not None:
+        xs = (*xs, restarts[0][1:], restarts[1][1:], restarts[2][1:])
     _, out = jax.lax.scan(interval, (q0, v0, state0), xs)
     return out

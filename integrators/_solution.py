@@ -11,7 +11,9 @@ class Solution(eqx.Module):
 
     ``newton_iterations``/``converged``/``residual`` are per save interval (the
     worst substep inside it); ``result`` is the first failure, if any, and
-    ``first_failure`` the save index where it happened (-1 if none).
+    ``first_failure`` the save index where it happened (-1 if none).  ``z`` holds the
+    internal states of an :class:`integrators.AbstractStateTerm` at the save times, (T, m, *cases)
+    (None for a modal term).
     """
 
     ts: Float[Array, " T"]
@@ -22,3 +24,4 @@ class Solution(eqx.Module):
     residual: Float[Array, " T"]
     result: RESULTS
     first_failure: Int[Array, ""]
+    z: Float[Array, "T m"] | None = None

@@ -124,3 +124,48 @@ class ModalTerm(AbstractModalTerm):
     @property
     def nonlinear_modes(self):
         return self.acts_on
+
+
+class AbstractStateTerm(eqx.Module):
+    """q'' + 2 zeta omega q' + omega^2 q = n(t, q, q', z, p),   z' = r(t, q, q', z, p).
+
+    For forces a modal term cannot express: velocity-dependent ones (damping, friction),
+    internal states z with their own rates (a hysteretic joint's Bouc-Wen variable, an
+    aerodynamic lag state) and a mass matrix that couples the modes (added mass: n then
+    holds M^-1 (...) less the linear part, the load p included).  ``rhs`` returns (n, r):
+    n is everything beyond the exactly propagated linear part, the known load p included.
+
+    Explicit solvers step these (:class:`integrators.ETDRK4`, z in the same stages); an
+    implicit step needs the end state's equations, which :class:`AbstractCoupledTerm` states.
+    Subclasses provide ``omega``, ``zeta``, ``n_internal`` (the size of z) and ``rhs``.
+    """
+
+    omega: eqx.AbstractVar[Float[Array, " l"]]
+    zeta: eqx.AbstractVar[Float[Array, " l"]]
+
+    @property
+    @abc.abstractmethod
+    def n_internal(self) -> int:
+        """The number of internal states z (0 for a force of q and q' alone)."""
+
+    @abc.abstractmethod
+    def rhs(self, t, q: Float[Array, " l *batch"], v: Float[Array, " l *batch"], z: Float[Array, " m *batch"],
+            p: Float[Array, " l *batch"], args: Any) -> tuple[Float[Array, " l *batch"], Float[Array, " m *batch"]]:
+        """(n, z'): the modal right-hand side beyond the linear part (load included) and the internal rates."""
+
+
+class StateTerm(AbstractStateTerm):
+    """A state term from a plain function ``rhs_fn(t, q, v, z, p, args) -> (n, z')``."""
+
+    omega: Float[Array, " l"]
+    zeta: Float[Array, " l"]
+    rhs_fn: Callable = eqx.field(static=True)
+    internal: int = eqx.field(static=True, default=0)
+
+    @property
+    def n_internal(self) -> int:
+        return self.internal
+
+    def rhs(self, t, q, v, z, p, args):
+        return self.rhs_fn(t, q, v, z, p, args)
+

@@ -13,7 +13,7 @@ from scipy.integrate import solve_ivp
 
 import identification
 import rom
-from identification._augmented import etdrk4_coefficients, free_coefficients, integrate_terms
+from identification._augmented import integrate_terms
 from identification._diagnosis_candidates import P_MAX, SWITCH_LAWS, _transform, law_scale, reduced_law, theta_for
 
 OM, ZE = 2 * np.pi * 3.0, 0.02
@@ -30,13 +30,6 @@ def _oscillator(**params):
 def _force(dt, n, amp=0.05, f_hz=2.5):
     t = np.arange(n) * dt
     return t, (amp * OM**2 * np.sin(2 * np.pi * f_hz * t) * np.minimum(t / 2, 1.0))[:, None]
-
-
-def test_free_coefficients_are_the_etdrk4_limit_of_a_free_mode():
-    dt = 1e-3
-    _, _, c_half, b1, b2, b4 = etdrk4_coefficients(jnp.array([1e-3]), jnp.array([0.0]), dt)
-    got = np.array([c_half[0, 1], b1[0, 1], b2[0, 1], b4[0, 1]])
-    assert got == pytest.approx(np.array(free_coefficients(dt)), rel=1e-6)
 
 
 def test_bouc_wen_against_fine_step_reference():

@@ -9,7 +9,7 @@ import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, Bool, Float, Int
 
-from .._term import AbstractModalTerm
+from .._term import AbstractModalTerm, AbstractStateTerm
 
 
 def expand_modes(x, batch_ndim: int):
@@ -64,9 +64,11 @@ class AbstractModalSolver(eqx.Module):
 
     order: ClassVar[int]
     name: ClassVar[str]
+    steps_state_terms: ClassVar[bool] = False
+    """Whether the solver steps an :class:`AbstractStateTerm` (its ``state`` is then the term's z)."""
 
     @abc.abstractmethod
-    def init(self, term: AbstractModalTerm, dt, batch_ndim: int = 0) -> Any:
+    def init(self, term: AbstractModalTerm | AbstractStateTerm, dt, batch_ndim: int = 0) -> Any:
         """Per-mode coefficients for step size dt, shaped (l, *batch-or-ones, ...).
 
         ``batch_ndim`` is the number of trailing case axes of the state q

@@ -3,7 +3,8 @@
 Same family as the papers' scheme: the linear part is propagated exactly by the
 per-mode exponential, so high modes impose no step limit; the state-dependent
 force and the load enter through the phi-functions dt * phi_k(dt D) e2.
-Explicit: no Newton iterations.  Order 4 in dt for smooth forces.
+Explicit: no Newton iterations.  Order 4 in dt for smooth forces.  Also steps
+:class:`integrators.AbstractStateTerm` (velocity-dependent forces, internal states).
 """
 
 from __future__ import annotations
@@ -12,6 +13,7 @@ from typing import ClassVar
 
 import jax.numpy as jnp
 
+from .._term import AbstractStateTerm
 from .._transition import forcing_columns, transition_matrix
 from ._base import AbstractModalSolver, StepStats, expand_modes
 
@@ -21,6 +23,7 @@ class ETDRK4(AbstractModalSolver):
 
     order: ClassVar[int] = 4
     name: ClassVar[str] = "etdrk4"
+    steps_state_terms: ClassVar[bool] = True
 
     def init(self, term, dt, batch_ndim: int = 0):
         omega = expand_modes(term.omega, batch_ndim)
@@ -36,26 +39,41 @@ class ETDRK4(AbstractModalSolver):
         return full, half, c_half, b1, b2, b4
 
     def step_with_load(self, term, coeffs, t0, dt, q0, v0, load_fn, args, state=None):
+        """One step; for an :class:`AbstractStateTerm` ``state`` is its internal state z (returned at the end)."""
         full, half, c_half, b1, b2, b4 = coeffs
         t_mid = t0 + 0.5 * dt
         p0, p_mid, p1 = load_fn(t0), load_fn(t_mid), load_fn(t0 + dt)
+        stateful = isinstance(term, AbstractStateTerm)
+        if stateful:
+            rhs = term.rhs
+        else:  # a modal term is the state term n = p + force(t, q) without internal states
+
+            def rhs(t, q, v, z, p, args):
+                return p + term.force(t, q, args), z
+
+        z0 = state if stateful and state is not None else jnp.zeros((0,) + q0.shape[1:], q0.dtype)
+        # z has no linear part: its coefficients are the e2 column's limit for omega, zeta -> 0
+        # (dt/2; dt/6, dt/3, dt/6), with which the Cox-Matthews stages are the classical RK4 stages.
+        zc, zb1, zb2, zb4 = 0.5 * dt, dt / 6.0, dt / 3.0, dt / 6.0
 
         def prop(mat, q, v):
             return mat[..., 0, 0] * q + mat[..., 0, 1] * v, mat[..., 1, 0] * q + mat[..., 1, 1] * v
 
-        n_u = p0 + term.force(t0, q0, args)
+        n_u, r_u = rhs(t0, q0, v0, z0, p0, args)
         hq, hv = prop(half, q0, v0)
-        aq, av = hq + c_half[..., 0] * n_u, hv + c_half[..., 1] * n_u
-        n_a = p_mid + term.force(t_mid, aq, args)
-        bq = hq + c_half[..., 0] * n_a
-        n_b = p_mid + term.force(t_mid, bq, args)
+        aq, av, az = hq + c_half[..., 0] * n_u, hv + c_half[..., 1] * n_u, z0 + zc * r_u
+        n_a, r_a = rhs(t_mid, aq, av, az, p_mid, args)
+        bq, bv, bz = hq + c_half[..., 0] * n_a, hv + c_half[..., 1] * n_a, z0 + zc * r_a
+        n_b, r_b = rhs(t_mid, bq, bv, bz, p_mid, args)
         haq, hav = prop(half, aq, av)
-        cq = haq + c_half[..., 0] * (2.0 * n_b - n_u)
-        n_c = p1 + term.force(t0 + dt, cq, args)
+        w = 2.0 * n_b - n_u
+        cq, cv, cz = haq + c_half[..., 0] * w, hav + c_half[..., 1] * w, az + zc * (2.0 * r_b - r_u)
+        n_c, r_c = rhs(t0 + dt, cq, cv, cz, p1, args)
         fq, fv = prop(full, q0, v0)
         n_ab = n_a + n_b
         q1 = fq + b1[..., 0] * n_u + b2[..., 0] * n_ab + b4[..., 0] * n_c
         v1 = fv + b1[..., 1] * n_u + b2[..., 1] * n_ab + b4[..., 1] * n_c
+        z1 = z0 + zb1 * r_u + zb2 * (r_a + r_b) + zb4 * r_c
         batch = q0.shape[1:]
-        ok = jnp.all(jnp.isfinite(q1), axis=0)
-        return q1, v1, StepStats(jnp.zeros(batch, jnp.int32), ok, jnp.zeros(batch, q0.dtype)), None
+        ok = jnp.all(jnp.isfinite(q1), axis=0) & jnp.all(jnp.isfinite(z1), axis=0)
+        return q1, v1, StepStats(jnp.zeros(batch, jnp.int32), ok, jnp.zeros(batch, q0.dtype)), z1 if stateful else None
