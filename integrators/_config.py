@@ -21,6 +21,7 @@ from __future__ import annotations
 import os
 import sys
 import warnings
+from pathlib import Path
 from typing import Literal
 
 import jax
@@ -52,7 +53,36 @@ def _auto_cpu_devices() -> int | None:
         raise ValueError(f"ROM_HOST_DEVICES must be an integer number of CPU devices, got {raw!r}") from None
 
 
-def configure(*, x64: bool = True, cpu_devices: int | Literal["auto"] | None = "auto") -> None:
+def compilation_cache_dir() -> Path:
+    """Where :func:`configure` keeps compiled programs: ``ROM_CACHE_DIR``, else ``$XDG_CACHE_HOME/modal-rom/xla``
+    (``~/.cache/modal-rom/xla``)."""
+    raw = os.environ.get("ROM_CACHE_DIR")
+    if raw:
+        return Path(raw).expanduser()
+    base = os.environ.get("XDG_CACHE_HOME") or os.path.join(os.path.expanduser("~"), ".cache")
+    return Path(base) / "modal-rom" / "xla"
+
+
+def _use_compilation_cache(cache: bool | str | os.PathLike) -> None:
+    if cache is False or os.environ.get("ROM_NO_CACHE", "").strip() not in ("", "0"):
+        jax.config.update("jax_compilation_cache_dir", None)
+        return
+    if cache is True and jax.config.jax_compilation_cache_dir:
+        return  # the application (a test configuration, JAX_COMPILATION_CACHE_DIR) chose a folder already
+    path = compilation_cache_dir() if cache is True else Path(cache).expanduser()
+    try:
+        path.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        warnings.warn(f"compilation cache folder {path} cannot be created ({exc.strerror}); compiling without it",
+                      stacklevel=3)
+        return
+    jax.config.update("jax_compilation_cache_dir", str(path))
+    # Most of this toolkit's programs compile in 0.2-5 s; JAX's default floor (1 s) would skip half of them.
+    jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.2)
+
+
+def configure(*, x64: bool = True, cpu_devices: int | Literal["auto"] | None = "auto",
+              compilation_cache: bool | str | os.PathLike | None = None) -> None:
     """Choose float64 and the number of CPU devices for this process (call once, before computing).
 
     Args:
@@ -65,6 +95,16 @@ def configure(*, x64: bool = True, cpu_devices: int | Literal["auto"] | None = "
             names, else ``ROM_HOST_DEVICES`` if set, else one per core (at
             most 8).  An integer asks for exactly that many; ``None`` leaves
             the device set alone.  It does not change accelerator devices.
+
+        compilation_cache: ``True`` keeps XLA's compiled programs on disk in
+            :func:`compilation_cache_dir` (or the folder given), so a second run of
+            the same computation skips most of its compilation -- the larger part of
+            a short run's wait.  The cache is keyed by the compiled program itself
+            (XLA's hash of it, the JAX version and the device), so it is never used
+            for a different computation.  ``False`` switches it off, ``None`` (the
+            default) leaves JAX's setting as it is, and so does ``True`` where a
+            folder is already set (``JAX_COMPILATION_CACHE_DIR``); ``ROM_NO_CACHE=1``
+            in the environment switches it off whatever is asked.
 
     The device count is read by JAX when its backend starts, i.e. at the first
     computation; import order does not matter as long as this call comes first.
@@ -81,6 +121,8 @@ def configure(*, x64: bool = True, cpu_devices: int | Literal["auto"] | None = "
         raise ValueError(f"cpu_devices must be 'auto', None or a positive integer, got {cpu_devices!r}")
     if x64:
         jax.config.update("jax_enable_x64", True)
+    if compilation_cache is not None:
+        _use_compilation_cache(compilation_cache)
     if n is None:
         return
     try:

@@ -96,6 +96,35 @@ def test_configure_after_importing_rom_first_gives_the_same_devices_and_float64(
     assert out.returncode == 0 and out.stdout.strip().endswith("OK"), out.stderr[-3000:]
 
 
+CACHE_CHECK = """
+import jax, jax.numpy as jnp, os
+import integrators as itg
+itg.configure(cpu_devices=None)
+assert not jax.config.jax_compilation_cache_dir, "configure() alone must not switch the cache on"
+itg.configure(cpu_devices=None, compilation_cache=True)
+where = jax.config.jax_compilation_cache_dir
+assert where == os.environ["ROM_CACHE_DIR"], where
+# a program that compiles for longer than the 0.2 s floor lands in the folder
+f = jax.jit(lambda x: jax.lax.fori_loop(0, 50, lambda i, y: jnp.sin(y @ y.T) + jnp.linalg.solve(y + 3 * jnp.eye(40), y),
+                                        x))
+f(jnp.ones((40, 40))).block_until_ready()
+assert os.listdir(where), "nothing was cached"
+itg.configure(cpu_devices=None, compilation_cache=False)
+assert not jax.config.jax_compilation_cache_dir
+print("OK")
+"""
+
+
+def test_compilation_cache_is_opt_in_goes_to_the_user_folder_and_can_be_switched_off(tmp_path):
+    """configure(compilation_cache=True) (what the command line asks) uses ROM_CACHE_DIR; ROM_NO_CACHE=1 wins."""
+    env = {"ROM_CACHE_DIR": str(tmp_path / "xla"), "JAX_COMPILATION_CACHE_DIR": ""}
+    out = _fresh(CACHE_CHECK, **env)
+    assert out.returncode == 0 and out.stdout.strip().endswith("OK"), out.stderr[-3000:]
+    off = _fresh("import jax, integrators as itg\nitg.configure(cpu_devices=None, compilation_cache=True)\n"
+                 "print('OFF' if not jax.config.jax_compilation_cache_dir else 'ON')", ROM_NO_CACHE="1", **env)
+    assert off.returncode == 0 and off.stdout.strip() == "OFF", off.stderr[-3000:]
+
+
 def _imported_packages(path: Path) -> list[tuple[int, str]]:
     found = []
     for node in ast.walk(ast.parse(path.read_text(), str(path))):

@@ -18,6 +18,8 @@ import sys
 import traceback
 import warnings
 
+from integrators import configure
+
 COMMANDS = ["simulate", "modal", "static", "drop", "flight", "gust", "flutter", "diagnose", "sweep", "reproduce", "examples"]
 
 EXIT_OK, EXIT_FAILED, EXIT_USAGE, EXIT_INTERRUPTED = 0, 1, 2, 130
@@ -49,6 +51,9 @@ def build_parser() -> argparse.ArgumentParser:
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
     parser.add_argument("--debug", action="store_true", help="print the traceback of an error")
+    parser.add_argument("--no-cache", action="store_true",
+                        help="compile everything afresh: do not read or write the compiled-program cache "
+                             "(default: kept in $ROM_CACHE_DIR or ~/.cache/modal-rom/xla; ROM_NO_CACHE=1 does the same)")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
     for name in COMMANDS:
         mod = importlib.import_module(f"rom.cli.{name}")
@@ -87,6 +92,8 @@ def main(argv=None) -> int:
         parser.print_help()
         return EXIT_USAGE
     debug = bool(getattr(args, "debug", False))
+    # A second run of a command skips most of its compilation (the larger part of a short run's wait).
+    configure(cpu_devices=None, compilation_cache=not args.no_cache)
     with warnings.catch_warnings():
         warnings.simplefilter("default")
         warnings.showwarning = _show_warning
