@@ -50,11 +50,12 @@ def best_times_interleaved(fns, repeats: int = 3) -> list:
     return best
 
 
-def write_results(name: str, payload: dict) -> Path:
+def write_results(name: str, payload: dict, quick: bool = False) -> Path:
+    """Write ``results/NAME.json`` (``NAME_quick.json`` for a ``--quick`` run, so the full run's file stays)."""
     from rom._files import atomic_write_text
 
     RESULTS.mkdir(parents=True, exist_ok=True)
-    path = RESULTS / f"{name}.json"
+    path = RESULTS / (f"{name}_quick.json" if quick else f"{name}.json")
     atomic_write_text(path, json.dumps(payload, indent=2, default=float) + "\n", overwrite=True)
     return path
 
@@ -70,3 +71,28 @@ def _fmt(x) -> str:
     if isinstance(x, float):
         return f"{x:.4g}"
     return "" if x is None else str(x)
+
+
+def quick_vs_full(name: str, ratios: dict, how: str) -> dict:
+    """How a ``--quick`` run's ratios relate to the full run's (``results/NAME.json``, if there is one).
+
+    ``how`` says what the quick run leaves out.  Returns {"how", "full_run_file", "ratios": {peer:
+    {"quick", "full", "quick_over_full"}}} (full None without a full run) and prints it as a table.
+    """
+    path = RESULTS / f"{name}.json"
+    full = {}
+    if path.exists():
+        try:
+            full = json.loads(path.read_text()).get("ratios", {}) or {}
+        except (OSError, ValueError):
+            full = {}
+    rows, out = [], {}
+    for peer, quick in ratios.items():
+        f = full.get(peer)
+        rel = quick / f if isinstance(f, (int, float)) and f and quick is not None else None
+        out[peer] = {"quick": quick, "full": f, "quick_over_full": rel}
+        rows.append({"peer": peer, "quick ratio": quick, "full-run ratio": f, "quick / full": rel})
+    print(f"\nquick run ({how}) against the full run's {path.name if full else '(no full run on record)'}:")
+    print_table(rows, ["peer", "quick ratio", "full-run ratio", "quick / full"])
+    return {"how": how, "full_run_file": str(path.relative_to(RESULTS.parent.parent)) if full else None,
+            "ratios": out}

@@ -12,7 +12,10 @@ scaled to all cases (its per-case cost does not depend on the batch).
 
 Synthetic stand-in gear ROM (``rom.synthetic_gear_rom``).  Writes benchmarks/results/drop_sweep.json.
 
-    python benchmarks/drop_sweep.py [--cases 4096] [--scipy-cases 8] [--target 1e-4] [--method RK45]
+    python benchmarks/drop_sweep.py [--quick] [--cases 4096] [--scipy-cases 8] [--target 1e-4] [--method RK45]
+
+``--quick``: 512 cases, 3 timed with scipy, 2 for the accuracy ladders (results/drop_sweep_quick.json,
+with the full run's ratio beside it).
 """
 
 from __future__ import annotations
@@ -134,8 +137,13 @@ def main(argv=None):
     p.add_argument("--duration", type=float, default=0.5)
     p.add_argument("--rtol", type=float, default=1e-9, help="our Newton tolerance (accuracy is measured anyway)")
     p.add_argument("--method", default="RK45", help="scipy solve_ivp method (RK45, DOP853, LSODA, Radau)")
-    p.add_argument("--out", default=str(Path(__file__).parent / "results" / "drop_sweep.json"))
+    p.add_argument("--out", default=None, help="result file (default results/drop_sweep.json, _quick.json with --quick)")
+    p.add_argument("--quick", action="store_true", help="512 cases, 3 scipy cases, 2 accuracy cases")
     args = p.parse_args(argv)
+    if args.quick:
+        args.cases, args.scipy_cases, args.accuracy_cases = 512, 3, 2
+    results = Path(__file__).parent / "results"
+    args.out = args.out or str(results / ("drop_sweep_quick.json" if args.quick else "drop_sweep.json"))
 
     rigs, cases = sample(args.cases)
     n_acc = args.accuracy_cases
@@ -218,6 +226,13 @@ def main(argv=None):
     print(f"{'scipy':10s} {1 / t_scipy_per_case:12.2f} {t_scipy:14.1f} "
           f"{[x for x in ladder if x['rtol'] == chosen][0]['max_rel_error']:15.2e}  {args.method}, rtol {chosen:g}")
     print(f"ratio scipy/ours: {ratio:.1f}x  (failed cases: {failed})")
+    if args.quick:
+        from _common import quick_vs_full
+
+        result["quick"] = True
+        result["relation_to_full_run"] = quick_vs_full(
+            "drop_sweep", result["ratios"], "512 cases (full: 4096), 3 scipy cases, 2 accuracy cases; our cost per "
+            "case falls with the batch, scipy's does not, so the quick ratio is a lower bound of the full run's")
     path = Path(args.out)
     path.parent.mkdir(parents=True, exist_ok=True)
     atomic_write_text(path, json.dumps(result, indent=2) + "\n", overwrite=True)

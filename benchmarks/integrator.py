@@ -37,7 +37,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 import jax  # noqa: E402
 import jax.numpy as jnp  # noqa: E402
 import numpy as np  # noqa: E402
-from _common import best_time, best_times_interleaved, machine, print_table, write_results  # noqa: E402
+from _common import best_time, best_times_interleaved, machine, print_table, quick_vs_full, write_results  # noqa: E402
 
 import integrators as itg  # noqa: E402
 import rom  # noqa: E402
@@ -622,7 +622,12 @@ def main():
     print_table(all_rows, ["workload", "method", "setting", "error", "B", "seconds", "Mcase_steps_per_s"])
     print("\nratios (peer time / our time, B = %d, float64):" % max(batches), out["ratios"])
     print("grad_over_forward:", out["grad_over_forward"])
-    print("wrote", write_results("integrator", out))
+    if args.quick:
+        out["quick"] = True
+        out["relation_to_full_run"] = quick_vs_full(
+            "integrator", out["ratios"], "batches 1 and 64 (full: up to 4096), 2 scipy cases, gradients at B = 16, 64; "
+            "our batch advantage grows with B, so the quick ratios are lower bounds of the full run's")
+    print("wrote", write_results("integrator", out, quick=args.quick))
 
 
 if __name__ == "__main__":

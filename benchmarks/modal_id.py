@@ -9,7 +9,9 @@ reference 1 and, generously, the TRUE frequencies as its pole-picking hints
 (``select_closest_poles``; its interactive picker needs a GUI).  Ours runs
 fully automatic, with both references and with reference 1 only.
 
-Run: ``python benchmarks/modal_id.py`` -> table + benchmarks/results/modal_id.json
+Run: ``python benchmarks/modal_id.py [--quick]`` -> table + benchmarks/results/modal_id.json
+(``--quick``: best of 2 timing repeats instead of 3, the same FRFs; results/modal_id_quick.json with the
+full run's ratio beside it).
 """
 
 from __future__ import annotations
@@ -26,6 +28,7 @@ import numpy as np
 
 HERE = Path(__file__).resolve().parent
 sys.path.insert(0, str(HERE.parent / "tests"))  # the shared synthetic truth
+sys.path.insert(0, str(HERE))  # _common
 
 import _modal_id_truth as T  # noqa: E402
 
@@ -78,22 +81,28 @@ def run_sdypy(frf, hints):
     return np.asarray(m.nat_freq), np.asarray(m.nat_xi), phi
 
 
-def timed(fn, *a):
+def timed(fn, *a, repeats=REPEATS):
     best, out = np.inf, None
-    for _ in range(REPEATS):
+    for _ in range(repeats):
         t0 = time.perf_counter()
         out = fn(*a)
         best = min(best, time.perf_counter() - t0)
     return best, out
 
 
-def main() -> int:
+def main(argv=None) -> int:
+    import argparse
+
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--quick", action="store_true", help="best of 2 timing repeats (the full run: 3), the same FRFs")
+    args = ap.parse_args(argv)
+    repeats = 2 if args.quick else REPEATS
     t = T.truth(seed=1)
     frf = T.frf(t, df=0.25, noise=0.01, seed=2)
     one_ref = rom.FRFData(frf.freq, frf.frf[:, :1], frf.outputs, frf.inputs[:1], frf.kind)
-    t_ours, ours = timed(run_ours, frf)
-    t_ours1, ours1 = timed(run_ours, one_ref)
-    t_sd, sd = timed(run_sdypy, frf, t["freq_hz"][:10])
+    t_ours, ours = timed(run_ours, frf, repeats=repeats)
+    t_ours1, ours1 = timed(run_ours, one_ref, repeats=repeats)
+    t_sd, sd = timed(run_sdypy, frf, t["freq_hz"][:10], repeats=repeats)
     results = {
         "ours_2ref": _scores(t, *ours),
         "ours_1ref": _scores(t, *ours1),
@@ -130,7 +139,7 @@ def main() -> int:
             "ours_2ref": t_ours,
             "ours_1ref": t_ours1,
             "sdypy_ema": t_sd,
-            "repeats": REPEATS,
+            "repeats": repeats,
             "statistic": "min",
         },
         "modes_found": {k: n_found(v) for k, v in results.items()},
@@ -149,7 +158,14 @@ def main() -> int:
         "versions": {"sdypy_ema": getattr(EMA, "__version__", "?"), "numpy": np.__version__},
         "machine": {"platform": platform.platform(), "cpu_count": os.cpu_count(), "python": platform.python_version()},
     }
-    path = HERE / "results" / "modal_id.json"
+    if args.quick:
+        from _common import quick_vs_full
+
+        out["quick"] = True
+        out["relation_to_full_run"] = quick_vs_full(
+            "modal_id", out["ratios"], "best of 2 timing repeats (full: best of 3) on the same FRFs; the "
+            "machine's load at the time moves the ratio more than the repeat count")
+    path = HERE / "results" / ("modal_id_quick.json" if args.quick else "modal_id.json")
     atomic_write_text(path, json.dumps(out, indent=1) + "\n", overwrite=True)
     print(f"wrote {path}")
     return 0

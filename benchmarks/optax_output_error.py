@@ -16,13 +16,17 @@ the comparison is of the optimisers, not of the identifiability.)  Each method m
 Reported: final cost relative to the noise floor, steps, simulations and wall
 time.  Needs optax (not a project dependency: ``pip install optax``).
 
-    python benchmarks/optax_output_error.py [--samples N]
+    python benchmarks/optax_output_error.py [--quick] [--samples N] [--steps N]
+
+``ratios``: each optax method's wall time over LM's (its final cost beside it: a ratio only compares
+like with like where both reach the noise floor).  ``--quick``: 2000 samples, 150 optax steps
+(results/optax_output_error_quick.json, with the full run's ratios beside it).
 """
 
 from __future__ import annotations
 
 import argparse
-import json
+import sys
 import time
 from pathlib import Path
 
@@ -31,8 +35,11 @@ import jax.numpy as jnp
 import numpy as np
 import optax
 
-import rom  # noqa: F401  (x64 first)
+import rom
 from identification._least_squares import levenberg_marquardt
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from _common import machine, quick_vs_full, write_results  # noqa: E402
 
 DT = 2e-3
 
@@ -111,11 +118,15 @@ def run_optax(residual, theta0, opt, n_steps, name):
             "cost_at_step": {str(k): float(values[k - 1]) for k in (10, 50, 100, 200, n_steps) if k <= n_steps}}
 
 
-def main():
-    ap = argparse.ArgumentParser()
+def main(argv=None):
+    rom.configure()  # float64 and one CPU device per core (importing changes no setting)
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--samples", type=int, default=5000)
     ap.add_argument("--steps", type=int, default=300)
-    a = ap.parse_args()
+    ap.add_argument("--quick", action="store_true", help="2000 samples, 150 optax steps")
+    a = ap.parse_args(argv)
+    if a.quick:
+        a.samples, a.steps = 2000, 150
     residual, theta0, truth, n_res = setup(a.samples)
     floor = float(n_res)  # E[sum r^2] at the truth with unit-variance noise
     out = {"samples": a.samples, "residuals": n_res, "noise_floor_cost": floor, "truth": np.asarray(truth).tolist(),
@@ -125,12 +136,20 @@ def main():
         out[f"adam_lr{lr:g}"] = run_optax(residual, theta0, optax.adam(lr), a.steps, "adam")
     out["lbfgs"] = run_optax(residual, theta0, optax.lbfgs(), min(a.steps, 100), "lbfgs")
     print(f"start cost/floor {out['start_cost'] / floor:.4g}, truth cost/floor {out['truth_cost'] / floor:.4g}")
-    for k, v in out.items():
-        if isinstance(v, dict):
-            print(f"{k:12s} cost/floor {v['cost'] / floor:10.4g}  steps {v['steps']:4d}  {v['seconds']:7.2f} s")
-    path = Path(__file__).parent / "results" / "optax_output_error.json"
-    path.write_text(json.dumps(out, indent=1) + "\n")
-    print(f"wrote {path}")
+    methods = {k: v for k, v in out.items() if isinstance(v, dict)}
+    for k, v in methods.items():
+        print(f"{k:12s} cost/floor {v['cost'] / floor:10.4g}  steps {v['steps']:4d}  {v['seconds']:7.2f} s")
+    lm_s = out["lm"]["seconds"]
+    out["ratios"] = {f"optax_{k}": v["seconds"] / lm_s for k, v in methods.items() if k != "lm"}
+    out["cost_over_floor"] = {k: v["cost"] / floor for k, v in methods.items()}
+    out["note"] = ("synthetic stand-in recording; ratios are the optax method's wall time / LM's, each at its own "
+                   "final cost (cost_over_floor): optax runs a fixed step count")
+    out["machine"] = machine()
+    if a.quick:
+        out["quick"] = True
+        out["relation_to_full_run"] = quick_vs_full(
+            "optax_output_error", out["ratios"], "2000 samples, 150 optax steps (full: 5000, 300)")
+    print(f"wrote {write_results('optax_output_error', out, quick=a.quick)}")
 
 
 if __name__ == "__main__":

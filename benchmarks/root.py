@@ -31,7 +31,7 @@ import numpy as np  # noqa: E402
 import optimistix as optx  # noqa: E402
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
-from _common import best_times_interleaved, machine, print_table, write_results  # noqa: E402
+from _common import best_times_interleaved, machine, print_table, quick_vs_full, write_results  # noqa: E402
 from _static_id_truth import true_rom  # noqa: E402
 
 from identification._static_fit import _residual, _residual_and_tangent, _residual_of_loads  # noqa: E402
@@ -85,11 +85,13 @@ def main(argv=None):
     print_table(rows, ["quantity", "newton_root_ms", "optimistix_ms", "optimistix/ours", "rel_diff"])
     ratios = {"optimistix": raw["value"]["seconds"]["optimistix"] / raw["value"]["seconds"]["newton_root"],
               "optimistix_grad": raw["grad"]["seconds"]["optimistix"] / raw["grad"]["seconds"]["newton_root"]}
-    path = write_results("root_quick" if args.quick else "root", {
+    relation = quick_vs_full("root", ratios, "B = 256 loads, 5 repeats (full: 4096, 20); per-load overheads "
+                             "weigh more at the small batch") if args.quick else None
+    path = write_results("root", {
         "benchmark": "root", "workload": f"static equilibria of a 2-mode cubic ROM, B = {batch} loads (synthetic)",
         "quick": args.quick, "batch": batch, "repeats": repeats, "ratios": ratios, "raw": raw,
         "note": "ratios are peer time / newton_root time (best of interleaved repeats, compiled)",
-        "machine": machine()})
+        "relation_to_full_run": relation, "machine": machine()}, quick=args.quick)
     print(f"wrote {path}")
     return 0
 

@@ -20,7 +20,10 @@ seconds per case over the forward sweep's: ``grad_over_forward`` (target <= 4).
 Memory: ``peak_memory_mb`` (``resource.getrusage``) after the 10^5 sweep, and a 10^6-case sweep
 of the same drop streamed through the same runner to disk (``million``).
 
-    python benchmarks/sweep.py [--cases 100000] [--chunk 4096] [--scipy-cases 16] [--no-million]
+    python benchmarks/sweep.py [--quick] [--cases 100000] [--chunk 4096] [--scipy-cases 16] [--no-million]
+
+``--quick``: 16 384 cases in chunks of 4096, 4 scipy cases, no 10^6 run (results/sweep_quick.json, with
+the full run's ratio beside it).
 """
 
 from __future__ import annotations
@@ -37,7 +40,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 import jax  # noqa: E402
 import numpy as np  # noqa: E402
-from _common import machine, print_table, write_results  # noqa: E402
+from _common import machine, print_table, quick_vs_full, write_results  # noqa: E402
 
 import rom  # noqa: E402
 from rom import sweep  # noqa: E402
@@ -77,7 +80,10 @@ def main(argv=None):
     p.add_argument("--accuracy-cases", type=int, default=4)
     p.add_argument("--method", default="RK45")
     p.add_argument("--no-million", action="store_true", help="skip the 10^6-case memory run")
+    p.add_argument("--quick", action="store_true", help="16384 cases, 4 scipy cases, no 10^6-case run")
     args = p.parse_args(argv)
+    if args.quick:
+        args.cases, args.scipy_cases, args.no_million = 16_384, 4, True
 
     settings = rom.DropSettings(**sweep.DROP_SWEEP_SETTINGS)
     fn, base = sweep.drop_scenario(None, "A", settings)
@@ -199,7 +205,12 @@ def main(argv=None):
         "million": million,
         "ratios": {"scipy_pool": ratio},
     }
-    print(f"wrote {write_results('sweep', payload)}")
+    if args.quick:
+        payload["quick"] = True
+        payload["relation_to_full_run"] = quick_vs_full(
+            "sweep", payload["ratios"], "16384 cases (full: 10^5), 4 scipy cases, no 10^6 run; the steady rate "
+            "excludes the compiling chunk in both, so the ratio changes little with the case count")
+    print(f"wrote {write_results('sweep', payload, quick=args.quick)}")
     return 0
 
 
