@@ -19,12 +19,15 @@
    and FRF resonance shifts, residual against amplitude, and the
    Masri-Caughey restoring force at every DOF (when displacements are measured
    at every DOF; a SINDy-style regression on it proposes laws).
-4. Rounds: every candidate law at every DOF is screened as one more term
-   (Levenberg-Marquardt THROUGH the simulation, whitened output error; long
-   records on segments), the best pairs are then fitted jointly with every term
-   chosen so far and all baseline parameters on the full records, ranked by BIC
-   (parsimony; a law that reduces to a simpler one at its fitted parameters, a
-   contact law with a zero gap, is replaced by the simpler law's fit).  The best
+4. Rounds: every candidate law at every DOF that the model does not hold yet
+   (a law at a DOF is chosen once; later rounds refine it in the joint fits) is
+   screened as one more term (Levenberg-Marquardt THROUGH the simulation,
+   whitened output error; long records on segments, chosen terms held fixed),
+   the best pairs are then fitted
+   jointly with every term chosen so far and all baseline parameters on the full
+   records, ranked by BIC (parsimony; a law that reduces to a simpler one at its
+   fitted parameters, a contact law with a zero gap, is replaced by the simpler
+   law's fit, and dropped if the model holds that law there already).  The best
    is added if BIC prefers it AND it removes a clear share of the held-out
    misfit; rounds stop when the residual is consistent with the noise, nothing
    more is supported, or ``max_terms`` laws are in.
@@ -632,9 +635,10 @@ def diagnose(
         # every law's lanes (law x DOF x start) in one batched call: the vmapped LM's cost per step hardly
         # grows with the lane count, so one wide batch is several times faster than one call per law
         t0 = time.perf_counter()
-        per_law = [(law, [dict(ln, newest=slot) for ln in cand.lanes_for(screen_problem, law, dofs, base_lane, slot)])
-                   for law in laws]
+        per_law = _screening_lanes(screen_problem, laws, dofs, base_lane, slot)
         all_lanes = [ln for _, lanes in per_law for ln in lanes]
+        if not all_lanes:  # every (law, DOF) pair is in the model already
+            break
         th_all, m_all, _, _ = screen_fitter.fit(all_lanes, free_screen, screen_steps)
         t_screen = time.perf_counter() - t0
         at = 0
@@ -834,8 +838,28 @@ def _backward(problem, fitter, current, chosen, free_idx, steps):
     return best, which[i]
 
 
-def _apply_parsimony(problem, fitter, fits, free_idx, steps, slot):
-    """Replace every fit whose newest law reduces to a simpler one at its parameters by the simpler law's fit."""
+def _held_pairs(lane, but=None) -> set:
+    """The (law, DOF) pairs a lane holds (every slot but ``but``)."""
+    return {(law, d) for k, (law, d) in enumerate(zip(lane["laws"], lane["dofs"])) if law != "none" and k != but}
+
+
+def _screening_lanes(problem, laws, dofs, base_lane, slot):
+    """[(law, its lanes: DOF x start, the law in ``slot`` of ``base_lane``)] for every (law, DOF) pair the model
+    does not hold yet: a round adds a law; one already chosen is refined by the joint refits, never added twice."""
+    held = _held_pairs(base_lane)
+    out = []
+    for law in laws:
+        new_dofs = [d for d in dofs if (law, d) not in held]
+        if new_dofs:
+            out.append((law, [dict(ln, newest=slot) for ln in cand.lanes_for(problem, law, new_dofs, base_lane, slot)]))
+    return out
+
+
+def _parsimony_lanes(problem, fits, slot):
+    """(fits kept as they are, lanes of the simpler laws, the law each replaces) for the parsimony rule.
+
+    A fit whose newest law reduces to nothing (a gap wider than the response) or to a (law, DOF) pair the
+    model holds already adds no law: it is dropped (the model so far is the round's control)."""
     keep, reduced_lanes, origin = [], [], []
     for c in fits:
         red = cand.reduced_law(c.name, c.parameters, problem.dof_scales[c.dof]) if c.dof else None
@@ -843,14 +867,21 @@ def _apply_parsimony(problem, fitter, fits, free_idx, steps, slot):
             keep.append(c)
             continue
         law, params = red
-        theta = None if law == "none" else cand.theta_for(law, params, problem.dof_scales[c.dof])
-        lane = cand.with_term(problem, c.lane, slot, law, c.dof, theta)
+        if law == "none" or (law, c.dof) in _held_pairs(c.lane, but=slot):
+            continue
+        lane = cand.with_term(problem, c.lane, slot, law, c.dof, cand.theta_for(law, params, problem.dof_scales[c.dof]))
         lane["newest"] = slot
         reduced_lanes.append(lane)
         origin.append(c.name)
+    return keep, reduced_lanes, origin
+
+
+def _apply_parsimony(problem, fitter, fits, free_idx, steps, slot):
+    """Replace every fit whose newest law reduces to a simpler one at its parameters by the simpler law's fit."""
+    keep, reduced_lanes, origin = _parsimony_lanes(problem, fits, slot)
     for c, src in zip(_joint(problem, fitter, reduced_lanes, free_idx, steps), origin):
         c.reduced_from = src
-        if c.name != "none" and all((k.name, k.dof) != (c.name, c.dof) or k.bic > c.bic for k in keep):
+        if all((k.name, k.dof) != (c.name, c.dof) or k.bic > c.bic for k in keep):
             keep = [k for k in keep if (k.name, k.dof) != (c.name, c.dof)] + [c]
     return keep
 

@@ -1,0 +1,97 @@
+"""Selection rounds of the multi-effect diagnosis: a law at a DOF is chosen at most once (issue 20, point 2).
+
+Function-level and fast (no LM fit, nothing compiled): the candidate set of a later round and the parsimony
+rule, on a two-DOF problem whose model already holds a Coulomb friction at DOF "b".
+"""
+
+import numpy as np
+import pytest
+
+import rom
+from identification import _diagnosis as diag
+from identification import _diagnosis_candidates as cand
+
+rom.configure()
+
+
+def _problem(n_slots=2):
+    model = rom.ModalROM([20.0, 50.0], [0.02, 0.03], [[0.3, 0.2], [0.1, -0.4]], ["a", "b"])
+    t = np.arange(400) * 2e-3
+    y = np.column_stack([1e-3 * np.sin(20 * t), 5e-4 * np.sin(50 * t)])
+    v = np.column_stack([2e-2 * np.cos(20 * t), 2.5e-2 * np.cos(50 * t)])
+    sel = np.array([0, 1])  # y:a, y:b
+    return cand.FitProblem(model, 2e-3, [np.zeros((t.size, 2))], [y], [], [], sel, np.full(2, 1e-5),
+                           cand.dof_scales(model, [y], [v]), n_slots=n_slots)
+
+
+def _with(problem, lane, slot, law, dof, params):
+    out = cand.with_term(problem, lane, slot, law, dof, cand.theta_for(law, params, problem.dof_scales[dof]))
+    out["newest"] = slot
+    return out
+
+
+def _coulomb_at_b(problem):
+    s = problem.dof_scales["b"]
+    return _with(problem, cand.empty_lane(problem), 0, "coulomb_friction", "b", {"force": 0.2 * s["k_eff"] * s["y_rms"]})
+
+
+def _pairs(lane):
+    return [(law, d) for law, d in zip(lane["laws"], lane["dofs"]) if law != "none"]
+
+
+def test_later_round_screens_only_pairs_the_model_lacks():
+    problem = _problem()
+    held = _coulomb_at_b(problem)
+    per_law = diag._screening_lanes(problem, cand.FITTED_LAWS, ["a", "b"], held, slot=1)
+    screened = {(law, ln["dofs"][1]) for law, lanes in per_law for ln in lanes}
+    every = {(law, d) for law in cand.FITTED_LAWS for d in ("a", "b")}
+    assert screened == every - {("coulomb_friction", "b")}
+    for law, lanes in per_law:
+        # every start of the law at each new DOF, the held term kept in its slot, the new one marked newest
+        assert len(lanes) == len(cand._starts(law)) * len({ln["dofs"][1] for ln in lanes})
+        for ln in lanes:
+            assert ln["newest"] == 1 and ln["laws"][0] == "coulomb_friction" and ln["dofs"][0] == "b"
+            assert len(set(_pairs(ln))) == len(_pairs(ln)) == 2
+    # nothing left to add: the round has no lanes (the loop then stops)
+    assert diag._screening_lanes(problem, ("coulomb_friction",), ["b"], held, slot=1) == []
+
+
+class _StillFitter:
+    """Returns every lane at its starting parameters with one misfit: the selection logic without any LM."""
+
+    def __init__(self, problem, chi2):
+        self.problem, self.chi2 = problem, chi2
+
+    def fit(self, lanes, free_idx, max_steps):
+        n, n_out = len(lanes), self.problem.n_out
+        m = np.r_[self.chi2, np.nan, np.ones(n_out), np.full(n_out, np.nan)]
+        return np.stack([ln["theta"] for ln in lanes]), np.tile(m, (n, 1)), np.ones(n, bool), np.zeros(n, int)
+
+
+def _fit(problem, lane, chi2):
+    m = np.r_[chi2, np.nan, np.ones(problem.n_out), np.full(problem.n_out, np.nan)]
+    free = problem.layout().free([0, 1])
+    return cand.candidate_from_lane(problem, lane, lane["theta"], m, True, 0, free)
+
+
+@pytest.mark.parametrize("dof", ["a", "b"])
+def test_parsimony_never_adds_a_law_the_model_holds(dof):
+    problem = _problem()
+    held = _coulomb_at_b(problem)
+    s = problem.dof_scales[dof]
+    # a Bouc-Wen that yields at once with a negligible elastic share is a Coulomb friction of force (1 - alpha) k z_u
+    bw = {"k": s["k_eff"], "alpha": 0.01, "beta": 30.0 / s["y_max"], "gamma": 0.0}
+    assert cand.reduced_law("bouc_wen", bw, s)[0] == "coulomb_friction"
+    cubic = _fit(problem, _with(problem, held, 1, "cubic_stiffness", "a", {"k3": 1e3}), 900.0)
+    fits = [_fit(problem, _with(problem, held, 1, "bouc_wen", dof, bw), 800.0), cubic]
+    kept = diag._apply_parsimony(problem, _StillFitter(problem, 850.0), fits, problem.layout().free([0, 1]), 1, 1)
+    for c in kept:
+        assert len(set(_pairs(c.lane))) == len(_pairs(c.lane))  # no (law, DOF) twice in any candidate
+    got = {(c.name, c.dof, c.reduced_from) for c in kept}
+    if dof == "b":  # the Coulomb friction at b is in the model already: the reduced candidate adds nothing
+        assert got == {("cubic_stiffness", "a", None)}
+    else:  # at a it is a new law, reported as the simpler one
+        assert got == {("cubic_stiffness", "a", None), ("coulomb_friction", "a", "bouc_wen")}
+        (red,) = [c for c in kept if c.name == "coulomb_friction"]
+        assert red.parameters["force"] == pytest.approx((1 - bw["alpha"]) * bw["k"] / bw["beta"], rel=1e-9)
+
