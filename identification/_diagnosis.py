@@ -23,7 +23,7 @@
    (a law at a DOF is chosen once; later rounds refine it in the joint fits) is
    screened as one more term (Levenberg-Marquardt THROUGH the simulation,
    whitened output error; long records on segments, chosen terms held fixed),
-   the best pairs are then fitted
+   the best pairs and the previous round's best unaccepted ones are then fitted
    jointly with every term chosen so far and all baseline parameters on the full
    records, ranked by BIC (parsimony; a law that reduces to a simpler one at its
    fitted parameters, a contact law with a zero gap, is replaced by the simpler
@@ -421,6 +421,7 @@ def _output_matrix(model, recordings):
 
 KIND_INDEX = {"y": 0, "v": 1, "a": 2}
 SCREEN_LANES = 16  # screening lanes per device and call (one vmapped LM each; a wide batch amortises the loop)
+N_CARRIED = 2  # best unaccepted joint fits of a round refitted again in the next (see _carried_lanes)
 
 
 # ------------------------------------------------------------------ driver
@@ -620,7 +621,7 @@ def diagnose(
     t_c = time.perf_counter()
     current = base_fit
     chosen, rounds = [], []
-    round1 = []
+    round1, previous = [], []
     has_val = bool(y_val)
     n_val = int(sum(y.size for y in y_val)) if has_val else 0
     for round_i in range(2 * max_terms):
@@ -664,6 +665,7 @@ def diagnose(
         # the model so far, refitted by as many more steps, is the control every candidate must beat (else
         # the extra steps of a joint fit would pass for evidence of one more law)
         lanes = [current.lane] + [cand.transfer(ln, screen_problem, problem) for _, ln in screened[:n_refine - 1]]
+        lanes += _carried_lanes(problem, previous, lanes, slot, N_CARRIED)
         fits = _joint(problem, joint_fitter, lanes, free_joint, joint_steps)
         control, fits = fits[0], fits[1:]
         if control.chi2_train < current.chi2_train:
@@ -692,6 +694,7 @@ def diagnose(
                                         for c in fits if c is not accepted]})
         if accepted is None:
             break
+        previous = [c for c in fits if c is not accepted]
         say(f"  round {round_i + 1}: + {accepted.name} at {accepted.dof} "
             f"({', '.join(f'{k}={v:.4g}' for k, v in accepted.parameters.items())}); BIC "
             f"{accepted.bic - current.bic:+.4g}, validation NRMSE {current.nrmse_validation:.4g} -> "
@@ -852,6 +855,29 @@ def _screening_lanes(problem, laws, dofs, base_lane, slot):
         new_dofs = [d for d in dofs if (law, d) not in held]
         if new_dofs:
             out.append((law, [dict(ln, newest=slot) for ln in cand.lanes_for(problem, law, new_dofs, base_lane, slot)]))
+    return out
+
+
+def _carried_lanes(problem, previous, lanes, slot, n):
+    """Lanes for the ``n`` best of the previous round's unaccepted joint fits (ranked by BIC) in ``slot`` of the
+    model so far (``lanes[0]``), from their fitted values; pairs already in ``lanes`` or in the model are skipped.
+
+    A round screens with the chosen terms held fixed: a law whose effect the newest term partly absorbed then
+    screens no better than the model so far and would not be refitted, though jointly (every term free) it
+    ranked high a round before."""
+    base = lanes[0]
+    have = _held_pairs(base) | {(ln["laws"][slot], ln["dofs"][slot]) for ln in lanes[1:]}
+    out = []
+    for c in previous:
+        if len(out) == n:
+            break
+        if c.name == "none" or (c.name, c.dof) in have:
+            continue
+        k = c.lane["newest"]
+        lane = cand.with_term(problem, base, slot, c.name, c.dof, np.asarray(c.theta)[k * cand.P_MAX:(k + 1) * cand.P_MAX])
+        lane["newest"] = slot
+        out.append(lane)
+        have.add((c.name, c.dof))
     return out
 
 

@@ -95,3 +95,27 @@ def test_parsimony_never_adds_a_law_the_model_holds(dof):
         (red,) = [c for c in kept if c.name == "coulomb_friction"]
         assert red.parameters["force"] == pytest.approx((1 - bw["alpha"]) * bw["k"] / bw["beta"], rel=1e-9)
 
+
+def test_previous_round_best_fits_are_refitted_from_their_values():
+    """A round screens with the chosen terms fixed; its joint refits also take the previous round's best
+    unaccepted (law, DOF) pairs from their fitted values, skipping pairs the model or the round holds."""
+    problem = _problem()
+    held = _coulomb_at_b(problem)
+    empty = cand.empty_lane(problem)
+    s_a, s_b = problem.dof_scales["a"], problem.dof_scales["b"]
+    # the previous round's joint fits, ranked (its law in slot 0), the accepted Coulomb friction at b left out
+    previous = [_fit(problem, _with(problem, empty, 0, law, d, p), 1e3 + i) for i, (law, d, p) in enumerate([
+        ("cubic_stiffness", "b", {"k3": 2.0 * s_b["k_eff"] / s_b["y_max"] ** 2}),
+        ("coulomb_friction", "b", {"force": 0.1 * s_b["k_eff"] * s_b["y_rms"]}),
+        ("viscous_damping", "a", {"c": 0.03 * s_a["c_eff"]}),
+        ("linear_stiffness", "a", {"k": -0.2 * s_a["k_eff"]}),
+        ("mass_change", "a", {"m": 0.1 * s_a["m_eff"]})])]
+    screened = _with(problem, held, 1, "cubic_stiffness", "b", {"k3": 1.0})  # this round refits it already
+    carried = diag._carried_lanes(problem, previous, [held, screened], 1, 2)
+    fits = [_fit(problem, ln, 1e3) for ln in carried]
+    assert [(c.name, c.dof) for c in fits] == [("viscous_damping", "a"), ("linear_stiffness", "a")]
+    assert fits[0].parameters["c"] == pytest.approx(previous[2].parameters["c"], rel=1e-12)
+    assert fits[1].parameters["k"] == pytest.approx(previous[3].parameters["k"], rel=1e-12)
+    for ln in carried:  # in the new slot of the model so far, the held term at its own values
+        assert ln["newest"] == 1 and _pairs(ln)[0] == ("coulomb_friction", "b")
+        np.testing.assert_array_equal(ln["theta"][:cand.P_MAX], held["theta"][:cand.P_MAX])
