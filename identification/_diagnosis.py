@@ -19,12 +19,15 @@
    and FRF resonance shifts, residual against amplitude, and the
    Masri-Caughey restoring force at every DOF (when displacements are measured
    at every DOF; a SINDy-style regression on it proposes laws).
-4. Rounds: every candidate law at every DOF is screened as one more term
-   (Levenberg-Marquardt THROUGH the simulation, whitened output error; long
-   records on segments), the best pairs are then fitted jointly with every term
-   chosen so far and all baseline parameters on the full records, ranked by BIC
-   (parsimony; a law that reduces to a simpler one at its fitted parameters, a
-   contact law with a zero gap, is replaced by the simpler law's fit).  The best
+4. Rounds: every candidate law at every DOF that the model does not hold yet
+   (a law at a DOF is chosen once; later rounds refine it in the joint fits) is
+   screened as one more term (Levenberg-Marquardt THROUGH the simulation,
+   whitened output error; long records on segments, chosen terms held fixed),
+   the best pairs and the previous round's best unaccepted ones are then fitted
+   jointly with every term chosen so far and all baseline parameters on the full
+   records, ranked by BIC (parsimony; a law that reduces to a simpler one at its
+   fitted parameters, a contact law with a zero gap, is replaced by the simpler
+   law's fit, and dropped if the model holds that law there already).  The best
    is added if BIC prefers it AND it removes a clear share of the held-out
    misfit; rounds stop when the residual is consistent with the noise, nothing
    more is supported, or ``max_terms`` laws are in.
@@ -418,6 +421,7 @@ def _output_matrix(model, recordings):
 
 KIND_INDEX = {"y": 0, "v": 1, "a": 2}
 SCREEN_LANES = 16  # screening lanes per device and call (one vmapped LM each; a wide batch amortises the loop)
+N_CARRIED = 2  # best unaccepted joint fits of a round refitted again in the next (see _carried_lanes)
 
 
 # ------------------------------------------------------------------ driver
@@ -617,7 +621,7 @@ def diagnose(
     t_c = time.perf_counter()
     current = base_fit
     chosen, rounds = [], []
-    round1 = []
+    round1, previous = [], []
     has_val = bool(y_val)
     n_val = int(sum(y.size for y in y_val)) if has_val else 0
     for round_i in range(2 * max_terms):
@@ -632,9 +636,10 @@ def diagnose(
         # every law's lanes (law x DOF x start) in one batched call: the vmapped LM's cost per step hardly
         # grows with the lane count, so one wide batch is several times faster than one call per law
         t0 = time.perf_counter()
-        per_law = [(law, [dict(ln, newest=slot) for ln in cand.lanes_for(screen_problem, law, dofs, base_lane, slot)])
-                   for law in laws]
+        per_law = _screening_lanes(screen_problem, laws, dofs, base_lane, slot)
         all_lanes = [ln for _, lanes in per_law for ln in lanes]
+        if not all_lanes:  # every (law, DOF) pair is in the model already
+            break
         th_all, m_all, _, _ = screen_fitter.fit(all_lanes, free_screen, screen_steps)
         t_screen = time.perf_counter() - t0
         at = 0
@@ -660,6 +665,7 @@ def diagnose(
         # the model so far, refitted by as many more steps, is the control every candidate must beat (else
         # the extra steps of a joint fit would pass for evidence of one more law)
         lanes = [current.lane] + [cand.transfer(ln, screen_problem, problem) for _, ln in screened[:n_refine - 1]]
+        lanes += _carried_lanes(problem, previous, lanes, slot, N_CARRIED)
         fits = _joint(problem, joint_fitter, lanes, free_joint, joint_steps)
         control, fits = fits[0], fits[1:]
         if control.chi2_train < current.chi2_train:
@@ -688,6 +694,7 @@ def diagnose(
                                         for c in fits if c is not accepted]})
         if accepted is None:
             break
+        previous = [c for c in fits if c is not accepted]
         say(f"  round {round_i + 1}: + {accepted.name} at {accepted.dof} "
             f"({', '.join(f'{k}={v:.4g}' for k, v in accepted.parameters.items())}); BIC "
             f"{accepted.bic - current.bic:+.4g}, validation NRMSE {current.nrmse_validation:.4g} -> "
@@ -834,8 +841,51 @@ def _backward(problem, fitter, current, chosen, free_idx, steps):
     return best, which[i]
 
 
-def _apply_parsimony(problem, fitter, fits, free_idx, steps, slot):
-    """Replace every fit whose newest law reduces to a simpler one at its parameters by the simpler law's fit."""
+def _held_pairs(lane, but=None) -> set:
+    """The (law, DOF) pairs a lane holds (every slot but ``but``)."""
+    return {(law, d) for k, (law, d) in enumerate(zip(lane["laws"], lane["dofs"])) if law != "none" and k != but}
+
+
+def _screening_lanes(problem, laws, dofs, base_lane, slot):
+    """[(law, its lanes: DOF x start, the law in ``slot`` of ``base_lane``)] for every (law, DOF) pair the model
+    does not hold yet: a round adds a law; one already chosen is refined by the joint refits, never added twice."""
+    held = _held_pairs(base_lane)
+    out = []
+    for law in laws:
+        new_dofs = [d for d in dofs if (law, d) not in held]
+        if new_dofs:
+            out.append((law, [dict(ln, newest=slot) for ln in cand.lanes_for(problem, law, new_dofs, base_lane, slot)]))
+    return out
+
+
+def _carried_lanes(problem, previous, lanes, slot, n):
+    """Lanes for the ``n`` best of the previous round's unaccepted joint fits (ranked by BIC) in ``slot`` of the
+    model so far (``lanes[0]``), from their fitted values; pairs already in ``lanes`` or in the model are skipped.
+
+    A round screens with the chosen terms held fixed: a law whose effect the newest term partly absorbed then
+    screens no better than the model so far and would not be refitted, though jointly (every term free) it
+    ranked high a round before."""
+    base = lanes[0]
+    have = _held_pairs(base) | {(ln["laws"][slot], ln["dofs"][slot]) for ln in lanes[1:]}
+    out = []
+    for c in previous:
+        if len(out) == n:
+            break
+        if c.name == "none" or (c.name, c.dof) in have:
+            continue
+        k = c.lane["newest"]
+        lane = cand.with_term(problem, base, slot, c.name, c.dof, np.asarray(c.theta)[k * cand.P_MAX:(k + 1) * cand.P_MAX])
+        lane["newest"] = slot
+        out.append(lane)
+        have.add((c.name, c.dof))
+    return out
+
+
+def _parsimony_lanes(problem, fits, slot):
+    """(fits kept as they are, lanes of the simpler laws, the law each replaces) for the parsimony rule.
+
+    A fit whose newest law reduces to nothing (a gap wider than the response) or to a (law, DOF) pair the
+    model holds already adds no law: it is dropped (the model so far is the round's control)."""
     keep, reduced_lanes, origin = [], [], []
     for c in fits:
         red = cand.reduced_law(c.name, c.parameters, problem.dof_scales[c.dof]) if c.dof else None
@@ -843,14 +893,21 @@ def _apply_parsimony(problem, fitter, fits, free_idx, steps, slot):
             keep.append(c)
             continue
         law, params = red
-        theta = None if law == "none" else cand.theta_for(law, params, problem.dof_scales[c.dof])
-        lane = cand.with_term(problem, c.lane, slot, law, c.dof, theta)
+        if law == "none" or (law, c.dof) in _held_pairs(c.lane, but=slot):
+            continue
+        lane = cand.with_term(problem, c.lane, slot, law, c.dof, cand.theta_for(law, params, problem.dof_scales[c.dof]))
         lane["newest"] = slot
         reduced_lanes.append(lane)
         origin.append(c.name)
+    return keep, reduced_lanes, origin
+
+
+def _apply_parsimony(problem, fitter, fits, free_idx, steps, slot):
+    """Replace every fit whose newest law reduces to a simpler one at its parameters by the simpler law's fit."""
+    keep, reduced_lanes, origin = _parsimony_lanes(problem, fits, slot)
     for c, src in zip(_joint(problem, fitter, reduced_lanes, free_idx, steps), origin):
         c.reduced_from = src
-        if c.name != "none" and all((k.name, k.dof) != (c.name, c.dof) or k.bic > c.bic for k in keep):
+        if all((k.name, k.dof) != (c.name, c.dof) or k.bic > c.bic for k in keep):
             keep = [k for k in keep if (k.name, k.dof) != (c.name, c.dof)] + [c]
     return keep
 
