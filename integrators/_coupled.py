@@ -52,7 +52,7 @@ class CoupledState(eqx.Module):
     n: Float[Array, " l *batch"]
 
     @property
-    def unknowns(self) -> Float[Array, " m+l *batch"]:
+    def unknowns(self) -> Float[Array, " ml *batch"]:
         """What a step solves for, y = (z'', N), at this time."""
         return jnp.concatenate([self.zdd, self.n])
 
@@ -126,7 +126,7 @@ class AbstractCoupledTerm(eqx.Module):
         """The number m of rigid coordinates."""
 
     @abc.abstractmethod
-    def residual(self, t, end: CoupledState, coeffs: CoupledStepCoefficients, args) -> Float[Array, " m+l *batch"]:
+    def residual(self, t, end: CoupledState, coeffs: CoupledStepCoefficients, args) -> Float[Array, " ml *batch"]:
         """The m + l equations of motion at time t, zero at the solution (rigid rows first)."""
 
     def update_scale(self, args):

@@ -187,8 +187,7 @@ def simulate_many(model: ModalROM, forces: Float[Array, "B T n"], dt: float, **k
     per_case = lambda x: jnp.moveaxis(x, -1, 0)  # noqa: E731
     # the save times carry no case axis: rebuild them rather than take the devices' concatenation
     ts = jnp.asarray(kwargs.get("t0", 0.0), loads.dtype) + jnp.arange(loads.shape[0], dtype=loads.dtype) * dt
-    sol = itg.Solution(
-        ts, q, v, per_case(sol.newton_iterations), per_case(sol.converged), per_case(sol.residual),
-        sol.result, sol.first_failure,
-    )
+    # the cases first, the layout jax.vmap(integrate) returns (a transformed pytree, not a new construction)
+    sol = eqx.tree_at(lambda s: (s.ts, s.q, s.v, s.newton_iterations, s.converged, s.residual), sol,
+                      (ts, q, v, per_case(sol.newton_iterations), per_case(sol.converged), per_case(sol.residual)))
     return Response(ts, q @ model.phi.T, q, v, sol)

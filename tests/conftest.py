@@ -8,6 +8,13 @@ os.environ.setdefault("MPLBACKEND", "Agg")
 os.environ.setdefault("JAX_COMPILATION_CACHE_DIR", str(Path(__file__).resolve().parents[1] / ".jax-cache"))
 os.environ.setdefault("JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS", "0.2")
 
+# The engine's shape annotations are checked while the tests run (jaxtyping + beartype at every call of an
+# annotated function or Module constructor in ``integrators``); installed before anything imports it.
+from jaxtyping import install_import_hook  # noqa: E402
+
+with install_import_hook("integrators", "beartype.beartype"):
+    import integrators  # noqa: E402, F401
+
 import numpy as np  # noqa: E402
 import pytest  # noqa: E402
 

@@ -138,7 +138,8 @@ def test_discrete_adjoint_rejects_other_solvers_forward_mode_and_bad_adjoints():
     loads = jnp.ones((5, 3))
     with pytest.raises(ValueError, match="AbstractImplicitSolver"):
         itg.integrate(term, itg.ETDRK4(), loads=loads, dt_save=0.1, adjoint=itg.DiscreteAdjoint())
-    with pytest.raises(TypeError, match="adjoint must be"):
+    # the library's own check, or (the tests check annotations at run time) the annotation's: both name the argument
+    with pytest.raises(TypeError, match="adjoint must be|parameter 'adjoint'"):
         itg.integrate(term, loads=loads, dt_save=0.1, adjoint="discrete")
 
     def q_end(scale):
