@@ -67,7 +67,7 @@ def _use_compilation_cache(cache: bool | str | os.PathLike) -> None:
     if cache is False or os.environ.get("ROM_NO_CACHE", "").strip() not in ("", "0"):
         jax.config.update("jax_compilation_cache_dir", None)
         return
-    if cache is True and jax.config.jax_compilation_cache_dir:
+    if cache is True and getattr(jax.config, "jax_compilation_cache_dir", None):  # (not in the stubs)
         return  # the application (a test configuration, JAX_COMPILATION_CACHE_DIR) chose a folder already
     path = compilation_cache_dir() if cache is True else Path(cache).expanduser()
     try:

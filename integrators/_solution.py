@@ -20,9 +20,9 @@ class Solution(eqx.Module):
     ts: Float[Array, " T"]
     q: Float[Array, "T l *batch"]
     v: Float[Array, "T l *batch"]
-    newton_iterations: Int[Array, "T *batch"]
-    converged: Bool[Array, "T *batch"]
-    residual: Float[Array, "T *batch"]
+    newton_iterations: Int[Array, " T *batch"]
+    converged: Bool[Array, " T *batch"]
+    residual: Float[Array, " T *batch"]
     result: RESULTS
     first_failure: Int[Array, " *batch"]
     z: Float[Array, "T m *batch"] | None = None
