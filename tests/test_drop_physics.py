@@ -23,12 +23,17 @@ def model():
     return rom.synthetic_gear_rom()
 
 
+def _undamped(rig):
+    """The rig without structural and tire damping and without the tire's lateral (slip) force: energy is conserved."""
+    return eqx.tree_at(lambda r: (r.zeta, r.tire.vertical_damping, r.tire.lateral_stiffness_per_deg), rig,
+                       (jnp.zeros(4), jnp.asarray(0.0), jnp.asarray(0.0)))
+
+
 @pytest.fixture(scope="module")
 def batch(model):
     """Six drops in one jit/vmap call: A, B, C; B undamped; B rigid linear gear; B softening (fails)."""
     base = rom.DropRig.from_model(model)
-    undamped = eqx.tree_at(lambda r: (r.zeta, r.tire.vertical_damping, r.tire.lateral_stiffness_per_deg), base,
-                           (jnp.zeros(4), jnp.asarray(0.0), jnp.asarray(0.0)))
+    undamped = _undamped(base)
     lin = base.linear()
     rigid = eqx.tree_at(lambda r: (r.wheel_shapes, r.participation), lin,
                         (jnp.zeros_like(lin.wheel_shapes), jnp.zeros_like(lin.participation)))
@@ -195,13 +200,15 @@ def test_scheme_is_second_order_from_touchdown(model):
         s = rom.DropSettings(duration=0.1, dt=dt, save_every=1, rtol=1e-12)
         return float(jax.jit(lambda r, c: rom.drop_peak_outputs(r, c, s))(rig, case)["peak_tire_force_n"])
 
-    ref = peak(2.5e-5)
-    errs = [abs(peak(dt) - ref) for dt in (8e-4, 4e-4, 2e-4)]
-    orders = np.log2(np.array(errs[:-1]) / np.array(errs[1:]))
-    assert np.all(orders > 1.7), (errs, orders)
+    # Each dt is a compile (settings are static, ~7 s each, the runs take milliseconds), so the order comes from
+    # three step sizes by Richardson's ratio of successive differences, without a fine reference solution:
+    # 1.89 (the reference-based errors of the same three steps gave 1.92 and 2.00 against dt = 2.5e-5).
+    p1, p2, p3 = (peak(dt) for dt in (8e-4, 4e-4, 2e-4))
+    order = np.log2(abs(p1 - p2) / abs(p2 - p3))
+    assert order > 1.7, ((p1, p2, p3), order)
 
 
-def test_extra_force_laws_enter_the_drop(model):
+def test_extra_force_laws_enter_the_drop(model, batch):
     """A bump stop (and any other rom.ExtraForce law) acts on the drop's modal equations: its closed-form
     Jacobian matches autodiff, it limits the deflection, and without damping the energy (its stored work
     included) is conserved."""
@@ -218,12 +225,9 @@ def test_extra_force_laws_enter_the_drop(model):
                                          jnp.asarray([0.5, 0.01, -0.02, 0.01]), jnp.asarray(rng.normal(size=4) * 0.3))
     np.testing.assert_allclose(jac, ref, rtol=1e-10, atol=1e-12)
 
-    base = rom.DropRig.from_model(model)
-    undamped = lambda r: eqx.tree_at(lambda x: (x.zeta, x.tire.vertical_damping, x.tire.lateral_stiffness_per_deg),  # noqa: E731
-                                     r, (jnp.zeros(4), jnp.asarray(0.0), jnp.asarray(0.0)))
-    short = rom.DropSettings(duration=0.15, dt=1e-4, save_every=5)
-    free = rom.drop_test(undamped(base), "B", settings=short, check=False)["B"]
-    stopped = rom.drop_test(undamped(rom.DropRig.from_model(model, extra_forces=[bump])), "B", settings=short,
+    # case B undamped without the stop is the module's batched run (case 3): one drop compile fewer
+    free = index_result(batch[0], 3)
+    stopped = rom.drop_test(_undamped(rom.DropRig.from_model(model, extra_forces=[bump])), "B", settings=FAST,
                             check=False)["B"]
     assert float(free.max_deflection) > gap + 0.02  # the stop engages
     assert float(stopped.max_deflection) < float(free.max_deflection) - 0.01

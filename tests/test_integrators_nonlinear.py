@@ -98,8 +98,9 @@ def test_vmap_equals_python_loop():
     many = rom.simulate_many(model, forces, 1e-4, substeps=2)
     np.testing.assert_allclose(np.asarray(many.t), np.arange(200) * 1e-4, rtol=0, atol=1e-15)
     sharded = many.y
-    one = jax.jit(lambda f: rom.simulate(model, f, 1e-4, substeps=2).y)
-    looped = np.stack([np.asarray(one(forces[i])) for i in range(5)])
+    # one run per case with the model as it is: the loop above's compiled `single` with the cubic scaled by
+    # exactly 1 (x * 1.0 == x in floating point), instead of compiling the unscaled run again
+    looped = np.stack([np.asarray(single(forces[i], jnp.ones_like(scales[i]))) for i in range(5)])
     np.testing.assert_allclose(np.asarray(sharded), looped, rtol=1e-12, atol=1e-18)
 
 
