@@ -48,7 +48,9 @@ def test_converges_to_diffrax_with_observed_order(solver, expected_order):
     # the nonlinearity matters: the linear response is far off
     lin = rom.simulate(model.linear(), jnp.zeros((n_save, 3)), dt_save, q0=q0, v0=v0, substeps=8).q
     errs = []
-    subs = [4, 8, 16, 32] if expected_order == 2 else [2, 4, 8, 16]
+    # the order asserted is the one between the two finest substep counts; each count is a compile (static), so
+    # the coarser ones (whose orders were only printed) are not run
+    subs = [16, 32] if expected_order == 2 else [8, 16]
     loads = jnp.broadcast_to(p, (n_save, L))
     for s in subs:
         sol = itg.integrate(rom.ROMTerm(model), solver, loads=loads, dt_save=dt_save, q0=q0, v0=v0, substeps=s)
