@@ -30,6 +30,11 @@ def test_share_is_the_same_drop_as_the_carried_mass(drops):
     assert float(drops.peak_acceleration_g[0]) > float(drops.peak_acceleration_g[2])
 
 
+def test_shared_rig_with_a_list_of_cases_keeps_the_case_axis(drops):
+    # one gear, three cases: the histories carry the case axis first (cases x saves [x modes])
+    assert drops.mass_displacement.shape == (3, SHORT.n_saves + 1) and drops.q.shape == (3, SHORT.n_saves + 1, 4)
+
+
 def test_accelerometer_reads_kinematic_plus_one_g(drops):
     acc = np.asarray(drops.accelerometer_g)
     np.testing.assert_allclose(acc, np.asarray(drops.mass_acceleration) / G + 1.0, rtol=1e-12)

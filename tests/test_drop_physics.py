@@ -186,8 +186,8 @@ def test_batch_native_run_equals_single_cases(model):
         for name in ("peak_tire_force_n", "peak_acceleration_g", "max_deflection_m", "energy_balance_error"):
             assert float(by_case[name][i]) == pytest.approx(float(one[name]), rel=1e-12, abs=1e-15)
             assert float(by_rig[name][i]) == pytest.approx(float(other[name]), rel=1e-12, abs=1e-15)
-    hist = rom.drop_test(rig, cases, settings=short)
-    assert hist.mass_displacement.shape == (3, short.n_saves + 1) and hist.q.shape == (3, short.n_saves + 1, 4)
+    # drop_test's histories of one rig and a batch of cases: tests/test_drop_mass_share.py, on the batched run it
+    # already makes (one drop compile fewer here)
 
 
 def test_scheme_is_second_order_from_touchdown(model):
