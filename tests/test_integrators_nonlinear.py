@@ -48,7 +48,9 @@ def test_converges_to_diffrax_with_observed_order(solver, expected_order):
     # the nonlinearity matters: the linear response is far off
     lin = rom.simulate(model.linear(), jnp.zeros((n_save, 3)), dt_save, q0=q0, v0=v0, substeps=8).q
     errs = []
-    subs = [4, 8, 16, 32] if expected_order == 2 else [2, 4, 8, 16]
+    # the order asserted is the one between the two finest substep counts; each count is a compile (static), so
+    # the coarser ones (whose orders were only printed) are not run
+    subs = [16, 32] if expected_order == 2 else [8, 16]
     loads = jnp.broadcast_to(p, (n_save, L))
     for s in subs:
         sol = itg.integrate(rom.ROMTerm(model), solver, loads=loads, dt_save=dt_save, q0=q0, v0=v0, substeps=s)
@@ -98,8 +100,9 @@ def test_vmap_equals_python_loop():
     many = rom.simulate_many(model, forces, 1e-4, substeps=2)
     np.testing.assert_allclose(np.asarray(many.t), np.arange(200) * 1e-4, rtol=0, atol=1e-15)
     sharded = many.y
-    one = jax.jit(lambda f: rom.simulate(model, f, 1e-4, substeps=2).y)
-    looped = np.stack([np.asarray(one(forces[i])) for i in range(5)])
+    # one run per case with the model as it is: the loop above's compiled `single` with the cubic scaled by
+    # exactly 1 (x * 1.0 == x in floating point), instead of compiling the unscaled run again
+    looped = np.stack([np.asarray(single(forces[i], jnp.ones_like(scales[i]))) for i in range(5)])
     np.testing.assert_allclose(np.asarray(sharded), looped, rtol=1e-12, atol=1e-18)
 
 
