@@ -52,7 +52,7 @@ from rom import _polynomial as poly
 from rom._validity import validity_range
 
 from ._least_squares import residuals_and_jacobian
-from ._static_fit import _oe_data_residual, _OEArgs, _parameterisation, _tangent, solve_static
+from ._static_fit import _oe_data_residual, _OEArgs, _Parameterisation, _parameterisation, _tangent, solve_static
 from ._static_test import StaticTest
 
 POSTERIOR_FORMAT = "gaussian-laplace/1"
@@ -92,7 +92,7 @@ class _Problem:
     lin: rom.ModalROM  # the full linear input model
     kept: tuple[int, ...]  # 0-based modes of lin that carry the potential
     terms: tuple[str, ...]
-    par: object  # _Parameterisation of the kept modes (conservative)
+    par: _Parameterisation  # of the kept modes (conservative)
     p: np.ndarray  # modal loads of the kept modes (n_steps, m)
     rows: np.ndarray  # measured DOF rows
     box: np.ndarray  # half-widths of the admissible box in the kept coordinates (m,)
@@ -216,8 +216,10 @@ def _fit_one(theta0, args: _Args):
             cache[key] = (np.asarray(r), np.asarray(j))
         return cache[key]
 
-    sol = least_squares(lambda t: both(t)[0], np.asarray(theta0, float), jac=lambda t: both(t)[1], method="trf",
-                        xtol=1e-12, ftol=1e-14, gtol=1e-12, max_nfev=400)
+    # scipy is unannotated: pyright takes jac's type from its default "2-point"
+    sol = least_squares(lambda t: both(t)[0], np.asarray(theta0, float),
+                        jac=lambda t: both(t)[1],  # pyright: ignore[reportArgumentType]
+                        method="trf", xtol=1e-12, ftol=1e-14, gtol=1e-12, max_nfev=400)
     data, q, rel, jac, lam = _evaluate(jnp.asarray(sol.x), args)
     return sol.x, bool(sol.status > 0), int(sol.nfev), np.asarray(data), np.asarray(q), np.asarray(rel), \
         np.asarray(jac), np.asarray(lam)
@@ -746,6 +748,7 @@ def drop_posterior_intervals(model: rom.ModalROM, cases: dict, settings=None, n_
     samples, models = sample_posterior(model, n_samples, seed)
     if not models:
         raise RuntimeError("no admissible posterior sample: cannot propagate the posterior")
+    assert isinstance(rec, dict)  # sample_posterior raised otherwise
     rig0 = rom.DropRig.from_model(model, warn=False)
     l = model.n_modes
     zeros_a, zeros_b = jnp.zeros((l, poly.n_quadratic(l))), jnp.zeros((l, poly.n_cubic(l)))
@@ -762,7 +765,7 @@ def drop_posterior_intervals(model: rom.ModalROM, cases: dict, settings=None, n_
     for name, case in cases.items():
         res = rom.drop_peak_outputs(rig, case, settings)
         ok = np.asarray(res["failed"]) == 0
-        entry = {"n_failed": int(np.sum(~ok))}
+        entry: dict[str, object] = {"n_failed": int(np.sum(~ok))}
         for key, scale in (("peak_tire_force_n", 1.0), ("peak_acceleration_g", 1.0), ("max_deflection_mm", 1e3)):
             src = "max_deflection_m" if key == "max_deflection_mm" else key
             y = np.asarray(res[src], float) * scale

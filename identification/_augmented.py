@@ -17,6 +17,7 @@ DOFs is a ``vmap`` over rows.
 from __future__ import annotations
 
 from collections.abc import Callable
+from typing import cast
 
 import equinox as eqx
 import jax
@@ -165,8 +166,10 @@ def simulate_augmented(augmented, forces, dt: float, *, substeps: int = 1, q0=No
 
 @eqx.filter_jit
 def _integrate_jit(omega, zeta, model, laws, values, rows, smoothing, loads, dt, substeps, q0, v0):
-    return integrate_augmented(omega, zeta, model.gamma, laws, values, rows, smoothing, loads, dt,
-                               substeps, q0, v0, return_z=True)
+    # return_z=True: the (q, v, z) branch of integrate_augmented's result
+    return cast(tuple[Array, Array, Array | None],
+                integrate_augmented(omega, zeta, model.gamma, laws, values, rows, smoothing, loads, dt,
+                                    substeps, q0, v0, return_z=True))
 
 
 def integrate_switched(omega, zeta, gamma_fn, law_names, law_index, values, row, eps, loads, dt_save,

@@ -391,8 +391,9 @@ def identify_baseline(recordings, n_modes=None, progress=print) -> rom.ModalROM:
 
     def centred(r):
         chans = {d: x - x.mean() for d, x in getattr(r, attr).items()}
+        # attr names one of outputs/velocities/accelerations; pyright checks a ** dict against every keyword
         return rom.Recording(r.t, {d: x - x.mean() for d, x in r.inputs.items()},
-                             **{attr: chans})
+                             **{attr: chans})  # pyright: ignore[reportArgumentType]
 
     nper = int(min(4096, max(256, 2 ** int(np.log2(r0.t.size / 4)))))
     est = estimate_frf([centred(r) for r in recordings], response=response, nperseg=nper)
@@ -630,6 +631,7 @@ def diagnose(
         if now <= th.excess or not laws or not free_slots:
             break
         slot = free_slots[0]
+        assert current.lane is not None  # every fit of this loop comes from candidate_from_lane
         base_lane = cand.transfer(current.lane, problem, screen_problem)
         free_screen = screen_problem.layout().free([slot], lin=refit_linear)
         screened = []
@@ -646,17 +648,17 @@ def diagnose(
         for law, lanes in per_law:
             th_, m_ = th_all[at:at + len(lanes)], m_all[at:at + len(lanes)]
             at += len(lanes)
-            best = {}
+            best_at = {}  # DOF -> (misfit, lane index)
             for i, ln in enumerate(lanes):
                 c2 = m_[i, 0] if np.isfinite(m_[i, 0]) else np.inf
-                if ln["dofs"][slot] not in best or c2 < best[ln["dofs"][slot]][0]:
-                    best[ln["dofs"][slot]] = (c2, i)
-            for d, (c2, i) in best.items():
+                if ln["dofs"][slot] not in best_at or c2 < best_at[ln["dofs"][slot]][0]:
+                    best_at[ln["dofs"][slot]] = (c2, i)
+            for d, (c2, i) in best_at.items():
                 screened.append((c2, dict(lanes[i], theta=th_[i])))
-            if best:
-                bd = min(best, key=lambda d: best[d][0])
+            if best_at:
+                bd = min(best_at, key=lambda d: best_at[d][0])
                 say(f"  round {round_i + 1}: {law:<20s} screened at {len(dofs)} DOFs: best {bd} misfit "
-                    f"{best[bd][0] / n_screen:.4g} x noise")
+                    f"{best_at[bd][0] / n_screen:.4g} x noise")
         say(f"  round {round_i + 1}: {len(all_lanes)} screening lanes ({len(laws)} laws x {len(dofs)} DOFs x "
             f"starts) in {t_screen:.1f} s")
         timings["screening"] = round(timings.get("screening", 0.0) + t_screen, 2)
@@ -756,7 +758,7 @@ def diagnose(
     if rf and loc_dof in rf:
         sindy = views.sindy_proposal(rf[loc_dof])
     elif rf:
-        top = max(rf_explained, key=rf_explained.get)
+        top = max(rf_explained, key=lambda d: rf_explained[d])
         sindy = views.sindy_proposal(rf[top])
     timings["total"] = round(time.perf_counter() - t_all, 2)
     say(f"  verdict: {names or 'none'} (validation NRMSE {base_fit.nrmse_validation:.4g} -> "

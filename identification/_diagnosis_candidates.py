@@ -28,6 +28,7 @@ from dataclasses import dataclass, field
 import jax
 import jax.numpy as jnp
 import numpy as np
+from numpy.typing import DTypeLike
 
 import rom
 
@@ -336,7 +337,7 @@ def _problem_data(problem: FitProblem) -> dict:
             "dt": jnp.asarray(problem.dt)}
 
 
-def _joined(which, loads, ys, starts=None, always=False):
+def _joined(which, loads, ys, starts: list | None = None, always=False):
     """Recordings joined in time, with a restart flag at each start (one scan for all).
 
     ``starts``: per record (q0, v0) to restart from (else rest), as (T, l) arrays
@@ -515,7 +516,7 @@ def _fit_lanes(data, x0, base, free_idx, law_idx, rows, scales, eps, max_steps, 
     mesh = Mesh(np.array(jax.local_devices()[:n_dev]), ("lanes",))
 
     def local(lanes, shared):
-        return _fit_lanes_local(shared[0], lanes[0], lanes[1], shared[1], *lanes[2:], st)
+        return _fit_lanes_local(shared[0], lanes[0], lanes[1], shared[1], *lanes[2:], st=st)
 
     return jax.shard_map(local, mesh=mesh, in_specs=(P("lanes"), P()), out_specs=P("lanes"), check_vma=False)(
         (x0, base, law_idx, rows, scales, eps, max_steps), (data, free_idx))
@@ -687,7 +688,7 @@ class BatchFitter:
         for start in range(0, len(padded), self.n_lanes):
             chunk = padded[start:start + self.n_lanes]
 
-            def stack(k, dt=float, chunk=chunk):
+            def stack(k, dt: DTypeLike = float, chunk=chunk):
                 return jnp.asarray(np.asarray([c[k] for c in chunk], dtype=dt))
 
             base = stack("theta")

@@ -22,6 +22,7 @@ cancels in every ratio.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 import scipy.signal
@@ -62,20 +63,20 @@ def _spectra(x, y, nperseg, step, win, fs):
     if x.shape[-1] < nperseg:
         raise ValueError(f"a record has {x.shape[-1]} samples, fewer than nperseg={nperseg}")
     n_seg = (x.shape[-1] - nperseg) // step + 1
-    kw = dict(fs=fs, window=win, nperseg=nperseg, noverlap=nperseg - step, detrend="constant", axis=-1)
+    kw: dict[str, Any] = dict(fs=fs, window=win, nperseg=nperseg, noverlap=nperseg - step, detrend="constant", axis=-1)
     _, gxx = scipy.signal.csd(x[None, :, :], x[:, None, :], **kw)  # [i, j] = sum X_i conj(X_j)
     _, gyx = scipy.signal.csd(x[None, :, :], y[:, None, :], **kw)  # [o, j] = sum Y_o conj(X_j)
     _, gyy = scipy.signal.csd(y, y, **kw)
-    return (n_seg * np.moveaxis(gxx, -1, 0), n_seg * np.moveaxis(gyx, -1, 0), n_seg * np.moveaxis(gyy.real, -1, 0),
+    return (n_seg * np.moveaxis(gxx, -1, 0), n_seg * np.moveaxis(gyx, -1, 0), n_seg * np.moveaxis(np.real(gyy), -1, 0),
             n_seg)
 
 
 def _from_recordings(records, inputs, outputs, response):
     if isinstance(records, rom.Recording):
         records = [records]
-    group, kind = _RESPONSE.get(response, (None, None))
-    if group is None:
+    if response not in _RESPONSE:
         raise ValueError(f"response must be one of {list(_RESPONSE)}, got {response!r}")
+    group, kind = _RESPONSE[response]
     first = records[0]
     outputs = list(getattr(first, group)) if outputs is None else list(outputs)
     inputs = list(first.inputs) if inputs is None else list(inputs)

@@ -11,6 +11,7 @@ identification's noise estimate carries into the predictive interval.
 from __future__ import annotations
 
 import warnings
+from typing import Any, cast
 
 import numpy as np
 
@@ -65,7 +66,7 @@ def held_out_check(article, linear=None, train_paths=None, held_out_path=None, *
                                 substeps=substeps, label="virtual article static test, training paths (synthetic)")
     held = article_static_test(article, dofs, patterns=[held_out_path], n_steps=n_steps, substeps=substeps,
                                label="virtual article static test, held-out path (synthetic)")
-    kw = dict(cross_validate=False)
+    kw: dict[str, Any] = dict(cross_validate=False)
     kw.update(fit_kwargs)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
@@ -376,7 +377,7 @@ def held_out_drop_check(article, linear=None, train_paths=None, held_out_path=No
                                                          "(synthetic)")
     held = article_static_test(article, dofs, patterns=[held_out_path], n_steps=n_steps, substeps=substeps,
                                label="virtual article drop-range static test, held-out path (synthetic)")
-    kw = dict(cross_validate=False, max_modes=max_modes, admissible_load=float(np.max(np.abs(train.load_axis()))))
+    kw: dict[str, Any] = dict(cross_validate=False, max_modes=max_modes, admissible_load=float(np.max(np.abs(train.load_axis()))))
     kw.update(fit_kwargs)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
@@ -416,7 +417,8 @@ def held_out_drop_check(article, linear=None, train_paths=None, held_out_path=No
     flown = model.with_meta(**part)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
-        map_res = rom.drop_test(flown, cases, settings=settings, check=False)
+        # cases is a mapping: drop_test returns name -> DropResult
+        map_res = cast(dict[str, rom.DropResult], rom.drop_test(flown, cases, settings=settings, check=False))
         full = full_order_drop(article, cases, settings=settings)
     g0 = settings.g
     out_cases, within = {}, True

@@ -90,7 +90,7 @@ def lsfd(frf: FRFData, poles, fmin=None, fmax=None, lower_residual=True, upper_r
     poles = np.atleast_1d(np.asarray(poles, dtype=complex))
     if poles.ndim != 1 or poles.size == 0:
         raise ValueError("poles must be a non-empty 1-D array of continuous-time poles (rad/s)")
-    if np.any(poles.imag <= 0) or not np.all(np.isfinite(poles)):
+    if np.any(np.imag(poles) <= 0) or not np.all(np.isfinite(poles)):
         raise ValueError("poles must be finite with positive imaginary part (one per mode)")
     band = frf.band(fmin, fmax)
     if band.freq[0] <= 0:
@@ -136,7 +136,7 @@ def shapes_from_residues(residues, poles, outputs, inputs):
     """Rank-one split of the scaled residues and driving-point mass normalisation (module doc)."""
     residues = np.asarray(residues, dtype=complex)
     l, n_o, n_i = residues.shape
-    scaled = 2j * np.asarray(poles).imag[:, None, None] * residues  # A_r = phi phi_ref^T for real modes
+    scaled = 2j * np.imag(np.asarray(poles))[:, None, None] * residues  # A_r = phi phi_ref^T for real modes
     u, s, vh = np.linalg.svd(scaled)
     psi = u[:, :, 0]  # (l, n_o)
     part = s[:, :1] * vh[:, 0, :]  # (l, n_i): A_r ~ psi_r part_r^T
@@ -162,7 +162,7 @@ def modal_residues(shapes, poles, inputs_idx):
     """Residues (l, n_out, n_in) of complex mass-normalised shapes: R = psi psi_ref^T / (2 i w_d)."""
     shapes = np.asarray(shapes, dtype=complex)
     ref = shapes[list(inputs_idx), :]
-    return np.einsum("or,ir->roi", shapes, ref) / (2j * np.asarray(poles).imag)[:, None, None]
+    return np.einsum("or,ir->roi", shapes, ref) / (2j * np.imag(np.asarray(poles)))[:, None, None]
 
 
 def synthesize(frf: FRFData, poles, result: LSFDResult) -> FRFData:

@@ -67,7 +67,7 @@ def modal_from_poles(poles):
     poles = np.asarray(poles)
     wn = np.abs(poles)
     with np.errstate(divide="ignore", invalid="ignore"):
-        zeta = -poles.real / wn
+        zeta = -np.real(poles) / wn
     return wn / (2 * np.pi), zeta
 
 
@@ -76,7 +76,7 @@ def residues_from_real_modes(phi_out, phi_in, freq_hz, zeta) -> np.ndarray:
     lam = poles_from_modal(freq_hz, zeta)
     phi_out = np.asarray(phi_out, dtype=float)
     phi_in = np.asarray(phi_in, dtype=float)
-    return np.einsum("or,ir->roi", phi_out, phi_in) / (2j * lam.imag)[:, None, None]
+    return np.einsum("or,ir->roi", phi_out, phi_in) / (2j * np.imag(lam))[:, None, None]
 
 
 def synthesize_frf(freq_hz, poles, residues, kind="receptance", lower=None, upper=None) -> np.ndarray:
@@ -132,7 +132,7 @@ def modal_phase_collinearity(psi) -> np.ndarray:
     psi = np.asarray(psi, dtype=complex)
     if psi.ndim == 1:
         psi = psi[:, None]
-    x, y = psi.real, psi.imag
+    x, y = np.real(psi), np.imag(psi)
     sxx = np.sum(x * x, 0)
     syy = np.sum(y * y, 0)
     sxy = np.sum(x * y, 0)
@@ -150,7 +150,7 @@ def real_modes(psi) -> np.ndarray:
     single = psi.ndim == 1
     if single:
         psi = psi[:, None]
-    x, y = psi.real, psi.imag
+    x, y = np.real(psi), np.imag(psi)
     sxx = np.sum(x * x, 0)
     syy = np.sum(y * y, 0)
     sxy = np.sum(x * y, 0)

@@ -302,7 +302,7 @@ def read_uff_recording(path) -> Recording:
         if name in groups[group]:
             raise ValueError(f"{path}: channel {group}:{name} appears more than once")
         unit, note = axis_unit(s, "ordinate", system, f"{path} ({group}:{name})")
-        groups[group][name] = np.asarray(s["data"], dtype=float).real * (unit.factor * sign)
+        groups[group][name] = np.real(np.asarray(s["data"], dtype=float)) * (unit.factor * sign)
         notes.setdefault(f"{group}: {note}", []).append(f"{group}:{name}")
         c = str(s.get("id2", "")).strip()
         if c and c.upper() != "NONE" and c not in comments:

@@ -89,7 +89,7 @@ nonconservative and nonlinear forces) and the energy balance.
 from __future__ import annotations
 
 import warnings
-from typing import Any, Mapping, Optional, Sequence
+from typing import Any, Mapping, Optional, Sequence, overload
 
 import equinox as eqx
 import jax
@@ -508,6 +508,10 @@ class DropSettings(eqx.Module):
         return self.n_saves * self.save_every
 
 
+@overload
+def scale_stiffness(model: ModalROM, factor) -> ModalROM: ...
+@overload
+def scale_stiffness(model: DropRig, factor) -> DropRig: ...
 def scale_stiffness(model, factor):
     """The structure with its whole stiffness scaled by ``factor`` (a ``ModalROM`` or a ``DropRig``).
 

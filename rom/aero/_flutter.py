@@ -259,9 +259,9 @@ def _pk_point(modes: AeroelasticModes, proj, rho, speed, guesses, vectors, tol, 
         damp = np.diag(2 * modes.zeta * modes.omega) - q.imag / w
         stiff = np.diag(modes.omega**2) - q.real
         p, vec = np.linalg.eig(np.block([[zeros, eye], [-stiff, -damp]]))
-        keep = p.imag > -1e-9 * max(w, 1.0)  # one of each conjugate pair (real roots kept)
+        keep = np.imag(p) > -1e-9 * max(w, 1.0)  # one of each conjugate pair (real roots kept)
         if real_only:
-            keep = np.abs(p.imag) <= floor
+            keep = np.abs(np.imag(p)) <= floor
             if not keep.any():
                 return None, None
             p, vec = p[keep], vec[:n, keep]
@@ -284,7 +284,7 @@ def _pk_point(modes: AeroelasticModes, proj, rho, speed, guesses, vectors, tol, 
         p_r, v_r, ok, it, prev = complex(0.0, w), vectors[:, r], False, 0, None
         for it in range(1, max_iter + 1):
             p_r, v_r = root(r, w)
-            image = max(float(p_r.imag), floor)
+            image = max(float(np.imag(p_r)), floor)
             ok = abs(image - w) <= tol * max(w, floor)
             if ok:
                 break
@@ -344,7 +344,7 @@ def pk_flutter(modes: AeroelasticModes, speeds, rho: float = RHO_SEA_LEVEL, tol:
                                 f"({it} iterations)")
         vectors = vecs[i]
     oscillatory = f > 1e3 * floor
-    g = np.where(oscillatory, 2 * roots.real / np.where(oscillatory, f, 1.0), np.nan)
+    g = np.where(oscillatory, 2 * np.real(roots) / np.where(oscillatory, f, 1.0), np.nan)
     # lowest zero crossing of g from below on an oscillatory branch
     best = None
     for r in range(n):
