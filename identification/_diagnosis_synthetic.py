@@ -8,6 +8,8 @@ sharper surrogates than the diagnosis uses, and white measurement noise.
 
 from __future__ import annotations
 
+from typing import cast
+
 import numpy as np
 from scipy import signal
 
@@ -41,8 +43,9 @@ def excitation(rng, model, n_samples: int, dt: float, kind: str = "broadband", i
     """Band-limited random force (N) at one DOF; ``stepped`` has 4 blocks at 0.25, 0.5, 1, 1.5 x."""
     nyq = 0.5 / dt
     f_top = float(np.max(np.asarray(model.frequencies_hz)))
-    b, a = signal.butter(4, min(1.5 * f_top, 0.4 * nyq) / nyq)
-    u = signal.lfilter(b, a, rng.normal(size=n_samples))
+    # scipy is unannotated: butter's default output is (b, a), lfilter without zi returns the filtered signal
+    b, a = cast(tuple[np.ndarray, np.ndarray], signal.butter(4, min(1.5 * f_top, 0.4 * nyq) / nyq))
+    u = cast(np.ndarray, signal.lfilter(b, a, rng.normal(size=n_samples)))
     u = u / np.std(u) * amplitude
     if kind == "stepped":
         u = u * np.repeat([0.25, 0.5, 1.0, 1.5], int(np.ceil(n_samples / 4)))[:n_samples]

@@ -8,6 +8,8 @@ decide what physics is missing -- that verdict comes from refitted simulations
 
 from __future__ import annotations
 
+from typing import Any, cast
+
 import numpy as np
 from scipy import signal
 
@@ -142,7 +144,7 @@ def amplitude_profile(y_dof, residual, sigma, n_bins=8, ratio=2.0):
 
 
 # ------------------------------------------------------------ restoring force
-def modal_states(model, y, dt, window=None):
+def modal_states(model, y, dt, window=None) -> tuple[np.ndarray, np.ndarray, np.ndarray, int]:
     """Smoothed q, q', q'' from the measured y (least squares through phi; Savitzky-Golay)."""
     phi = np.asarray(model.phi)
     pinv = np.linalg.pinv(phi)
@@ -152,9 +154,11 @@ def modal_states(model, y, dt, window=None):
         window = int(0.5 / (f_max * dt)) | 1
         window = max(window, 7)
     window = min(window, (q.shape[0] // 2) * 2 - 1)
-    kw = dict(window_length=window, polyorder=4 if window > 5 else 2, axis=0, delta=dt)
-    return (signal.savgol_filter(q, deriv=0, **kw), signal.savgol_filter(q, deriv=1, **kw),
-            signal.savgol_filter(q, deriv=2, **kw), window)
+    kw: dict[str, Any] = dict(window_length=window, polyorder=4 if window > 5 else 2, axis=0, delta=dt)
+    # scipy is unannotated (pyright infers an array-API union for savgol_filter): ndarrays of q's shape here
+    return cast(tuple[np.ndarray, np.ndarray, np.ndarray, int],
+                (signal.savgol_filter(q, deriv=0, **kw), signal.savgol_filter(q, deriv=1, **kw),
+                 signal.savgol_filter(q, deriv=2, **kw), window))
 
 
 def restoring_force(model, rec_y, forces, dt, window=None):
@@ -168,7 +172,7 @@ def restoring_force(model, rec_y, forces, dt, window=None):
     """
     phi = np.asarray(model.phi)
     q, v, a, window = modal_states(model, rec_y, dt, window)
-    kw = dict(window_length=window, polyorder=4 if window > 5 else 2, axis=0)
+    kw: dict[str, Any] = dict(window_length=window, polyorder=4 if window > 5 else 2, axis=0)
     f_s = signal.savgol_filter(np.asarray(forces), deriv=0, **kw)
     om = np.asarray(model.omega)
     ze = np.asarray(model.zeta)

@@ -385,12 +385,12 @@ def held_out_drop_check(article, linear=None, train_paths=None, held_out_path=No
     model = fit.model
     meas = train.displacement_matrix()
     s_train = float(np.sqrt(np.mean(np.sum((fit.predicted - meas) ** 2, 1)) / np.mean(np.sum(meas**2, 1))))
-    disc_train = {"method": "training_residual", "relative_std": s_train,
+    disc_train: dict[str, Any] = {"method": "training_residual", "relative_std": s_train,
                   "what": "common stiffness factor exp(s xi), s = relative RMS displacement residual of the fit on "
                           "the training paths (not the held-out data)"}
     if method == "leave_one_path_out":
         loo_kw = {k: v for k, v in kw.items() if k not in ("max_modes", "order")}
-        disc = dict(leave_one_path_out(lin, train, list(train_paths), n_steps, (len(fit.modes), fit.terms),
+        disc: dict[str, Any] | None = dict(leave_one_path_out(lin, train, list(train_paths), n_steps, (len(fit.modes), fit.terms),
                                        **loo_kw), method=method, training_residual_relative_std=s_train)
     else:
         disc = disc_train if method else None
@@ -417,9 +417,9 @@ def held_out_drop_check(article, linear=None, train_paths=None, held_out_path=No
     flown = model.with_meta(**part)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
-        # cases is a mapping: drop_test returns name -> DropResult
+        # cases is a mapping: both return name -> DropResult
         map_res = cast(dict[str, rom.DropResult], rom.drop_test(flown, cases, settings=settings, check=False))
-        full = full_order_drop(article, cases, settings=settings)
+        full = cast(dict[str, rom.DropResult], full_order_drop(article, cases, settings=settings))
     g0 = settings.g
     out_cases, within = {}, True
     for name, case in cases.items():

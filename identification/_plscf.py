@@ -239,6 +239,7 @@ def _sweep(band, fmin, fmax, order_min, order_max, tol_freq, tol_damp, tol_mac, 
         status = np.zeros(cur["poles"].size, dtype=int)
         m = _match(prev, cur)
         if m is not None:
+            assert prev is not None  # _match finds none without a previous order
             j, df, dv = m
             i = np.arange(j.size)
             f_ok = df[i, j] < tol_freq

@@ -34,7 +34,9 @@ import equinox as eqx
 import jax
 import jax.numpy as jnp
 import numpy as np
+import numpy.typing as npt
 import optimistix as optx
+from jax.core import Tracer
 
 import integrators
 import rom
@@ -168,7 +170,7 @@ def solve_static(model: rom.ModalROM, forces, *, implicit: bool = True, unrolled
     q, its = _equilibria(model, p, implicit, unrolled_iterations)
     rel = _relative_residual_jit(model, q, p)
     converged = rel <= rtol
-    if throw and not isinstance(rel, jax.core.Tracer):
+    if throw and not isinstance(rel, Tracer):
         bad = np.flatnonzero(~np.asarray(converged))
         if bad.size:
             i = int(bad[0])
@@ -407,7 +409,7 @@ def _sigma_matrix(sigma, test):
         s = np.broadcast_to(s, y.shape).copy()
     except ValueError:
         raise ValueError(f"sigma must be a scalar, one value per measured DOF ({n_m}) or shape {y.shape}, "
-                         f"got shape {np.shape(sigma)}") from None
+                         f"got shape {np.shape(s)}") from None  # s = np.asarray(sigma): a dict always broadcasts
     if not np.all(np.isfinite(s)) or np.any(s <= 0):
         raise ValueError("sigma (measurement standard deviation, m) must be finite and > 0")
     return s, True
@@ -531,7 +533,7 @@ def _finish(method, lin, par, theta_s, cov_s, test, forces, rows, lam, ident, ms
 
 # ----------------------------------------------------------------------------- estimators
 def fit_static_direct(model: rom.ModalROM, test: StaticTest, *, terms: Sequence[str] = _TERMS,
-                      modes: Optional[Sequence[int]] = None, regularisation=0.0,
+                      modes: Optional[Sequence[int]] = None, regularisation: npt.ArrayLike = 0.0,
                       conservative: bool = False) -> StaticFit:
     """The papers' direct estimator (seed 000 eqs. 13-15).
 
@@ -653,7 +655,7 @@ def _levenberg_marquardt(theta0, args, xtol, gtol, max_steps):
 
 
 def fit_static_output_error(model: rom.ModalROM, test: StaticTest, *, terms: Sequence[str] = _TERMS,
-                            modes: Optional[Sequence[int]] = None, regularisation=0.0, sigma=None,
+                            modes: Optional[Sequence[int]] = None, regularisation: npt.ArrayLike = 0.0, sigma=None,
                             conservative: bool = False, initial=None, rtol: float = 1e-10,
                             atol: float = 1e-12, max_steps: int = 200,
                             optimizer: str = "levenberg-marquardt") -> StaticFit:

@@ -155,8 +155,10 @@ def _embed(reduced: rom.ModalROM, full: rom.ModalROM, structure: DominantModeStr
     red = _reduced(structure)
     d_red, d = red.dominant, structure.dominant
     for r in red.free_quadratic:
+        assert reduced.quadratic is not None  # the reduced fit has these free terms
         a[modes[r], _monomial_position(l, (d, d))] = float(reduced.quadratic[r, _monomial_position(k, (d_red, d_red))])
     for r in red.free_cubic:
+        assert reduced.cubic is not None
         b[modes[r], _monomial_position(l, (d,) * 3)] = float(reduced.cubic[r, _monomial_position(k, (d_red,) * 3)])
     return rom.ModalROM(full.omega, full.zeta, full.phi, full.dofs, a, b, meta=meta)
 

@@ -94,6 +94,7 @@ def article_static_test(art, dofs, load_scales=None, n_steps: int = 5, patterns=
         raise ValueError("give exactly one of load_scales ({dof: N}) or patterns (sequence of {dof: N})")
     frac = np.arange(1, n_steps + 1) / n_steps
     if patterns is None:
+        assert load_scales is not None  # exactly one of the two, checked above
         names = list(load_scales)
         directions = [{d: sign * (1.0 if d == e else 0.0) * load_scales[d] for d in names}
                       for e in names for sign in (1.0, -1.0)]

@@ -29,6 +29,7 @@ from __future__ import annotations
 import os
 import tempfile
 from pathlib import Path
+from typing import cast
 
 import numpy as np
 
@@ -103,7 +104,8 @@ def _open(path):
         raise ValueError(f"{path}: cannot parse as UFF ({exc})") from None
     i164 = np.flatnonzero(types == 164)
     try:
-        system = unit_system(uff.read_sets(int(i164[0])) if i164.size else None)
+        # pyuff is unannotated: read_sets of one index returns that set's dict
+        system = unit_system(cast(dict, uff.read_sets(int(i164[0]))) if i164.size else None)
     except ValueError as exc:
         raise ValueError(f"{path}: {exc}") from None
     if i164.size > 1:
@@ -243,6 +245,7 @@ def read_uff_frf(path, kind: str | None = None) -> FRFData:
                 "pass kind='receptance' | 'mobility' | 'accelerance'"
             )
         kind = kinds.pop()
+    assert kind is not None  # None in kinds raised above
     for (out, inp), (_, dims) in entries.items():
         if dims != (0, 0, 0) and dims[:2] != _KIND_DIMS[kind][:2]:  # unknown type: taken as SI (dims 0)
             raise ValueError(
@@ -375,7 +378,7 @@ def write_uff_modes(path, result, overwrite: bool = False, coordinates=None, tra
     massn = bool(getattr(result, "mass_normalised", model.meta.get("mass_normalised", True)))
     nodes = _node_map(model.dofs)
     schematic = coordinates is None
-    if schematic:
+    if coordinates is None:
         coordinates = {ent: (float(k), 0.0, 0.0) for k, ent in enumerate(nodes)}
     missing = [e for e in nodes if e not in coordinates]
     if missing:

@@ -50,7 +50,7 @@ TYPE_DIMS = {
 }
 _TYPE_NAMES = {1: "general", 2: "stress", 3: "strain", 8: "displacement", 9: "reaction force", 11: "velocity",
                12: "acceleration", 13: "excitation force", 15: "pressure", 16: "mass", 17: "time", 18: "frequency"}
-_SI_NAMES = {(1, 0, 0): "m", (0, 1, 0): "N", (0, 0, 1): "s", (0, 0, -1): "Hz", (1, 0, -1): "m/s",
+_SI_NAMES: dict[tuple[int, ...], str] = {(1, 0, 0): "m", (0, 1, 0): "N", (0, 0, 1): "s", (0, 0, -1): "Hz", (1, 0, -1): "m/s",
              (1, 0, -2): "m/s^2", (-2, 1, 0): "Pa", (-1, 1, 2): "kg", (0, 0, 0): "1", (1, -1, 0): "m/N",
              (1, -1, -1): "m/s/N", (1, -1, -2): "m/s^2/N"}
 
@@ -65,7 +65,7 @@ def si_name(dims) -> str:
 @dataclass(frozen=True)
 class Unit:
     factor: float  # multiply a file value by this to get SI
-    dims: tuple[int, int, int]
+    dims: tuple[int, ...]  # exponents of (m, N, s)
 
 
 _TOKEN = re.compile(r"\s*(\(|\)|\*|/|\^|\.|-?\d+|[A-Za-zµ]+)")
@@ -186,7 +186,7 @@ def axis_unit(s: dict, axis: str, system: UnitSystem, where: str) -> tuple[Unit,
     return Unit(f, expected), f"{si_name(expected)} in file units '{system.name}' (x {f:.10g})"
 
 
-def frf_unit(s: dict, system: UnitSystem, where: str) -> tuple[float, tuple[int, int, int], str]:
+def frf_unit(s: dict, system: UnitSystem, where: str) -> tuple[float, tuple[int, ...], str]:
     """SI factor, dimension and note of an FRF (ordinate numerator over denominator).
 
     A numerator label may hold the whole ratio (``"g/N"``) with a denominator

@@ -95,6 +95,7 @@ import equinox as eqx
 import jax
 import jax.numpy as jnp
 import numpy as np
+from jax.core import Tracer
 from jaxtyping import Array, Float
 
 import integrators as itg
@@ -142,7 +143,7 @@ def _lse_value(state, temperature):
 # ----------------------------------------------------------------------------- cases
 def _is_number(x) -> bool:
     return isinstance(x, (int, float, np.integer, np.floating)) or (
-        isinstance(x, (np.ndarray, jax.Array)) and not isinstance(x, jax.core.Tracer)
+        isinstance(x, (np.ndarray, jax.Array)) and not isinstance(x, Tracer)
     )
 
 

@@ -30,6 +30,7 @@ import equinox as eqx
 import jax
 import jax.numpy as jnp
 import numpy as np
+from jax.core import Tracer
 from jax.flatten_util import ravel_pytree
 from jax.scipy.special import ndtri
 
@@ -88,7 +89,7 @@ class Normal(AbstractDistribution):
             raise ValueError("Normal needs std= (absolute) or cv= (relative to the mean)")
         self.mean, self.std_dev, self.cv = _opt(mean), _opt(std), _opt(cv)
         for name, v in (("std", self.std_dev), ("cv", self.cv)):
-            if v is not None and not isinstance(v, jax.core.Tracer) and not np.all(np.asarray(v) >= 0):
+            if v is not None and not isinstance(v, Tracer) and not np.all(np.asarray(v) >= 0):
                 raise ValueError(f"Normal {name} must be >= 0 (finite), got {np.asarray(v)}")
 
     def resolve(self, base_flat, shape):
@@ -115,14 +116,14 @@ class LogNormal(AbstractDistribution):
         if (sigma is None) == (cv is None):
             raise ValueError("LogNormal needs exactly one of sigma= (std of log x) or cv= (coefficient of variation)")
         for name, v in (("cv", cv), ("sigma", sigma)):
-            if v is not None and not isinstance(v, jax.core.Tracer) and not np.all(np.asarray(v, np.float64) > 0):
+            if v is not None and not isinstance(v, Tracer) and not np.all(np.asarray(v, np.float64) > 0):
                 raise ValueError(f"LogNormal {name} must be > 0 (finite), got {np.asarray(v)}")
         if cv is not None:
             sigma = np.sqrt(np.log1p(np.asarray(cv, np.float64) ** 2))
         self.median_, self.sigma = _opt(median), _opt(sigma)
         if (
             self.median_ is not None
-            and not isinstance(self.median_, jax.core.Tracer)
+            and not isinstance(self.median_, Tracer)
             and np.any(np.asarray(self.median_) <= 0)
         ):
             raise ValueError(f"LogNormal median must be > 0, got {np.asarray(self.median_)}")
@@ -130,7 +131,7 @@ class LogNormal(AbstractDistribution):
     def resolve(self, base_flat, shape):
         size = base_flat.size
         med = base_flat if self.median_ is None else _flat(self.median_, shape, size, "median", "LogNormal")
-        if not isinstance(med, jax.core.Tracer) and np.any(np.asarray(med) <= 0):
+        if not isinstance(med, Tracer) and np.any(np.asarray(med) <= 0):
             raise ValueError(f"LogNormal median (default: the base value) must be > 0, got {np.asarray(med)}")
         return LogNormal(med, _flat(self.sigma, shape, size, "sigma", "LogNormal"))
 
@@ -153,10 +154,10 @@ class Uniform(AbstractDistribution):
         if rel is None and (low is None or high is None):
             raise ValueError("Uniform needs low= and high=, or rel= (half width relative to the base value)")
         self.low, self.high, self.rel = _opt(low), _opt(high), _opt(rel)
-        if self.rel is not None and not isinstance(self.rel, jax.core.Tracer) and not np.all(np.asarray(self.rel) >= 0):
+        if self.rel is not None and not isinstance(self.rel, Tracer) and not np.all(np.asarray(self.rel) >= 0):
             raise ValueError(f"Uniform rel must be >= 0, got {np.asarray(self.rel)}")
         for name, v in (("low", self.low), ("high", self.high)):
-            if v is not None and not isinstance(v, jax.core.Tracer) and not np.all(np.isfinite(np.asarray(v))):
+            if v is not None and not isinstance(v, Tracer) and not np.all(np.isfinite(np.asarray(v))):
                 raise ValueError(f"Uniform {name} must be finite, got {np.asarray(v)}")
 
     def resolve(self, base_flat, shape):
@@ -167,7 +168,7 @@ class Uniform(AbstractDistribution):
         else:
             low = _flat(self.low, shape, size, "low", "Uniform")
             high = _flat(self.high, shape, size, "high", "Uniform")
-        if not isinstance(low, jax.core.Tracer) and np.any(np.asarray(high) < np.asarray(low)):
+        if not isinstance(low, Tracer) and np.any(np.asarray(high) < np.asarray(low)):
             raise ValueError("Uniform high must be >= low")
         return Uniform(low, high)
 
@@ -193,7 +194,7 @@ class MultivariateNormal(AbstractDistribution):
         if cov is None:
             raise ValueError("MultivariateNormal needs cov= (a (D, D) covariance over the flattened target)")
         self.mean, self.cov = _opt(mean), _opt(cov)
-        if not isinstance(self.cov, jax.core.Tracer):
+        if not isinstance(self.cov, Tracer):
             c = np.asarray(self.cov)
             if c.ndim != 2 or c.shape[0] != c.shape[1]:
                 raise ValueError(f"MultivariateNormal cov must be a square (D, D) matrix, got shape {c.shape}")
