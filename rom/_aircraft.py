@@ -40,6 +40,7 @@ import equinox as eqx
 import jax
 import jax.numpy as jnp
 import numpy as np
+from jax.core import Tracer
 from jaxtyping import Array, Float
 
 import integrators as itg
@@ -201,6 +202,7 @@ class FlightSystem(eqx.Module):
     def wing_acceleration(self, qw, vw, p):
         """q'' of the wing ROM under modal load p."""
         m = self.wing
+        assert m is not None  # a flexible system
         return p - 2 * m.zeta * m.omega * vw - m.static_force(qw)
 
     def root_bending_moment(self, ld: Loads, qw, vw):
@@ -341,6 +343,7 @@ def _coupling_map(sys: FlightSystem, state: StepState, s, dt, coeffs, t, elevato
     The Newton iteration on s therefore solves the structural nonlinearity
     (step 3) and the fluid-structure coupling (steps 4-5) together.
     """
+    assert sys.wing is not None  # the coupled step of a flexible system
     l = sys.n_modes
     q1, v1 = s[:l], s[l:]
 
@@ -367,7 +370,7 @@ def coupling_matrix(sys: FlightSystem, state: StepState, dt, coeffs, t, elevator
     f_sys, f_state, f_args = _stop((sys, state, (dt, coeffs, t, elevator, thrust)))
     l = sys.n_modes
     s0 = jnp.concatenate([f_state.qw + dt * f_state.vw, f_state.vw])
-    jac = jax.jacfwd(lambda s: _coupling_map(f_sys, f_state, s, *f_args, True)[0])(s0)
+    jac = jax.jacfwd(lambda s: _coupling_map(f_sys, f_state, s, *f_args, freeze_body=True)[0])(s0)
     return jnp.eye(2 * l, dtype=s0.dtype) - jac
 
 
@@ -388,7 +391,7 @@ def coupled_step(sys: FlightSystem, state: StepState, t, dt, coeffs, elevator, t
     f_sys, f_state, f_args, f_lhs = _stop((sys, state, args[:5] + (k1,), lhs))
 
     def g_frozen(s):
-        return _coupling_map(f_sys, f_state, s, *f_args[:5], freeze_body, f_args[5])
+        return _coupling_map(f_sys, f_state, s, *f_args[:5], freeze_body=freeze_body, k1=f_args[5])
 
     s0 = jnp.concatenate([f_state.qw + dt * f_state.vw, f_state.vw])
     scale = jnp.concatenate([jnp.ones(l, s0.dtype), jnp.full(l, dt, s0.dtype)])
@@ -425,7 +428,7 @@ def coupled_step(sys: FlightSystem, state: StepState, t, dt, coeffs, elevator, t
 
 def solver_coefficients(sys: FlightSystem, dt):
     """Theta0(dt) and Gamma0 e2, Gamma1 e2 per mode (``integrators.transition_matrix`` / ``forcing_columns``)."""
-    if sys.rigid:
+    if sys.wing is None:  # rigid
         return None
     dt = jnp.asarray(dt, sys.wing.omega.dtype)
     theta = itg.transition_matrix(sys.wing.omega, sys.wing.zeta, dt)
@@ -530,7 +533,7 @@ def trim(sys: FlightSystem, speed, altitude, iterations: int = 40) -> TrimResult
     """
     speed = jnp.asarray(speed, jnp.float64)
     altitude = jnp.asarray(altitude, jnp.float64)
-    if not isinstance(speed, jax.core.Tracer) and not bool(jnp.all(speed > 0)):
+    if not isinstance(speed, Tracer) and not bool(jnp.all(speed > 0)):
         raise ValueError(f"speed must be a positive airspeed in m/s, got {speed}")
     l = sys.n_modes
 
@@ -897,7 +900,7 @@ def mission_envelope(res: MissionResult, mission: Mission, tables: AeroTables | 
     from .aero import PSF_PA
 
     if max_speed_m_s is None:
-        max_speed_m_s = seed_data("composite_wing")["aircraft"]["max_speed_km_h"] / 3.6
+        max_speed_m_s = float(seed_data("composite_wing")["aircraft"]["max_speed_km_h"]) / 3.6
     t = np.asarray(res.t)
     alive = t <= (float(np.asarray(res.touchdown)[0]) if bool(np.asarray(res.landed)) else t[-1])
     v = np.asarray(res.airspeed)[alive]

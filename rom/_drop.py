@@ -96,7 +96,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 from jax.core import Tracer
-from jaxtyping import Array, Float
+from jaxtyping import Array, ArrayLike, Float
 
 import integrators as itg
 from integrators._linalg import solve_small
@@ -190,8 +190,9 @@ class DropCase(eqx.Module):
     mass_share: Float[Array, "*b"]
     name: str = eqx.field(static=True, default="case")
 
-    def __init__(self, mass, height, attitude_deg=0.0, forward_speed=0.0, lift_factor=0.0, name="case",
-                 mass_share=1.0):
+    def __init__(self, mass: ArrayLike, height: ArrayLike, attitude_deg: ArrayLike = 0.0,
+                 forward_speed: ArrayLike = 0.0, lift_factor: ArrayLike = 0.0, name: str = "case",
+                 mass_share: ArrayLike = 1.0):
         checks = (
             ("mass", mass, lambda v: np.all(v > 0), "> 0 kg"),
             ("height", height, lambda v: np.all(v >= 0), ">= 0 m (release height above touchdown)"),
@@ -472,6 +473,7 @@ class DropRig(eqx.Module):
         a = _eye(l, ws.dtype, ws.ndim - 2) + t.mass * sum(_outer(ws[k], ws[k]) for k in range(3))
         for k, f in enumerate(self.extra_forces):
             if f.spec.added_mass_index is not None:
+                assert self.extra_shapes is not None  # given with the extra forces
                 a = a + f.added_mass * _outer(self.extra_shapes[k], self.extra_shapes[k])
         return a + sum(inertia[k] * _outer(rs[k], rs[k]) for k in range(3))
 
@@ -616,9 +618,10 @@ _RIG_CORE_NDIM = {"omega": 1, "zeta": 1, "quadratic": 2, "cubic": 2, "wheel_shap
 def _leaf_core_ndims(rig: DropRig, case: DropCase):
     """(rig, case) trees of each leaf's unbatched rank (tire and case leaves are scalars)."""
     cores = {k: (None if getattr(rig, k) is None else v) for k, v in _RIG_CORE_NDIM.items()}
-    rig_cores = DropRig(**cores, tire=jax.tree.map(lambda _: 0, rig.tire),
+    # a tree of ranks shaped like a DropRig (a prefix tree for the batch layout), not arrays
+    rig_cores = DropRig(**cores, tire=jax.tree.map(lambda _: 0, rig.tire),  # pyright: ignore[reportArgumentType]
                         extra_forces=jax.tree.map(lambda _: 1, rig.extra_forces),  # parameter vectors
-                        extra_shapes=None if rig.extra_shapes is None else 2)
+                        extra_shapes=None if rig.extra_shapes is None else 2)  # pyright: ignore[reportArgumentType]
     return rig_cores, jax.tree.map(lambda _: 0, case)
 
 
@@ -887,7 +890,7 @@ def _scan_steps(rig: DropRig, case: DropCase, settings: DropSettings, record: bo
         term, solver, state0=state0, dt=dt, n_saves=settings.n_saves, save_every=settings.save_every,
         observe=observe, observed0=observed0, record=keep if record else None)
     kin0, pot0, strain0 = energies(state0, observed0[1])
-    info = dict(m_total=m_total, v0=v0, e0=kin0 + pot0 + strain0, temps=temps, tire_k=rig.tire.vertical_stiffness,
+    info: dict[str, Any] = dict(m_total=m_total, v0=v0, e0=kin0 + pot0 + strain0, temps=temps, tire_k=rig.tire.vertical_stiffness,
                 initial=(state0, forces0), energies=energies, batch=batch)
     return (end, observed, flags), hist, info
 
@@ -950,6 +953,7 @@ def _drop_one(rig: DropRig, case: DropCase, settings: DropSettings, record: bool
     l = rig.omega.shape[0]
     if record:
         t = jnp.arange(0, settings.n_saves + 1, dtype=dtype) * settings.dt * settings.save_every
+        assert hist is not None  # recorded
         (state0, forces0) = info["initial"]
         z0, zd0, az0, q0 = state0.z[0], state0.zd[0], state0.zdd[0], state0.q
         wx, wy, wz, _ = rig.global_vectors(case.attitude_deg)

@@ -20,7 +20,7 @@ all FE modes (``article.damping_matrix``).
 
 from __future__ import annotations
 
-from typing import Optional
+from typing import Any, Optional, cast
 
 import equinox as eqx
 import jax
@@ -386,13 +386,14 @@ def compare_with_full_order(article=None, model=None, cases=None, tire: Optional
     cases = cases or dict(PAPER_DROP_CASES)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
-        roms = drop_test(model, cases, tire, settings=settings, check=False)
+        # a mapping of cases: both return name -> DropResult
+        roms = cast(dict[str, DropResult], drop_test(model, cases, tire, settings=settings, check=False))
     out = {}
-    fulls = full_order_drop(article, dict(cases), tire, zeta=zeta, settings=settings)
+    fulls = cast(dict[str, DropResult], full_order_drop(article, dict(cases), tire, zeta=zeta, settings=settings))
     for name, case in cases.items():
         full = fulls[name]
         r = roms[name]
-        rec = {"rom": r, "full": full}
+        rec: dict[str, Any] = {"rom": r, "full": full}
         for key, label in (("acceleration", "peak_acceleration"), ("tire_force", "peak_tire_force"),
                            ("deflection", "max_deflection")):
             a, b = float(r.peaks[key]), float(full.peaks[key])

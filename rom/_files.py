@@ -160,6 +160,7 @@ class OutputSet:
 
     # -- committing --------------------------------------------------------------------------
     def _manifest_bytes(self) -> bytes:
+        assert self.manifest is not None  # commit writes a manifest only when one was asked for
         base = self.manifest.parent
         entries = []
         for p, data in sorted(self._staged.items()):
@@ -218,6 +219,7 @@ class OutputSet:
         return self
 
     def __exit__(self, exc_type, exc, tb) -> bool:
+        assert self._token is not None  # set by __enter__
         _ACTIVE.reset(self._token)
         if exc_type is None:
             self.commit()

@@ -99,6 +99,7 @@ def rigid_vs_flexible(wing: ModalROM | None = None, speeds=(50.0, 70.0, 100.0), 
         raise ValueError(f"speeds must be positive airspeeds in m/s, got {list(speeds_a)}")
     nl_sys = flight_system(wing, **kw)
     wing = nl_sys.wing
+    assert wing is not None  # flight_system keeps the wing unless rigid=True
     systems = {"rigid": flight_system(wing, rigid=True, **kw), "linear": flight_system(linear_same_structure(wing), **kw),
                "nonlinear": nl_sys}
     v = jnp.asarray(speeds_a)

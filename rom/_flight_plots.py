@@ -19,7 +19,8 @@ def _fig(n):
     import matplotlib.pyplot as plt  # the caller's backend (inline in notebooks, Agg headless)
 
     fig, axes = plt.subplots(n, 1, figsize=(9, 2.3 * n), sharex=True)
-    return fig, np.atleast_1d(axes)
+    # one Axes when n == 1: atleast_1d wraps it in an object array (numpy's stubs take array-likes only)
+    return fig, np.atleast_1d(axes)  # pyright: ignore[reportArgumentType, reportCallIssue]
 
 
 def _landed_mask(res):

@@ -100,7 +100,8 @@ def save_frf_npz(path, data: FRFData, overwrite: bool = False) -> Path:
         outputs=np.array(data.outputs, dtype=str),
         inputs=np.array(data.inputs, dtype=str),
         kind=np.array(data.kind),
-        **({"units_note": np.array(data.units_note)} if data.units_note else {}),
+        # pyright checks a ** dict against every keyword of savez (allow_pickle: bool); this one names an array
+        **({"units_note": np.array(data.units_note)} if data.units_note else {}),  # pyright: ignore[reportArgumentType]
     )
     return atomic_write_bytes(path, buf.getvalue(), overwrite)
 

@@ -35,6 +35,7 @@ import equinox as eqx
 import jax
 import jax.numpy as jnp
 import numpy as np
+from jax.core import Tracer
 
 from ._aircraft import (
     Aircraft,
@@ -117,9 +118,9 @@ def encounter_duration(lengths, speeds, setup: GustSetup) -> float:
 
 def _check_case(case: GustCase):
     for name, lo, v in (("speed_m_s", 0.0, case.speed_m_s), ("gradient_length_m", 0.0, case.gradient_length_m)):
-        if not isinstance(v, jax.core.Tracer) and not bool(np.all(np.asarray(v) > lo)):
+        if not isinstance(v, Tracer) and not bool(np.all(np.asarray(v) > lo)):
             raise ValueError(f"GustCase.{name} must be > 0, got {np.asarray(v)}")
-    if not isinstance(case.amplitude, jax.core.Tracer) and not bool(np.all(np.isfinite(np.asarray(case.amplitude)))):
+    if not isinstance(case.amplitude, Tracer) and not bool(np.all(np.isfinite(np.asarray(case.amplitude)))):
         raise ValueError("GustCase.amplitude must be finite")
 
 

@@ -16,6 +16,7 @@ import equinox as eqx
 import jax
 import jax.numpy as jnp
 import numpy as np
+from jax.core import Tracer
 from jaxtyping import Array, Float
 
 from integrators._config import warn_if_float64_disabled
@@ -24,7 +25,7 @@ from . import _polynomial as poly
 
 
 def _concrete(x) -> bool:
-    return x is not None and not isinstance(x, jax.core.Tracer)
+    return x is not None and not isinstance(x, Tracer)
 
 
 def _check_finite(name, x):
@@ -78,6 +79,7 @@ class ModalROM(eqx.Module):
         l = self.omega.shape[0] if self.omega.ndim == 1 else None
         if self.omega.ndim != 1 or l == 0:
             raise ValueError(f"omega must be a 1-D array of natural frequencies (rad/s), got shape {self.omega.shape}")
+        assert l is not None  # omega is 1-D
         if self.zeta.shape != (l,):
             raise ValueError(f"zeta must have shape ({l},) like omega, got {self.zeta.shape}")
         if self.phi.ndim != 2 or self.phi.shape[1] != l:
