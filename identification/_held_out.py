@@ -417,8 +417,8 @@ def held_out_drop_check(article, linear=None, train_paths=None, held_out_path=No
     flown = model.with_meta(**part)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
-        # cases is a mapping: both return name -> DropResult
-        map_res = cast(dict[str, rom.DropResult], rom.drop_test(flown, cases, settings=settings, check=False))
+        map_res = rom.drop_test(flown, cases, settings=settings, check=False)
+        # cases is a mapping: full_order_drop returns name -> DropResult
         full = cast(dict[str, rom.DropResult], full_order_drop(article, cases, settings=settings))
     g0 = settings.g
     out_cases, within = {}, True

@@ -1015,6 +1015,21 @@ def _batched(rig, case, settings, record):
 _batched_jit = eqx.filter_jit(_batched)
 
 
+# the result's type follows the cases: one DropResult (batched over a sequence of DropCases) or, for named
+# cases (a mapping, Table 4 names, None for all of Table 4), a dict name -> DropResult
+@overload
+def drop_test(model, cases: DropCase | Sequence[DropCase], tire: Optional[Tire] = None, *, settings: Optional[DropSettings] = None,
+              record: bool = True, participation=None, gear_mass=None, extra_forces: Sequence[ExtraForce] = (),
+              check: bool = True, throw: bool = False, **setting_overrides) -> DropResult: ...
+@overload
+def drop_test(model, cases: Mapping[str, DropCase] | str | Sequence[str] | None = None, tire: Optional[Tire] = None,
+              *, settings: Optional[DropSettings] = None,
+              record: bool = True, participation=None, gear_mass=None, extra_forces: Sequence[ExtraForce] = (),
+              check: bool = True, throw: bool = False, **setting_overrides) -> dict[str, DropResult]: ...
+@overload
+def drop_test(model, cases: Sequence[str | DropCase], tire: Optional[Tire] = None, *, settings: Optional[DropSettings] = None,
+              record: bool = True, participation=None, gear_mass=None, extra_forces: Sequence[ExtraForce] = (),
+              check: bool = True, throw: bool = False, **setting_overrides) -> DropResult | dict[str, DropResult]: ...
 def drop_test(model, cases=None, tire: Optional[Tire] = None, *, settings: Optional[DropSettings] = None,
               record: bool = True, participation=None, gear_mass=None, extra_forces: Sequence[ExtraForce] = (),
               check: bool = True, throw: bool = False, **setting_overrides):

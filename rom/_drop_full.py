@@ -386,9 +386,9 @@ def compare_with_full_order(article=None, model=None, cases=None, tire: Optional
     cases = cases or dict(PAPER_DROP_CASES)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
-        # a mapping of cases: both return name -> DropResult
-        roms = cast(dict[str, DropResult], drop_test(model, cases, tire, settings=settings, check=False))
+        roms = drop_test(model, cases, tire, settings=settings, check=False)
     out = {}
+    # a mapping of cases: full_order_drop returns name -> DropResult
     fulls = cast(dict[str, DropResult], full_order_drop(article, dict(cases), tire, zeta=zeta, settings=settings))
     for name, case in cases.items():
         full = fulls[name]

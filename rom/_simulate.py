@@ -6,6 +6,7 @@ from typing import Any, Optional
 
 import equinox as eqx
 import jax.numpy as jnp
+import numpy as np
 from jaxtyping import Array, Float
 
 import integrators as itg
@@ -117,7 +118,7 @@ def get_solver(method) -> itg.AbstractModalSolver:
 
 def simulate(
     model: ModalROM,
-    forces: Float[Array, "T n"],
+    forces: Float[Array | np.ndarray, "T n"],
     dt: float,
     *,
     substeps: int = 1,

@@ -34,7 +34,7 @@ from __future__ import annotations
 import equinox as eqx
 import jax.numpy as jnp
 import numpy as np
-from jaxtyping import Array, Float
+from jaxtyping import Array, ArrayLike, Float
 
 from ._data import seed_data
 
@@ -48,7 +48,7 @@ def smooth_ramp(x, width):
     return jnp.where(x <= 0, 0.0, jnp.where(x < w, quad, x - 0.5 * w))
 
 
-def ramp(x, width=0.0):
+def ramp(x, width: ArrayLike = 0.0):
     """max(0, x), or the C1 :func:`smooth_ramp` when ``width`` > 0 (traceable, NaN-free gradients)."""
     width = jnp.asarray(width)
     on = width > 0
@@ -56,7 +56,7 @@ def ramp(x, width=0.0):
     return jnp.where(on, smooth_ramp(x, safe), jnp.maximum(x, 0.0))
 
 
-def gate(x, width=0.0):
+def gate(x, width: ArrayLike = 0.0):
     """[x > 0], or clip(x / width, 0, 1) when ``width`` > 0."""
     width = jnp.asarray(width)
     on = width > 0

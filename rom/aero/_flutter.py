@@ -55,7 +55,7 @@ from typing import NamedTuple
 
 import equinox as eqx
 import numpy as np
-from jaxtyping import Array, Float
+from jaxtyping import ArrayLike, Float
 
 from ._wing_standin import cantilever_bending_shape
 
@@ -72,19 +72,19 @@ class AeroelasticModes(eqx.Module):
     rad; ``zeta`` (n,) structural modal damping ratios. ``meta``: where the modes come from.
     """
 
-    omega: Float[Array, " n"]
-    plunge: Float[Array, "s n"]
-    twist: Float[Array, "s n"]
-    y: Float[Array, " s"]
-    width: Float[Array, " s"]
-    chord: Float[Array, " s"]
-    elastic_axis: Float[Array, " s"]
-    lift_slope: Float[Array, " s"]
-    zeta: Float[Array, " n"]
+    omega: Float[np.ndarray, " n"]
+    plunge: Float[np.ndarray, "s n"]
+    twist: Float[np.ndarray, "s n"]
+    y: Float[np.ndarray, " s"]
+    width: Float[np.ndarray, " s"]
+    chord: Float[np.ndarray, " s"]
+    elastic_axis: Float[np.ndarray, " s"]
+    lift_slope: Float[np.ndarray, " s"]
+    zeta: Float[np.ndarray, " n"]
     meta: dict = eqx.field(static=True)
 
-    def __init__(self, omega, plunge, twist, y, width, chord, elastic_axis, lift_slope=2 * np.pi, zeta=0.0,
-                 meta=None):
+    def __init__(self, omega, plunge, twist, y, width, chord, elastic_axis, lift_slope: ArrayLike = 2 * np.pi,
+                 zeta: ArrayLike = 0.0, meta=None):
         omega = np.atleast_1d(np.asarray(omega, float))
         n = omega.size
         plunge, twist = np.asarray(plunge, float), np.asarray(twist, float)

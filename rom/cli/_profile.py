@@ -38,10 +38,10 @@ class CompileProfile:
     def __init__(self):
         self.spans: list = []   # (kind, start, end), time.time() seconds
 
-    def _on_span(self, event, start, end, **_):
+    def _on_span(self, event: str, start_time: float, end_time: float, **_):
         kind = _KINDS.get(event)
         if kind is not None:
-            self.spans.append((kind, start, end))
+            self.spans.append((kind, start_time, end_time))
 
     def start(self) -> "CompileProfile":
         jax.monitoring.register_event_time_span_listener(self._on_span)

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 from pathlib import Path
+from typing import Any
 
 HELP = ("diagnose where a model and recordings differ, which physics is missing (named, with parameters), "
         "and write the repaired model")
@@ -49,6 +50,7 @@ def run(args) -> int:
 
     import identification
     import rom
+    import rom._files
     from rom._files import OutputSet
     from rom.cli import say_replaced
 
@@ -57,13 +59,15 @@ def run(args) -> int:
     outs.plan(*[out / name for name in FILES])
     say_replaced(outs)
     model = rom.load_model(args.model) if args.model else None
-    if args.sensors and model is None:
-        raise ValueError("--sensors: mode-shape rows belong to a model's modes; give --model too")
-    sensors = rom._io.read_sensors(args.sensors, model) if args.sensors else None
+    sensors = None
+    if args.sensors:
+        if model is None:
+            raise ValueError("--sensors: mode-shape rows belong to a model's modes; give --model too")
+        sensors = rom._io.read_sensors(args.sensors, model)
     recs = [identification.read_recording_any(p) for p in args.recording]
     val = [identification.read_recording_any(p) for p in args.validate]
     synthetic = args.synthetic or any("synthetic" in c.lower() for r in recs + val for c in r.comments)
-    kw = {} if args.laws is None else {"laws": tuple(args.laws)}
+    kw: dict[str, Any] = {} if args.laws is None else {"laws": tuple(args.laws)}
     with outs:  # all outputs or none
         diag = identification.diagnose(recs, val or None, model, synthetic=synthetic, max_terms=args.max_terms,
                                        sensors=sensors, **kw)

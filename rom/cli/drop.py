@@ -34,6 +34,7 @@ def run(args) -> int:
     import warnings
 
     import rom
+    import rom._files
     from rom._drop import drop_summary, index_result
 
     model_path = args.model

@@ -72,6 +72,7 @@ def payload(summary: dict, res, source: dict) -> dict:
 
 def run(args) -> int:
     import rom
+    import rom._files
     from rom import aero
 
     if args.rho <= 0:

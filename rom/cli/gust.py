@@ -105,7 +105,8 @@ def write_outputs(out: Path, res, summary, overwrite: bool):
     plt.close(fig)
     atomic_write_text(out / "gust_summary.json", json.dumps(summary, indent=2) + "\n", overwrite=overwrite)
     buf = io.BytesIO()
-    np.savez(buf, **{k: np.asarray(v) for k, v in res.items()})
+    # pyright checks a ** dict against every keyword of savez (allow_pickle: bool); these name arrays
+    np.savez(buf, **{k: np.asarray(v) for k, v in res.items()})  # pyright: ignore[reportArgumentType]
     atomic_write_bytes(out / "gust_cases.npz", buf.getvalue(), overwrite=overwrite)
     return [out / "gust_envelope.png", out / "gust_summary.json", out / "gust_cases.npz"]
 

@@ -66,6 +66,7 @@ def _merge(dst: dict, src: dict) -> None:
 
 def run(args) -> int:
     import rom
+    import rom._files
     from rom._files import OutputSet
 
     out = Path(args.out)
@@ -117,6 +118,7 @@ def run(args) -> int:
             summary["stages"][name] = {"status": status, "seconds": round(time.perf_counter() - t0, 2)}
             print(f"      {status} ({time.perf_counter() - t0:.1f} s)", flush=True)
             if profile:
+                assert mark is not None  # taken when profiling
                 summary.setdefault("profile", {})[name] = profile.since(mark, time.perf_counter() - t0)
         summary["total_seconds"] = round(time.perf_counter() - t_all, 2)
         if profile:

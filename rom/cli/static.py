@@ -39,6 +39,7 @@ def run(args) -> int:
 
     import identification
     import rom
+    import rom._files
 
     out = Path(args.out)
     plot = Path(args.plot) if args.plot else out.with_suffix(".png")

@@ -356,6 +356,7 @@ def run_spec(spec: dict, out: Path, overwrite: bool = False, progress: bool = Tr
     import warnings
 
     import rom
+    import rom._files
     from rom import sweep
     from rom._files import OutputSet
 

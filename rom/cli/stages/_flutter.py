@@ -25,6 +25,7 @@ def stability(ctx) -> tuple[dict, str]:
     import matplotlib.pyplot as plt
 
     import rom
+    import rom._files
     from rom import aero
     from rom.articles import wing_article, wing_flutter_modes
     from rom.cli.flutter import payload

@@ -45,6 +45,7 @@ N_POSTERIOR_SAMPLES = {True: 24, False: 128}  # --quick / full run
 
 def run(ctx) -> dict:
     import rom
+    import rom._files
     from rom._drop import PAPER_ERRORS_PCT, drop_summary
     from rom._drop_plots import save_drop_figures
 
@@ -89,6 +90,7 @@ def run(ctx) -> dict:
             caught.clear()
             res = rom.drop_test(model, cases, settings=settings, check=False)
             validity = {n: rom.drop_validity(model, res[n], float(cases[n].attitude_deg)) for n in cases}
+    assert model is not None  # the Table 2 ROM or a fallback
     notes = sorted({str(w.message) for w in caught})
     for n in notes:
         ctx.log(f"drop: {n[:300]}")

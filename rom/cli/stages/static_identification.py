@@ -54,6 +54,7 @@ from __future__ import annotations
 import time
 import warnings
 from types import SimpleNamespace
+from typing import Any
 
 import numpy as np
 
@@ -571,7 +572,7 @@ def _held_out_static(ctx, art, held) -> str:
         return f"- held-out static check failed: {type(exc).__name__}: {exc}"
 
 
-HELD_OUT_DROP = dict(n_steps=4, n_samples=32)  # the held-out drop check's size (full run)
+HELD_OUT_DROP: dict[str, Any] = dict(n_steps=4, n_samples=32)  # the held-out drop check's size (full run)
 
 
 def _held_out_drop(ctx, art, held) -> str:
