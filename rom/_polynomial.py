@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import itertools
 from functools import lru_cache, partial
+from typing import Any
 
 import jax
 import jax.numpy as jnp
@@ -188,7 +189,7 @@ def monomials_first(q, degree: int):
 def _products(q, degree: int) -> dict:
     """{index tuple: product} for every monomial of degree 1 .. ``degree`` of q (l, *batch)."""
     l = q.shape[0]
-    out = {(i,): q[i] for i in range(l)}
+    out: dict[tuple[int, ...], Any] = {(i,): q[i] for i in range(l)}
     for d in range(2, degree + 1):
         for t in monomial_indices(l, d):
             t = tuple(int(i) for i in t)

@@ -51,7 +51,7 @@ two-degree-of-freedom section on springs, whose divergence has a closed form).
 from __future__ import annotations
 
 import math
-from typing import NamedTuple
+from typing import NamedTuple, cast
 
 import equinox as eqx
 import numpy as np
@@ -370,7 +370,8 @@ def pk_flutter(modes: AeroelasticModes, speeds, rho: float = RHO_SEA_LEVEL, tol:
                 last["p"] = p
                 return 2 * p.real / max(p.imag, floor)
 
-            vf = float(brentq(g_at, speeds[i], speeds[i + 1], xtol=1e-6 * speeds[i + 1]))
+            # scipy is unannotated: without full_output brentq returns the root alone
+            vf = float(cast(float, brentq(g_at, speeds[i], speeds[i + 1], xtol=1e-6 * speeds[i + 1])))
             g_at(vf)
             wf = float(last["p"].imag)
     return FlutterResult(speeds, roots, g, f, oscillatory, conv, its, vf, wf, mode, float(rho), tuple(failures))

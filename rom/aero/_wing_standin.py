@@ -22,6 +22,8 @@ seed's published numbers only:
 
 from __future__ import annotations
 
+from typing import cast
+
 import numpy as np
 
 from .._data import seed_data
@@ -36,7 +38,8 @@ def cantilever_beta(mode: int) -> float:
     if not isinstance(mode, (int, np.integer)) or mode < 1:
         raise ValueError(f"mode must be a positive integer, got {mode!r}")
     guess = (mode - 0.5) * np.pi  # the roots approach (n - 1/2) pi from either side
-    return float(brentq(lambda b: np.cos(b) * np.cosh(b) + 1.0, guess - 0.6, guess + 0.6, xtol=1e-14))
+    # scipy is unannotated: without full_output brentq returns the root alone
+    return float(cast(float, brentq(lambda b: np.cos(b) * np.cosh(b) + 1.0, guess - 0.6, guess + 0.6, xtol=1e-14)))
 
 
 def cantilever_bending_shape(xi, mode: int, derivative: int = 0):

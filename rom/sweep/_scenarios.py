@@ -23,6 +23,7 @@ differentiable, so they exercise the whole sweep machinery.
 from __future__ import annotations
 
 import warnings
+from typing import Any
 
 import equinox as eqx
 import jax.numpy as jnp
@@ -184,7 +185,7 @@ class FreeScenario(eqx.Module):
 # ---------------------------------------------------------------------------
 # Scenarios of the other models (drop: issue 6, gust: issue 7), adapted to the sweep form.
 
-DROP_SWEEP_SETTINGS = dict(duration=0.15, dt=1e-3, save_every=10, rtol=1e-8)
+DROP_SWEEP_SETTINGS: dict[str, Any] = dict(duration=0.15, dt=1e-3, save_every=10, rtol=1e-8)
 """Coarse drop settings for peak-load sweeps: 150 steps of 1 ms from touchdown.  The scheme is
 second order from touchdown: on the synthetic gear the peak tire force is within about 2e-5 of
 the dt -> 0 limit (benchmarks/sweep.py), far below the input scatter; the Newton tolerance 1e-8
