@@ -521,6 +521,7 @@ def run_sweep(
     bad_all = np.zeros(n, bool)
     x_all = np.empty((n, space.dim))
     for i, fname in done.items():
+        assert out_dir is not None  # done lists chunks found there
         a = i * chunk
         res, bad, x = _read_chunk(out_dir / fname, ev.outputs)
         for k in ev.outputs:
@@ -545,6 +546,7 @@ def run_sweep(
                 res_all[k][a:b] = res[k]
             bad_all[a:b], x_all[a:b] = bad, x
             if out_dir is not None:
+                assert manifest is not None  # made with out_dir
                 _write_chunk(out_dir / _chunk_name(i), a, res, bad, x)
                 manifest["chunks"][str(i)] = _chunk_name(i)
                 _write_now(out_dir / mname, (json.dumps(manifest, indent=1) + "\n").encode())
@@ -582,6 +584,7 @@ def run_sweep(
               "discarded": None if out_dir is None else discarded},
     )
     if out_dir is not None:
+        assert manifest is not None  # made with out_dir
         manifest["complete"] = True
         manifest["failed"] = result.n_failed
         _write_now(out_dir / mname, (json.dumps(manifest, indent=1) + "\n").encode())

@@ -120,7 +120,7 @@ def gradient_chunk_sums(scenario_fn, base, distributions: dict, n: int, output: 
             failed = jnp.broadcast_to(jnp.asarray(out.get("failed", False), bool), (u.shape[0],))
             return out[output], failed
 
-        params = to_params(*shared, u)
+        params = to_params(*shared, u=u)
         dyn_params, static_params = eqx.partition(params, eqx.is_inexact_array)
         val, pull, failed = jax.vjp(lambda dp: values(eqx.combine(dp, static_params)), dyn_params, has_aux=True)
         (g_case,) = pull(jnp.ones_like(val))
