@@ -11,6 +11,7 @@ identification's noise estimate carries into the predictive interval.
 from __future__ import annotations
 
 import warnings
+from typing import Any, cast
 
 import numpy as np
 
@@ -65,7 +66,7 @@ def held_out_check(article, linear=None, train_paths=None, held_out_path=None, *
                                 substeps=substeps, label="virtual article static test, training paths (synthetic)")
     held = article_static_test(article, dofs, patterns=[held_out_path], n_steps=n_steps, substeps=substeps,
                                label="virtual article static test, held-out path (synthetic)")
-    kw = dict(cross_validate=False)
+    kw: dict[str, Any] = dict(cross_validate=False)
     kw.update(fit_kwargs)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
@@ -376,7 +377,7 @@ def held_out_drop_check(article, linear=None, train_paths=None, held_out_path=No
                                                          "(synthetic)")
     held = article_static_test(article, dofs, patterns=[held_out_path], n_steps=n_steps, substeps=substeps,
                                label="virtual article drop-range static test, held-out path (synthetic)")
-    kw = dict(cross_validate=False, max_modes=max_modes, admissible_load=float(np.max(np.abs(train.load_axis()))))
+    kw: dict[str, Any] = dict(cross_validate=False, max_modes=max_modes, admissible_load=float(np.max(np.abs(train.load_axis()))))
     kw.update(fit_kwargs)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
@@ -384,12 +385,12 @@ def held_out_drop_check(article, linear=None, train_paths=None, held_out_path=No
     model = fit.model
     meas = train.displacement_matrix()
     s_train = float(np.sqrt(np.mean(np.sum((fit.predicted - meas) ** 2, 1)) / np.mean(np.sum(meas**2, 1))))
-    disc_train = {"method": "training_residual", "relative_std": s_train,
+    disc_train: dict[str, Any] = {"method": "training_residual", "relative_std": s_train,
                   "what": "common stiffness factor exp(s xi), s = relative RMS displacement residual of the fit on "
                           "the training paths (not the held-out data)"}
     if method == "leave_one_path_out":
         loo_kw = {k: v for k, v in kw.items() if k not in ("max_modes", "order")}
-        disc = dict(leave_one_path_out(lin, train, list(train_paths), n_steps, (len(fit.modes), fit.terms),
+        disc: dict[str, Any] | None = dict(leave_one_path_out(lin, train, list(train_paths), n_steps, (len(fit.modes), fit.terms),
                                        **loo_kw), method=method, training_residual_relative_std=s_train)
     else:
         disc = disc_train if method else None
@@ -417,7 +418,8 @@ def held_out_drop_check(article, linear=None, train_paths=None, held_out_path=No
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         map_res = rom.drop_test(flown, cases, settings=settings, check=False)
-        full = full_order_drop(article, cases, settings=settings)
+        # cases is a mapping: full_order_drop returns name -> DropResult
+        full = cast(dict[str, rom.DropResult], full_order_drop(article, cases, settings=settings))
     g0 = settings.g
     out_cases, within = {}, True
     for name, case in cases.items():

@@ -51,11 +51,11 @@ two-degree-of-freedom section on springs, whose divergence has a closed form).
 from __future__ import annotations
 
 import math
-from typing import NamedTuple
+from typing import NamedTuple, cast
 
 import equinox as eqx
 import numpy as np
-from jaxtyping import Array, Float
+from jaxtyping import ArrayLike, Float
 
 from ._wing_standin import cantilever_bending_shape
 
@@ -72,19 +72,19 @@ class AeroelasticModes(eqx.Module):
     rad; ``zeta`` (n,) structural modal damping ratios. ``meta``: where the modes come from.
     """
 
-    omega: Float[Array, " n"]
-    plunge: Float[Array, "s n"]
-    twist: Float[Array, "s n"]
-    y: Float[Array, " s"]
-    width: Float[Array, " s"]
-    chord: Float[Array, " s"]
-    elastic_axis: Float[Array, " s"]
-    lift_slope: Float[Array, " s"]
-    zeta: Float[Array, " n"]
+    omega: Float[np.ndarray, " n"]
+    plunge: Float[np.ndarray, "s n"]
+    twist: Float[np.ndarray, "s n"]
+    y: Float[np.ndarray, " s"]
+    width: Float[np.ndarray, " s"]
+    chord: Float[np.ndarray, " s"]
+    elastic_axis: Float[np.ndarray, " s"]
+    lift_slope: Float[np.ndarray, " s"]
+    zeta: Float[np.ndarray, " n"]
     meta: dict = eqx.field(static=True)
 
-    def __init__(self, omega, plunge, twist, y, width, chord, elastic_axis, lift_slope=2 * np.pi, zeta=0.0,
-                 meta=None):
+    def __init__(self, omega, plunge, twist, y, width, chord, elastic_axis, lift_slope: ArrayLike = 2 * np.pi,
+                 zeta: ArrayLike = 0.0, meta=None):
         omega = np.atleast_1d(np.asarray(omega, float))
         n = omega.size
         plunge, twist = np.asarray(plunge, float), np.asarray(twist, float)
@@ -259,9 +259,9 @@ def _pk_point(modes: AeroelasticModes, proj, rho, speed, guesses, vectors, tol, 
         damp = np.diag(2 * modes.zeta * modes.omega) - q.imag / w
         stiff = np.diag(modes.omega**2) - q.real
         p, vec = np.linalg.eig(np.block([[zeros, eye], [-stiff, -damp]]))
-        keep = p.imag > -1e-9 * max(w, 1.0)  # one of each conjugate pair (real roots kept)
+        keep = np.imag(p) > -1e-9 * max(w, 1.0)  # one of each conjugate pair (real roots kept)
         if real_only:
-            keep = np.abs(p.imag) <= floor
+            keep = np.abs(np.imag(p)) <= floor
             if not keep.any():
                 return None, None
             p, vec = p[keep], vec[:n, keep]
@@ -284,7 +284,7 @@ def _pk_point(modes: AeroelasticModes, proj, rho, speed, guesses, vectors, tol, 
         p_r, v_r, ok, it, prev = complex(0.0, w), vectors[:, r], False, 0, None
         for it in range(1, max_iter + 1):
             p_r, v_r = root(r, w)
-            image = max(float(p_r.imag), floor)
+            image = max(float(np.imag(p_r)), floor)
             ok = abs(image - w) <= tol * max(w, floor)
             if ok:
                 break
@@ -344,7 +344,7 @@ def pk_flutter(modes: AeroelasticModes, speeds, rho: float = RHO_SEA_LEVEL, tol:
                                 f"({it} iterations)")
         vectors = vecs[i]
     oscillatory = f > 1e3 * floor
-    g = np.where(oscillatory, 2 * roots.real / np.where(oscillatory, f, 1.0), np.nan)
+    g = np.where(oscillatory, 2 * np.real(roots) / np.where(oscillatory, f, 1.0), np.nan)
     # lowest zero crossing of g from below on an oscillatory branch
     best = None
     for r in range(n):
@@ -370,7 +370,8 @@ def pk_flutter(modes: AeroelasticModes, speeds, rho: float = RHO_SEA_LEVEL, tol:
                 last["p"] = p
                 return 2 * p.real / max(p.imag, floor)
 
-            vf = float(brentq(g_at, speeds[i], speeds[i + 1], xtol=1e-6 * speeds[i + 1]))
+            # scipy is unannotated: without full_output brentq returns the root alone
+            vf = float(cast(float, brentq(g_at, speeds[i], speeds[i + 1], xtol=1e-6 * speeds[i + 1])))
             g_at(vf)
             wf = float(last["p"].imag)
     return FlutterResult(speeds, roots, g, f, oscillatory, conv, its, vf, wf, mode, float(rho), tuple(failures))
