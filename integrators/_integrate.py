@@ -174,9 +174,11 @@ def integrate(
     if stateful:
         z_shape = (term.n_internal,) + batch
         z0 = jnp.zeros(z_shape, dtype) if z0 is None else jnp.asarray(z0, dtype)
-        if z0.shape != z_shape and jnp.broadcast_shapes(z0.shape, z_shape) != z_shape:
-            raise ValueError(f"z0 must have shape {z_shape} (internal states first, then case axes), got {z0.shape}")
-        z0 = jnp.broadcast_to(z0, z_shape)
+        try:
+            z0 = jnp.broadcast_to(z0, z_shape)
+        except ValueError:
+            raise ValueError(f"z0 must have shape {z_shape} (internal states first, then case axes), "
+                             f"got {z0.shape}") from None
     if restarts is not None:
         restarts = _restart_inputs(restarts, restart_q, restart_v, z0, n_total, (n_modes,) + batch, dtype)
     elif restart_q is not None or restart_v is not None:

@@ -51,7 +51,9 @@ class ETDRK4(AbstractModalSolver):
             def rhs(t, q, v, z, p, args):
                 return p + term.force(t, q, args), z
 
-        z0 = state if stateful and state is not None else jnp.zeros((0,) + q0.shape[1:], q0.dtype)
+        if state is None:  # no internal states handed over: a state term starts them at zero
+            state = jnp.zeros(((term.n_internal if stateful else 0),) + q0.shape[1:], q0.dtype)
+        z0 = state
         # z has no linear part: its coefficients are the e2 column's limit for omega, zeta -> 0
         # (dt/2; dt/6, dt/3, dt/6), with which the Cox-Matthews stages are the classical RK4 stages.
         zc, zb1, zb2, zb4 = 0.5 * dt, dt / 6.0, dt / 3.0, dt / 6.0
