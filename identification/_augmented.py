@@ -28,23 +28,31 @@ import integrators as itg
 import rom
 
 
-def modal_rhs_fn(omega, zeta, gamma_fn, laws, values, rows, smoothing, dt):
+def added_mass_matrix(omega, laws, values, rows):
+    """I + sum_e m_e phi_e^T phi_e over the laws with an added mass (``mass_change``); None without one."""
+    specs = [rom.get_law(name) for name in laws]
+    masses = [v[s.added_mass_index] if s.added_mass_index is not None else None for s, v in zip(specs, values)]
+    if all(m is None for m in masses):
+        return None
+    mass = jnp.eye(omega.shape[0], dtype=omega.dtype)
+    for m, r in zip(masses, rows):
+        if m is not None:
+            mass = mass + m * jnp.outer(r, r)
+    return mass
+
+
+def modal_rhs_fn(omega, zeta, gamma_fn, laws, values, rows, smoothing, dt, mass=None):
     """n(q, v, z, p) -> (n, z') such that q'' = -2 zeta omega v - omega^2 q + n (load p included).
 
     ``laws``/``smoothing``: tuples of law names / widths (static); ``values``: tuple
     of parameter vectors; ``rows``: (E, l) mode-shape rows at the force DOFs;
     ``z`` (E,): the internal states of the forces (used by hysteretic laws, whose
-    rate is ``z'``; 0 for the others).
+    rate is ``z'``; 0 for the others).  ``mass``: :func:`added_mass_matrix`, if already formed.
     """
     specs = [rom.get_law(name) for name in laws]
-    masses = [v[s.added_mass_index] if s.added_mass_index is not None else None for s, v in zip(specs, values)]
-    has_mass = any(m is not None for m in masses)
-    if has_mass:
-        eye = jnp.eye(omega.shape[0], dtype=omega.dtype)
-        mass = eye
-        for m, r in zip(masses, rows):
-            if m is not None:
-                mass = mass + m * jnp.outer(r, r)
+    if mass is None:
+        mass = added_mass_matrix(omega, laws, values, rows)
+    has_mass = mass is not None
 
     def rhs(q, v, z, p):
         lin = -2.0 * zeta * omega * v - omega**2 * q
@@ -83,6 +91,7 @@ class NamedLawTerm(itg.AbstractStateTerm):
     values: tuple
     rows: Float[Array, "e l"]
     dt: Float[Array, ""]
+    mass: Float[Array, "l l"] | None  # added-mass matrix, formed once (None without an added mass)
     laws: tuple[str, ...] = eqx.field(static=True)
     smoothing: tuple[float, ...] = eqx.field(static=True)
 
@@ -92,7 +101,7 @@ class NamedLawTerm(itg.AbstractStateTerm):
 
     def rhs(self, t, q, v, z, p, args):
         return modal_rhs_fn(self.omega, self.zeta, self.gamma_fn, self.laws, self.values, self.rows, self.smoothing,
-                            self.dt)(q, v, z, p)
+                            self.dt, self.mass)(q, v, z, p)
 
 
 def integrate_augmented(omega, zeta, gamma_fn, laws, values, rows, smoothing, loads, dt_save,
@@ -102,8 +111,9 @@ def integrate_augmented(omega, zeta, gamma_fn, laws, values, rows, smoothing, lo
     The internal states z (E,) of hysteretic laws start at 0; ``return_z`` adds them, (T, E),
     to the result.  A diverging run is not raised here (``simulate_augmented`` checks).
     """
-    term = NamedLawTerm(omega, zeta, gamma_fn, tuple(values), jnp.asarray(rows), jnp.asarray(dt_save / substeps),
-                        tuple(laws), tuple(smoothing))
+    rows = jnp.asarray(rows)
+    term = NamedLawTerm(omega, zeta, gamma_fn, tuple(values), rows, jnp.asarray(dt_save / substeps),
+                        added_mass_matrix(omega, laws, values, rows), tuple(laws), tuple(smoothing))
     sol = itg.integrate(term, itg.ETDRK4(), loads=loads, dt_save=dt_save, substeps=substeps, q0=q0, v0=v0,
                         throw=False)
     return (sol.q, sol.v, sol.z) if return_z else (sol.q, sol.v)
