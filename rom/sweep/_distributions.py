@@ -44,10 +44,18 @@ def _opt(x):
     return None if x is None else jnp.asarray(x, jnp.float64)
 
 
+def _filled(x: Optional[jax.Array], cls: str, name: str) -> jax.Array:
+    """A parameter that ``resolve`` fills (transform and std read only resolved distributions)."""
+    if x is None:
+        raise ValueError(f"{cls}.{name} is not set: resolve the distribution against its base value first "
+                         "(rom.sweep.ParameterSpace does)")
+    return x
+
+
 class AbstractDistribution(eqx.Module):
     """Maps a flat unit vector u (size,) to flat values (size,)."""
 
-    def resolve(self, base_flat: np.ndarray, shape) -> "AbstractDistribution":
+    def resolve(self, base_flat: jax.Array, shape: Optional[tuple[int, ...]]) -> "AbstractDistribution":
         """Fill parameters left as None from the base values; broadcast to flat (size,)."""
         raise NotImplementedError
 
@@ -100,10 +108,10 @@ class Normal(AbstractDistribution):
         return Normal(mean, std)
 
     def transform(self, u):
-        return self.mean + self.std_dev * ndtri(u)
+        return _filled(self.mean, "Normal", "mean") + self.std() * ndtri(u)
 
     def std(self):
-        return self.std_dev
+        return _filled(self.std_dev, "Normal", "std")
 
 
 class LogNormal(AbstractDistribution):
@@ -135,12 +143,17 @@ class LogNormal(AbstractDistribution):
             raise ValueError(f"LogNormal median (default: the base value) must be > 0, got {np.asarray(med)}")
         return LogNormal(med, _flat(self.sigma, shape, size, "sigma", "LogNormal"))
 
+    def _parameters(self) -> tuple[jax.Array, jax.Array]:
+        return _filled(self.median_, "LogNormal", "median"), _filled(self.sigma, "LogNormal", "sigma")
+
     def transform(self, u):
-        return self.median_ * jnp.exp(self.sigma * ndtri(u))
+        median, sigma = self._parameters()
+        return median * jnp.exp(sigma * ndtri(u))
 
     def std(self):
-        s2 = self.sigma**2
-        return self.median_ * jnp.exp(s2 / 2) * jnp.sqrt(jnp.expm1(s2))
+        median, sigma = self._parameters()
+        s2 = sigma**2
+        return median * jnp.exp(s2 / 2) * jnp.sqrt(jnp.expm1(s2))
 
 
 class Uniform(AbstractDistribution):
@@ -172,11 +185,16 @@ class Uniform(AbstractDistribution):
             raise ValueError("Uniform high must be >= low")
         return Uniform(low, high)
 
+    def _bounds(self) -> tuple[jax.Array, jax.Array]:
+        return _filled(self.low, "Uniform", "low"), _filled(self.high, "Uniform", "high")
+
     def transform(self, u):
-        return self.low + (self.high - self.low) * u
+        low, high = self._bounds()
+        return low + (high - low) * u
 
     def std(self):
-        return (self.high - self.low) / math.sqrt(12.0)
+        low, high = self._bounds()
+        return (high - low) / math.sqrt(12.0)
 
 
 class MultivariateNormal(AbstractDistribution):
@@ -209,9 +227,10 @@ class MultivariateNormal(AbstractDistribution):
 
     def resolve(self, base_flat, shape):
         size = base_flat.size
-        if self.cov.shape != (size, size):
+        cov = _filled(self.cov, "MultivariateNormal", "cov")  # __init__ requires it
+        if cov.shape != (size, size):
             raise ValueError(
-                f"MultivariateNormal cov has shape {tuple(self.cov.shape)} but the flattened target has {size} entries"
+                f"MultivariateNormal cov has shape {tuple(cov.shape)} but the flattened target has {size} entries"
             )
         mean = base_flat if self.mean is None else jnp.asarray(self.mean).reshape(-1)
         if mean.shape != (size,):
@@ -224,13 +243,14 @@ class MultivariateNormal(AbstractDistribution):
     def _chol(self):
         # Per-entry jitter (1e-12 of each variance) keeps semi-definite covariances factorable
         # without mixing the scales of, e.g., omega (1e4 rad^2/s^2) and zeta (1e-6).
-        return jnp.linalg.cholesky(self.cov + jnp.diag(1e-12 * jnp.diag(self.cov) + 1e-300))
+        cov = _filled(self.cov, "MultivariateNormal", "cov")
+        return jnp.linalg.cholesky(cov + jnp.diag(1e-12 * jnp.diag(cov) + 1e-300))
 
     def transform(self, u):
-        return self.mean + self._chol() @ ndtri(u)
+        return _filled(self.mean, "MultivariateNormal", "mean") + self._chol() @ ndtri(u)
 
     def std(self):
-        return jnp.sqrt(jnp.diag(self.cov))
+        return jnp.sqrt(jnp.diag(_filled(self.cov, "MultivariateNormal", "cov")))
 
 
 # ---------------------------------------------------------------------------
@@ -378,10 +398,13 @@ class UnitSampler:
             u = np.asarray(_random_rows(jnp.uint32(self.seed), jnp.arange(start, stop, dtype=jnp.uint32), self.dim))
         elif self.method == "lhs":
             if self._lhs is None:
-                self._lhs = qmc.LatinHypercube(d=self.dim, seed=self.seed).random(self.n)
+                # seed=: scipy's signature names only rng=, but its _transition_to_rng decorator still takes the
+                # legacy seed=, whose stream (not rng='s) the existing designs and results were drawn from
+                self._lhs = qmc.LatinHypercube(d=self.dim, seed=self.seed).random(self.n)  # pyright: ignore[reportCallIssue]
             u = self._lhs[start:stop]
         else:
-            eng = qmc.Sobol(d=self.dim, scramble=True, seed=self.seed)
+            # seed=: the legacy keyword, as for the Latin hypercube above
+            eng = qmc.Sobol(d=self.dim, scramble=True, seed=self.seed)  # pyright: ignore[reportCallIssue]
             if start:
                 eng.fast_forward(start)
             with warnings.catch_warnings():
