@@ -563,19 +563,21 @@ class DropResult(eqx.Module):
     reads; 1 at rest on the ground).
     """
 
-    t: Float[Array, "*b T"]
-    mass_displacement: Float[Array, "*b T"]
-    mass_velocity: Float[Array, "*b T"]
-    mass_acceleration: Float[Array, "*b T"]
-    tire_normal_force: Float[Array, "*b T"]
-    tire_lateral_force: Float[Array, "*b T"]
-    gear_deflection: Float[Array, "*b T"]
-    wheel_vertical_position: Float[Array, "*b T"]
-    wheel_lateral_position: Float[Array, "*b T"]
-    q: Float[Array, "*b T l"]
+    # JAX arrays from the ROM drop, NumPy arrays (and a float contact velocity) from the full-order
+    # reference (rom._drop_full)
+    t: Float[Array | np.ndarray, "*b T"]
+    mass_displacement: Float[Array | np.ndarray, "*b T"]
+    mass_velocity: Float[Array | np.ndarray, "*b T"]
+    mass_acceleration: Float[Array | np.ndarray, "*b T"]
+    tire_normal_force: Float[Array | np.ndarray, "*b T"]
+    tire_lateral_force: Float[Array | np.ndarray, "*b T"]
+    gear_deflection: Float[Array | np.ndarray, "*b T"]
+    wheel_vertical_position: Float[Array | np.ndarray, "*b T"]
+    wheel_lateral_position: Float[Array | np.ndarray, "*b T"]
+    q: Float[Array | np.ndarray, "*b T l"]
     energy: dict
     peaks: dict
-    contact_velocity: Float[Array, "*b"]
+    contact_velocity: Float[Array | np.ndarray, "*b"] | float
     result: itg.RESULTS
     newton_iterations: Any
     residual: Any
@@ -794,14 +796,17 @@ def drop_term(rig: DropRig, case: DropCase, settings: Optional[DropSettings] = N
     batch = _case_batch(rig, case)
     w_x, w_y, w_z, gamma_z = (jnp.broadcast_to(x, (l,) + batch) for x in rig.global_vectors(case.attitude_deg))
     lift = case.lift_factor * case.carried_mass * g if lift_force else jnp.zeros((), dtype)
+    extra_shapes = ()
+    if rig.extra_forces:
+        shapes = rig.extra_shapes
+        assert shapes is not None  # given with the extra forces
+        extra_shapes = tuple(jnp.broadcast_to(shapes[k], (l,) + batch) for k in range(len(rig.extra_forces)))
     return DropTerm(
         omega=rig.omega, zeta=rig.zeta, tire=rig.tire, quadratic=rig.quadratic, cubic=rig.cubic,
         w_x=w_x, w_y=w_y, w_z=w_z, a_mat=rig.mass_matrix(), coupling=gamma_z + rig.tire.mass * w_z,
         m_total=jnp.broadcast_to(case.carried_mass + rig.gear_mass + rig.tire.mass, batch),
         lift=jnp.broadcast_to(lift, batch), forward_speed=jnp.broadcast_to(case.forward_speed, batch),
-        g=g, extra_forces=tuple(rig.extra_forces),
-        extra_shapes=tuple(jnp.broadcast_to(rig.extra_shapes[k], (l,) + batch)
-                           for k in range(len(rig.extra_forces))))
+        g=g, extra_forces=tuple(rig.extra_forces), extra_shapes=extra_shapes)
 
 
 def _touchdown(term: DropTerm, rig: DropRig, case: DropCase, settings: DropSettings, batch):
