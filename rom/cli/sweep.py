@@ -53,6 +53,7 @@ from __future__ import annotations
 import json
 import math
 from pathlib import Path
+from typing import Any
 
 HELP = "parameter-uncertainty sweep of a drop/gust/free scenario from a SPEC.json; statistics, sensitivities, figures"
 DESCRIPTION = __doc__
@@ -207,7 +208,9 @@ def scenario_from_spec(spec: dict, spec_dir: Path = Path(".")):
         elif name == "drop":
             if isinstance(case, dict):
                 _known(case, DROP_CASE_KEYS, "'case'")
-                case = rom.DropCase(**{k: (v if k == "name" else _number(v, f"'case.{k}'")) for k, v in case.items()})
+                # a str name and float numbers: the keys (checked above) say which field takes which
+                fields: dict[str, Any] = {k: (v if k == "name" else _number(v, f"'case.{k}'")) for k, v in case.items()}
+                case = rom.DropCase(**fields)
             elif case is not None and case not in ("A", "B", "C"):
                 raise ValueError(f"SPEC 'case' of drop must be 'A', 'B', 'C' or an object {sorted(DROP_CASE_KEYS)}, "
                                  f"got {case!r}")
@@ -228,8 +231,10 @@ def scenario_from_spec(spec: dict, spec_dir: Path = Path(".")):
             if settings is not None:
                 allowed = {"altitude_m", "dt", "lead_s", "tail_s", "duration_s"}
                 _known(settings, allowed, "'settings' (gust)")
-                setup = rom.GustSetup(**{k: _number(v, f"'settings.{k}'", positive=k != "altitude_m")
-                                         for k, v in settings.items()})
+                # floats for the fields named in allowed (not for the aircraft, which takes no number)
+                numbers: dict[str, Any] = {k: _number(v, f"'settings.{k}'", positive=k != "altitude_m")
+                                           for k, v in settings.items()}
+                setup = rom.GustSetup(**numbers)
             fn, base = sweep.gust_scenario(model, **case, setup=setup)
         else:
             opts = dict(_object(spec["options"], "options") if spec.get("options") is not None else {})
@@ -308,6 +313,11 @@ def check_spec(spec: dict) -> dict:
     return run
 
 
+def _sensitivity_target(sens: dict, scalar: list):
+    """The output a sensitivity block analyses: its 'output', by default the first scalar output (None if none)."""
+    return sens.get("output", scalar[0] if scalar else None)
+
+
 def _check_outputs(run: dict, available: dict) -> list:
     """Output names of the SPEC against what the scenario produces (before any case runs)."""
     names = sorted(available)
@@ -321,7 +331,7 @@ def _check_outputs(run: dict, available: dict) -> list:
         raise ValueError(f"SPEC 'thresholds' name {bad}, which are not scalar outputs of this sweep {scalar}")
     sens = run["sensitivity"]
     if sens:
-        target = sens.get("output", scalar[0] if scalar else None)
+        target = _sensitivity_target(sens, scalar)
         if target not in available or available[target] != ():
             raise ValueError(f"SPEC 'sensitivity.output' must be a scalar output of the scenario "
                              f"{[k for k in names if available[k] == ()]}, got {target!r}")
@@ -371,7 +381,8 @@ def run_spec(spec: dict, out: Path, overwrite: bool = False, progress: bool = Tr
     outs.plan(out / "summary.json")
     run, fn, base, label, dists, space, scalar = prepare(spec, spec_dir)
     sens = run["sensitivity"]
-    target = (sens or {}).get("output", scalar[0] if scalar else None)
+    # None without a sensitivity block; with one, prepare has checked that it names a scalar output
+    target = _sensitivity_target(sens, scalar) if sens else None
     outs.plan(*[out / f"hist_{k}.png" for k in scalar])
     if sens and sens.get("tornado", True):
         outs.plan(out / f"tornado_{target}.png")
@@ -400,7 +411,7 @@ def run_spec(spec: dict, out: Path, overwrite: bool = False, progress: bool = Tr
                                            title=f"{spec['scenario']}: {k}, {res.n - res.n_failed} cases ({label})")
                 rom._files.save_figure(fig, out / f"hist_{k}.png", overwrite=overwrite)
                 plt.close(fig)
-        if sens and res.n_failed < res.n:
+        if target is not None and res.n_failed < res.n:  # (target is not None) == bool(sens)
             block = {"output": target, "regression": sweep.regression_sensitivities(res, target, space.groups)}
             if sens.get("local", True):
                 block["local"] = sweep.local_sensitivities(fn, space.base, dists, target)

@@ -23,7 +23,7 @@ differentiable, so they exercise the whole sweep machinery.
 from __future__ import annotations
 
 import warnings
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import equinox as eqx
 import jax.numpy as jnp
@@ -33,6 +33,9 @@ import integrators as itg
 
 from .._model import ModalROM
 from .._simulate import simulate
+
+if TYPE_CHECKING:
+    from .._drop import DropCase
 
 GRAVITY = 9.80665
 
@@ -195,7 +198,7 @@ mass/height/tire/frequency scatter equals that of a 0.2 s horizon exactly), not 
 use longer settings for rebound or energy outputs."""
 
 
-def drop_scenario(model=None, case="A", settings=None, tire=None):
+def drop_scenario(model=None, case: str | DropCase = "A", settings=None, tire=None):
     """(scenario_fn, base) for the landing-gear drop of :func:`rom.drop_peak_outputs`.
 
     base = {"rig": DropRig, "case": DropCase, "gear": {"stiffness_factor": 1.0}}: sample e.g. "case.mass",
