@@ -19,6 +19,7 @@ STAND-IN: built from the synthetic FE model of a virtual article.
 from __future__ import annotations
 
 import itertools
+import numbers
 
 import jax
 import jax.numpy as jnp
@@ -99,7 +100,7 @@ def step_rom(article, n_modes: int, dofs, zeta: float = 0.02, displacement_scale
     if idx.shape != (n_modes,) or len(set(idx.tolist())) != n_modes or idx.min() < 0:
         raise ValueError(f"modes must list {n_modes} distinct FE mode indices, got {modes!r}")
     scale = displacement_scale if displacement_scale is not None else article.meta.get("step_displacement_scale", 0.02)
-    if not (np.isscalar(scale) and scale > 0):
+    if not (isinstance(scale, numbers.Real) and float(scale) > 0):
         raise ValueError(f"displacement_scale must be > 0 m, got {scale!r}")
     omega_all, phi_all = article.modes(int(idx.max()) + 1)
     omega, phi = omega_all[idx], phi_all[:, idx]

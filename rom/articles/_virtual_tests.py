@@ -18,6 +18,7 @@ parameters (= rotation vector to 2nd order); ``displacement_at`` and
 from __future__ import annotations
 
 import json
+import numbers
 import warnings
 from typing import NamedTuple, Optional
 
@@ -319,7 +320,7 @@ class VirtualArticle(eqx.Module):
 
 
 def _check_zeta(zeta):
-    if not (np.isscalar(zeta) and 0 <= zeta < 1):
+    if not (isinstance(zeta, numbers.Real) and 0 <= float(zeta) < 1):
         raise ValueError(f"zeta must be a scalar damping ratio in [0, 1), got {zeta!r}")
 
 
