@@ -281,6 +281,8 @@ def _contract_terms_rule(core, primals, tangents):
     coef, terms = primals
     d_coef, d_terms = tangents
     out = _chain(core, coef, terms)
+    if out is None:  # primal terms are never symbolic zeros: only an empty list of terms gets here
+        raise ValueError("_contract_terms needs at least one term")
     d_out = _chain(core, coef, d_terms)
     d_out = jnp.zeros_like(out) if d_out is None else d_out
     if _is_zero(d_coef):

@@ -106,7 +106,7 @@ def first_modes(model: ModalROM, dofs, n_modes: int, meta: dict) -> ModalROM:
     order = np.argsort(np.asarray(model.omega))[:n_modes]
     rows = [model.dof_index(d) for d in dofs]
     return ModalROM(np.asarray(model.omega)[order], np.asarray(model.zeta)[order],
-                    np.asarray(model.phi)[np.ix_(rows, order)], dofs, meta=meta)
+                    np.asarray(model.phi)[np.ix_(np.asarray(rows), order)], dofs, meta=meta)
 
 
 def gear_vertical_basis(lin: ModalROM, dof: str = "wheel:z", rtol: float = 1e-6) -> ModalROM:

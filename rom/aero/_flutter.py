@@ -254,22 +254,29 @@ def _pk_point(modes: AeroelasticModes, proj, rho, speed, guesses, vectors, tol, 
     n = modes.n_modes
     zeros, eye = np.zeros((n, n)), np.eye(n)
     out = {}
-    def root(r, w, real_only=False):
+
+    def eigenpairs(w):
         q = generalized_aero_matrix(modes, rho, speed, w, proj)
         damp = np.diag(2 * modes.zeta * modes.omega) - q.imag / w
         stiff = np.diag(modes.omega**2) - q.real
-        p, vec = np.linalg.eig(np.block([[zeros, eye], [-stiff, -damp]]))
+        return np.linalg.eig(np.block([[zeros, eye], [-stiff, -damp]]))
+
+    def real_root(r, w):
+        """The real root (|Im p| <= floor) most like branch r's eigenvector; None if there is none."""
+        p, vec = eigenpairs(w)
+        keep = np.abs(np.imag(p)) <= floor
+        if not keep.any():
+            return None
+        p, vec = p[keep], vec[:n, keep]
+        mac = np.abs(vectors[:, r].conj() @ vec) ** 2 / (
+            np.sum(np.abs(vec) ** 2, 0) * np.sum(np.abs(vectors[:, r]) ** 2)
+        )
+        k = int(np.argmax(mac))
+        return p[k], vec[:, k]
+
+    def root(r, w):
+        p, vec = eigenpairs(w)
         keep = np.imag(p) > -1e-9 * max(w, 1.0)  # one of each conjugate pair (real roots kept)
-        if real_only:
-            keep = np.abs(np.imag(p)) <= floor
-            if not keep.any():
-                return None, None
-            p, vec = p[keep], vec[:n, keep]
-            mac = np.abs(vectors[:, r].conj() @ vec) ** 2 / (
-                np.sum(np.abs(vec) ** 2, 0) * np.sum(np.abs(vectors[:, r]) ** 2)
-            )
-            k = int(np.argmax(mac))
-            return p[k], vec[:, k]
         p, vec = p[keep], vec[:n, keep]
         # every branch's reference against every root: MAC, then a one-to-one assignment (so two branches
         # near one frequency never take the same root); branch r gets its assigned root
@@ -299,9 +306,9 @@ def _pk_point(modes: AeroelasticModes, proj, rho, speed, guesses, vectors, tol, 
         if not ok:
             # no oscillatory fixed point (Im p(w) < w along the branch): the branch has become non-oscillatory and
             # the consistent solution is a real root at k ~ 0, the one most like the branch's eigenvector
-            p0, v0 = root(r, floor, real_only=True)
-            if p0 is not None:
-                p_r, v_r, ok = p0, v0, True
+            real = real_root(r, floor)
+            if real is not None:
+                (p_r, v_r), ok = real, True
         out[r] = (p_r, v_r, ok, it)
     return out
 

@@ -84,7 +84,7 @@ class Table(eqx.Module):
                     f"values dimension {k} has {self.values.shape[k]} entries but axis {self.names[k]!r} "
                     f"has {a.shape[0]} points"
                 )
-            if _is_concrete(a) and not bool(np.all(np.diff(np.asarray(a)) > 0)):
+            if _is_concrete(a) and not bool(np.all(np.diff(np.asarray(a, float)) > 0)):
                 raise ValueError(f"axis {self.names[k]!r} must be strictly increasing")
 
     @property

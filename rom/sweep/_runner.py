@@ -322,7 +322,7 @@ def _digest_value(h, x, seen: set):
             _digest_value(h, x[k], seen)
         return
     if isinstance(x, (types.FunctionType, types.MethodType)):
-        fn = getattr(x, "__func__", x)
+        fn = x.__func__ if isinstance(x, types.MethodType) else x
         h.update(f"{fn.__module__}.{fn.__qualname__}".encode())
         _digest_code(h, fn.__code__, seen)
         _digest_value(h, fn.__defaults__, seen)
