@@ -2,9 +2,34 @@
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING, Protocol
+
 import numpy as np
 
-from ._static_fit import StaticFit, solve_static
+from ._static_fit import solve_static
+
+if TYPE_CHECKING:
+    import rom
+
+    from ._static_test import StaticTest
+
+
+class PlottedFit(Protocol):
+    """What :func:`plot_static_fit` reads of a fit: a :class:`StaticFit` has it (so does the CLI's view of an
+    admissible fit)."""
+
+    @property
+    def test(self) -> StaticTest: ...
+    @property
+    def model(self) -> rom.ModalROM: ...
+    @property
+    def method(self) -> str: ...
+    @property
+    def rms(self) -> float: ...
+    @property
+    def rms_linear(self) -> float: ...
+    @property
+    def predicted(self) -> np.ndarray: ...
 
 
 def _dense_forces(test, dofs, n):
@@ -18,7 +43,7 @@ def _dense_forces(test, dofs, n):
     return s, s[:, None] * pattern[None, :]
 
 
-def plot_static_fit(fit: StaticFit, dof: str | None = None, extra: dict | None = None, title: str | None = None,
+def plot_static_fit(fit: PlottedFit, dof: str | None = None, extra: dict | None = None, title: str | None = None,
                     ax=None, n_curve: int = 60):
     """Test points, the identified ROM's curve and the linear ROM's curve at ``dof`` (default: first measured).
 

@@ -235,8 +235,9 @@ def _torsion(ctx, wing, nl) -> dict:
     mission = rom.Mission()
     q_legs = [0.5 * float(rom.isa_density(h)) * v**2 for h, v in zip(mission.altitudes_m, mission.speeds_m_s)]
     qd = out["flown_rom_strip_divergence"].get("dynamic_pressure_pa")
-    out["mission_max_hold_dynamic_pressure_pa"] = max(q_legs)
-    out["mission_max_hold_q_over_strip_divergence_q"] = None if qd is None else max(q_legs) / qd
+    q_max = max(q_legs)
+    out["mission_max_hold_dynamic_pressure_pa"] = q_max
+    out["mission_max_hold_q_over_strip_divergence_q"] = None if qd is None else q_max / qd
     tw = nl.get("tip_twist_range_deg") or [float("nan")] * 2
 
     def fmt(v, unit=" m/s"):
@@ -253,7 +254,7 @@ def _torsion(ctx, wing, nl) -> dict:
         "the flight's own quasi-steady strips (lifting-line lift slope of the tables): static divergence at "
         + ("no dynamic pressure" if qd is None else
            f"{qd:.0f} Pa ({out['flown_rom_strip_divergence']['sea_level_speed_m_s']:.0f} m/s at sea level); the "
-           f"mission's highest hold leg reaches {100 * out['mission_max_hold_q_over_strip_divergence_q']:.0f} % of it")
+           f"mission's highest hold leg reaches {100 * (q_max / qd):.0f} % of it")
         + ".\n")
     return out
 

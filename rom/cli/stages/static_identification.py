@@ -53,6 +53,7 @@ from __future__ import annotations
 
 import time
 import warnings
+from dataclasses import dataclass
 from types import SimpleNamespace
 from typing import Any
 
@@ -145,10 +146,22 @@ def _wing_note(structured, model, ok, mono, y_max) -> str:
     return text
 
 
-def _admissible_view(fit):
+@dataclass(frozen=True)
+class _AdmissibleView:
     """The admissible fit as identification.plot_static_fit reads a fit (and the identifiability row)."""
+
+    test: identification.StaticTest
+    model: rom.ModalROM
+    rms: float
+    rms_linear: float
+    predicted: np.ndarray
+    method: str
+    identifiability: dict
+
+
+def _admissible_view(fit) -> _AdmissibleView:
     chosen = next(r for r in fit.order if r.get("chosen"))
-    return SimpleNamespace(test=fit.test, model=fit.model, rms=fit.rms, rms_linear=fit.rms_linear,
+    return _AdmissibleView(test=fit.test, model=fit.model, rms=fit.rms, rms_linear=fit.rms_linear,
                            predicted=fit.predicted, method="admissible potential (MAP)",
                            identifiability={"rank": chosen.get("rank", chosen["k"]), "n_params": chosen["k"],
                                             "n_data": int(np.asarray(fit.test.displacement_matrix()).size),
