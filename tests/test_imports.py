@@ -160,12 +160,12 @@ def test_ruff_check_passes():
     assert out.returncode == 0, out.stdout[-3000:] + out.stderr[-2000:]
 
 
-def test_pyright_passes_on_the_engine():
-    """pyright (basedpyright, [tool.pyright] of pyproject.toml) finds no error in ``integrators``; the other
-    packages are not clean yet (issue 18 point 6)."""
+def test_pyright_passes_on_the_packages():
+    """pyright (basedpyright, [tool.pyright] of pyproject.toml, basic mode) finds no error in ``integrators``,
+    ``rom`` and ``identification`` (issue 18 point 6); ``tests`` and ``benchmarks`` are not checked."""
     exe = Path(sys.executable).with_name("basedpyright")
     assert exe.exists(), f"{exe} is missing: install the test extra (pip install -e '.[test]')"
-    out = subprocess.run([str(exe), "--pythonpath", sys.executable, "integrators"], cwd=ROOT, capture_output=True,
-                         text=True, timeout=300)
+    out = subprocess.run([str(exe), "--pythonpath", sys.executable, "integrators", "rom", "identification"],
+                         cwd=ROOT, capture_output=True, text=True, timeout=300)
     assert out.returncode == 0 and out.stdout.strip().splitlines()[-1].startswith("0 errors"), (
         out.stdout[-4000:] + out.stderr[-2000:])
