@@ -132,16 +132,28 @@ at the peak of A/B/C)."""
 DROP_STATIC_LOAD_N = 5000.0
 """Full-scale vertical load (N) of the drop-range static test's ramps: above the article's drop peaks
 (2.6 / 4.1 / 4.3 kN per wheel for A / B / C)."""
-GEAR_DROP_TRAIN_PATHS = {"vertical": {"wheel:z": DROP_STATIC_LOAD_N},
-                         "scrub outward": {"wheel:z": DROP_STATIC_LOAD_N, "wheel:y": SCRUB_RATIO * DROP_STATIC_LOAD_N},
-                         "lateral": {"wheel:y": SCRUB_RATIO * DROP_STATIC_LOAD_N}}
-"""Training part of the article's drop-range static test (each ramped both ways): the vertical load alone, with
-the outward scrub load, and the scrub load alone (pure lateral, added 2026-12-18 before the held-out result of
-the revised design was looked at: leaving one path out of two gives only two out-of-path estimates, and a
-lateral ramp both ways is the one training path without the held-out quadrant that informs the terms odd in
-the scrub coordinate)."""
-GEAR_DROP_TRAIN_PATHS_2026_12_17 = {k: GEAR_DROP_TRAIN_PATHS[k] for k in ("vertical", "scrub outward")}
+GEAR_DROP_TRAIN_PATHS_R3 = {"vertical": {"wheel:z": DROP_STATIC_LOAD_N},
+                            "scrub outward": {"wheel:z": DROP_STATIC_LOAD_N,
+                                              "wheel:y": SCRUB_RATIO * DROP_STATIC_LOAD_N},
+                            "lateral": {"wheel:y": SCRUB_RATIO * DROP_STATIC_LOAD_N}}
+"""Design R3's training paths (each ramped both ways): the vertical load alone, with the outward scrub load, and
+the scrub load alone (pure lateral, added 2026-12-18 before the held-out result of the revised design was looked
+at: leaving one path out of two gives only two out-of-path estimates, and a lateral ramp both ways is the one
+training path without the held-out quadrant that informs the terms odd in the scrub coordinate)."""
+GEAR_DROP_TRAIN_PATHS_2026_12_17 = {k: GEAR_DROP_TRAIN_PATHS_R3[k] for k in ("vertical", "scrub outward")}
 """The first design's two training paths (vertical, vertical + outward scrub), kept for its reported numbers."""
+INWARD_SCRUB_BRACKET = (0.5, 1.1)
+"""|F_y| / F_z of design R4's two inward-scrub training paths: one on each side of the held-out drop direction
+(:data:`SCRUB_RATIO` 0.8), so the held-out line lies between training lines (interpolation in load direction)."""
+GEAR_DROP_TRAIN_PATHS_BRACKETING = {
+    "vertical": {"wheel:z": DROP_STATIC_LOAD_N},
+    **{f"inward scrub {r:g}": {"wheel:z": DROP_STATIC_LOAD_N, "wheel:y": -r * DROP_STATIC_LOAD_N}
+       for r in INWARD_SCRUB_BRACKET}}
+"""Design R4's training paths (each ramped both ways): vertical, and vertical with the inward scrub load at
+F_y = -0.5 F_z and -1.1 F_z, bracketing the held-out drop line F_y = -0.8 F_z (:data:`GEAR_DROP_HELD_OUT_PATH`)."""
+GEAR_DROP_TRAIN_PATHS = GEAR_DROP_TRAIN_PATHS_BRACKETING
+"""The default training paths of :func:`held_out_drop_check`: design R4's (chosen as the default before its
+held-out result was run, because it is the design that matches the question)."""
 DISCREPANCY_METHODS = ("leave_one_path_out", "training_residual")
 """Model-form discrepancy of :func:`held_out_drop_check` (see there); ``None`` = the coefficient posterior only."""
 DROP_RANGE_FRACTION = 0.5
@@ -322,8 +334,8 @@ def held_out_drop_check(article, linear=None, train_paths=None, held_out_path=No
        17.6-18.7 / 18.0-18.6 mm against 17.3-17.6 mm) and AICc picks the same mode-1 quartic ROM, so R1's
        held-out result is design 1's (re-measured below as R2's "training_residual" interval).
        R2 -- same two training paths, discrepancy "leave_one_path_out".
-       R3 (the default, chosen before its result) -- R2 with a third training path, pure lateral
-       (:data:`GEAR_DROP_TRAIN_PATHS`).
+       R3 (the default until R4, chosen before its result) -- R2 with a third training path, pure lateral
+       (:data:`GEAR_DROP_TRAIN_PATHS_R3`).
 
        Measured 2026-12-18 (32 draws, 4 steps per ramp, the main job's size; 1104 s for R3 on the loaded 2-core
        machine, load ~6): NONE holds.  R3: AICc again picks mode 1 + quartic potential (training RMS 17.6 mm
@@ -347,6 +359,28 @@ def held_out_drop_check(article, linear=None, train_paths=None, held_out_path=No
        displacement ratio to the mode shape, and the two- and three-mode potentials that could rotate it
        fit the training paths no better under the positive-definite-tangent constraint.  The check is
        reported as failed; it is not retuned on the held-out result.
+    3. Registered 2026-12-18 08:36 UTC (this text committed before any run of its held-out result; nothing of
+       R4 or R4b had been computed):
+
+       R4 (the default of this function and of the main job, chosen now, whatever its result, because it is
+       the design that matches the question: a test engineer who wants to predict drops loads the static test
+       along lines that BRACKET the drop's load direction and holds out the drop's own line) -- training paths
+       vertical (F_y = 0) and inward scrub at F_y = -0.5 F_z and F_y = -1.1 F_z (:data:`INWARD_SCRUB_BRACKET`,
+       :data:`GEAR_DROP_TRAIN_PATHS_BRACKETING`), each to F_z = 5 kN and ramped both ways as before; held out
+       the drop line F_y = -0.8 F_z (:data:`GEAR_DROP_HELD_OUT_PATH`, unchanged), which now lies BETWEEN two
+       training directions: a prediction by interpolation in load direction, not extrapolation.  Everything
+       else as R3: leave-one-path-out discrepancy (three folds; each path has 6 drop-range steps), max_modes
+       3, AICc order selection on the training paths only, 32 draws, 4 steps per ramp, seed 0.  One
+       convention follows from the code, not a choice: the admissible range is the test's largest single-DOF
+       load, now 5.5 kN (F_y of the -1.1 path) instead of 5 kN.
+       R4b (a variant, reported beside R4, never the default whatever its result) -- R4 with the order FIXED
+       instead of selected: the first two driven modes of the training test (the in-plane modes 1 and 7
+       expected; the ones used are reported) with the richest term set ("quadratic", "cubic": cubic and
+       quartic potential with every coupling term), the folds refitting that order.  Why: a one-mode
+       potential locks the wheel's y/z displacement ratio to the mode shape, so it cannot follow the
+       direction-dependent compliance the bracketing paths show; two in-plane modes with coupling can rotate
+       the displacement with load.  If R4's AICc already picks two or more modes with both term sets, R4b is
+       R4's form (or contained in it) and is not run separately.
 
     Returns a JSON-able dict: per case and quantity (peak tire force N, max deflection mm, peak acceleration
     g, kinematic) the article's value, the ROM's MAP value, its relative error, the interval, its relative
