@@ -166,6 +166,29 @@ DROP_QUANTITIES = (("peak_tire_force_n", "tire_force", 1.0), ("max_deflection_mm
                    ("peak_acceleration_g", "acceleration", None))
 
 
+def load_direction_bracket(train_paths, held_out_path) -> dict:
+    """Where the held-out load line lies among the training lines, in the plane of the two loaded DOFs.
+
+    Every path is ramped both ways, so each is a line through the origin (two opposite rays).  Returns
+    {"plane": (dof_a, dof_b), "below_deg", "above_deg"}: the signed angles from the held-out ray to the nearest
+    training ray on each side (negative / positive, None where no training ray lies strictly on that side
+    within 90 degrees, i.e. extrapolation in load direction), and ``bracketed`` (both sides present).
+    Paths loading other DOFs than two raise ValueError (the angle is defined in one plane)."""
+    dofs = sorted({d for p in [held_out_path, *train_paths.values()] for d in p})
+    if len(dofs) != 2:
+        raise ValueError(f"load_direction_bracket needs paths in the plane of two DOFs, got {dofs}")
+    def angle(p):
+        return np.degrees(np.arctan2(float(p.get(dofs[1], 0.0)), float(p.get(dofs[0], 0.0))))
+    h = angle(held_out_path)
+    # each training line's ray nearest the held-out ray (the opposite one is 180 degrees further)
+    rel = [(angle(p) - h + 90.0) % 180.0 - 90.0 for p in train_paths.values()]
+    below = [a for a in rel if -90.0 < a < 0.0]
+    above = [a for a in rel if 0.0 < a < 90.0]
+    lo = float(max(below)) if below else None
+    hi = float(min(above)) if above else None
+    return {"plane": tuple(dofs), "below_deg": lo, "above_deg": hi, "bracketed": lo is not None and hi is not None}
+
+
 def interval_coverage(draws, reference: float, level: float = 0.95) -> dict:
     """Central ``level`` interval of ``draws`` (1-D, the successful drops) and whether ``reference`` lies in it:
     {"ci": [low, high] or None (fewer than 3 draws), "covered", "half_width_rel_pct" (half-width / |reference|)}."""
@@ -505,6 +528,7 @@ def held_out_drop_check(article, linear=None, train_paths=None, held_out_path=No
         "reference": "full-order FE drop of the virtual article (rom._drop_full.full_order_drop), same rig/tire/mass",
         "train_paths": train_paths,
         "held_out_path": held_out_path,
+        "held_out_bracket": load_direction_bracket(train_paths, held_out_path),
         "modes": [int(m) + 1 for m in fit.modes],
         "terms": list(fit.terms),
         "order_selection": [{k: r.get(k) for k in ("modes", "terms", "k", "rms_mm", "aicc", "determined",

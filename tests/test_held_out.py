@@ -72,6 +72,30 @@ def test_interval_coverage_flags_a_perturbed_reference():
     assert interval_coverage(y[:2], 100.0)["ci"] is None  # too few successful draws: no interval, not covered
 
 
+def test_load_direction_bracket_closed_forms():
+    """Fast: the angles from the held-out drop line F_y = -0.8 F_z to the nearest training lines, against closed
+    forms.  R4's inward-scrub lines (-0.5, -1.1) bracket it tightly; R3's vertical and lateral lines bracket it
+    only as a 90 degree wedge; the first design (vertical, outward scrub) leaves one side open (extrapolation)."""
+    from identification import _held_out as h
+
+    deg = lambda r: np.degrees(np.arctan(r))  # noqa: E731 - angle of F_y = -r F_z from the vertical
+    r4 = h.load_direction_bracket(h.GEAR_DROP_TRAIN_PATHS_BRACKETING, h.GEAR_DROP_HELD_OUT_PATH)
+    assert r4["bracketed"] and r4["plane"] == ("wheel:y", "wheel:z")
+    assert r4["below_deg"] == pytest.approx(deg(0.5) - deg(0.8)) and r4["above_deg"] == pytest.approx(deg(1.1) - deg(0.8))
+    r3 = h.load_direction_bracket(h.GEAR_DROP_TRAIN_PATHS_R3, h.GEAR_DROP_HELD_OUT_PATH)
+    assert r3["below_deg"] == pytest.approx(-deg(0.8)) and r3["above_deg"] == pytest.approx(90 - deg(0.8))
+    first = h.load_direction_bracket(h.GEAR_DROP_TRAIN_PATHS_2026_12_17, h.GEAR_DROP_HELD_OUT_PATH)
+    assert not first["bracketed"] and first["above_deg"] is None
+    # the sign of a path does not matter (each is ramped both ways)
+    flipped = {k: {d: -v for d, v in p.items()} for k, p in h.GEAR_DROP_TRAIN_PATHS_BRACKETING.items()}
+    again = h.load_direction_bracket(flipped, h.GEAR_DROP_HELD_OUT_PATH)
+    assert again["bracketed"] and [again["below_deg"], again["above_deg"]] == pytest.approx([r4["below_deg"],
+                                                                                          r4["above_deg"]])
+    assert h.GEAR_DROP_TRAIN_PATHS is h.GEAR_DROP_TRAIN_PATHS_BRACKETING  # R4 is the default design
+    with pytest.raises(ValueError, match="two DOFs"):
+        h.load_direction_bracket({"v": {"wheel:z": 1.0}}, {"wheel:z": 1.0, "wheel:y": 1.0, "wheel:x": 1.0})
+
+
 def _two_path_test(truth, stiffer_lateral=1.0, n_steps=3, load=3000.0):
     """SYNTHETIC static test of ``truth``: vertical then lateral ramps (``n_steps`` each, both ways, to ``load`` N),
     ordered as article_static_test orders patterns; ``stiffer_lateral`` divides the lateral path's displacements
