@@ -191,14 +191,16 @@ def load_direction_bracket(train_paths, held_out_path) -> dict:
 
 def interval_coverage(draws, reference: float, level: float = 0.95) -> dict:
     """Central ``level`` interval of ``draws`` (1-D, the successful drops) and whether ``reference`` lies in it:
-    {"ci": [low, high] or None (fewer than 3 draws), "covered", "half_width_rel_pct" (half-width / |reference|)}."""
+    {"ci": [low, high] or None (fewer than 3 draws), "covered", "half_width_rel_pct" (half-width / |reference|),
+    "margin_rel_pct" (distance of ``reference`` to the nearer end / |reference|: > 0 inside, < 0 outside)}."""
     y = np.asarray(draws, float).ravel()
     y = y[np.isfinite(y)]
     if y.size < 3:
-        return {"ci": None, "covered": False, "half_width_rel_pct": None}
+        return {"ci": None, "covered": False, "half_width_rel_pct": None, "margin_rel_pct": None}
     ci = [float(np.percentile(y, 50 * (1 - level))), float(np.percentile(y, 50 * (1 + level)))]
-    return {"ci": ci, "covered": bool(ci[0] <= reference <= ci[1]),
-            "half_width_rel_pct": 100 * 0.5 * (ci[1] - ci[0]) / max(abs(float(reference)), 1e-300)}
+    scale = max(abs(float(reference)), 1e-300)
+    return {"ci": ci, "covered": bool(ci[0] <= reference <= ci[1]), "half_width_rel_pct": 100 * 0.5 * (ci[1] - ci[0]) / scale,
+            "margin_rel_pct": 100 * min(reference - ci[0], ci[1] - reference) / scale}
 
 
 def _batched_rig(model, models, factors, participation):
@@ -321,7 +323,8 @@ def held_out_drop_check(article, linear=None, train_paths=None, held_out_path=No
     * Linear part ``linear``: default the article's exact modes 1-7 at wheel:x/y/z (the modal test; modes 1, 4,
       7 move the wheel in the plane, the others out of it and stay linear).  Order: the first
       1..``max_modes`` driven modes x the potential term sets, chosen by AICc on the training data
-      (:func:`identification.fit_static_admissible`, ``fit_kwargs`` passed on; admissible over +-5 kN).
+      (:func:`identification.fit_static_admissible`, ``fit_kwargs`` passed on; admissible over +- the test's
+      largest single-DOF load: 5 kN, 5.5 kN for R4).
     * Interval: ``n_samples`` draws of the Laplace posterior (noise = the training residual's std) fly
       ``cases`` (default paper cases A, B, C) as one batched drop per case, each draw with a common stiffness
       factor exp(s xi), xi ~ N(0, 1) (:func:`rom._drop.scale_stiffness`: omega^2, a, b together), a model-form
@@ -404,6 +407,34 @@ def held_out_drop_check(article, linear=None, train_paths=None, held_out_path=No
        direction-dependent compliance the bracketing paths show; two in-plane modes with coupling can rotate
        the displacement with load.  If R4's AICc already picks two or more modes with both term sets, R4b is
        R4's form (or contained in it) and is not run separately.
+
+       Measured 2026-12-18 08:37-08:48 UTC (one run, seed 0, 32 draws, 4 steps per ramp: 434 s for R4 on the
+       loaded 2-core machine, load ~4).  R4 HOLDS, narrowly: 6 of 6 covered.  AICc picks mode 1 with the
+       cubic + quartic potential ("quadratic", "cubic"; the two- and three-mode candidates are undetermined or
+       fit worse: 14.0-16.2 mm against 10.6 mm); training RMS 10.6 mm on the three paths (linear ROM 16.2 mm),
+       held-out static path 11.8 mm (displacements to 112 mm).  MAP drop against the article's full-order drop:
+       peak tire force +5.8 / +12.4 / +11.8 % (A / B / C), max deflection -8.6 / -14.2 / -14.6 %, peak
+       acceleration +6.8 / +13.4 / +12.8 % (R3: +8.2 / +17.1 / +16.3 %, -13.6 / -21.6 / -21.4 %).  The
+       leave-one-path-out s is 24.4 % (18 drop-range errors, mean log ratio +0.04; vertical left out -0.23 /
+       -0.21 / -0.11 in compression, +0.15 / +0.19 / +0.22 in extension; inward scrub 0.5 left out, the one
+       interpolating fold, +0.11 / +0.17 / +0.25 and -0.08 / -0.11 / -0.14; inward scrub 1.1 left out +0.23 /
+       +0.39 / +0.58 and -0.17 / -0.24 / -0.30), LARGER than the training-residual s (16.2 %), unlike R3.
+       Half-widths 8.2 / 10.4 / 10.4 % (force), 27.5 / 24.9 / 25.5 % (deflection); the discrepancy is 98-99 %
+       of the interval's variance.  The verdict rests on B's and C's peak force: the article lies 0.046 % and
+       0.036 % of its value above the interval's lower end (4148.4 N in [4146.5, 5012.7], 4252.3 N in
+       [4250.8, 5134.1]); every other margin is >= 4 %.  Training-residual interval: 4 of 6 (B's and C's
+       force missed); posterior only: 0.7-2.1 % half-widths, 0 of 6.  B's and C's MAP drops leave the modal
+       box where the fit proved the tangent positive definite (``drop_validity`` verdict "invalid"), A's
+       stays inside.  The box is 2x the linear modal response along the test's largest-load step
+       (``fit_static_admissible``'s convention), here the -1.1 path, which mode 1 barely feels (phi_1 at
+       wheel y / z = 0.85 / 1.17: linear q_1 = 0.025 at that step, against 0.20 at R3's outward-scrub step
+       and 0.053 on the drop line at 5 kN), so R4's box starts 8x narrower in q_1 than R3's (the fit doubles
+       it only where its own equilibria leave it; computed after the run, to explain the verdict; the
+       convention was not changed).
+       R4b: no ROM.  The first two driven modes of the bracketing test are 1 and 4 (not 7, as expected above),
+       and modes 1, 4 with both term sets are undetermined by the three paths (rank 6 of 9):
+       ``fit_static_admissible`` raises "no candidate order is both determined by the data and admissible".
+       Modes 1, 7 would be a new design; it was not run.
 
     Returns a JSON-able dict: per case and quantity (peak tire force N, max deflection mm, peak acceleration
     g, kinematic) the article's value, the ROM's MAP value, its relative error, the interval, its relative
@@ -517,6 +548,10 @@ def held_out_drop_check(article, linear=None, train_paths=None, held_out_path=No
             entry[key] = q
         within &= all(entry[k]["covered"] for k in ("peak_tire_force_n", "max_deflection_mm"))
         out_cases[name] = entry
+    # the checked quantity nearest to (or farthest beyond) its interval's end: how robust the verdict is
+    margins = [(out_cases[c][k]["margin_rel_pct"], c, k) for c in out_cases for k in ("peak_tire_force_n", "max_deflection_mm")
+               if out_cases[c][k]["margin_rel_pct"] is not None]
+    closest = min(margins) if margins else None
     n_covered = {tag.lstrip("_") or (method or "posterior_only"): sum(
         bool(out_cases[c][k]["covered" + tag]) for c in out_cases for k in ("peak_tire_force_n", "max_deflection_mm"))
         for tag in res}
@@ -545,6 +580,8 @@ def held_out_drop_check(article, linear=None, train_paths=None, held_out_path=No
                      + ", one batched drop per case"),
         "n_covered": n_covered,
         "n_checked": 2 * len(out_cases),
+        "closest_margin": None if closest is None else {"case": closest[1], "quantity": closest[2],
+                                                        "margin_rel_pct": float(closest[0])},
         "level": level,
         "n_posterior_draws": int(n_samples),
         "n_admissible_draws": len(models),

@@ -67,8 +67,10 @@ def test_interval_coverage_flags_a_perturbed_reference():
     inside = interval_coverage(y, 100.5)
     assert inside["covered"] and inside["ci"][0] < 100.5 < inside["ci"][1]
     assert inside["half_width_rel_pct"] == pytest.approx(100 * 1.96 * 2.0 / 100.5, rel=0.05)  # normal quantile
+    lo, hi = inside["ci"]
+    assert inside["margin_rel_pct"] == pytest.approx(100 * min(100.5 - lo, hi - 100.5) / 100.5)
     moved = interval_coverage(y, 100.0 * (1 + 3 * inside["half_width_rel_pct"] / 100))
-    assert not moved["covered"]
+    assert not moved["covered"] and moved["margin_rel_pct"] < 0
     assert interval_coverage(y[:2], 100.0)["ci"] is None  # too few successful draws: no interval, not covered
 
 
@@ -139,47 +141,65 @@ def test_leave_one_path_out_is_zero_for_an_exact_form_and_sees_a_direction_depen
         leave_one_path_out(lin, _two_path_test(truth), ["vertical", "lateral", "third"], 3, (1, ("cubic",)), **kw)
 
 
-@pytest.mark.slow  # measured 858 s with 16 draws on the shared 2-core machine (load ~5; 3 LOO folds, 3 intervals)
+@pytest.mark.slow  # measured MEASURED_S s on the shared 2-core machine (3 LOO folds, 3 intervals, 32 draws)
 def test_held_out_drop_check(article):
-    """Issue 19's held-out DROP check (synthetic stand-in article; its full-order drop is the reference).
+    """Issue 19's held-out DROP check, design R4 (the default; synthetic stand-in article, its full-order drop
+    the reference): training lines vertical and inward scrub F_y = -0.5 / -1.1 F_z BRACKET the held-out drop
+    line F_y = -0.8 F_z.  Measured 2026-12-18 (identification.held_out_drop_check's History): it HOLDS, 6 of 6,
+    narrowly (B's and C's peak force lie 0.05 % / 0.04 % inside the lower end).  The main job's size (32 draws,
+    seed 0), so these are the documented numbers.  Pinned: the order and fit, the out-of-path errors from the
+    training lines only (the fold extrapolating to -1.1 sees the article softer), the MAP errors against the
+    article, the negative control (posterior alone misses everything), the coverage, and that B's and C's MAP
+    drops leave the certified modal box.  If the coverage verdict flips, re-measure and update the History."""
+    from identification import _held_out as h
 
-    Measured 2026-12-17 and, with the revised design (third training path, leave-one-path-out discrepancy,
-    up to three modes), 2026-12-18: it does NOT hold (see identification.held_out_drop_check).  This test pins
-    what is measured and why: the training residual already shows the model-form error (> 10 % of the
-    displacements); the leave-one-path-out discrepancy comes from the training paths only (12 drop-range
-    errors; the lateral path has none) and sees the right sign (the ROM fitted without the vertical path is
-    too stiff in compression, as the ROM is on the held-out path); the coefficient posterior alone is far too
-    narrow to cover the article (the negative control: it ignores model-form error); the verdict is the
-    coverage of the peak force and deflection of every case, and it fails."""
-    r = identification.held_out_drop_check(article, n_samples=16)
+    r = identification.held_out_drop_check(article, n_steps=4, n_samples=32)
     assert "synthetic" in r["what"] and r["reference"].startswith("full-order")
-    assert r["held_out_static_converged"] and r["modes"] == [1]
-    assert r["rms_train_mm"] > 0.1 * r["largest_held_out_displacement_mm"]
+    assert r["train_paths"] == h.GEAR_DROP_TRAIN_PATHS_BRACKETING and r["held_out_path"] == h.GEAR_DROP_HELD_OUT_PATH
+    assert r["held_out_path"] not in r["train_paths"].values() and r["held_out_bracket"]["bracketed"]
+    assert r["held_out_static_converged"] and r["modes"] == [1] and r["terms"] == ["quadratic", "cubic"]
+    chosen = [o for o in r["order_selection"] if o["chosen"]]
+    assert len(chosen) == 1 and all(o["aicc"] > chosen[0]["aicc"] for o in r["order_selection"] if not o["chosen"])
+    # the nonlinear ROM fits and predicts the static paths better than the linear one (16.2 mm)
+    linear = [o for o in r["order_selection"] if not o["terms"]][0]
+    assert r["rms_train_mm"] == pytest.approx(10.56, abs=0.05) and linear["rms_mm"] > 1.5 * r["rms_train_mm"]
+    assert r["rms_held_out_static_mm"] == pytest.approx(11.81, abs=0.05)
     d = r["discrepancy"]
     assert r["discrepancy_method"] == d["method"] == "leave_one_path_out"
-    assert [f["left_out"] for f in d["folds"]] == list(r["train_paths"]) == ["vertical", "scrub outward", "lateral"]
-    assert r["held_out_path"] not in r["train_paths"].values()
-    assert d["n_errors"] == 12 and [f["drop_range_steps"] for f in d["folds"]] == [6, 6, 0]
+    assert [f["left_out"] for f in d["folds"]] == list(r["train_paths"])
+    assert d["n_errors"] == 18 and [f["drop_range_steps"] for f in d["folds"]] == [6, 6, 6]
     assert all(f["converged_left_out"] == f["n_left_out"] for f in d["folds"])
-    assert min(d["folds"][0]["log_secant_compliance_ratio"][:3]) > 0  # compression: the article more compliant
-    assert 0.05 < d["relative_std"] < d["training_residual_relative_std"] and d["training_residual_relative_std"] > 0.1
+    steepest = d["folds"][2]["log_secant_compliance_ratio"]  # -1.1 left out: fitted on the stiffer lines
+    assert min(steepest[:3]) > 0.2 and max(steepest[3:]) < 0  # article softer in compression, stiffer in extension
+    assert d["relative_std"] == pytest.approx(0.2437, abs=0.002) and d["training_residual_relative_std"] == (
+        pytest.approx(0.1621, abs=0.002))
     covered = []
     for name, c in r["cases"].items():
         assert c["full_order_succeeded"] and c["map_succeeded"] and c["n_failed"] == 0
-        assert c["validity"]["usable"], name  # inside the identified range: the miss is not extrapolation
         for key in ("peak_tire_force_n", "max_deflection_mm", "peak_acceleration_g"):
             q = c[key]
             lo, hi = q["ci"]
             assert q["covered"] == (lo <= q["article_full_order"] <= hi)
             assert q["half_width_rel_pct"] > 5 * q["half_width_rel_pct_posterior_only"]
-            # the smaller s gives the narrower interval (same draws, same xi)
-            assert q["half_width_rel_pct"] < q["half_width_rel_pct_training_residual"]
+            # the larger s (leave one path out) gives the wider interval (same draws, same xi)
+            assert q["half_width_rel_pct"] > q["half_width_rel_pct_training_residual"]
             assert sum(q[f"share_{s}"] for s in ("test_scatter", "prior", "discrepancy")) == pytest.approx(1.0)
+            assert q["share_discrepancy"] > 0.9
         f = c["peak_tire_force_n"]
         assert not f["covered_posterior_only"]  # negative control: posterior without model-form error misses
-        assert f["rom_map"] > f["article_full_order"]  # the ROM is stiffer than the article on the held-out path
+        assert f["rom_map"] > f["article_full_order"]  # the ROM is stiffer than the article on the drop line
         covered += [f["covered"], c["max_deflection_mm"]["covered"]]
-    assert r["within_interval"] == all(covered) and r["n_covered"]["leave_one_path_out"] == sum(covered)
-    # measured: fails (1 of 6 covered with 32 draws).  If this trips, the check holds now: re-measure with the
-    # main job's 32 draws and update identification.held_out_drop_check's docstring and this test
-    assert not r["within_interval"]
+    errors = [[r["cases"][c][k]["rel_error_map_pct"] for c in "ABC"] for k in ("peak_tire_force_n", "max_deflection_mm")]
+    assert errors == [pytest.approx([5.8, 12.4, 11.8], abs=0.1), pytest.approx([-8.6, -14.2, -14.6], abs=0.1)]
+    # validity of the MAP drops: A inside the certified range, B and C leave the modal box where the tangent was
+    # proven positive definite (the box is set along the -1.1 step, which mode 1 barely feels)
+    assert r["cases"]["A"]["validity"]["usable"]
+    for name in "BC":
+        v = r["cases"][name]["validity"]
+        assert v["verdict"] == "invalid" and "tangent stiffness was shown positive definite" in v["messages"][0]
+    assert r["n_covered"] == {"leave_one_path_out": 6, "posterior_only": 0, "training_residual": 4}
+    assert r["n_checked"] == 6 and r["within_interval"] == all(covered)
+    # measured: holds, on a knife edge (the two smallest margins are B's and C's peak force, < 0.1 %)
+    assert r["within_interval"]
+    m = r["closest_margin"]
+    assert m["quantity"] == "peak_tire_force_n" and m["case"] == "C" and 0 < m["margin_rel_pct"] < 0.1

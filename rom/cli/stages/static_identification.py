@@ -573,6 +573,7 @@ def _held_out_static(ctx, art, held) -> str:
 
 
 HELD_OUT_DROP: dict[str, Any] = dict(n_steps=4, n_samples=32)  # the held-out drop check's size (full run)
+HELD_OUT_DROP_DESIGN = "R4 bracketing"  # held_out_drop_check's default design (its docstring's History)
 
 
 def _held_out_drop(ctx, art, held) -> str:
@@ -583,6 +584,7 @@ def _held_out_drop(ctx, art, held) -> str:
         r = identification.held_out_drop_check(art, **HELD_OUT_DROP)
         ctx.log(f"landing_gear: held-out drop check {time.perf_counter() - t0:.1f} s: within interval "
                 f"{r['within_interval']}")
+        r["design"] = HELD_OUT_DROP_DESIGN
         held["drop"] = r
         cells = []
         for name, c in r["cases"].items():
@@ -594,8 +596,14 @@ def _held_out_drop(ctx, art, held) -> str:
                 f"mm, ROM {d['rom_map']:.1f} mm ({d['rel_error_map_pct']:+.1f} %), interval [{d['ci'][0]:.1f}, "
                 f"{d['ci'][1]:.1f}] ({'covered' if d['covered'] else 'MISSED'}); validity {c['validity'].get('verdict')}"
                 if f["ci"] and d["ci"] else f"{name}: no interval")
-        disc = r["discrepancy"]
-        return (f"- {r['what']}. ROM: modes {r['modes']}, {', '.join(r['terms'])} (AICc on the training paths); "
+        disc, br, margin = r["discrepancy"], r["held_out_bracket"], r["closest_margin"]
+        design = (f"Design {r['design']}: the training lines "
+                  + (f"bracket the held-out line (nearest {br['below_deg']:+.1f} / {br['above_deg']:+.1f} deg from it in "
+                     "the wheel's y-z load plane), so the drops are predicted by interpolation in load direction, not "
+                     "extrapolation" if br["bracketed"] else "do not bracket the held-out line (extrapolation in "
+                     "load direction)") + ". ")
+        leaves = [n for n, c in r["cases"].items() if not c["validity"].get("usable", True)]
+        return (f"- {design}{r['what']}. ROM: modes {r['modes']}, {', '.join(r['terms'])} (AICc on the training paths); "
                 f"static RMS on the training paths {r['rms_train_mm']:.2f} mm (its fitting data), on the held-out "
                 f"path {r['rms_held_out_static_mm']:.2f} mm (displacements up to "
                 f"{r['largest_held_out_displacement_mm']:.0f} mm). Interval: {r['interval']}"
@@ -605,9 +613,14 @@ def _held_out_drop(ctx, art, held) -> str:
                       f"{100 * disc['training_residual_relative_std']:.1f} %)"
                       if disc.get("method") == "leave_one_path_out" else "from the training residuals)")
                    if disc else "")
-                + ". " + "; ".join(cells) + f". Within its own interval: **{r['within_interval']}**"
+                + ". " + "; ".join(cells) + f". Within its own interval: **{r['within_interval']}** "
+                f"({r['n_covered'][r['discrepancy_method'] or 'posterior_only']} of {r['n_checked']} covered"
+                + (f"; closest: {margin['case']}'s {margin['quantity']}, {margin['margin_rel_pct']:+.3f} % of the "
+                   "article's value from the interval's end" if margin else "") + ")"
+                + (f"; the MAP drops of {', '.join(leaves)} leave the modal range where the fit proved the tangent "
+                   "positive definite (validity 'invalid')" if leaves else "")
                 + ("." if r["within_interval"] else
-                   " (a miss is the ROM's model-form error on a load direction it never saw: the admissible "
+                   " (a miss is the ROM's model-form error on the held-out load direction: the admissible "
                    "potential cannot follow the article's direction-dependent nonlinearity, which its training "
                    "residual already shows; see identification.held_out_drop_check)."))
     except Exception as exc:  # noqa: BLE001 - reported, the stage goes on
