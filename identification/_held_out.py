@@ -431,6 +431,12 @@ def held_out_drop_check(article, linear=None, train_paths=None, held_out_path=No
        and 0.053 on the drop line at 5 kN), so R4's box starts 8x narrower in q_1 than R3's (the fit doubles
        it only where its own equilibria leave it; computed after the run, to explain the verdict; the
        convention was not changed).
+       Sensitivity to the draw seed (run AFTER the result above, to judge it; not a design change, the
+       registered result stays seed 0's): seed 1: 4 of 6, NOT within (B's and C's peak force missed, lower
+       ends 4202 / 4304 N, 1.3 / 1.2 % above the article); seed 2: 6 of 6 (margins 1.5 / 1.3 %; half-widths
+       13.5 / 13.4 % force, 31 % deflection).  Same s and MAP (seed independent); with 32 draws the 2.5 %
+       quantile is the interpolation between the two lowest draws, and the article's B / C peak force sits
+       at the lower end of the interval: R4's coverage is marginal, not robust.
        R4b: no ROM.  The first two driven modes of the bracketing test are 1 and 4 (not 7, as expected above),
        and modes 1, 4 with both term sets are undetermined by the three paths (rank 6 of 9):
        ``fit_static_admissible`` raises "no candidate order is both determined by the data and admissible".

@@ -1,6 +1,8 @@
 """The out-of-sample check (issue 19): a ROM identified on some load paths of the virtual gear article's static
 test (synthetic full-order stand-in) predicts a held-out load path; is the article inside the ROM's own band?"""
 
+from typing import Any
+
 import numpy as np
 import pytest
 
@@ -129,7 +131,7 @@ def test_leave_one_path_out_is_zero_for_an_exact_form_and_sees_a_direction_depen
     lin = rom.ModalROM([w], [0.02], [[0.8], [1.164]], ("wheel:y", "wheel:z"))
     q3 = 1.164 * 3000.0 / w**2  # linear modal amplitude at 3 kN vertical
     truth = identification.potential_model(lin, [(0, 0, 0, 0)], [0.2 * w**2 / (4 * q3**2)])
-    kw = dict(admissible_load=3000.0, cross_validate=False)
+    kw: dict[str, Any] = dict(admissible_load=3000.0, cross_validate=False)
     exact = leave_one_path_out(lin, _two_path_test(truth), ["vertical", "lateral"], 3, (1, ("cubic",)), **kw)
     assert exact["n_errors"] == 4  # the vertical path's |F_z| >= 1.5 kN steps; the lateral path has F_z = 0
     assert exact["relative_std"] < 1e-3, exact
@@ -141,13 +143,14 @@ def test_leave_one_path_out_is_zero_for_an_exact_form_and_sees_a_direction_depen
         leave_one_path_out(lin, _two_path_test(truth), ["vertical", "lateral", "third"], 3, (1, ("cubic",)), **kw)
 
 
-@pytest.mark.slow  # measured MEASURED_S s on the shared 2-core machine (3 LOO folds, 3 intervals, 32 draws)
+@pytest.mark.slow  # measured 494 s on the shared 2-core machine (load ~7; 3 LOO folds, 3 intervals, 32 draws)
 def test_held_out_drop_check(article):
     """Issue 19's held-out DROP check, design R4 (the default; synthetic stand-in article, its full-order drop
     the reference): training lines vertical and inward scrub F_y = -0.5 / -1.1 F_z BRACKET the held-out drop
     line F_y = -0.8 F_z.  Measured 2026-12-18 (identification.held_out_drop_check's History): it HOLDS, 6 of 6,
-    narrowly (B's and C's peak force lie 0.05 % / 0.04 % inside the lower end).  The main job's size (32 draws,
-    seed 0), so these are the documented numbers.  Pinned: the order and fit, the out-of-path errors from the
+    narrowly (B's and C's peak force lie 0.05 % / 0.04 % inside the lower end; with draw seed 1 they fall
+    outside, 4 of 6, with seed 2 inside: the coverage is marginal).  The main job's size (32 draws, seed 0),
+    so these are the documented numbers.  Pinned: the order and fit, the out-of-path errors from the
     training lines only (the fold extrapolating to -1.1 sees the article softer), the MAP errors against the
     article, the negative control (posterior alone misses everything), the coverage, and that B's and C's MAP
     drops leave the certified modal box.  If the coverage verdict flips, re-measure and update the History."""

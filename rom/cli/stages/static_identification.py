@@ -616,7 +616,8 @@ def _held_out_drop(ctx, art, held) -> str:
                 + ". " + "; ".join(cells) + f". Within its own interval: **{r['within_interval']}** "
                 f"({r['n_covered'][r['discrepancy_method'] or 'posterior_only']} of {r['n_checked']} covered"
                 + (f"; closest: {margin['case']}'s {margin['quantity']}, {margin['margin_rel_pct']:+.3f} % of the "
-                   "article's value from the interval's end" if margin else "") + ")"
+                   "article's value from the interval's end; with 32 draws the ends move with the draw seed, see "
+                   "identification.held_out_drop_check's History" if margin else "") + ")"
                 + (f"; the MAP drops of {', '.join(leaves)} leave the modal range where the fit proved the tangent "
                    "positive definite (validity 'invalid')" if leaves else "")
                 + ("." if r["within_interval"] else
