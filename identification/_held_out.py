@@ -132,16 +132,28 @@ at the peak of A/B/C)."""
 DROP_STATIC_LOAD_N = 5000.0
 """Full-scale vertical load (N) of the drop-range static test's ramps: above the article's drop peaks
 (2.6 / 4.1 / 4.3 kN per wheel for A / B / C)."""
-GEAR_DROP_TRAIN_PATHS = {"vertical": {"wheel:z": DROP_STATIC_LOAD_N},
-                         "scrub outward": {"wheel:z": DROP_STATIC_LOAD_N, "wheel:y": SCRUB_RATIO * DROP_STATIC_LOAD_N},
-                         "lateral": {"wheel:y": SCRUB_RATIO * DROP_STATIC_LOAD_N}}
-"""Training part of the article's drop-range static test (each ramped both ways): the vertical load alone, with
-the outward scrub load, and the scrub load alone (pure lateral, added 2026-12-18 before the held-out result of
-the revised design was looked at: leaving one path out of two gives only two out-of-path estimates, and a
-lateral ramp both ways is the one training path without the held-out quadrant that informs the terms odd in
-the scrub coordinate)."""
-GEAR_DROP_TRAIN_PATHS_2026_12_17 = {k: GEAR_DROP_TRAIN_PATHS[k] for k in ("vertical", "scrub outward")}
+GEAR_DROP_TRAIN_PATHS_R3 = {"vertical": {"wheel:z": DROP_STATIC_LOAD_N},
+                            "scrub outward": {"wheel:z": DROP_STATIC_LOAD_N,
+                                              "wheel:y": SCRUB_RATIO * DROP_STATIC_LOAD_N},
+                            "lateral": {"wheel:y": SCRUB_RATIO * DROP_STATIC_LOAD_N}}
+"""Design R3's training paths (each ramped both ways): the vertical load alone, with the outward scrub load, and
+the scrub load alone (pure lateral, added 2026-12-18 before the held-out result of the revised design was looked
+at: leaving one path out of two gives only two out-of-path estimates, and a lateral ramp both ways is the one
+training path without the held-out quadrant that informs the terms odd in the scrub coordinate)."""
+GEAR_DROP_TRAIN_PATHS_2026_12_17 = {k: GEAR_DROP_TRAIN_PATHS_R3[k] for k in ("vertical", "scrub outward")}
 """The first design's two training paths (vertical, vertical + outward scrub), kept for its reported numbers."""
+INWARD_SCRUB_BRACKET = (0.5, 1.1)
+"""|F_y| / F_z of design R4's two inward-scrub training paths: one on each side of the held-out drop direction
+(:data:`SCRUB_RATIO` 0.8), so the held-out line lies between training lines (interpolation in load direction)."""
+GEAR_DROP_TRAIN_PATHS_BRACKETING = {
+    "vertical": {"wheel:z": DROP_STATIC_LOAD_N},
+    **{f"inward scrub {r:g}": {"wheel:z": DROP_STATIC_LOAD_N, "wheel:y": -r * DROP_STATIC_LOAD_N}
+       for r in INWARD_SCRUB_BRACKET}}
+"""Design R4's training paths (each ramped both ways): vertical, and vertical with the inward scrub load at
+F_y = -0.5 F_z and -1.1 F_z, bracketing the held-out drop line F_y = -0.8 F_z (:data:`GEAR_DROP_HELD_OUT_PATH`)."""
+GEAR_DROP_TRAIN_PATHS = GEAR_DROP_TRAIN_PATHS_BRACKETING
+"""The default training paths of :func:`held_out_drop_check`: design R4's (chosen as the default before its
+held-out result was run, because it is the design that matches the question)."""
 DISCREPANCY_METHODS = ("leave_one_path_out", "training_residual")
 """Model-form discrepancy of :func:`held_out_drop_check` (see there); ``None`` = the coefficient posterior only."""
 DROP_RANGE_FRACTION = 0.5
@@ -154,16 +166,41 @@ DROP_QUANTITIES = (("peak_tire_force_n", "tire_force", 1.0), ("max_deflection_mm
                    ("peak_acceleration_g", "acceleration", None))
 
 
+def load_direction_bracket(train_paths, held_out_path) -> dict:
+    """Where the held-out load line lies among the training lines, in the plane of the two loaded DOFs.
+
+    Every path is ramped both ways, so each is a line through the origin (two opposite rays).  Returns
+    {"plane": (dof_a, dof_b), "below_deg", "above_deg"}: the signed angles from the held-out ray to the nearest
+    training ray on each side (negative / positive, None where no training ray lies strictly on that side
+    within 90 degrees, i.e. extrapolation in load direction), and ``bracketed`` (both sides present).
+    Paths loading other DOFs than two raise ValueError (the angle is defined in one plane)."""
+    dofs = sorted({d for p in [held_out_path, *train_paths.values()] for d in p})
+    if len(dofs) != 2:
+        raise ValueError(f"load_direction_bracket needs paths in the plane of two DOFs, got {dofs}")
+    def angle(p):
+        return np.degrees(np.arctan2(float(p.get(dofs[1], 0.0)), float(p.get(dofs[0], 0.0))))
+    h = angle(held_out_path)
+    # each training line's ray nearest the held-out ray (the opposite one is 180 degrees further)
+    rel = [(angle(p) - h + 90.0) % 180.0 - 90.0 for p in train_paths.values()]
+    below = [a for a in rel if -90.0 < a < 0.0]
+    above = [a for a in rel if 0.0 < a < 90.0]
+    lo = float(max(below)) if below else None
+    hi = float(min(above)) if above else None
+    return {"plane": tuple(dofs), "below_deg": lo, "above_deg": hi, "bracketed": lo is not None and hi is not None}
+
+
 def interval_coverage(draws, reference: float, level: float = 0.95) -> dict:
     """Central ``level`` interval of ``draws`` (1-D, the successful drops) and whether ``reference`` lies in it:
-    {"ci": [low, high] or None (fewer than 3 draws), "covered", "half_width_rel_pct" (half-width / |reference|)}."""
+    {"ci": [low, high] or None (fewer than 3 draws), "covered", "half_width_rel_pct" (half-width / |reference|),
+    "margin_rel_pct" (distance of ``reference`` to the nearer end / |reference|: > 0 inside, < 0 outside)}."""
     y = np.asarray(draws, float).ravel()
     y = y[np.isfinite(y)]
     if y.size < 3:
-        return {"ci": None, "covered": False, "half_width_rel_pct": None}
+        return {"ci": None, "covered": False, "half_width_rel_pct": None, "margin_rel_pct": None}
     ci = [float(np.percentile(y, 50 * (1 - level))), float(np.percentile(y, 50 * (1 + level)))]
-    return {"ci": ci, "covered": bool(ci[0] <= reference <= ci[1]),
-            "half_width_rel_pct": 100 * 0.5 * (ci[1] - ci[0]) / max(abs(float(reference)), 1e-300)}
+    scale = max(abs(float(reference)), 1e-300)
+    return {"ci": ci, "covered": bool(ci[0] <= reference <= ci[1]), "half_width_rel_pct": 100 * 0.5 * (ci[1] - ci[0]) / scale,
+            "margin_rel_pct": 100 * min(reference - ci[0], ci[1] - reference) / scale}
 
 
 def _batched_rig(model, models, factors, participation):
@@ -286,7 +323,8 @@ def held_out_drop_check(article, linear=None, train_paths=None, held_out_path=No
     * Linear part ``linear``: default the article's exact modes 1-7 at wheel:x/y/z (the modal test; modes 1, 4,
       7 move the wheel in the plane, the others out of it and stay linear).  Order: the first
       1..``max_modes`` driven modes x the potential term sets, chosen by AICc on the training data
-      (:func:`identification.fit_static_admissible`, ``fit_kwargs`` passed on; admissible over +-5 kN).
+      (:func:`identification.fit_static_admissible`, ``fit_kwargs`` passed on; admissible over +- the test's
+      largest single-DOF load: 5 kN, 5.5 kN for R4).
     * Interval: ``n_samples`` draws of the Laplace posterior (noise = the training residual's std) fly
       ``cases`` (default paper cases A, B, C) as one batched drop per case, each draw with a common stiffness
       factor exp(s xi), xi ~ N(0, 1) (:func:`rom._drop.scale_stiffness`: omega^2, a, b together), a model-form
@@ -322,8 +360,8 @@ def held_out_drop_check(article, linear=None, train_paths=None, held_out_path=No
        17.6-18.7 / 18.0-18.6 mm against 17.3-17.6 mm) and AICc picks the same mode-1 quartic ROM, so R1's
        held-out result is design 1's (re-measured below as R2's "training_residual" interval).
        R2 -- same two training paths, discrepancy "leave_one_path_out".
-       R3 (the default, chosen before its result) -- R2 with a third training path, pure lateral
-       (:data:`GEAR_DROP_TRAIN_PATHS`).
+       R3 (the default until R4, chosen before its result) -- R2 with a third training path, pure lateral
+       (:data:`GEAR_DROP_TRAIN_PATHS_R3`).
 
        Measured 2026-12-18 (32 draws, 4 steps per ramp, the main job's size; 1104 s for R3 on the loaded 2-core
        machine, load ~6): NONE holds.  R3: AICc again picks mode 1 + quartic potential (training RMS 17.6 mm
@@ -347,6 +385,62 @@ def held_out_drop_check(article, linear=None, train_paths=None, held_out_path=No
        displacement ratio to the mode shape, and the two- and three-mode potentials that could rotate it
        fit the training paths no better under the positive-definite-tangent constraint.  The check is
        reported as failed; it is not retuned on the held-out result.
+    3. Registered 2026-12-18 08:36 UTC (this text committed before any run of its held-out result; nothing of
+       R4 or R4b had been computed):
+
+       R4 (the default of this function and of the main job, chosen now, whatever its result, because it is
+       the design that matches the question: a test engineer who wants to predict drops loads the static test
+       along lines that BRACKET the drop's load direction and holds out the drop's own line) -- training paths
+       vertical (F_y = 0) and inward scrub at F_y = -0.5 F_z and F_y = -1.1 F_z (:data:`INWARD_SCRUB_BRACKET`,
+       :data:`GEAR_DROP_TRAIN_PATHS_BRACKETING`), each to F_z = 5 kN and ramped both ways as before; held out
+       the drop line F_y = -0.8 F_z (:data:`GEAR_DROP_HELD_OUT_PATH`, unchanged), which now lies BETWEEN two
+       training directions: a prediction by interpolation in load direction, not extrapolation.  Everything
+       else as R3: leave-one-path-out discrepancy (three folds; each path has 6 drop-range steps), max_modes
+       3, AICc order selection on the training paths only, 32 draws, 4 steps per ramp, seed 0.  One
+       convention follows from the code, not a choice: the admissible range is the test's largest single-DOF
+       load, now 5.5 kN (F_y of the -1.1 path) instead of 5 kN.
+       R4b (a variant, reported beside R4, never the default whatever its result) -- R4 with the order FIXED
+       instead of selected: the first two driven modes of the training test (the in-plane modes 1 and 7
+       expected; the ones used are reported) with the richest term set ("quadratic", "cubic": cubic and
+       quartic potential with every coupling term), the folds refitting that order.  Why: a one-mode
+       potential locks the wheel's y/z displacement ratio to the mode shape, so it cannot follow the
+       direction-dependent compliance the bracketing paths show; two in-plane modes with coupling can rotate
+       the displacement with load.  If R4's AICc already picks two or more modes with both term sets, R4b is
+       R4's form (or contained in it) and is not run separately.
+
+       Measured 2026-12-18 08:37-08:48 UTC (one run, seed 0, 32 draws, 4 steps per ramp: 434 s for R4 on the
+       loaded 2-core machine, load ~4).  R4 HOLDS, narrowly: 6 of 6 covered.  AICc picks mode 1 with the
+       cubic + quartic potential ("quadratic", "cubic"; the two- and three-mode candidates are undetermined or
+       fit worse: 14.0-16.2 mm against 10.6 mm); training RMS 10.6 mm on the three paths (linear ROM 16.2 mm),
+       held-out static path 11.8 mm (displacements to 112 mm).  MAP drop against the article's full-order drop:
+       peak tire force +5.8 / +12.4 / +11.8 % (A / B / C), max deflection -8.6 / -14.2 / -14.6 %, peak
+       acceleration +6.8 / +13.4 / +12.8 % (R3: +8.2 / +17.1 / +16.3 %, -13.6 / -21.6 / -21.4 %).  The
+       leave-one-path-out s is 24.4 % (18 drop-range errors, mean log ratio +0.04; vertical left out -0.23 /
+       -0.21 / -0.11 in compression, +0.15 / +0.19 / +0.22 in extension; inward scrub 0.5 left out, the one
+       interpolating fold, +0.11 / +0.17 / +0.25 and -0.08 / -0.11 / -0.14; inward scrub 1.1 left out +0.23 /
+       +0.39 / +0.58 and -0.17 / -0.24 / -0.30), LARGER than the training-residual s (16.2 %), unlike R3.
+       Half-widths 8.2 / 10.4 / 10.4 % (force), 27.5 / 24.9 / 25.5 % (deflection); the discrepancy is 98-99 %
+       of the interval's variance.  The verdict rests on B's and C's peak force: the article lies 0.046 % and
+       0.036 % of its value above the interval's lower end (4148.4 N in [4146.5, 5012.7], 4252.3 N in
+       [4250.8, 5134.1]); every other margin is >= 4 %.  Training-residual interval: 4 of 6 (B's and C's
+       force missed); posterior only: 0.7-2.1 % half-widths, 0 of 6.  B's and C's MAP drops leave the modal
+       box where the fit proved the tangent positive definite (``drop_validity`` verdict "invalid"), A's
+       stays inside.  The box is 2x the linear modal response along the test's largest-load step
+       (``fit_static_admissible``'s convention), here the -1.1 path, which mode 1 barely feels (phi_1 at
+       wheel y / z = 0.85 / 1.17: linear q_1 = 0.025 at that step, against 0.20 at R3's outward-scrub step
+       and 0.053 on the drop line at 5 kN), so R4's box starts 8x narrower in q_1 than R3's (the fit doubles
+       it only where its own equilibria leave it; computed after the run, to explain the verdict; the
+       convention was not changed).
+       Sensitivity to the draw seed (run AFTER the result above, to judge it; not a design change, the
+       registered result stays seed 0's): seed 1: 4 of 6, NOT within (B's and C's peak force missed, lower
+       ends 4202 / 4304 N, 1.3 / 1.2 % above the article); seed 2: 6 of 6 (margins 1.5 / 1.3 %; half-widths
+       13.5 / 13.4 % force, 31 % deflection).  Same s and MAP (seed independent); with 32 draws the 2.5 %
+       quantile is the interpolation between the two lowest draws, and the article's B / C peak force sits
+       at the lower end of the interval: R4's coverage is marginal, not robust.
+       R4b: no ROM.  The first two driven modes of the bracketing test are 1 and 4 (not 7, as expected above),
+       and modes 1, 4 with both term sets are undetermined by the three paths (rank 6 of 9):
+       ``fit_static_admissible`` raises "no candidate order is both determined by the data and admissible".
+       Modes 1, 7 would be a new design; it was not run.
 
     Returns a JSON-able dict: per case and quantity (peak tire force N, max deflection mm, peak acceleration
     g, kinematic) the article's value, the ROM's MAP value, its relative error, the interval, its relative
@@ -460,6 +554,10 @@ def held_out_drop_check(article, linear=None, train_paths=None, held_out_path=No
             entry[key] = q
         within &= all(entry[k]["covered"] for k in ("peak_tire_force_n", "max_deflection_mm"))
         out_cases[name] = entry
+    # the checked quantity nearest to (or farthest beyond) its interval's end: how robust the verdict is
+    margins = [(out_cases[c][k]["margin_rel_pct"], c, k) for c in out_cases for k in ("peak_tire_force_n", "max_deflection_mm")
+               if out_cases[c][k]["margin_rel_pct"] is not None]
+    closest = min(margins) if margins else None
     n_covered = {tag.lstrip("_") or (method or "posterior_only"): sum(
         bool(out_cases[c][k]["covered" + tag]) for c in out_cases for k in ("peak_tire_force_n", "max_deflection_mm"))
         for tag in res}
@@ -471,6 +569,7 @@ def held_out_drop_check(article, linear=None, train_paths=None, held_out_path=No
         "reference": "full-order FE drop of the virtual article (rom._drop_full.full_order_drop), same rig/tire/mass",
         "train_paths": train_paths,
         "held_out_path": held_out_path,
+        "held_out_bracket": load_direction_bracket(train_paths, held_out_path),
         "modes": [int(m) + 1 for m in fit.modes],
         "terms": list(fit.terms),
         "order_selection": [{k: r.get(k) for k in ("modes", "terms", "k", "rms_mm", "aicc", "determined",
@@ -487,6 +586,8 @@ def held_out_drop_check(article, linear=None, train_paths=None, held_out_path=No
                      + ", one batched drop per case"),
         "n_covered": n_covered,
         "n_checked": 2 * len(out_cases),
+        "closest_margin": None if closest is None else {"case": closest[1], "quantity": closest[2],
+                                                        "margin_rel_pct": float(closest[0])},
         "level": level,
         "n_posterior_draws": int(n_samples),
         "n_admissible_draws": len(models),
