@@ -10,6 +10,10 @@ matrix, seed eqs. 25-29), so stiff high modes cost no step-size restriction.
 * :class:`ETDRK4`: fourth-order exponential Runge-Kutta on the same closed forms.
 * :class:`AbstractStateTerm`: forces of q' and internal states z with their own rates
   (hysteresis, lag states, added mass), stepped by :class:`ETDRK4` through :func:`integrate`.
+* :func:`integrate_partitioned`: first-order states (a rigid body in flight) and modes sharing a
+  load (:class:`AbstractPartitionedTerm`), RK4 and the transition-matrix step coupled by Newton on
+  the modes' end state, under a discrete controller (:class:`AbstractController`) that may freeze
+  the run on an event.
 * :func:`integrate_coupled`: modes coupled to rigid coordinates (a dropped mass, a strut) through
   shared forces and inertia, any term of :class:`AbstractCoupledTerm`; the same scheme, Newton on
   the step's accelerations and modal load.
@@ -36,6 +40,15 @@ from ._coupled import integrate_coupled as integrate_coupled
 from ._integrate import integrate as integrate
 from ._parallel import shard_cases as shard_cases
 from ._parallel import sharded_vmap as sharded_vmap
+from ._partitioned import AbstractController as AbstractController
+from ._partitioned import AbstractPartitionedTerm as AbstractPartitionedTerm
+from ._partitioned import ConstantController as ConstantController
+from ._partitioned import PartitionedCacciolaMuscolino as PartitionedCacciolaMuscolino
+from ._partitioned import PartitionedCoefficients as PartitionedCoefficients
+from ._partitioned import PartitionedSolution as PartitionedSolution
+from ._partitioned import PartitionedState as PartitionedState
+from ._partitioned import integrate_partitioned as integrate_partitioned
+from ._partitioned import partitioned_state as partitioned_state
 from ._results import RESULTS as RESULTS
 from ._root import RootSolution as RootSolution
 from ._root import newton_root as newton_root
@@ -60,14 +73,17 @@ SOLVERS = {CacciolaMuscolino.name: CacciolaMuscolino, ETDRK4.name: ETDRK4}
 # The public names (what the API reference documents).
 __all__ = [
     "AbstractAdjoint",
+    "AbstractController",
     "AbstractCoupledTerm",
     "AbstractImplicitSolver",
     "AbstractModalSolver",
     "AbstractModalTerm",
+    "AbstractPartitionedTerm",
     "AbstractStateTerm",
     "CacciolaMuscolino",
     "CheckpointAdjoint",
     "configure",
+    "ConstantController",
     "consistent_state",
     "CoupledCacciolaMuscolino",
     "CoupledFlags",
@@ -80,9 +96,15 @@ __all__ = [
     "forcing_columns",
     "integrate",
     "integrate_coupled",
+    "integrate_partitioned",
     "LinearModalTerm",
     "ModalTerm",
     "newton_root",
+    "PartitionedCacciolaMuscolino",
+    "PartitionedCoefficients",
+    "PartitionedSolution",
+    "PartitionedState",
+    "partitioned_state",
     "RESULTS",
     "RootSolution",
     "shard_cases",

@@ -28,8 +28,14 @@ iterations and the convergence flag are reported every step.  (6) The
 converged loads are the loads at t_k+1 for the next step.  Without this
 implicit treatment the strong aerodynamic damping of the light wing (modal
 damping ~ rho V S CL_alpha / m_modal) makes a plain fixed-point iteration
-diverge at flight step sizes.  Derivatives (``differentiable=True``) use the
-implicit-function theorem on the converged state, never the iterations.
+diverge at flight step sizes.  Derivatives use the implicit-function theorem on
+the converged state, never the iterations.
+
+The step is :func:`integrators.integrate_partitioned`'s: :class:`FlightSystem` is its term
+(rigid body + aero + wing ROM), :class:`MissionController` (the autopilot) its discrete
+controller, whose touchdown rule freezes the run; the mission refreshes the coupling
+Jacobian every 25 steps (and after a step that needed more than 4 iterations), the gust
+encounters (:mod:`rom._gust`) every step.
 """
 
 from __future__ import annotations
@@ -37,7 +43,6 @@ from __future__ import annotations
 from typing import Any, NamedTuple, Optional
 
 import equinox as eqx
-import jax
 import jax.numpy as jnp
 import numpy as np
 from jax.core import Tracer
@@ -50,11 +55,6 @@ from .aero import AeroTables, StripModel, WingPlanform, naca4415_standin_tables,
 from .aero._strip import dof_forces
 
 G0 = 9.80665
-
-
-def _stop(tree):
-    """stop_gradient on the array leaves only (python-number settings stay python numbers)."""
-    return jax.tree.map(lambda x: jax.lax.stop_gradient(x) if eqx.is_array(x) else x, tree)
 
 
 def isa_density(h):
@@ -105,11 +105,13 @@ class Loads(eqx.Module):
     table_saturated: Any  # a strip angle of attack outside the table's range (clamped)
 
 
-class FlightSystem(eqx.Module):
+class FlightSystem(itg.AbstractPartitionedTerm):
     """Aircraft + wing ROM (or rigid wing) + aero tables + coupling settings.
 
     ``wing=None`` flies the rigid wing.  ``gust`` is any module with
-    ``vertical_velocity(x_earth)`` (m/s, up positive) or None.
+    ``vertical_velocity(x_earth)`` (m/s, up positive) or None.  As an
+    :class:`integrators.AbstractPartitionedTerm`: x the rigid body, the modes the wing's,
+    controls :class:`ControlInputs`, ``aux`` the :class:`Loads`.
     """
 
     aircraft: Aircraft
@@ -129,6 +131,37 @@ class FlightSystem(eqx.Module):
     @property
     def n_modes(self) -> int:
         return 0 if self.wing is None else self.wing.n_modes
+
+    # -- the partitioned term (integrators.integrate_partitioned) ----------------
+    @property
+    def omega(self):
+        return jnp.zeros((0,)) if self.wing is None else self.wing.omega
+
+    @property
+    def zeta(self):
+        return jnp.zeros((0,)) if self.wing is None else self.wing.zeta
+
+    def gamma(self, q):
+        return q if self.wing is None else self.wing.gamma(q)
+
+    def rate(self, t, x, q, v, controls, args):
+        return self.rhs_and_loads(x, q, v, controls.elevator, controls.thrust)
+
+    def modal_load(self, t, x, q, v, controls, aux, args):
+        return aux.modal_load
+
+    def record(self, t, state, aux, controls, args) -> FlightRecord:
+        ld = aux
+        return FlightRecord(state.x, ld.airspeed, ld.alpha, ld.load_factor, ld.wing_lift, ld.wing_drag,
+                            ld.wing_moment, self.tip_deflection(state.q), self.tip_twist(state.q),
+                            self.root_bending_moment(ld, state.q, state.v), controls.elevator, controls.thrust,
+                            ld.table_saturated, state.q, ld.dof_force)
+
+    def coupling_solver(self, jacobian_every: int = 1) -> itg.PartitionedCacciolaMuscolino:
+        """The coupled step with this system's tolerances (the paper's CRIT, eq. 21)."""
+        return itg.PartitionedCacciolaMuscolino(rtol=self.rtol, atol=self.atol,
+                                                max_iterations=self.max_coupling_iterations,
+                                                jacobian_every=jacobian_every)
 
     # -- loads ----------------------------------------------------------------
     def _gust(self, x):
@@ -286,164 +319,41 @@ def flight_system(
     )
 
 
-# -- one coupled step --------------------------------------------------------
+# -- the coupled step: the flight system as a partitioned term ------------------
 
 
-class StepState(eqx.Module):
-    """Flight state, wing state, aerodynamic modal load and rigid-body derivative at one instant."""
+class ControlInputs(eqx.Module):
+    """Elevator (rad) and thrust (N), held over a step."""
 
-    rb: Float[Array, " 6"]
-    qw: Float[Array, " l"]
-    vw: Float[Array, " l"]
-    p: Float[Array, " l"]
+    elevator: Any
+    thrust: Any
 
 
-class StepInfo(eqx.Module):
-    loads: Loads
-    iterations: Any
-    converged: Any
+class FlightRecord(eqx.Module):
+    """What a flight keeps per step (at the step's end): flight state, flow, wing loads and shape, controls."""
+
+    rb: Any  # X, H, u, w, theta, q
+    airspeed: Any
+    alpha: Any
+    load_factor: Any
+    wing_lift: Any
+    wing_drag: Any
+    wing_moment: Any
+    tip_z: Any
+    tip_twist: Any
+    root_moment: Any
+    elevator: Any
+    thrust: Any
+    table_saturated: Any
+    qw: Any
+    dof_force: Any
 
 
-def _rk4(sys: FlightSystem, state: StepState, k1, dt, wing_at, elevator, thrust, freeze_body=False):
-    """Classical RK4 from ``state.rb`` given its first stage k1 (computed once per step).
-
-    Stages 2-4 and the evaluation of the loads at the new state run in one
-    loop, so the force model is traced once.  Returns (rb1, rhs at rb1, loads at rb1).
-    """
-    rb0 = state.rb
-    if freeze_body:
-        qw, vw = wing_at(1.0)
-        k, ld = sys.rhs_and_loads(rb0, qw, vw, elevator, thrust)
-        return rb0, k, ld
-    coef = jnp.array([0.5, 0.5, 1.0, 0.0], rb0.dtype)
-    taus = jnp.array([0.5, 0.5, 1.0, 1.0], rb0.dtype)
-    weights = jnp.array([2.0, 2.0, 1.0, 0.0], rb0.dtype)
-    qw0, vw0 = wing_at(1.0)
-    _, ld0 = jax.eval_shape(sys.rhs_and_loads, rb0, qw0, vw0, elevator, thrust)
-    ld0 = jax.tree.map(lambda x: jnp.zeros(x.shape, x.dtype), ld0)
-
-    def stage(i, carry):
-        k_prev, acc, _, _ = carry
-        x = jnp.where(i < 3, rb0 + dt * coef[i] * k_prev, rb0 + dt / 6.0 * acc)
-        qw, vw = wing_at(taus[i])
-        k, ld = sys.rhs_and_loads(x, qw, vw, elevator, thrust)
-        return k, acc + weights[i] * k, x, ld
-
-    k_end, _, rb1, ld = jax.lax.fori_loop(0, 4, stage, (k1, k1, rb0, ld0))
-    return rb1, k_end, ld
-
-
-def _coupling_map(sys: FlightSystem, state: StepState, s, dt, coeffs, t, elevator, thrust, freeze_body, k1=None):
-    """G(s): the wing state at t+dt that results from assuming s (steps 1-5).
-
-    The wing step is the transition-matrix (Cacciola-Muscolino) formula, seed
-    eq. 14 / landing-gear eq. 25, with the nonlinear restoring force -gamma(q)
-    and the aerodynamic load at both ends of the step:
-    z1 = Theta0 z0 + Gamma0 e2 (p0 - gamma(q0)) + Gamma1 e2 (p1(s) - gamma(q1)).
-    The Newton iteration on s therefore solves the structural nonlinearity
-    (step 3) and the fluid-structure coupling (steps 4-5) together.
-    """
-    assert sys.wing is not None  # the coupled step of a flexible system
-    l = sys.n_modes
-    q1, v1 = s[:l], s[l:]
-
-    def wing_at(tau):
-        return (1 - tau) * state.qw + tau * q1, (1 - tau) * state.vw + tau * v1
-
-    rb1, drb1, ld = _rk4(sys, state, k1, dt, wing_at, elevator, thrust, freeze_body)
-    theta, g0, g1 = coeffs
-    n0 = state.p - sys.wing.gamma(state.qw)
-    n1 = ld.modal_load - sys.wing.gamma(q1)
-    qn = theta[:, 0, 0] * state.qw + theta[:, 0, 1] * state.vw + g0[:, 0] * n0 + g1[:, 0] * n1
-    vn = theta[:, 1, 0] * state.qw + theta[:, 1, 1] * state.vw + g0[:, 1] * n0 + g1[:, 1] * n1
-    return jnp.concatenate([qn, vn]), (rb1, drb1, ld)
-
-
-def coupling_matrix(sys: FlightSystem, state: StepState, dt, coeffs, t, elevator, thrust):
-    """I - dG/ds of the coupling map with the flight state held (forward mode, 2l tangents).
-
-    The rigid-body response within one step hardly changes the aerodynamic
-    derivatives, so the RK4 part is left out of the Jacobian (chord Newton).
-    """
-    if sys.rigid:
-        return jnp.zeros((0, 0), state.rb.dtype)
-    f_sys, f_state, f_args = _stop((sys, state, (dt, coeffs, t, elevator, thrust)))
-    l = sys.n_modes
-    s0 = jnp.concatenate([f_state.qw + dt * f_state.vw, f_state.vw])
-    jac = jax.jacfwd(lambda s: _coupling_map(f_sys, f_state, s, *f_args, freeze_body=True)[0])(s0)
-    return jnp.eye(2 * l, dtype=s0.dtype) - jac
-
-
-def coupled_step(sys: FlightSystem, state: StepState, t, dt, coeffs, elevator, thrust, lhs,
-                 freeze_body: bool = False, differentiable: bool = False):
-    """Advance flight and wing by one step (module docstring).  Returns (state, StepInfo).
-
-    ``lhs`` is the coupling matrix of :func:`coupling_matrix` (possibly from an
-    earlier step: the iteration is a chord Newton, only its speed depends on it).
-    """
-    if sys.rigid:
-        k1 = None if freeze_body else sys.rigid_body_rhs(state.rb, state.qw, state.vw, elevator, thrust)
-        rb1, _, ld = _rk4(sys, state, k1, dt, lambda tau: (state.qw, state.vw), elevator, thrust, freeze_body)
-        return StepState(rb1, state.qw, state.vw, state.p), StepInfo(ld, jnp.array(0, jnp.int32), jnp.array(True))
-    l = sys.n_modes
-    k1 = None if freeze_body else sys.rigid_body_rhs(state.rb, state.qw, state.vw, elevator, thrust)
-    args = (dt, coeffs, t, elevator, thrust, freeze_body, k1)
-    f_sys, f_state, f_args, f_lhs = _stop((sys, state, args[:5] + (k1,), lhs))
-
-    def g_frozen(s):
-        return _coupling_map(f_sys, f_state, s, *f_args[:5], freeze_body=freeze_body, k1=f_args[5])
-
-    s0 = jnp.concatenate([f_state.qw + dt * f_state.vw, f_state.vw])
-    scale = jnp.concatenate([jnp.ones(l, s0.dtype), jnp.full(l, dt, s0.dtype)])
-    _, aux0 = jax.eval_shape(g_frozen, s0)
-    aux0 = jax.tree.map(lambda x: jnp.zeros(x.shape, x.dtype), aux0)
-
-    def cond(c):
-        _, it, done, _ = c
-        return (it < sys.max_coupling_iterations) & ~done
-
-    def body(c):
-        s, it, _, _ = c
-        gs, aux = g_frozen(s)
-        ds = jnp.linalg.solve(f_lhs, s - gs)
-        s_new = s - ds
-        done = jnp.linalg.norm(ds * scale) <= sys.atol + sys.rtol * jnp.linalg.norm(s_new * scale)
-        return s_new, it + 1, done, aux
-
-    s_star, iters, conv, aux = jax.lax.while_loop(cond, body, (s0, jnp.array(0, jnp.int32), jnp.array(False), aux0))
-    if differentiable:
-        # implicit-function theorem: one live Newton correction at the converged point
-        # (with the exact Jacobian at the solution: the chord matrix would bias the derivative)
-        s_star = jax.lax.stop_gradient(s_star)
-        exact = jnp.eye(2 * l, dtype=s_star.dtype) - jax.jacfwd(lambda x: g_frozen(x)[0])(s_star)
-        gs, _ = _coupling_map(sys, state, s_star, *args)
-        s_fin = s_star - jnp.linalg.solve(exact, s_star - gs)
-        _, (rb1, drb1, ld) = _coupling_map(sys, state, s_fin, *args)
-    else:
-        s_fin = s_star
-        rb1, drb1, ld = aux  # from the last iteration (within the coupling tolerance of s_star)
-    conv = conv & jnp.all(jnp.isfinite(s_fin))
-    return StepState(rb1, s_fin[:l], s_fin[l:], ld.modal_load), StepInfo(ld, iters, conv)
-
-
-def solver_coefficients(sys: FlightSystem, dt):
-    """Theta0(dt) and Gamma0 e2, Gamma1 e2 per mode (``integrators.transition_matrix`` / ``forcing_columns``)."""
-    if sys.wing is None:  # rigid
-        return None
-    dt = jnp.asarray(dt, sys.wing.omega.dtype)
-    theta = itg.transition_matrix(sys.wing.omega, sys.wing.zeta, dt)
-    cols = itg.forcing_columns(sys.wing.omega, sys.wing.zeta, dt, 2)
-    g1 = cols[..., 1]
-    return theta, cols[..., 0] - g1, g1
-
-
-def initial_state(sys: FlightSystem, rb, qw=None, vw=None, elevator=0.0, thrust=0.0) -> StepState:
+def flight_start(sys: FlightSystem, rb, qw, controls: ControlInputs) -> itg.PartitionedState:
+    """The engine's state at flight state ``rb`` with the wing at rest in ``qw`` (modal load included)."""
     rb = jnp.asarray(rb, jnp.float64)
-    l = sys.n_modes
-    qw = jnp.zeros(l, rb.dtype) if qw is None else jnp.asarray(qw, rb.dtype)
-    vw = jnp.zeros(l, rb.dtype) if vw is None else jnp.asarray(vw, rb.dtype)
-    ld = sys.loads(rb, qw, vw, elevator, thrust)
-    return StepState(rb, qw, vw, ld.modal_load)
+    qw = jnp.asarray(qw, rb.dtype)
+    return itg.partitioned_state(sys, rb, qw, jnp.zeros_like(qw), controls)
 
 
 # -- static solutions ----------------------------------------------------------
@@ -653,7 +563,40 @@ class APState(eqx.Module):
     touchdown: Any  # (time, sink rate, airspeed, pitch)
 
 
-def _autopilot(sys: FlightSystem, mission: Mission, ap: Autopilot, st: APState, rb, t, dt):
+class MissionController(itg.AbstractController):
+    """The autopilot flying the mission, as the engine's discrete controller; touchdown freezes the run.
+
+    A touchdown in the landing leg records (time, sink rate, airspeed, pitch) and the next step
+    freezes; one in any other leg (a crash) freezes at once.
+    """
+
+    system: FlightSystem
+    mission: Mission
+    autopilot: Autopilot
+
+    def init(self, t0, state, args) -> APState:
+        z = jnp.zeros(())
+        th0 = jnp.radians(self.mission.takeoff_pitch_deg)
+        return APState(jnp.array(0, jnp.int32), z, z, z, z, th0, jnp.array(False), jnp.zeros(4))
+
+    def __call__(self, t, dt, state, controller_state, args):
+        elevator, thrust, new, _, _ = _autopilot(self.system, self.mission, self.autopilot, controller_state,
+                                                 state.x, dt)
+        return ControlInputs(elevator, thrust), new
+
+    def settle(self, t1, end, aux, before: APState, after: APState, args):
+        rb = end.x
+        touch = (rb[1] <= 0.0) & ~before.landed
+        hdot = rb[2] * jnp.sin(rb[4]) + rb[3] * jnp.cos(rb[4])
+        landed = before.landed | (touch & (before.phase == 8))
+        crash = touch & (before.phase != 8)
+        td = jnp.where(touch, jnp.stack([t1, hdot, aux.airspeed, rb[4]]), before.touchdown)
+        after = APState(after.phase, after.timer, after.int_theta, after.theta_bias, after.int_speed,
+                        after.theta_cmd, landed, td)
+        return after, before.landed | crash
+
+
+def _autopilot(sys: FlightSystem, mission: Mission, ap: Autopilot, st: APState, rb, dt):
     """Controls for the coming step (zero-order hold) and the updated autopilot state."""
     ac = sys.aircraft
     X, H, u, w, th, qp = (rb[i] for i in range(6))
@@ -814,54 +757,20 @@ def _fly_impl(sys, mission, ap, dt, n_steps, jacobian_every=25):
     # the wing leaves the rail in static equilibrium with its aerodynamic load
     thrust0 = sys.aircraft.thrust_max_n
     start = static_aeroelastic_solution(sys, rb0, 0.0, thrust0)
-    state = initial_state(sys, rb0, start.q, None, 0.0, thrust0)
-    coeffs = solver_coefficients(sys, dt)
-    z = jnp.zeros(())
-    ap0 = APState(jnp.array(0, jnp.int32), z, z, z, z, th0, jnp.array(False), jnp.zeros(4))
-
-    def step(carry, k):
-        state, st, crashed, lhs, last_it = carry
-        t = k * dt
-        elev, thr, st_new, _, _ = _autopilot(sys, mission, ap, st, state.rb, t, dt)
-        if not sys.rigid:
-            lhs = jax.lax.cond((k % jacobian_every == 0) | (last_it > 4),
-                               lambda: coupling_matrix(sys, state, dt, coeffs, t, elev, thr), lambda: lhs)
-        new, info = coupled_step(sys, state, t, dt, coeffs, elev, thr, lhs)
-        H = new.rb[1]
-        touch = (H <= 0.0) & ~st.landed
-        hdot = new.rb[2] * jnp.sin(new.rb[4]) + new.rb[3] * jnp.cos(new.rb[4])
-        landed = st.landed | (touch & (st.phase == 8))
-        crashed = crashed | (touch & (st.phase != 8))
-        td = jnp.where(touch, jnp.stack([t + dt, hdot, info.loads.airspeed, new.rb[4]]), st.touchdown)
-        frozen = st.landed | crashed
-        new = jax.tree.map(lambda a, b: jnp.where(frozen, a, b), state, new)
-        st_new = APState(
-            st_new.phase,
-            st_new.timer,
-            st_new.int_theta,
-            st_new.theta_bias,
-            st_new.int_speed,
-            st_new.theta_cmd,
-            landed,
-            td,
-        )
-        st_new = jax.tree.map(lambda a, b: jnp.where(frozen, a, b), st, st_new)
-        ld = info.loads
-        tip = sys.tip_deflection(new.qw)
-        twist = sys.tip_twist(new.qw)
-        rec = dict(t=t + dt, rb=new.rb, airspeed=ld.airspeed, alpha=ld.alpha, load_factor=ld.load_factor,
-                   wing_lift=ld.wing_lift, wing_drag=ld.wing_drag, wing_moment=ld.wing_moment, tip_z=tip,
-                   tip_twist=twist, root_moment=sys.root_bending_moment(ld, new.qw, new.vw), elevator=elev,
-                   thrust=thr, phase=st.phase, timer=st.timer, iterations=info.iterations,
-                   table_saturated=ld.table_saturated & ~frozen, converged=info.converged | frozen,
-                   qw=new.qw, dof_force=ld.dof_force)
-        return (new, st_new, crashed, lhs, info.iterations), rec
-
-    lhs0 = jnp.zeros((2 * sys.n_modes,) * 2)
-    carry0 = (state, ap0, jnp.array(False), lhs0, jnp.array(0, jnp.int32))
-    (state, st, crashed, _, _), rec = jax.lax.scan(step, carry0, jnp.arange(n_steps))
-    return MissionResult(landed=st.landed, touchdown=st.touchdown, crashed=crashed,
-                         catapult_static_residual=start.residual, catapult_static_converged=start.converged, **rec)
+    # the Jacobian of the coupling is refreshed every jacobian_every steps (and after a slow step)
+    sol = itg.integrate_partitioned(sys, sys.coupling_solver(jacobian_every),
+                                    state0=flight_start(sys, rb0, start.q, ControlInputs(0.0, thrust0)),
+                                    dt=dt, n_steps=n_steps, controller=MissionController(sys, mission, ap))
+    rec, ap_end = sol.records, sol.controller_state
+    return MissionResult(
+        t=sol.ts, rb=rec.rb, airspeed=rec.airspeed, alpha=rec.alpha, load_factor=rec.load_factor,
+        wing_lift=rec.wing_lift, wing_drag=rec.wing_drag, wing_moment=rec.wing_moment, tip_z=rec.tip_z,
+        tip_twist=rec.tip_twist, root_moment=rec.root_moment, elevator=rec.elevator, thrust=rec.thrust,
+        phase=sol.controller_states.phase, timer=sol.controller_states.timer, iterations=sol.iterations,
+        table_saturated=rec.table_saturated & ~sol.frozen, converged=sol.converged, landed=ap_end.landed,
+        touchdown=ap_end.touchdown, crashed=sol.frozen[-1] & ~ap_end.landed,  # frozen without landing: a crash
+        catapult_static_residual=start.residual, catapult_static_converged=start.converged, qw=rec.qw,
+        dof_force=rec.dof_force)
 
 
 _fly = eqx.filter_jit(_fly_impl)

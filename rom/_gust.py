@@ -17,7 +17,7 @@ none).  U_ds is converted from EAS to TAS at the flight altitude.
 
 Each case: trim for steady level flight (flexible wing, static aeroelastic
 deflection included), then fly stick-fixed through the gust with the coupled
-step of :mod:`rom._aircraft`; gust penetration (the tail meets the gust
+step of :mod:`rom._aircraft` (:func:`integrators.integrate_partitioned`); gust penetration (the tail meets the gust
 later than the wing) is modelled.  Per case: peak wingtip deflection, peak
 wing-root bending moment (force summation, aero + inertia) and load factor,
 and the coupling diagnostics.  ``gust_sweep`` runs a whole grid of
@@ -37,17 +37,9 @@ import jax.numpy as jnp
 import numpy as np
 from jax.core import Tracer
 
-from ._aircraft import (
-    Aircraft,
-    FlightSystem,
-    coupled_step,
-    coupling_matrix,
-    flight_system,
-    initial_state,
-    isa_density,
-    solver_coefficients,
-    trim,
-)
+import integrators as itg
+
+from ._aircraft import Aircraft, ControlInputs, FlightSystem, flight_start, flight_system, isa_density, trim
 from ._model import ModalROM
 
 RHO0 = 1.225
@@ -143,27 +135,18 @@ def gust_response(wing: ModalROM | None, case: GustCase, setup: GustSetup | None
     tr = trim(sys0, speed, setup.altitude_m)
     gust = OneMinusCosineGust(speed * setup.lead_s, length, amp)
     sys = eqx.tree_at(lambda s: s.gust, sys0, gust, is_leaf=lambda x: x is None)
-    dt = jnp.asarray(setup.dt)
-    coeffs = solver_coefficients(sys, dt)
-    state = initial_state(sys, tr.rb, tr.qw, None, tr.elevator, tr.thrust)
+    controls = ControlInputs(tr.elevator, tr.thrust)
     n_steps = int(np.ceil(setup.duration_s / setup.dt))
-
-    def step(st, k):
-        # Jacobian of the coupling at the start of every step: a sharp gust can take the wing
-        # into stall within a few steps, where the trim Jacobian would stall the chord Newton
-        lhs = coupling_matrix(sys, st, dt, coeffs, k * dt, tr.elevator, tr.thrust)
-        new, info = coupled_step(
-            sys, st, k * dt, dt, coeffs, tr.elevator, tr.thrust, lhs, differentiable=differentiable
-        )
-        ld = info.loads
-        rec = dict(tip_z=sys.tip_deflection(new.qw), tip_twist=sys.tip_twist(new.qw),
-                   root_moment=sys.root_bending_moment(ld, new.qw, new.vw),
-                   load_factor=ld.load_factor, wing_lift=ld.wing_lift, alpha=ld.alpha,
-                   iterations=info.iterations, converged=info.converged, q=new.qw, dof_force=ld.dof_force)
-        return new, rec
-
-    _, rec = jax.lax.scan(step, state, jnp.arange(n_steps))
-    rec["t"] = dt * (1 + jnp.arange(n_steps))
+    # a fresh Jacobian of the coupling every step: a sharp gust can take the wing into stall within a few
+    # steps, where the trim Jacobian would stall the chord Newton
+    sol = itg.integrate_partitioned(
+        sys, sys.coupling_solver(jacobian_every=1), state0=flight_start(sys, tr.rb, tr.qw, controls),
+        dt=jnp.asarray(setup.dt), n_steps=n_steps, controller=itg.ConstantController(controls),
+        adjoint=itg.CheckpointAdjoint(checkpoint=False) if differentiable else None)
+    r = sol.records
+    rec = dict(tip_z=r.tip_z, tip_twist=r.tip_twist, root_moment=r.root_moment, load_factor=r.load_factor,
+               wing_lift=r.wing_lift, alpha=r.alpha, iterations=sol.iterations, converged=sol.converged, q=r.qw,
+               dof_force=r.dof_force, t=sol.ts)
     rec["trim_tip_z"] = sys.tip_deflection(tr.qw)
     rec["trim_root_moment"] = sys.root_bending_moment(tr.loads, tr.qw, jnp.zeros_like(tr.qw))
     rec["trim_converged"] = tr.converged

@@ -1,13 +1,13 @@
 """Trim of the rigid and flexible UAV, the static aeroelastic wing, and the coupled step at equilibrium."""
 
 import equinox as eqx
-import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
 
+import integrators as itg
 import rom
-from rom._aircraft import coupled_step, coupling_matrix, initial_state, solver_coefficients
+from rom._aircraft import ControlInputs, FlightSystem, flight_start
 
 FLEX = rom.flight_system()
 RIGID = rom.flight_system(rigid=True)
@@ -42,29 +42,54 @@ def test_trim_deflection_is_the_static_rom_solution_under_the_same_load(trims):
     assert float(FLEX.tip_deflection(q_lin)) > 1.05 * float(FLEX.tip_deflection(tr.qw))
 
 
+class HeldAircraft(itg.AbstractPartitionedTerm):
+    """The flight system with the aircraft held in its state (a wind-tunnel mount): only the wing moves."""
+
+    system: FlightSystem
+
+    @property
+    def omega(self):
+        return self.system.omega
+
+    @property
+    def zeta(self):
+        return self.system.zeta
+
+    def gamma(self, q):
+        return self.system.gamma(q)
+
+    def rate(self, t, x, q, v, controls, args):
+        dx, loads = self.system.rate(t, x, q, v, controls, args)
+        return jnp.zeros_like(dx), loads
+
+    def modal_load(self, t, x, q, v, controls, aux, args):
+        return self.system.modal_load(t, x, q, v, controls, aux, args)
+
+    def record(self, t, state, aux, controls, args):
+        return self.system.record(t, state, aux, controls, args)
+
+
 def test_coupled_steps_from_trim_stay_in_trim_and_wing_settles_to_static_shape(trims):
     tr = trims["flexible"]
     dt = 0.01
-    coeffs = solver_coefficients(FLEX, dt)
+    controls = ControlInputs(tr.elevator, tr.thrust)
 
     @eqx.filter_jit
-    def run(sys, qw0, n, freeze):
-        st = initial_state(sys, tr.rb, qw0, None, tr.elevator, tr.thrust)
-        lhs = coupling_matrix(sys, st, dt, coeffs, 0.0, tr.elevator, tr.thrust)
-
-        def step(s, k):
-            s, info = coupled_step(sys, s, k * dt, dt, coeffs, tr.elevator, tr.thrust, lhs, freeze_body=freeze)
-            return s, (sys.tip_deflection(s.qw), info.iterations, info.converged)
-
-        return jax.lax.scan(step, st, jnp.arange(n))
+    def run(term, qw0, n):
+        # one coupling Jacobian for the whole run (a chord Newton: only its speed depends on it)
+        sol = itg.integrate_partitioned(term, FLEX.coupling_solver(jacobian_every=n),
+                                        state0=flight_start(term, tr.rb, qw0, controls), dt=dt, n_steps=n,
+                                        controller=itg.ConstantController(controls))
+        return sol.state, (sol.records.tip_z, sol.iterations, sol.converged)
 
     # 1) free aircraft started in trim: nothing moves
-    st, (tip, it, conv) = run(FLEX, tr.qw, 100, False)
+    st, (tip, it, conv) = run(FLEX, tr.qw, 100)
     assert bool(jnp.all(conv)) and int(jnp.max(it)) <= 3
-    assert abs(float(st.rb[1]) - 1000.0) < 1e-6 and abs(float(st.rb[3] - tr.rb[3])) < 1e-7
+    assert abs(float(st.x[1]) - 1000.0) < 1e-6 and abs(float(st.x[3] - tr.rb[3])) < 1e-7
     np.testing.assert_allclose(np.asarray(tip), float(FLEX.tip_deflection(tr.qw)), atol=1e-9)
     # 2) aircraft held in the trim state, wing released from its jig shape: it settles on the static solution
-    st, (tip, it, conv) = run(FLEX, jnp.zeros(FLEX.n_modes), 300, True)
+    st, (tip, it, conv) = run(HeldAircraft(FLEX), jnp.zeros(FLEX.n_modes), 300)
+    np.testing.assert_array_equal(np.asarray(st.x), np.asarray(tr.rb))
     assert bool(jnp.all(conv)) and int(jnp.max(it)) < FLEX.max_coupling_iterations
     assert float(tip[-1]) == pytest.approx(float(FLEX.tip_deflection(tr.qw)), rel=1e-4)
 

@@ -1,0 +1,381 @@
+"""First-order states and modes sharing a load: the partitioned step, with a discrete controller.
+
+m first-order states x and l modes q, coupled both ways:
+
+    x' = f(t, x, q, q', u)                                         the term's ``rate``
+    q'' + 2 zeta omega q' + omega^2 q + gamma(q) = p(t, x, q, q', u)  the term's ``modal_load``
+
+u are controls, held over a step (zero-order hold) and set once per step by a discrete
+controller.  One step t_k -> t_k+1: the unknown is the modal end state s = (q1, q1').  For a guess
+s, (1) x is advanced by classical RK4 with the modes linear in time between (q0, q0') and s;
+(2) the modal load p1 follows at the new x and s; (3) the modes advance by the transition-matrix
+(Cacciola-Muscolino) step under loads linear over the step,
+
+    z1 = Theta0 z0 + Gamma0 e2 (p0 - gamma(q0)) + Gamma1 e2 (p1 - gamma(q1)) =: G(s).
+
+s = G(s) is solved by a chord Newton with the Jacobian I - dG/ds taken with x held (forward mode),
+inside ``lax.while_loop``, until ||ds|| <= atol + rtol ||s|| (q' weighted by dt); the Jacobian is
+reused for ``jacobian_every`` steps unless a step needed more than ``refresh_iterations``.  The
+Newton iteration solves the modal nonlinearity and the two-way coupling together: a plain
+fixed-point iteration diverges where the load damps the modes strongly (p1 depends on q1').
+Derivatives never flow through the iterations: with :class:`CheckpointAdjoint` one live Newton
+update at the converged point, with the exact Jacobian there, gives the implicit-function
+derivative; without an adjoint the converged values are used as they are (a smaller program).
+
+After each step the controller may freeze the run (an event such as a touchdown): from then on
+every step keeps the state it starts from.  Per step the engine reports the iteration count and
+the convergence flag; a run's first failure is a :class:`RESULTS` item, never a NaN.  A term with
+no modes (l = 0) is plain RK4.
+"""
+
+
+import abc
+from typing import Any
+
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+import numpy as np
+from jax.core import Tracer
+from jaxtyping import Array, Bool, Float, Int
+
+from ._adjoint import AbstractAdjoint, CheckpointAdjoint
+from ._progress import progress_callback
+from ._results import RESULTS, where_results
+from ._transition import forcing_columns, transition_matrix
+
+
+def _stop(tree):
+    """stop_gradient on the array leaves only (python-number settings stay python numbers)."""
+    return jax.tree.map(lambda x: jax.lax.stop_gradient(x) if eqx.is_array(x) else x, tree)
+
+
+class PartitionedState(eqx.Module):
+    """First-order states x (m,), modes q and rates v (l,), and the modal load p at one time."""
+
+    x: Float[Array, " m"]
+    q: Float[Array, " l"]
+    v: Float[Array, " l"]
+    p: Float[Array, " l"]
+
+
+class PartitionedCoefficients(eqx.Module):
+    """The modal step's constant matrices per mode: Theta0(dt) (l, 2, 2), Gamma0 e2 and Gamma1 e2 (l, 2)."""
+
+    theta: Float[Array, "l 2 2"]
+    g0: Float[Array, "l 2"]
+    g1: Float[Array, "l 2"]
+
+    def propagate(self, q0, v0, n0, n1):
+        """(q1, q1') of the modes under the loads n0 -> n1, linear over the step."""
+        th, g0, g1 = self.theta, self.g0, self.g1
+        q1 = th[:, 0, 0] * q0 + th[:, 0, 1] * v0 + g0[:, 0] * n0 + g1[:, 0] * n1
+        v1 = th[:, 1, 0] * q0 + th[:, 1, 1] * v0 + g0[:, 1] * n0 + g1[:, 1] * n1
+        return q1, v1
+
+
+class AbstractPartitionedTerm(eqx.Module):
+    """The equations of a partitioned system (module docstring).
+
+    Subclasses provide ``omega``, ``zeta`` ((l,), l may be 0), :meth:`rate` and :meth:`modal_load`;
+    :meth:`gamma` (the nonlinear restoring force) defaults to none, :meth:`record` (what a run keeps
+    per step) to the state.  ``aux`` is whatever :meth:`rate` computes on the way (forces, flow
+    quantities) and hands to :meth:`modal_load` and :meth:`record`.
+    """
+
+    omega: eqx.AbstractVar[Float[Array, " l"]]
+    zeta: eqx.AbstractVar[Float[Array, " l"]]
+
+    @abc.abstractmethod
+    def rate(self, t, x, q, v, controls, args) -> tuple[Float[Array, " m"], Any]:
+        """(x', aux) at time t."""
+
+    @abc.abstractmethod
+    def modal_load(self, t, x, q, v, controls, aux, args) -> Float[Array, " l"]:
+        """p, the load on the modes, at the state where :meth:`rate` gave ``aux``."""
+
+    def gamma(self, q) -> Float[Array, " l"]:
+        return jnp.zeros_like(q)
+
+    def record(self, t, state: PartitionedState, aux, controls, args) -> Any:
+        """What a run keeps at the end t of each step (``state``: after the freeze rule; ``aux``: of the step)."""
+        return state
+
+
+class AbstractController(eqx.Module):
+    """A discrete controller: sets the controls once per step, from the state at its start.
+
+    :meth:`settle` sees the step's end and may freeze the run (an event: a touchdown, a stop);
+    a frozen step keeps its start state and the controller state from before it.
+    """
+
+    @abc.abstractmethod
+    def init(self, t0, state: PartitionedState, args) -> Any:
+        """The controller state at the start of a run."""
+
+    @abc.abstractmethod
+    def __call__(self, t, dt, state: PartitionedState, controller_state, args) -> tuple[Any, Any]:
+        """(controls held over the step from t, the controller state after it)."""
+
+    def settle(self, t1, end: PartitionedState, aux, before, after, args) -> tuple[Any, Bool[Array, ""]]:
+        """(controller state, freeze): after a step ending at t1; ``before``/``after``: the states around it."""
+        return after, jnp.array(False)
+
+
+class ConstantController(AbstractController):
+    """Fixed controls (stick-fixed flight, a constant input); never freezes."""
+
+    controls: Any
+
+    def init(self, t0, state, args):
+        return None
+
+    def __call__(self, t, dt, state, controller_state, args):
+        return self.controls, controller_state
+
+
+def partitioned_state(term: AbstractPartitionedTerm, x, q, v, controls, *, t=0.0, args: Any = None
+                      ) -> PartitionedState:
+    """The state at (x, q, q') with its modal load (a run's start)."""
+    _, aux = term.rate(t, x, q, v, controls, args)
+    return PartitionedState(x, q, v, term.modal_load(t, x, q, v, controls, aux, args))
+
+
+class PartitionedCacciolaMuscolino(eqx.Module):
+    """RK4 for x, the transition-matrix step for the modes, chord Newton on their end state (module docstring).
+
+    ``jacobian_every``: steps between fresh coupling Jacobians (1: every step);
+    ``refresh_iterations``: a step that needed more iterations refreshes it for the next.
+    """
+
+    rtol: float = 1e-9
+    atol: float = 1e-13
+    max_iterations: int = eqx.field(static=True, default=30)
+    jacobian_every: int = eqx.field(static=True, default=1)
+    refresh_iterations: int = eqx.field(static=True, default=4)
+
+    def __check_init__(self):
+        if not self.max_iterations >= 1:
+            raise ValueError(f"max_iterations must be >= 1, got {self.max_iterations}")
+        if not (isinstance(self.jacobian_every, int) and self.jacobian_every >= 1):
+            raise ValueError(f"jacobian_every must be a positive integer number of steps, got {self.jacobian_every!r}")
+
+    def init(self, term: AbstractPartitionedTerm, dt) -> PartitionedCoefficients:
+        dt = jnp.asarray(dt, term.omega.dtype)
+        if term.omega.shape[0] == 0:  # no modes: nothing to propagate
+            empty = jnp.zeros((0, 2), dt.dtype)
+            return PartitionedCoefficients(jnp.zeros((0, 2, 2), dt.dtype), empty, empty)
+        theta = transition_matrix(term.omega, term.zeta, dt)
+        cols = forcing_columns(term.omega, term.zeta, dt, 2)
+        g1 = cols[..., 1]
+        return PartitionedCoefficients(theta, cols[..., 0] - g1, g1)
+
+    def coupling_matrix(self, term, coeffs, t, dt, start: PartitionedState, controls, args):
+        """I - dG/ds at the predictor, x held (the RK4 part hardly changes the load's derivatives)."""
+        f_term, f_start, (f_dt, f_coeffs, f_t, f_controls, f_args) = _stop(
+            (term, start, (dt, coeffs, t, controls, args)))
+        s0 = jnp.concatenate([f_start.q + dt * f_start.v, f_start.v])
+        jac = jax.jacfwd(lambda s: _modal_map(f_term, f_coeffs, f_t, f_dt, f_start, s, None, f_controls, f_args,
+                                              hold=True)[0])(s0)
+        return jnp.eye(s0.shape[0], dtype=s0.dtype) - jac
+
+    def step(self, term, coeffs, t, dt, start: PartitionedState, controls, lhs, args, differentiable: bool):
+        """(end state, aux at the end, iterations, converged): one step from t with the chord matrix ``lhs``."""
+        k1 = term.rate(t, start.x, start.q, start.v, controls, args)[0]
+        if start.q.shape[0] == 0:
+            x1, aux = _advance(term, t, dt, start, k1, lambda tau: (start.q, start.v), controls, args)
+            ok = jnp.all(jnp.isfinite(x1))
+            return PartitionedState(x1, start.q, start.v, start.p), aux, jnp.array(0, jnp.int32), ok
+        l = start.q.shape[0]
+        f_term, f_start, f_rest, f_lhs = _stop((term, start, (dt, coeffs, t, controls, args, k1), lhs))
+        f_dt, f_coeffs, f_t, f_controls, f_args, f_k1 = f_rest
+
+        def g_frozen(s):
+            return _modal_map(f_term, f_coeffs, f_t, f_dt, f_start, s, f_k1, f_controls, f_args)
+
+        s0 = jnp.concatenate([f_start.q + dt * f_start.v, f_start.v])
+        scale = jnp.concatenate([jnp.ones(l, s0.dtype), jnp.full(l, dt, s0.dtype)])
+        _, aux0 = jax.eval_shape(g_frozen, s0)
+        aux0 = jax.tree.map(lambda x: jnp.zeros(x.shape, x.dtype), aux0)
+
+        def cond(c):
+            _, it, done, _ = c
+            return (it < self.max_iterations) & ~done
+
+        def body(c):
+            s, it, _, _ = c
+            gs, aux = g_frozen(s)
+            ds = jnp.linalg.solve(f_lhs, s - gs)
+            s_new = s - ds
+            done = jnp.linalg.norm(ds * scale) <= self.atol + self.rtol * jnp.linalg.norm(s_new * scale)
+            return s_new, it + 1, done, aux
+
+        s_star, iters, conv, aux = jax.lax.while_loop(
+            cond, body, (s0, jnp.array(0, jnp.int32), jnp.array(False), aux0))
+        if differentiable:
+            # implicit-function theorem: one live Newton update at the converged point, with the exact
+            # Jacobian there (the chord matrix would bias the derivative)
+            s_star = jax.lax.stop_gradient(s_star)
+            exact = jnp.eye(2 * l, dtype=s_star.dtype) - jax.jacfwd(lambda s: g_frozen(s)[0])(s_star)
+            gs, _ = _modal_map(term, coeffs, t, dt, start, s_star, k1, controls, args)
+            s_fin = s_star - jnp.linalg.solve(exact, s_star - gs)
+            _, (x1, step_aux, p1) = _modal_map(term, coeffs, t, dt, start, s_fin, k1, controls, args)
+        else:
+            s_fin = s_star
+            x1, step_aux, p1 = aux  # of the last iteration (within the tolerance of s_star)
+        conv = conv & jnp.all(jnp.isfinite(s_fin)) & jnp.all(jnp.isfinite(x1))
+        return PartitionedState(x1, s_fin[:l], s_fin[l:], p1), step_aux, iters, conv
+
+
+def _advance(term, t, dt, start: PartitionedState, k1, modes_at, controls, args):
+    """Classical RK4 of x from its first stage k1, the modes given in time by ``modes_at(tau)``.
+
+    Stages 2-4 and the evaluation at the new state run in one loop, so the term's rate is
+    traced once.  Returns (x1, aux at x1 with the modes at the end).
+    """
+    x0 = start.x
+    coef = jnp.array([0.5, 0.5, 1.0, 0.0], x0.dtype)
+    taus = jnp.array([0.5, 0.5, 1.0, 1.0], x0.dtype)
+    weights = jnp.array([2.0, 2.0, 1.0, 0.0], x0.dtype)
+    q_end, v_end = modes_at(1.0)
+    _, aux0 = jax.eval_shape(lambda: term.rate(t + dt, x0, q_end, v_end, controls, args))
+    aux0 = jax.tree.map(lambda x: jnp.zeros(x.shape, x.dtype), aux0)
+
+    def stage(i, carry):
+        k_prev, acc, _, _ = carry
+        x = jnp.where(i < 3, x0 + dt * coef[i] * k_prev, x0 + dt / 6.0 * acc)
+        q, v = modes_at(taus[i])
+        k, aux = term.rate(t + taus[i] * dt, x, q, v, controls, args)
+        return k, acc + weights[i] * k, x, aux
+
+    _, _, x1, aux = jax.lax.fori_loop(0, 4, stage, (k1, k1, x0, aux0))
+    return x1, aux
+
+
+def _modal_map(term, coeffs: PartitionedCoefficients, t, dt, start: PartitionedState, s, k1, controls, args,
+               hold: bool = False):
+    """G(s): the modal end state that results from assuming s; also (x1, aux, p1) on the way.
+
+    ``hold``: x stays at its start (the coupling Jacobian's map).
+    """
+    l = start.q.shape[0]
+    q1, v1 = s[:l], s[l:]
+
+    def modes_at(tau):
+        return (1 - tau) * start.q + tau * q1, (1 - tau) * start.v + tau * v1
+
+    if hold:
+        x1 = start.x
+        _, aux = term.rate(t + dt, x1, q1, v1, controls, args)
+    else:
+        x1, aux = _advance(term, t, dt, start, k1, modes_at, controls, args)
+    p1 = term.modal_load(t + dt, x1, q1, v1, controls, aux, args)
+    n0 = start.p - term.gamma(start.q)
+    n1 = p1 - term.gamma(q1)
+    qn, vn = coeffs.propagate(start.q, start.v, n0, n1)
+    return jnp.concatenate([qn, vn]), (x1, aux, p1)
+
+
+class PartitionedSolution(eqx.Module):
+    """A run of :func:`integrate_partitioned`: per step (leading axis T) and at the end.
+
+    ``records``: the term's :meth:`~AbstractPartitionedTerm.record` at each step's end;
+    ``controller_states``: the controller state at each step's start; ``iterations`` and
+    ``converged``: the coupling Newton's (frozen steps count as converged); ``frozen``: the step
+    kept its start (the freeze rule); ``result``/``first_failure``: the first step that did not
+    converge or turned non-finite (-1 if none); ``state``/``controller_state``: at the end.
+    """
+
+    ts: Float[Array, " T"]
+    records: Any
+    controller_states: Any
+    iterations: Int[Array, " T"]
+    converged: Bool[Array, " T"]
+    frozen: Bool[Array, " T"]
+    state: PartitionedState
+    controller_state: Any
+    result: RESULTS
+    first_failure: Int[Array, ""]
+
+
+def integrate_partitioned(
+    term: AbstractPartitionedTerm,
+    solver: PartitionedCacciolaMuscolino | None = None,
+    *,
+    state0: PartitionedState,
+    dt,
+    n_steps: int,
+    controller: AbstractController,
+    t0=0.0,
+    args: Any = None,
+    adjoint: AbstractAdjoint | None = None,
+    progress: bool = False,
+) -> PartitionedSolution:
+    """``n_steps`` fixed steps dt from ``state0`` at ``t0`` (module docstring); one case, ``jax.vmap`` for more.
+
+    ``controller`` sets the controls before each step (:class:`ConstantController` for fixed
+    ones).  ``adjoint``: None forms no derivatives through the modal solve (the iterations' result,
+    a smaller program); :class:`CheckpointAdjoint` differentiates each step by the
+    implicit-function theorem and autodiff through the scan (``checkpoint=True`` rematerialises
+    each step in reverse mode).  A discrete adjoint of this scheme does not exist yet.
+    """
+    solver = PartitionedCacciolaMuscolino() if solver is None else solver
+    if not isinstance(term, AbstractPartitionedTerm):
+        raise TypeError(f"term must be an integrators.AbstractPartitionedTerm, got {type(term).__name__}")
+    if not isinstance(controller, AbstractController):
+        raise TypeError(f"controller must be an integrators.AbstractController, got {type(controller).__name__}")
+    if adjoint is not None and not isinstance(adjoint, CheckpointAdjoint):
+        raise NotImplementedError(
+            f"adjoint={type(adjoint).__name__}() is not available for integrate_partitioned: its derivatives are "
+            "the implicit-function correction of each step with autodiff through the scan (CheckpointAdjoint()), "
+            "or none (adjoint=None)")
+    if not (isinstance(n_steps, int) and n_steps >= 1):
+        raise ValueError(f"n_steps must be a positive integer, got {n_steps!r}")
+    if not isinstance(dt, Tracer) and not bool(np.all(np.asarray(dt) > 0)):
+        raise ValueError(f"dt must be > 0, got {dt}")
+    differentiable = adjoint is not None
+    dtype = state0.x.dtype
+    dt = jnp.asarray(dt, dtype)
+    t0 = jnp.asarray(t0, dtype)
+    l = state0.q.shape[0]
+    coeffs = solver.init(term, dt)
+
+    def step(carry, k):
+        start, c_before, stopped, lhs, last_it = carry
+        t = t0 + k * dt
+        controls, c_after = controller(t, dt, start, c_before, args)
+        if l:
+            def fresh():
+                return solver.coupling_matrix(term, coeffs, t, dt, start, controls, args)
+
+            if solver.jacobian_every == 1:
+                lhs = fresh()
+            else:
+                lhs = jax.lax.cond((k % solver.jacobian_every == 0) | (last_it > solver.refresh_iterations),
+                                   fresh, lambda: lhs)
+        end, aux, iterations, converged = solver.step(term, coeffs, t, dt, start, controls, lhs, args,
+                                                      differentiable)
+        c_after, freeze = controller.settle(t + dt, end, aux, c_before, c_after, args)
+        frozen = stopped | freeze
+        kept = jax.tree.map(lambda a, b: jnp.where(frozen, a, b), start, end)
+        c_kept = jax.tree.map(lambda a, b: jnp.where(frozen, a, b), c_before, c_after)
+        if progress:
+            progress_callback(k, n_steps)
+        finite = jnp.all(jnp.isfinite(end.x)) & jnp.all(jnp.isfinite(end.q)) & jnp.all(jnp.isfinite(end.v))
+        out = (term.record(t + dt, kept, aux, controls, args), c_before, iterations, converged, frozen, finite)
+        return (kept, c_kept, frozen, lhs, iterations), out
+
+    if adjoint is not None and adjoint.checkpoint:
+        step = jax.checkpoint(step)
+    c0 = controller.init(t0, state0, args)
+    carry0 = (state0, c0, jnp.array(False), jnp.zeros((2 * l, 2 * l), dtype), jnp.array(0, jnp.int32))
+    (end, c_end, _, _, _), (records, c_states, iterations, converged, frozen, finite) = jax.lax.scan(
+        step, carry0, jnp.arange(n_steps))
+    ts = t0 + jnp.arange(n_steps) * dt + dt
+    bad = ~converged & ~frozen
+    first = jnp.where(jnp.any(bad), jnp.argmax(bad), -1)
+    kind = where_results(finite[jnp.maximum(first, 0)], RESULTS.newton_not_converged, RESULTS.nonfinite_state)
+    result = where_results(first < 0, RESULTS.successful, kind)
+    return PartitionedSolution(ts, records, c_states, iterations, converged | frozen, frozen, end, c_end, result,
+                               first)
+
