@@ -163,3 +163,13 @@ def test_a_step_that_does_not_converge_is_flagged_not_hidden():
         _run(_term(), 0.01, 0)
     with pytest.raises(ValueError, match="dt"):
         _run(_term(), -0.01, 5)
+
+
+def test_cases_split_over_devices_equal_the_vmapped_run():
+    gains = jnp.array([0.5, 1.0, 2.0, 3.0, 4.0])  # 5 cases: padded to a multiple of the device count
+
+    def run(gain, _):
+        return _plant_run(Proportional(gain, 1.5), 0.1, 20).records.x
+
+    np.testing.assert_array_equal(np.asarray(itg.sharded_vmap(run)(gains, None)),
+                                  np.asarray(jax.jit(jax.vmap(lambda g: run(g, None)))(gains)))
