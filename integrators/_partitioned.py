@@ -333,11 +333,17 @@ def integrate_partitioned(
         raise ValueError(f"n_steps must be a positive integer, got {n_steps!r}")
     if not isinstance(dt, Tracer) and not bool(np.all(np.asarray(dt) > 0)):
         raise ValueError(f"dt must be > 0, got {dt}")
+    l = term.omega.shape[0]
+    for name in ("q", "v", "p"):
+        if getattr(state0, name).shape != (l,):
+            raise ValueError(f"state0.{name} must have the shape (l,) = {(l,)} of term.omega, "
+                             f"got {getattr(state0, name).shape}")
+    if state0.x.ndim != 1:
+        raise ValueError(f"state0.x must be one-dimensional (m,), got the shape {state0.x.shape}")
     differentiable = adjoint is not None
     dtype = state0.x.dtype
     dt = jnp.asarray(dt, dtype)
     t0 = jnp.asarray(t0, dtype)
-    l = state0.q.shape[0]
     coeffs = solver.init(term, dt)
 
     def step(carry, k):
