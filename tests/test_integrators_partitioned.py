@@ -93,10 +93,10 @@ class Integrator(itg.AbstractPartitionedTerm):
         return jnp.zeros((0,), x.dtype)
 
 
-def _plant_run(controller, dt=0.1, n=40):
+def _plant_run(controller, dt=0.1, n=40, progress=False):
     term = Integrator()
     state0 = itg.partitioned_state(term, jnp.array([0.0]), jnp.zeros(0), jnp.zeros(0), jnp.zeros(1))
-    return itg.integrate_partitioned(term, state0=state0, dt=dt, n_steps=n, controller=controller)
+    return itg.integrate_partitioned(term, state0=state0, dt=dt, n_steps=n, controller=controller, progress=progress)
 
 
 def test_discrete_proportional_controller_follows_the_closed_form_geometric_response():
@@ -109,6 +109,9 @@ def test_discrete_proportional_controller_follows_the_closed_form_geometric_resp
     assert int(sol.controller_state) == n
     np.testing.assert_allclose(np.asarray(sol.ts), dt * k, rtol=1e-14)
     assert not bool(jnp.any(sol.frozen)) and int(sol.first_failure) == -1
+    # the progress meter (a host callback) changes nothing
+    np.testing.assert_array_equal(np.asarray(_plant_run(Proportional(gain, target), dt, n, progress=True).records.x),
+                                  np.asarray(sol.records.x))
 
 
 def test_freeze_rule_keeps_the_state_from_the_step_that_fires_it():
