@@ -307,7 +307,9 @@ def flight_system(
     edges, y = planform.stations()
     area = planform.chord(y) * np.diff(edges)
     strip_mass = jnp.asarray(wing_mass_kg * area / area.sum())
-    return FlightSystem(
+    # omega / zeta are properties read from the wing; pyright's dataclass view counts the base's
+    # eqx.AbstractVar declarations as __init__ fields
+    return FlightSystem(  # pyright: ignore[reportCallIssue]
         aircraft=Aircraft() if aircraft is None else aircraft,
         tables=tables,
         strip=strip,
