@@ -9,13 +9,18 @@
   interval from the states at the save times.  The per-mode step coefficients
   collect their cotangents per case and are summed over the cases once, at the
   end, where autodiff of a batch-native run reduces them every step.
+
+Both also run :func:`integrators.integrate_coupled` (:meth:`AbstractAdjoint.coupled_loop`):
+:class:`DiscreteAdjoint` then runs a reverse pass over the stored save-block states, each step's
+vector-Jacobian product taken at its converged solution by the implicit-function theorem (the step's
+``solved_step``), never through its Newton iterations.
 """
 
 from __future__ import annotations
 
 import abc
 from collections.abc import Callable
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import equinox as eqx
 import jax
@@ -29,6 +34,9 @@ from ._solver import AbstractImplicitSolver
 from ._solver._base import implicit_rows, with_implicit_rows
 from ._term import AbstractModalTerm, AbstractStateTerm
 
+if TYPE_CHECKING:  # _coupled imports this module
+    from ._coupled import CoupledRun, CoupledState
+
 
 class AbstractAdjoint(eqx.Module):
     """Runs the time loop of ``integrate`` and decides how it is differentiated."""
@@ -41,6 +49,11 @@ class AbstractAdjoint(eqx.Module):
         z: a state term's internal states (None for a modal term); ``restarts`` as in
         :func:`integrators._loop.run_intervals`.
         """
+
+    def coupled_loop(self, run: CoupledRun, state0: CoupledState, y_prev, observed0):
+        """The steps of :func:`integrators.integrate_coupled`: (end state, observed, records, flags)."""
+        raise NotImplementedError(f"{type(self).__name__} does not run integrate_coupled; "
+                                  f"use CheckpointAdjoint or DiscreteAdjoint")
 
 
 class CheckpointAdjoint(AbstractAdjoint):
@@ -64,6 +77,12 @@ class CheckpointAdjoint(AbstractAdjoint):
             keep_state=stateful, restarts=restarts)[:7]
         return q, v, its, ok, res, finite, z
 
+    def coupled_loop(self, run, state0, y_prev, observed0):
+        # ``checkpoint``: each step rematerialised except its Newton solution and Jacobian
+        (_, end, _, observed, flags), records, _, _ = run.scan(run.initial_carry(state0, y_prev, observed0),
+                                                               checkpoint=self.checkpoint)
+        return end, observed, records, flags
+
 
 class DiscreteAdjoint(AbstractAdjoint):
     """Hand-written reverse pass of the Cacciola-Muscolino steps (reverse mode only).
@@ -83,9 +102,26 @@ class DiscreteAdjoint(AbstractAdjoint):
     default keeps the save-time states only), and the reverse pass evaluates the force
     and its Jacobian once per substep at them instead of solving each step's Newton
     iterations again.
+
+    For :func:`integrators.integrate_coupled` it keeps each save block's starting state (and, with
+    ``store_substeps``, every step's converged unknowns y, m + l floats per case and step); the
+    reverse pass re-runs a block's steps from there (their Newton solves, or the stored y), then goes
+    back through them, one vector-Jacobian product of the solver's ``solved_step`` and of ``observe``
+    per step (the step's Jacobian at its solution, the implicit-function theorem) and one of
+    ``record`` per save.  ``observe`` and ``record`` are closure-converted, so values they close over
+    get their cotangents too.
     """
 
     store_substeps: bool = False
+
+    def coupled_loop(self, run, state0, y_prev, observed0):
+        observed0 = _float_arrays(observed0)
+        # the functions' closed-over values become inputs the custom VJP sees
+        observe = eqx.filter_closure_convert(run.observe, observed0, state0, state0)
+        record = None if run.record is None else eqx.filter_closure_convert(run.record, state0, observed0)
+        run = eqx.tree_at(lambda r: (r.args, r.observe, r.record), run, (_float_arrays(run.args), observe, record),
+                          is_leaf=lambda x: x is None)
+        return _discrete_coupled((run, state0, y_prev, observed0), self.store_substeps)
 
     def loop(self, solver, term, coeffs, q0, v0, state0, loads, *, load_fn, args, t0, dt_save, substeps,
              n_intervals, progress, restarts=None) -> tuple[Array, Array, Array, Array, Array, Array, Any]:
@@ -396,3 +432,97 @@ def _discrete_bwd(residuals, grad_obj, perturbed, diff, solver, substeps, n_inte
     state0_bar = None if linear else full(lf, jnp.zeros_like(state0))
     return (coeffs_bar, acc["term"], acc["load"], loads_bar, acc["args"], lq, lv, state0_bar,
             acc["t"] if want_time else None, acc["t_dt"] if want_time else None)
+
+
+# ----------------------------------------------------------------------------- coupled runs
+def _inexact(tree):
+    """(floating-point arrays, the rest) of a pytree: what carries cotangents and what does not."""
+    return eqx.partition(tree, eqx.is_inexact_array)
+
+
+def _or_zeros(cotangent, like):
+    """A cotangent with its symbolic zeros (None) made zero arrays shaped as ``like`` (arrays or shapes)."""
+    zeros = lambda x: jnp.zeros(x.shape, x.dtype)  # noqa: E731
+    if cotangent is None:
+        return jax.tree.map(zeros, like)
+    return jax.tree.map(lambda x, c: zeros(x) if c is None else c, like, cotangent)
+
+
+@eqx.filter_custom_vjp
+def _discrete_coupled(diff, store):
+    run, state0, y_prev, observed0 = diff
+    (_, end, _, observed, flags), records, _, _ = run.scan(run.initial_carry(state0, y_prev, observed0))
+    return end, observed, records, flags
+
+
+@_discrete_coupled.def_fwd
+def _discrete_coupled_fwd(perturbed, diff, store):
+    run, state0, y_prev, observed0 = diff
+    (_, end, _, observed, flags), records, starts, ys = run.scan(
+        run.initial_carry(state0, y_prev, observed0), keep_blocks=True, keep_unknowns=store)
+    return (end, observed, records, flags), (starts, ys)
+
+
+@_discrete_coupled.def_bwd
+def _discrete_coupled_bwd(residuals, grad_obj, perturbed, diff, store):
+    starts, ys = residuals
+    run, state0, y_prev, observed0 = diff
+    g_end, g_observed, g_records, _ = grad_obj
+    run_dyn, run_static = _inexact(run)
+    save_every = run.save_every
+
+    def block_bwd(carry, xs):
+        l_end, l_obs, acc = carry
+        i, (start, y_before, observed), ys_block, g_record = xs
+        k0 = i * save_every
+        if ys_block is None:  # the block's Newton solves again, from its stored start
+            def rerun(c, _):
+                nxt, y = run.step(c)
+                return nxt, (c[1], c[3], y)
+
+            first = (k0, *run.initial_carry(start, y_before, observed)[1:])
+            last, per_step = jax.lax.scan(rerun, first, None, length=save_every)
+            end_i, obs_i = last[1], last[3]
+        else:
+            def replay(c, y):
+                return run.replayed_step(*c, y), (*c, y)
+
+            (end_i, obs_i), per_step = jax.lax.scan(replay, (start, observed), ys_block)
+        if run.record is not None:  # the save at the block's end
+            obs_dyn, obs_rest = _inexact(obs_i)
+
+            def record(d, s, o):
+                return _inexact(eqx.combine(d, run_static).record(s, eqx.combine(o, obs_rest)))[0]
+
+            _, vjp = jax.vjp(record, run_dyn, end_i, obs_dyn)
+            d_run, d_end, d_obs = vjp(g_record)
+            acc, l_end, l_obs = _add_trees(acc, d_run), _add_trees(l_end, d_end), _add_trees(l_obs, d_obs)
+
+        def step_bwd(c, xs):
+            l_end, l_obs, acc = c
+            j, s, o, y = xs
+            o_dyn, o_rest = _inexact(o)
+
+            def solved(d, s, od):
+                end, obs = eqx.combine(d, run_static).solved_step(k0 + j, s, eqx.combine(od, o_rest), y)
+                return end, _inexact(obs)[0]
+
+            _, vjp = jax.vjp(solved, run_dyn, s, o_dyn)
+            d_run, d_start, d_obs = vjp((l_end, l_obs))
+            return (d_start, d_obs, _add_trees(acc, d_run)), None
+
+        (l_end, l_obs, acc), _ = jax.lax.scan(step_bwd, (l_end, l_obs, acc), (jnp.arange(save_every, dtype=jnp.int32), *per_step),
+                                              reverse=True)
+        return (l_end, l_obs, acc), None
+
+    # observed keeps its shapes from step to step (a scan carry), so observed0 shapes its cotangents
+    obs_like = _inexact(observed0)[0]
+    g_rec = None
+    if run.record is not None:
+        one = jax.eval_shape(lambda: _inexact(run.record(state0, observed0))[0])
+        g_rec = _or_zeros(g_records, jax.tree.map(
+            lambda x: jax.ShapeDtypeStruct((run.n_saves,) + x.shape, x.dtype), one))
+    carry0 = (_or_zeros(g_end, state0), _or_zeros(g_observed, obs_like), _zeros_like_tree(run_dyn))
+    (l_state0, l_obs0, acc), _ = jax.lax.scan(block_bwd, carry0, (jnp.arange(run.n_saves, dtype=jnp.int32), starts, ys, g_rec),
+                                              reverse=True)
+    return acc, l_state0, None, l_obs0

@@ -15,8 +15,9 @@ i.e. the trapezoidal rule, for z) is affine in the unknowns y = (z''_1, N_1):
 
 so the term states its equations at the end of the step and the engine solves R(y) = 0 by
 Newton (:func:`integrators._newton.solve_with_fast_path`), differentiates the converged step by
-the implicit-function theorem, rematerialises steps in reverse mode, and reports per case the
-largest iteration count, the largest residual and the first failing step.  Velocity-dependent
+the implicit-function theorem (through the scan with rematerialised steps, or by the reverse pass
+of :class:`integrators.DiscreteAdjoint`), and reports per case the largest iteration count, the
+largest residual and the first failing step.  Velocity-dependent
 forces and inertial coupling (a mass matrix shared by z and q) need nothing more: they are
 functions of the end state.  Second order and exact for the linear modal part.
 """
@@ -31,6 +32,7 @@ import jax
 import jax.numpy as jnp
 from jaxtyping import Array, Bool, Float, Int
 
+from ._adjoint import AbstractAdjoint, CheckpointAdjoint
 from ._linalg import solve_small
 from ._newton import solve_with_fast_path
 from ._progress import progress_callback
@@ -191,12 +193,13 @@ class CoupledCacciolaMuscolino(eqx.Module):
         def small(dy, y):
             return norm(dy) <= rtol * (norm(y) + scale)
 
+        # everything Newton sees is frozen (the time too: a differentiated t0 must not reach the while loop)
         frozen = jax.tree.map(lambda x: jax.lax.stop_gradient(x) if eqx.is_array(x) else x,
-                              (term, coeffs, start, y_prev, args))
-        s_term, s_coeffs, s_start, s_y_prev, s_args = frozen
+                              (term, coeffs, start, y_prev, args, t1))
+        s_term, s_coeffs, s_start, s_y_prev, s_args, s_t1 = frozen
 
         def linearise(y):
-            return s_term.residual_and_jacobian(t1, y, s_start, s_coeffs, s_args)
+            return s_term.residual_and_jacobian(s_t1, y, s_start, s_coeffs, s_args)
 
         def implicit_update(y, lin):
             # at frozen y and J, differentiable in the start, the term and args: -J^-1 dR/dparams
@@ -213,6 +216,22 @@ class CoupledCacciolaMuscolino(eqx.Module):
         end = coeffs.predict(start, y)
         return end, y, StepStats(iterations, converged, norm(jax.lax.stop_gradient(r)))
 
+    def solved_step(self, term: AbstractCoupledTerm, coeffs: CoupledStepCoefficients, t1, start: CoupledState, y,
+                    args) -> CoupledState:
+        """The end state at the step's converged unknowns ``y``, differentiable by the implicit-function theorem.
+
+        What a reverse pass needs of the step (:class:`integrators.DiscreteAdjoint`): its derivatives are those
+        of the converged solve, dy/dp = -J^-1 dR/dp for p in (start, term, coeffs, args, t1), with J = dR/dy at
+        ``y`` itself (:meth:`step`'s differentiable last update holds the Newton matrix of the last iterate
+        instead); no Newton iteration is differentiated.  Its value is the end state one Newton update past ``y``.
+        """
+        y = jax.lax.stop_gradient(y)
+        s_term, s_coeffs, s_start, s_args, s_t1 = jax.tree.map(
+            lambda x: jax.lax.stop_gradient(x) if eqx.is_array(x) else x, (term, coeffs, start, args, t1))
+        jac = s_term.residual_and_jacobian(s_t1, y, s_start, s_coeffs, s_args)[1]
+        r = term.residual(t1, coeffs.predict(start, y), coeffs, args)
+        return coeffs.predict(start, y - solve_small(jac, r))
+
 
 class CoupledFlags(eqx.Module):
     """Per case over a run: the largest Newton count and residual, all steps good, the first bad step (-1)."""
@@ -221,6 +240,86 @@ class CoupledFlags(eqx.Module):
     max_residual: Float[Array, " *batch"]
     ok: Bool[Array, " *batch"]
     first_failure: Int[Array, " *batch"]
+
+
+class CoupledRun(eqx.Module):
+    """One run of :func:`integrate_coupled` as a value: the step and the scans an adjoint runs and differentiates.
+
+    ``observe`` and ``record`` as for :func:`integrate_coupled` (``observe`` never None here).  Steps are
+    numbered from 0; step k ends at t0 + (k + 1) dt.
+    """
+
+    solver: CoupledCacciolaMuscolino = eqx.field(static=True)
+    term: AbstractCoupledTerm
+    coeffs: CoupledStepCoefficients
+    t0: Float[Array, ""]
+    args: Any
+    observe: Callable
+    record: Callable | None
+    n_saves: int = eqx.field(static=True)
+    save_every: int = eqx.field(static=True)
+    progress: bool = eqx.field(static=True)
+
+    def end_time(self, k):
+        return self.t0 + (k + 1).astype(self.t0.dtype) * self.coeffs.dt
+
+    def step(self, carry):
+        """One step with its flags: carry (k, start, y_before, observed, flags) -> (next carry, y)."""
+        k, start, y_before, observed, flags = carry
+        end, y, stats = self.solver.step(self.term, self.coeffs, self.end_time(k), start, y_before, self.args)
+        observed = self.observe(observed, start, end)
+        finite = jnp.all(jnp.isfinite(end.q), axis=0) & jnp.all(jnp.isfinite(end.z), axis=0)
+        good = stats.converged & finite
+        first = jnp.where((flags.first_failure < 0) & ~good, k, flags.first_failure)
+        flags = CoupledFlags(jnp.maximum(flags.max_iterations, stats.iterations),
+                             jnp.maximum(flags.max_residual, stats.residual), flags.ok & good, first)
+        return (k + 1, end, start.unknowns, observed, flags), y
+
+    def replayed_step(self, start: CoupledState, observed, y):
+        """The step from ``start`` whose converged unknowns are ``y`` (no Newton): (end, observed)."""
+        end = self.coeffs.predict(start, y)
+        return end, self.observe(observed, start, end)
+
+    def solved_step(self, k, start: CoupledState, observed, y):
+        """As :meth:`replayed_step`, differentiable by the implicit-function theorem (see the solver's ``solved_step``)."""
+        end = self.solver.solved_step(self.term, self.coeffs, self.end_time(k), start, y, self.args)
+        return end, self.observe(observed, start, end)
+
+    def initial_carry(self, state0: CoupledState, y_prev, observed0):
+        batch = state0.q.shape[1:]
+        flags0 = CoupledFlags(jnp.zeros(batch, jnp.int32), jnp.zeros(batch, state0.q.dtype), jnp.ones(batch, bool),
+                              jnp.full(batch, -1, jnp.int32))
+        return (jnp.array(0, jnp.int32), state0, y_prev, observed0, flags0)
+
+    def scan(self, carry0, *, checkpoint: bool = False, keep_blocks: bool = False, keep_unknowns: bool = False):
+        """All save blocks: (last carry, records or None, block starts, y per step).
+
+        ``checkpoint``: each step rematerialised in reverse mode except its Newton solution and Jacobian
+        (for autodiff through the scan).  ``keep_blocks``: also each block's starting (state, y_before,
+        observed), stacked; ``keep_unknowns``: also every step's y, (n_saves, save_every, m + l, *cases);
+        None where not kept.
+        """
+        def step(carry):
+            return self.step(carry)
+
+        if checkpoint:  # (of a plain function: jax.checkpoint hashes a bound method's module)
+            step = jax.checkpoint(step, policy=jax.checkpoint_policies.save_only_these_names(
+                *self.solver.checkpoint_names))
+
+        def one_step(carry, _):
+            carry, y = step(carry)
+            return carry, (y if keep_unknowns else None)
+
+        def save_block(carry, i):
+            block_start = (carry[1], carry[2], carry[3]) if keep_blocks else None
+            carry, ys = jax.lax.scan(one_step, carry, None, length=self.save_every)
+            if self.progress:
+                progress_callback(i, self.n_saves)
+            kept = None if self.record is None else self.record(carry[1], carry[3])
+            return carry, (kept, block_start, ys)
+
+        carry, (records, starts, ys) = jax.lax.scan(save_block, carry0, jnp.arange(self.n_saves))
+        return carry, records, starts, ys
 
 
 def integrate_coupled(
@@ -238,6 +337,7 @@ def integrate_coupled(
     observed0: Any = None,
     record: Callable | None = None,
     progress: bool = False,
+    adjoint: AbstractAdjoint | None = None,
 ):
     """Fixed steps dt from ``state0``: ``n_saves`` save blocks of ``save_every`` steps each.
 
@@ -245,44 +345,31 @@ def integrate_coupled(
     (energies, peaks, the forces of the last step), starting from ``observed0``; ``record(end,
     observed)`` gives what is kept at each save (stacked over the saves; None keeps nothing).
     ``y_prev`` is y one step before ``state0`` (for the first step's extrapolation; default: y at
-    ``state0``).  Each step is rematerialised in reverse mode except its Newton solution and
-    Jacobian.  Returns (end state, observed, records or None, :class:`CoupledFlags`); a case whose
-    step does not converge or turns non-finite carries on and is flagged.
+    ``state0``).  ``adjoint`` decides how reverse mode differentiates the run:
+    :class:`integrators.CheckpointAdjoint` (the default; autodiff through the scan, each step
+    rematerialised except its Newton solution and Jacobian) or :class:`integrators.DiscreteAdjoint`
+    (a reverse pass over the stored block states, the implicit-function theorem at each converged
+    step).  Returns (end state, observed, records or None, :class:`CoupledFlags`); a case whose step
+    does not converge or turns non-finite carries on and is flagged.
     """
     solver = CoupledCacciolaMuscolino() if solver is None else solver
+    if adjoint is None:
+        adjoint = CheckpointAdjoint()
+    elif not isinstance(adjoint, AbstractAdjoint):
+        raise TypeError(f"adjoint must be an AbstractAdjoint (CheckpointAdjoint(), DiscreteAdjoint()), got {adjoint!r}")
     batch = state0.q.shape[1:]
     dtype = state0.q.dtype
     dt = jnp.asarray(dt, dtype)
-    t0 = jnp.asarray(t0, dtype)
     coeffs = solver.init(term, dt, len(batch))
     y_prev = state0.unknowns if y_prev is None else y_prev
-    observe = (lambda o, s, e: o) if observe is None else observe
+    observe = _unchanged if observe is None else observe
+    run = CoupledRun(solver, term, coeffs, jnp.asarray(t0, dtype), args, observe, record, n_saves, save_every,
+                     progress)
+    return adjoint.coupled_loop(run, state0, y_prev, observed0)
 
-    def step(carry, _):
-        k, start, y_before, observed, flags = carry
-        end, y, stats = solver.step(term, coeffs, t0 + (k + 1).astype(dtype) * dt, start, y_before, args)
-        observed = observe(observed, start, end)
-        finite = jnp.all(jnp.isfinite(end.q), axis=0) & jnp.all(jnp.isfinite(end.z), axis=0)
-        good = stats.converged & finite
-        first = jnp.where((flags.first_failure < 0) & ~good, k, flags.first_failure)
-        flags = CoupledFlags(jnp.maximum(flags.max_iterations, stats.iterations),
-                             jnp.maximum(flags.max_residual, stats.residual), flags.ok & good, first)
-        return (k + 1, end, start.unknowns, observed, flags), None
 
-    policy = jax.checkpoint_policies.save_only_these_names(*solver.checkpoint_names)
-    step_ckpt = jax.checkpoint(step, policy=policy)
-
-    def save_block(carry, i):
-        carry, _ = jax.lax.scan(step_ckpt, carry, None, length=save_every)
-        if progress:
-            progress_callback(i, n_saves)
-        return carry, (None if record is None else record(carry[1], carry[3]))
-
-    flags0 = CoupledFlags(jnp.zeros(batch, jnp.int32), jnp.zeros(batch, dtype), jnp.ones(batch, bool),
-                          jnp.full(batch, -1, jnp.int32))
-    carry0 = (jnp.array(0, jnp.int32), state0, y_prev, observed0, flags0)
-    (_, end, _, observed, flags), records = jax.lax.scan(save_block, carry0, jnp.arange(n_saves))
-    return end, observed, records, flags
+def _unchanged(observed, start, end):
+    return observed
 
 
 def consistent_state(term: AbstractCoupledTerm, state: CoupledState, *, dt, t=0.0, args: Any = None,
