@@ -14,6 +14,7 @@ The execution test of notebook 00 (the modal test) lives here too, marked slow.
 import ast
 import re
 
+import numpy as np
 import pytest
 
 nbformat = pytest.importorskip("nbformat")
@@ -217,9 +218,22 @@ def check_oleo_strut(s):
     assert all(0.6 < e < 0.98 for e in s["efficiency"])  # oleo-pneumatic struts: about 0.75-0.9
     assert all(a < b for a, b in zip(s["max_stroke_mm"], s["max_stroke_mm"][1:]))  # higher drop, more stroke
     assert s["locked_peak_tire_force_n"] == pytest.approx(s["plain_rig_peak_tire_force_n"], rel=0.02)
-    assert s["grad_stroke_wrt_orifice_area"] == pytest.approx(s["fd_stroke_wrt_orifice_area"], rel=1e-4)
-    stroke = s["sweep_max_stroke_mm"]
-    assert all(a < b for a, b in zip(stroke, stroke[1:]))  # a larger orifice damps less: more stroke
+    # jax.jacrev through integrators.DiscreteAdjoint against central differences and autodiff through the scan
+    jac, fd, autodiff = (np.asarray(s[k]) for k in ("jacobian_discrete_adjoint", "jacobian_fd",
+                                                    "jacobian_checkpoint_adjoint"))
+    np.testing.assert_allclose(jac, fd, rtol=1e-7)
+    np.testing.assert_allclose(jac, autodiff, rtol=1e-8)
+    assert (np.sign(jac) == [[1, -1], [1, 1]]).all()  # orifice: more stroke, more load; charge: less stroke, more load
+    rows = s["sweep"]  # 3 heights x 3 orifice areas, then a data error that must be reported, not dropped
+    assert len(rows) == 10 and all(r["status"] == "ok" for r in rows[:9]) and rows[9]["status"].startswith("FAILED")
+    stroke = np.array([r["peak_stroke_mm"] for r in rows[:9]]).reshape(3, 3)
+    force = np.array([r["peak_strut_force_n"] for r in rows[:9]]).reshape(3, 3)
+    assert (np.diff(stroke, axis=0) > 0).all() and (np.diff(stroke, axis=1) > 0).all()  # higher drop, larger orifice
+    assert (np.diff(force, axis=0) > 0).all() and (np.diff(force, axis=1) > 0).all()
+    assert max(r["energy_balance_error"] for r in rows[:9]) < 1e-4
+    d = s["diagnosis"]  # the plain rig model (no strut) against strut-drop recordings
+    assert all(d["plain_rig_nrmse"][k] > 20 * d["noise_nrmse"][k] for k in d["noise_nrmse"])
+    assert d["significant"] and not d["explained"] and d["residual_over_noise"] > 10
 
 
 CHECKS = {"00_modal_test.ipynb": check_modal_test, "01_landing_gear.ipynb": check_landing_gear,
