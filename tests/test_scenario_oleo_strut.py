@@ -3,9 +3,15 @@
 The scenario is written the way a user would (no engine code): the strut law and a term of
 ``integrators.integrate_coupled`` that holds the drop rig's term (``rom.drop_term``) and adds the
 airframe as a second rigid coordinate.  Checked against physics, not against itself: the energy
-balance of the whole run, the locked-strut limit against the plain drop rig (an independent
-assembly), batched runs against single runs, and the gradient of the stroke with respect to the
-orifice area against central finite differences.  The gear is the synthetic stand-in gear ROM.
+balance of every run, the locked-strut limit against the plain drop rig (an independent
+assembly), batched runs against single runs, the trends of a 3 x 3 sweep of drop heights and
+orifice areas (one batched run; a failed case stays in its table, flagged), and ``jax.jacrev``
+through the engine's reverse pass (``integrators.DiscreteAdjoint``) of the peak stroke and load
+with respect to the orifice area and the charge pressure against central finite differences (and,
+slow, against autodiff through the scan).  Last, recordings of strut drops (the airframe's
+accelerometer) against the plain rig model, which lacks the strut: the misfit must be far above
+the noise, and the diagnosis (slow) must flag it and not claim to explain it.  The gear is the
+synthetic stand-in gear ROM.
 """
 
 import warnings
