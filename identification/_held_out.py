@@ -437,6 +437,12 @@ def held_out_drop_check(article, linear=None, train_paths=None, held_out_path=No
        13.5 / 13.4 % force, 31 % deflection).  Same s and MAP (seed independent); with 32 draws the 2.5 %
        quantile is the interpolation between the two lowest draws, and the article's B / C peak force sits
        at the lower end of the interval: R4's coverage is marginal, not robust.
+       With 128 draws (run after the above, 2026-12-18 09:38-09:56 UTC, to take the Monte Carlo error out of
+       the interval's ends; not a design change): seed 0: 4 of 6, NOT within (B / C peak force 0.95 / 0.91 %
+       below the lower ends 4188 / 4291 N), seed 1: 4 of 6, NOT within (1.23 / 1.14 % below); deflections
+       and case A covered with margins >= 3 %.  So the registered 32-draw result (6 of 6) is a Monte Carlo
+       effect of the interval's lower end: R4 does NOT hold -- it misses B's and C's peak tire force by about
+       1 %, after bracketing cut the force errors from +17 / +16 % (R3) to +12.4 / +11.8 %.
        R4b: no ROM.  The first two driven modes of the bracketing test are 1 and 4 (not 7, as expected above),
        and modes 1, 4 with both term sets are undetermined by the three paths (rank 6 of 9):
        ``fit_static_admissible`` raises "no candidate order is both determined by the data and admissible".
