@@ -38,6 +38,7 @@ from ._newton import solve_with_fast_path
 from ._progress import progress_callback
 from ._solver._base import StepStats, expand_modes
 from ._transition import forcing_columns, transition_matrix
+from ._tree import stop_array_gradients
 
 
 class CoupledState(eqx.Module):
@@ -194,8 +195,7 @@ class CoupledCacciolaMuscolino(eqx.Module):
             return norm(dy) <= rtol * (norm(y) + scale)
 
         # everything Newton sees is frozen (the time too: a differentiated t0 must not reach the while loop)
-        frozen = jax.tree.map(lambda x: jax.lax.stop_gradient(x) if eqx.is_array(x) else x,
-                              (term, coeffs, start, y_prev, args, t1))
+        frozen = stop_array_gradients((term, coeffs, start, y_prev, args, t1))
         s_term, s_coeffs, s_start, s_y_prev, s_args, s_t1 = frozen
 
         def linearise(y):
@@ -226,8 +226,7 @@ class CoupledCacciolaMuscolino(eqx.Module):
         instead); no Newton iteration is differentiated.  Its value is the end state one Newton update past ``y``.
         """
         y = jax.lax.stop_gradient(y)
-        s_term, s_coeffs, s_start, s_args, s_t1 = jax.tree.map(
-            lambda x: jax.lax.stop_gradient(x) if eqx.is_array(x) else x, (term, coeffs, start, args, t1))
+        s_term, s_coeffs, s_start, s_args, s_t1 = stop_array_gradients((term, coeffs, start, args, t1))
         jac = s_term.residual_and_jacobian(s_t1, y, s_start, s_coeffs, s_args)[1]
         r = term.residual(t1, coeffs.predict(start, y), coeffs, args)
         return coeffs.predict(start, y - solve_small(jac, r))

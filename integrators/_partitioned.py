@@ -43,11 +43,7 @@ from ._adjoint import AbstractAdjoint, CheckpointAdjoint
 from ._progress import progress_callback
 from ._results import RESULTS, where_results
 from ._transition import forcing_columns, transition_matrix
-
-
-def _stop(tree):
-    """stop_gradient on the array leaves only (python-number settings stay python numbers)."""
-    return jax.tree.map(lambda x: jax.lax.stop_gradient(x) if eqx.is_array(x) else x, tree)
+from ._tree import stop_array_gradients
 
 
 class PartitionedState(eqx.Module):
@@ -172,7 +168,7 @@ class PartitionedCacciolaMuscolino(eqx.Module):
 
     def coupling_matrix(self, term, coeffs, t, dt, start: PartitionedState, controls, args):
         """I - dG/ds at the predictor, x held (the RK4 part hardly changes the load's derivatives)."""
-        f_term, f_start, (f_dt, f_coeffs, f_t, f_controls, f_args) = _stop(
+        f_term, f_start, (f_dt, f_coeffs, f_t, f_controls, f_args) = stop_array_gradients(
             (term, start, (dt, coeffs, t, controls, args)))
         s0 = jnp.concatenate([f_start.q + dt * f_start.v, f_start.v])
         jac = jax.jacfwd(lambda s: _modal_map(f_term, f_coeffs, f_t, f_dt, f_start, s, None, f_controls, f_args,
@@ -187,7 +183,7 @@ class PartitionedCacciolaMuscolino(eqx.Module):
             ok = jnp.all(jnp.isfinite(x1))
             return PartitionedState(x1, start.q, start.v, start.p), aux, jnp.array(0, jnp.int32), ok
         l = start.q.shape[0]
-        f_term, f_start, f_rest, f_lhs = _stop((term, start, (dt, coeffs, t, controls, args, k1), lhs))
+        f_term, f_start, f_rest, f_lhs = stop_array_gradients((term, start, (dt, coeffs, t, controls, args, k1), lhs))
         f_dt, f_coeffs, f_t, f_controls, f_args, f_k1 = f_rest
 
         def g_frozen(s):

@@ -15,13 +15,13 @@ from __future__ import annotations
 
 from typing import ClassVar
 
-import equinox as eqx
 import jax
 import jax.numpy as jnp
 
 from .._linalg import materialize, solve_small
 from .._newton import solve_with_fast_path
 from .._transition import forcing_columns, transition_matrix
+from .._tree import stop_array_gradients
 from ._base import AbstractImplicitSolver, StepStats, expand_modes, implicit_rows, with_implicit_rows
 
 
@@ -167,8 +167,7 @@ class CacciolaMuscolino(AbstractImplicitSolver):
 
         # Newton on frozen inputs: no derivative flows through the iterations.
         s_bq, s_gq = jax.lax.stop_gradient((base_q, g1q))
-        s_t1, s_term, s_args = jax.tree.map(lambda x: jax.lax.stop_gradient(x) if eqx.is_array(x) else x,
-                                            (t1, term, args))
+        s_t1, s_term, s_args = stop_array_gradients((t1, term, args))
         guess = part(s_bq + s_gq * jax.lax.stop_gradient(f0))
         q1_sub, iterations, converged, r, f1_sub, j1 = solve_with_fast_path(
             lambda q: force_and_jacobian(q, s_term, s_t1, s_args),
