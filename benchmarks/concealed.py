@@ -13,7 +13,7 @@ restoring force at the DOF it locates), i.e. an equation-error verdict without
 refitting through the simulation -- run in the same process on the same cases.
 
     python benchmarks/concealed.py [--quick] [--cases-per-law N] [--controls N] [--spread-dofs]
-    python benchmarks/concealed.py --speed          # 60 000 samples, 3 channels, whole library (<= 90 s)
+    python benchmarks/concealed.py --speed [--warm] # 60 000 samples, 3 channels, whole library (<= 90 s)
     python benchmarks/concealed.py --campaign [--quick] [--cases N] [--samples N]  # issue 20 categories (below)
 
 ``--campaign`` runs the categories of a test campaign instead (concealed_campaign.json):
@@ -104,6 +104,17 @@ def speed_check(args):
     diag = identification.diagnose(case["train"], case["validation"], case["model"], synthetic=True)
     secs = time.perf_counter() - t0
     cpu = time.process_time() - c0
+    warm = None
+    if args.warm:  # the same diagnosis again in this process: every compiled program is reused
+        t1, c1 = time.perf_counter(), time.process_time()
+        again = identification.diagnose(case["train"], case["validation"], case["model"], synthetic=True,
+                                        progress=None)
+        warm = {"seconds": time.perf_counter() - t1, "cpu_seconds": time.process_time() - c1,
+                "timings": again.timings, "named": again.named,
+                "same_result": bool(again.named == diag.named and again.augmented_fit.chi2_train
+                                    == diag.augmented_fit.chi2_train)}
+        print(f"warm (compiled) run: {warm['seconds']:.1f} s wall, {warm['cpu_seconds']:.1f} s CPU; "
+              f"timings {again.timings}")
     top = diag.missing_physics[0] if diag.missing_physics else None
     print(f"named {diag.named}" + (f" at {top.dof} {top.parameters} (truth {case['dof']} {case['parameters']})"
                                    if top else "") + f"; {secs:.1f} s wall, {cpu:.1f} s CPU (target <= 90 s); "
@@ -119,9 +130,11 @@ def speed_check(args):
            "nrmse_validation_before": diag.baseline_fit.nrmse_validation,
            "nrmse_validation_after": diag.augmented_fit.nrmse_validation,
            "timings": diag.timings, "ratios": {},
-           "load_average_before": load_before, "load_average": os.getloadavg(),
+           "warm_run": warm, "load_average_before": load_before, "load_average": os.getloadavg(),
            "devices": len(jax.local_devices()),
-           "note": "wall and process CPU (user+sys of this process, all threads) for diagnose() alone; the "
+           "note": "wall and process CPU (user+sys of this process, all threads) for diagnose() alone, cold: "
+                   "the XLA compilation of the fits is included (no persistent compilation cache); warm_run "
+                   "(--warm): the same diagnosis again in the same process, compiled programs reused; the "
                    "lanes of each fit are split over one CPU device per core, so CPU time can exceed wall "
                    "time; on a shared machine (load average above the core count) the wall time is longer "
                    "than on an idle one",
@@ -143,6 +156,8 @@ def main(argv=None):
                     help="put the r-th case of each law at DOF number r + (law number) instead of a random DOF")
     ap.add_argument("--speed", action="store_true",
                     help="only the speed check: one 60 000-sample, 3-channel recording against the whole library")
+    ap.add_argument("--warm", action="store_true",
+                    help="--speed: also time a second, compiled (warm) diagnosis of the same recording")
     ap.add_argument("--resummarise", metavar="JSON", default=None,
                     help="recompute the summary of an existing results file from its cases (no diagnosis run)")
     ap.add_argument("--campaign", action="store_true",

@@ -421,7 +421,7 @@ def _output_matrix(model, recordings):
 
 
 KIND_INDEX = {"y": 0, "v": 1, "a": 2}
-SCREEN_LANES = 16  # screening lanes per device and call (one vmapped LM each; a wide batch amortises the loop)
+SCREEN_LANES = 32  # screening lanes per device and call (one vmapped LM each; a wide batch amortises the loop)
 N_CARRIED = 2  # best unaccepted joint fits of a round refitted again in the next (see _carried_lanes)
 
 
@@ -439,7 +439,7 @@ def diagnose(
     screen_steps: int = 12,
     refine_steps: int = 30,
     n_refine: int | None = None,
-    screen_samples: int = 12000,
+    screen_samples: int = 6000,
     polish_steps: int = 8,
     substeps: int = 1,
     progress=print,
@@ -463,10 +463,14 @@ def diagnose(
         max_terms: most laws added (one per round, every chosen term refitted jointly).
         progress: a callable for progress lines, or None.
         screen_samples: training records longer in all than twice this are
-            screened on this many samples (segments spread over the records, see
+            screened on this many samples (4 segments spread evenly over the records,
+            so every amplitude level of a stepped test is seen, see
             ``segment_problem``); the best (law, DOF) pairs are then fitted jointly
             on the full records (``polish_steps`` LM steps), from which every
-            reported number comes.
+            reported number comes.  The screening's cost is proportional to it (all
+            laws x DOFs x starts, 100+ lanes for the whole library): 6000 keeps a
+            60 000-sample record's screening to a tenth of its samples; raise it where
+            the effect shows in only a short part of a long record.
         sensors: output points that are not model DOFs: name -> mode-shape row (one
             value per mode of ``model``; same normalisation as ``model.phi``).  Default:
             the model file's ``sensors`` block (``rom._io.sensor_rows``), if any.
@@ -561,10 +565,13 @@ def diagnose(
     L = problem.layout()
     free_joint = L.free(range(L.K), lin=refit_linear, scale=refit_linear, offsets=True, init=True)
     n_refine = 6 if n_refine is None else max(2, int(n_refine))  # the control lane + candidates
-    # the baseline and every joint fit share one compiled fit (all slots free), one lane per device and call:
-    # its many tangents (every free parameter) already batch each lane, and a call of few lanes (the
-    # baseline, the parsimony and backward refits) then pads little
-    joint_fitter = cand.BatchFitter(problem, n_lanes=len(jax.local_devices()), n_free=free_joint.size)
+    # the baseline and every joint fit share one compiled fit (all slots free), wide enough for a round's
+    # joint fits (the control, the n_refine - 1 screened pairs, the carried ones) in ONE call: on the full
+    # record a fit's cost is the sequential time loop, hardly its width (60 000 samples, 2 cores: one LM step
+    # of 8 lanes took 9.0 s, of 2 lanes 8.3 s), so one wide call replaces four narrow ones; a call of few
+    # lanes (the baseline, the parsimony and backward refits) pays the width's small extra (padding lanes
+    # take no step, a device whose lanes are all padding does nothing)
+    joint_fitter = cand.BatchFitter(problem, n_lanes=n_refine + N_CARRIED, n_free=free_joint.size)
 
     t0 = time.perf_counter()
     lane0 = cand.empty_lane(problem)
@@ -711,6 +718,7 @@ def diagnose(
                 rounds[-1]["dropped"] = {"name": dropped.name, "dof": dropped.dof}
                 chosen = [c for c in chosen if c is not dropped]
     timings["candidates"] = round(time.perf_counter() - t_c, 2)
+    timings["joint_fits"] = round(timings["candidates"] - timings.get("screening", 0.0), 2)  # whole-record fits
 
     best = chosen[0] if chosen else None
     final = current

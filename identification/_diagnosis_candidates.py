@@ -371,7 +371,7 @@ def channel_outputs(model, sel, q, v, a_phys):
     return full[:, sel]
 
 
-def segment_problem(problem: FitProblem, q_base, v_base, out_base, budget: int = 12000, n_segments: int = 4,
+def segment_problem(problem: FitProblem, q_base, v_base, out_base, budget: int = 6000, n_segments: int = 4,
                     ) -> FitProblem | None:
     """A shorter screening problem cut from long training records (None if they are short).
 

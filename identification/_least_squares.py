@@ -96,8 +96,11 @@ def _after_trial(theta, cost, cost_new, step, g, predicted, lam, nu, calm, *, rt
                  update, max_damping):
     """Accept or reject the trial, update the damping and count "calm" steps: (accept, lam, nu, calm)."""
     ok = jnp.isfinite(cost_new) & (cost_new < cost)
-    rel = jnp.where(ok, (cost - cost_new) / jnp.maximum(cost, 1e-300), 0.0)
-    small = ok & (rel < rtol)
+    # a rejected step is calm too where the linear model predicted a decrease under rtol: at the minimum,
+    # rounding alone decides whether such a step is accepted, and rejected ones would only raise the damping
+    # to max_damping (some 20 steps, each a full simulation in the diagnosis) without moving theta
+    rel = jnp.where(ok, cost - cost_new, predicted) / jnp.maximum(cost, 1e-300)
+    small = rel < rtol
     if xtol > 0:  # a step this small ends the fit whether or not rounding let it lower the cost
         small = small | (jnp.linalg.norm(step) <= xtol * (jnp.linalg.norm(theta) + xtol))
     calm = jnp.where(small, calm + 1, jnp.where(ok, 0, calm))
@@ -129,9 +132,9 @@ def levenberg_marquardt(fn, theta0, args=None, *, max_steps=40, rtol: float = 1e
     by 3 on acceptance and multiplies it by 4 on rejection; ``"nielsen"`` uses
     the gain ratio rho = actual / predicted decrease: mu *= max(1/3, 1 - (2 rho
     - 1)^3) on acceptance, mu *= nu, nu *= 2 on rejection (Nielsen 1999).
-    Stopping: an accepted step whose relative cost decrease is under ``rtol``,
-    or any step with |delta| <= ``xtol`` (|theta| + ``xtol``) (if ``xtol`` > 0),
-    is "calm"; the fit stops after ``patience`` calm steps in a row, when
+    Stopping: an accepted step whose relative cost decrease is under ``rtol``, a
+    rejected one whose predicted relative decrease is, or any step with |delta| <=
+    ``xtol`` (|theta| + ``xtol``) (if ``xtol`` > 0), is "calm"; the fit stops after ``patience`` calm steps in a row, when
     max|J^T r| <= ``gtol`` (if ``gtol`` > 0), when mu exceeds ``max_damping``
     (no descent left), or after ``max_steps`` (may be traced in the while loop).
     The first three count as converged.  A start whose cost is not finite ends

@@ -36,6 +36,28 @@ def test_law_recovers_its_parameters(law):
     assert diag.augmented_fit.nrmse_validation < 0.5 * diag.baseline_fit.nrmse_validation
 
 
+def test_screening_on_segments_concludes_as_screening_the_whole_record():
+    """Long records are screened on segments (``screen_samples``, issue 20 point 8), then fitted jointly on the
+    whole record: the named laws, their DOFs and the verdict must be those of screening the whole record."""
+    case = _case("cubic_stiffness", seed=13)
+    laws = ("linear_stiffness", "cubic_stiffness", "coulomb_friction")
+    total = sum(r.t.size for r in case["train"])
+    runs = {}
+    for label, budget in (("whole", total), ("segments", total // 3)):  # records over 2 x budget are segmented
+        lines = []
+        runs[label] = identification.diagnose(case["train"], case["validation"], case["model"], laws=laws,
+                                              screen_samples=budget, progress=lines.append, synthetic=True)
+        segmented = [ln for ln in lines if "screening on" in ln and "segments" in ln]
+        assert bool(segmented) == (label == "segments"), lines
+    whole, seg = runs["whole"], runs["segments"]
+    assert [(c.name, c.dof) for c in seg.missing_physics] == [(c.name, c.dof) for c in whole.missing_physics]
+    assert seg.named == "cubic_stiffness" and seg.missing_physics[0].dof == case["dof"]
+    assert seg.explained == whole.explained
+    for d in (whole, seg):  # every reported number comes from the joint fit on the whole record
+        assert d.missing_physics[0].parameters["k3"] == pytest.approx(case["parameters"]["k3"], rel=0.03)
+    assert seg.augmented_fit.nrmse_validation == pytest.approx(whole.augmented_fit.nrmse_validation, rel=0.02)
+
+
 def test_none_on_clean_linear_data_and_cli(tmp_path):
     case = _case("none", seed=12)
     diag = identification.diagnose(case["train"], case["validation"], case["model"], progress=None, synthetic=True)
