@@ -36,6 +36,7 @@ def test_law_recovers_its_parameters(law):
     assert diag.augmented_fit.nrmse_validation < 0.5 * diag.baseline_fit.nrmse_validation
 
 
+@pytest.mark.slow  # 65 s of the default suite; the option acts only on records over 12 000 samples
 def test_screening_on_segments_concludes_as_screening_the_whole_record():
     """Long records are screened on segments (``screen_samples``, issue 20 point 8), then fitted jointly on the
     whole record: the named laws, their DOFs and the verdict must be those of screening the whole record."""

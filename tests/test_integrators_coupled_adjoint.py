@@ -72,6 +72,8 @@ def drop_gradients(gear):
     return grads, central_differences(loss, P0, STEPS)
 
 
+@pytest.mark.slow  # four drop programs to compile (~110 s); the default suite checks the coupled DiscreteAdjoint
+# against finite differences on the oscillator below and on the strut scenario (tests/test_scenario_oleo_strut.py)
 def test_discrete_adjoint_of_the_drop_rig_matches_finite_differences_and_autodiff(drop_gradients):
     grads, fd = drop_gradients
     assert np.all(np.abs(fd) > 0)
