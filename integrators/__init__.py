@@ -11,9 +11,10 @@ matrix, seed eqs. 25-29), so stiff high modes cost no step-size restriction.
 * :class:`AbstractStateTerm`: forces of q' and internal states z with their own rates
   (hysteresis, lag states, added mass), stepped by :class:`ETDRK4` through :func:`integrate`.
 * :func:`integrate_partitioned`: first-order states (a rigid body in flight) and modes sharing a
-  load (:class:`AbstractPartitionedTerm`), RK4 and the transition-matrix step coupled by Newton on
-  the modes' end state, under a discrete controller (:class:`AbstractController`) that may freeze
-  the run on an event.
+  load (:class:`AbstractPartitionedTerm`) under a discrete controller (:class:`AbstractController`)
+  that may freeze the run on an event; :class:`PartitionedCacciolaMuscolino` (RK4 and the
+  transition-matrix step coupled by Newton on the modes' end state) or :class:`PartitionedETDRK4`
+  (explicit, order 4), differentiated by :class:`CheckpointAdjoint` or :class:`DiscreteAdjoint`.
 * :func:`integrate_coupled`: modes coupled to rigid coordinates (a dropped mass, a strut) through
   shared forces and inertia, any term of :class:`AbstractCoupledTerm`; the same scheme, Newton on
   the step's accelerations and modal load.
@@ -41,12 +42,15 @@ from ._integrate import integrate as integrate
 from ._parallel import shard_cases as shard_cases
 from ._parallel import sharded_vmap as sharded_vmap
 from ._partitioned import AbstractController as AbstractController
+from ._partitioned import AbstractPartitionedSolver as AbstractPartitionedSolver
 from ._partitioned import AbstractPartitionedTerm as AbstractPartitionedTerm
 from ._partitioned import ConstantController as ConstantController
 from ._partitioned import PartitionedCacciolaMuscolino as PartitionedCacciolaMuscolino
 from ._partitioned import PartitionedCoefficients as PartitionedCoefficients
+from ._partitioned import PartitionedETDRK4 as PartitionedETDRK4
 from ._partitioned import PartitionedSolution as PartitionedSolution
 from ._partitioned import PartitionedState as PartitionedState
+from ._partitioned import PartitionedStep as PartitionedStep
 from ._partitioned import integrate_partitioned as integrate_partitioned
 from ._partitioned import partitioned_state as partitioned_state
 from ._results import RESULTS as RESULTS
@@ -78,6 +82,7 @@ __all__ = [
     "AbstractImplicitSolver",
     "AbstractModalSolver",
     "AbstractModalTerm",
+    "AbstractPartitionedSolver",
     "AbstractPartitionedTerm",
     "AbstractStateTerm",
     "CacciolaMuscolino",
@@ -102,8 +107,10 @@ __all__ = [
     "newton_root",
     "PartitionedCacciolaMuscolino",
     "PartitionedCoefficients",
+    "PartitionedETDRK4",
     "PartitionedSolution",
     "PartitionedState",
+    "PartitionedStep",
     "partitioned_state",
     "RESULTS",
     "RootSolution",

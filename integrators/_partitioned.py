@@ -39,9 +39,12 @@ import numpy as np
 from jax.core import Tracer
 from jaxtyping import Array, Bool, Float, Int
 
-from ._adjoint import AbstractAdjoint, CheckpointAdjoint
+from ._adjoint import AbstractAdjoint, CheckpointAdjoint, DiscreteAdjoint
+from ._partitioned_adjoint import discrete_partitioned
 from ._progress import progress_callback
 from ._results import RESULTS, where_results
+from ._solver import ETDRK4
+from ._term import AbstractStateTerm
 from ._transition import forcing_columns, transition_matrix
 from ._tree import stop_array_gradients
 
@@ -137,7 +140,47 @@ def partitioned_state(term: AbstractPartitionedTerm, x, q, v, controls, *, t=0.0
     return PartitionedState(x, q, v, term.modal_load(t, x, q, v, controls, aux, args))
 
 
-class PartitionedCacciolaMuscolino(eqx.Module):
+class PartitionedStep(eqx.Module):
+    """What a solver's step gives: the end state, the term's ``aux`` there, the unknowns it converged to
+    (``solution``, what :meth:`AbstractPartitionedSolver.solved_step` takes again; empty for an explicit
+    step), its iteration count and whether it converged to a finite state."""
+
+    end: PartitionedState
+    aux: Any
+    solution: Float[Array, " n"]
+    iterations: Int[Array, ""]
+    converged: Bool[Array, ""]
+
+
+class AbstractPartitionedSolver(eqx.Module):
+    """One step of :func:`integrate_partitioned` (the engine adds the controller, the freeze rule and the records).
+
+    ``init``: the step's constant coefficients for a step size; ``init_memory``: what a step hands to
+    the next (a reused Jacobian; None by default); ``step``: the step from ``start`` under held
+    ``controls``; ``solved_step``: the same step at its converged unknowns, differentiable without
+    iterating (the implicit-function theorem for an implicit step), which :class:`DiscreteAdjoint`
+    differentiates step by step in its reverse pass.
+    """
+
+    @abc.abstractmethod
+    def init(self, term: AbstractPartitionedTerm, dt) -> Any:
+        """The step's coefficients for step size dt."""
+
+    def init_memory(self, term: AbstractPartitionedTerm, coeffs, dtype) -> Any:
+        return None
+
+    @abc.abstractmethod
+    def step(self, term, coeffs, k, t, dt, start: PartitionedState, controls, memory, args,
+             differentiable: bool) -> tuple[PartitionedStep, Any]:
+        """(the step k from t, the memory for the next step); ``differentiable``: autodiff will see it."""
+
+    @abc.abstractmethod
+    def solved_step(self, term, coeffs, t, dt, start: PartitionedState, controls, solution, args
+                    ) -> tuple[PartitionedState, Any]:
+        """(end state, aux): the step from t whose unknowns converged to ``solution``, no iterations."""
+
+
+class PartitionedCacciolaMuscolino(AbstractPartitionedSolver):
     """RK4 for x, the transition-matrix step for the modes, chord Newton on their end state (module docstring).
 
     ``jacobian_every``: steps between fresh coupling Jacobians (1: every step);
@@ -166,6 +209,11 @@ class PartitionedCacciolaMuscolino(eqx.Module):
         g1 = cols[..., 1]
         return PartitionedCoefficients(theta, cols[..., 0] - g1, g1)
 
+    def init_memory(self, term, coeffs, dtype):
+        """(the chord matrix, the last step's iteration count)."""
+        l = term.omega.shape[0]
+        return jnp.zeros((2 * l, 2 * l), dtype), jnp.array(0, jnp.int32)
+
     def coupling_matrix(self, term, coeffs, t, dt, start: PartitionedState, controls, args):
         """I - dG/ds at the predictor, x held (the RK4 part hardly changes the load's derivatives)."""
         f_term, f_start, (f_dt, f_coeffs, f_t, f_controls, f_args) = stop_array_gradients(
@@ -175,13 +223,29 @@ class PartitionedCacciolaMuscolino(eqx.Module):
                                               hold=True)[0])(s0)
         return jnp.eye(s0.shape[0], dtype=s0.dtype) - jac
 
-    def step(self, term, coeffs, t, dt, start: PartitionedState, controls, lhs, args, differentiable: bool):
-        """(end state, aux at the end, iterations, converged): one step from t with the chord matrix ``lhs``."""
+    def step(self, term, coeffs, k, t, dt, start, controls, memory, args, differentiable):
+        lhs, last_it = memory
+        if start.q.shape[0]:
+            def fresh():
+                return self.coupling_matrix(term, coeffs, t, dt, start, controls, args)
+
+            if self.jacobian_every == 1:
+                lhs = fresh()
+            else:
+                lhs = jax.lax.cond((k % self.jacobian_every == 0) | (last_it > self.refresh_iterations),
+                                   fresh, lambda: lhs)
+        out = self.newton_step(term, coeffs, t, dt, start, controls, lhs, args, differentiable)
+        return out, (lhs, out.iterations)
+
+    def newton_step(self, term, coeffs, t, dt, start: PartitionedState, controls, lhs, args,
+                    differentiable: bool) -> PartitionedStep:
+        """One step from t with the chord matrix ``lhs``."""
         k1 = term.rate(t, start.x, start.q, start.v, controls, args)[0]
         if start.q.shape[0] == 0:
             x1, aux = _advance(term, t, dt, start, k1, lambda tau: (start.q, start.v), controls, args)
             ok = jnp.all(jnp.isfinite(x1))
-            return PartitionedState(x1, start.q, start.v, start.p), aux, jnp.array(0, jnp.int32), ok
+            return PartitionedStep(PartitionedState(x1, start.q, start.v, start.p), aux, jnp.zeros((0,), x1.dtype),
+                                   jnp.array(0, jnp.int32), ok)
         l = start.q.shape[0]
         f_term, f_start, f_rest, f_lhs = stop_array_gradients((term, start, (dt, coeffs, t, controls, args, k1), lhs))
         f_dt, f_coeffs, f_t, f_controls, f_args, f_k1 = f_rest
@@ -208,19 +272,89 @@ class PartitionedCacciolaMuscolino(eqx.Module):
 
         s_star, iters, conv, aux = jax.lax.while_loop(
             cond, body, (s0, jnp.array(0, jnp.int32), jnp.array(False), aux0))
+        s_star = jax.lax.stop_gradient(s_star)
         if differentiable:
-            # implicit-function theorem: one live Newton update at the converged point, with the exact
-            # Jacobian there (the chord matrix would bias the derivative)
-            s_star = jax.lax.stop_gradient(s_star)
-            exact = jnp.eye(2 * l, dtype=s_star.dtype) - jax.jacfwd(lambda s: g_frozen(s)[0])(s_star)
-            gs, _ = _modal_map(term, coeffs, t, dt, start, s_star, k1, controls, args)
-            s_fin = s_star - jnp.linalg.solve(exact, s_star - gs)
-            _, (x1, step_aux, p1) = _modal_map(term, coeffs, t, dt, start, s_fin, k1, controls, args)
+            end, step_aux = self._implicit_end(term, coeffs, t, dt, start, k1, controls, s_star, args)
         else:
-            s_fin = s_star
             x1, step_aux, p1 = aux  # of the last iteration (within the tolerance of s_star)
-        conv = conv & jnp.all(jnp.isfinite(s_fin)) & jnp.all(jnp.isfinite(x1))
-        return PartitionedState(x1, s_fin[:l], s_fin[l:], p1), step_aux, iters, conv
+            end = PartitionedState(x1, s_star[:l], s_star[l:], p1)
+        conv = conv & jnp.all(jnp.isfinite(end.q)) & jnp.all(jnp.isfinite(end.v)) & jnp.all(jnp.isfinite(end.x))
+        return PartitionedStep(end, step_aux, s_star, iters, conv)
+
+    def solved_step(self, term, coeffs, t, dt, start, controls, solution, args):
+        """The step at its converged modal end state ``solution`` = (q1, q1'), by the implicit-function theorem.
+
+        Its derivatives are those of the converged solve, ds/dp = (I - dG/ds)^-1 dG/dp with the exact
+        Jacobian at ``solution`` (:meth:`newton_step` with ``differentiable`` uses it too); its value is
+        one Newton update past ``solution``.
+        """
+        k1 = term.rate(t, start.x, start.q, start.v, controls, args)[0]
+        if start.q.shape[0] == 0:
+            x1, aux = _advance(term, t, dt, start, k1, lambda tau: (start.q, start.v), controls, args)
+            return PartitionedState(x1, start.q, start.v, start.p), aux
+        return self._implicit_end(term, coeffs, t, dt, start, k1, controls, solution, args)
+
+    def _implicit_end(self, term, coeffs, t, dt, start, k1, controls, s_star, args):
+        # implicit-function theorem: one live Newton update at the converged point, with the exact
+        # Jacobian there (the chord matrix would bias the derivative)
+        l = start.q.shape[0]
+        s_star = jax.lax.stop_gradient(s_star)
+        f_term, f_start, f_rest = stop_array_gradients((term, start, (dt, coeffs, t, controls, args, k1)))
+        f_dt, f_coeffs, f_t, f_controls, f_args, f_k1 = f_rest
+        exact = jnp.eye(2 * l, dtype=s_star.dtype) - jax.jacfwd(
+            lambda s: _modal_map(f_term, f_coeffs, f_t, f_dt, f_start, s, f_k1, f_controls, f_args)[0])(s_star)
+        gs, _ = _modal_map(term, coeffs, t, dt, start, s_star, k1, controls, args)
+        s_fin = s_star - jnp.linalg.solve(exact, s_star - gs)
+        _, (x1, step_aux, p1) = _modal_map(term, coeffs, t, dt, start, s_fin, k1, controls, args)
+        return PartitionedState(x1, s_fin[:l], s_fin[l:], p1), step_aux
+
+
+class _StateTermView(AbstractStateTerm):
+    """A partitioned term under held controls as a state term (n = p - gamma(q), z = x), for :class:`ETDRK4`."""
+
+    omega: Float[Array, " l"]
+    zeta: Float[Array, " l"]
+    term: AbstractPartitionedTerm
+    controls: Any
+    n_x: int = eqx.field(static=True)
+
+    @property
+    def n_internal(self) -> int:
+        return self.n_x
+
+    def rhs(self, t, q, v, z, p, args):
+        rate, aux = self.term.rate(t, z, q, v, self.controls, args)
+        return self.term.modal_load(t, z, q, v, self.controls, aux, args) - self.term.gamma(q), rate
+
+
+class PartitionedETDRK4(AbstractPartitionedSolver):
+    """Explicit, order 4: Cox-Matthews ETDRK4 on [q, q', x] (:class:`integrators.ETDRK4`'s stages and coefficients).
+
+    The linear operator is the modes' exact linear block and zero for x, on which the stages reduce to
+    classical RK4; the modal load and gamma(q) are the nonlinear part, evaluated at every stage.  No
+    iterations: each step costs five evaluations of the term (four stages and the end state's load).
+    Stable while the coupling's own rates (the load's damping of the modes, the rigid body's) keep
+    dt within RK4's region; the wing's structural modes impose no limit.
+    """
+
+    def init(self, term: AbstractPartitionedTerm, dt):
+        # (the coefficients depend on omega and zeta only)
+        return ETDRK4().init(_StateTermView(term.omega, term.zeta, term, None, 0), jnp.asarray(dt, term.omega.dtype))
+
+    def step(self, term, coeffs, k, t, dt, start, controls, memory, args, differentiable):
+        end, aux = self.solved_step(term, coeffs, t, dt, start, controls, None, args)
+        ok = jnp.all(jnp.isfinite(end.x)) & jnp.all(jnp.isfinite(end.q)) & jnp.all(jnp.isfinite(end.v))
+        return PartitionedStep(end, aux, jnp.zeros((0,), end.x.dtype), jnp.array(0, jnp.int32), ok), memory
+
+    def solved_step(self, term, coeffs, t, dt, start, controls, solution, args):
+        """The explicit step (``solution`` unused: there are no unknowns)."""
+        view = _StateTermView(term.omega, term.zeta, term, controls, start.x.shape[0])
+        # ETDRK4 steps state terms (its ``steps_state_terms``); the base signature names the modal term only
+        q1, v1, _, x1 = ETDRK4().step_with_load(view, coeffs, t, dt, start.q, start.v,  # pyright: ignore[reportArgumentType]
+                                                lambda tau: jnp.zeros_like(start.q), args, state=start.x)  # load: in n
+        assert x1 is not None  # a state term's internal states come back
+        _, aux = term.rate(t + dt, x1, q1, v1, controls, args)
+        return PartitionedState(x1, q1, v1, term.modal_load(t + dt, x1, q1, v1, controls, aux, args)), aux
 
 
 def _advance(term, t, dt, start: PartitionedState, k1, modes_at, controls, args):
@@ -294,9 +428,74 @@ class PartitionedSolution(eqx.Module):
     first_failure: Int[Array, ""]
 
 
+class PartitionedRun(eqx.Module):
+    """One run of :func:`integrate_partitioned` as a value: its step, and the scan the adjoints differentiate.
+
+    The carry from step to step is (state, controller state, frozen so far, the solver's memory);
+    step k starts at t0 + k dt.
+    """
+
+    solver: AbstractPartitionedSolver
+    term: AbstractPartitionedTerm
+    controller: AbstractController
+    coeffs: Any
+    t0: Float[Array, ""]
+    dt: Float[Array, ""]
+    args: Any
+    n_steps: int = eqx.field(static=True)
+    differentiable: bool = eqx.field(static=True, default=False)
+    progress: bool = eqx.field(static=True, default=False)
+
+    def initial_carry(self, state0: PartitionedState, c0):
+        return (state0, c0, jnp.array(False), self.solver.init_memory(self.term, self.coeffs, state0.x.dtype))
+
+    def step(self, carry, k):
+        """(next carry, the step's outputs (record, controller state before, iterations, converged, frozen, finite),
+        the step's solution)."""
+        start, c_before, stopped, memory = carry
+        t = self.t0 + k * self.dt
+        controls, c_after = self.controller(t, self.dt, start, c_before, self.args)
+        out, memory = self.solver.step(self.term, self.coeffs, k, t, self.dt, start, controls, memory, self.args,
+                                       self.differentiable)
+        kept, c_kept, frozen, record = self._settle(t, start, c_before, c_after, controls, out.end, out.aux, stopped)
+        if self.progress:
+            progress_callback(k, self.n_steps)
+        end = out.end
+        finite = jnp.all(jnp.isfinite(end.x)) & jnp.all(jnp.isfinite(end.q)) & jnp.all(jnp.isfinite(end.v))
+        outputs = (record, c_before, out.iterations, out.converged, frozen, finite)
+        return (kept, c_kept, frozen, memory), outputs, out.solution
+
+    def solved_step(self, k, start: PartitionedState, c_before, solution, frozen):
+        """Step k at its converged ``solution`` (the solver's ``solved_step``) with the run's ``frozen`` flag:
+        (kept state, controller state after, record, controller state before), what a reverse pass differentiates."""
+        t = self.t0 + k * self.dt
+        controls, c_after = self.controller(t, self.dt, start, c_before, self.args)
+        end, aux = self.solver.solved_step(self.term, self.coeffs, t, self.dt, start, controls, solution, self.args)
+        kept, c_kept, _, record = self._settle(t, start, c_before, c_after, controls, end, aux, frozen)
+        return kept, c_kept, record, c_before
+
+    def _settle(self, t, start, c_before, c_after, controls, end, aux, stopped):
+        """The freeze rule: (kept state, kept controller state, frozen, record)."""
+        c_after, freeze = self.controller.settle(t + self.dt, end, aux, c_before, c_after, self.args)
+        frozen = stopped | freeze
+        kept = jax.tree.map(lambda a, b: jnp.where(frozen, a, b), start, end)
+        c_kept = jax.tree.map(lambda a, b: jnp.where(frozen, a, b), c_before, c_after)
+        return kept, c_kept, frozen, self.term.record(t + self.dt, kept, aux, controls, self.args)
+
+    def scan(self, carry0, ks, *, checkpoint: bool = False):
+        """The steps ``ks`` from ``carry0``: (last carry, stacked outputs); ``checkpoint``: rematerialise each
+        step in reverse mode."""
+        def step(carry, k):
+            return self.step(carry, k)[:2]
+
+        if checkpoint:  # (of a plain function: jax.checkpoint hashes a bound method's module)
+            step = jax.checkpoint(step)
+        return jax.lax.scan(step, carry0, ks)
+
+
 def integrate_partitioned(
     term: AbstractPartitionedTerm,
-    solver: PartitionedCacciolaMuscolino | None = None,
+    solver: AbstractPartitionedSolver | None = None,
     *,
     state0: PartitionedState,
     dt,
@@ -309,22 +508,31 @@ def integrate_partitioned(
 ) -> PartitionedSolution:
     """``n_steps`` fixed steps dt from ``state0`` at ``t0`` (module docstring); one case, ``jax.vmap`` for more.
 
+    ``solver``: :class:`PartitionedCacciolaMuscolino` (the default) or :class:`PartitionedETDRK4`.
     ``controller`` sets the controls before each step (:class:`ConstantController` for fixed
     ones).  ``adjoint``: None forms no derivatives through the modal solve (the iterations' result,
     a smaller program); :class:`CheckpointAdjoint` differentiates each step by the
     implicit-function theorem and autodiff through the scan (``checkpoint=True`` rematerialises
-    each step in reverse mode).  A discrete adjoint of this scheme does not exist yet.
+    each step in reverse mode); :class:`DiscreteAdjoint` runs a reverse pass of its own (reverse mode
+    only): the forward run keeps the carry at the start of each of about sqrt(n_steps) blocks of steps,
+    the reverse pass re-runs a block from there and goes back through it, one vector-Jacobian product of
+    the solver's ``solved_step`` (with the controller, the freeze rule and the record) per step, at the
+    step's converged unknowns (the implicit-function theorem, never through the iterations).  Memory:
+    O(sqrt(n_steps)) steps' states besides the outputs, where autodiff through the scan keeps every step's.
     """
     solver = PartitionedCacciolaMuscolino() if solver is None else solver
     if not isinstance(term, AbstractPartitionedTerm):
         raise TypeError(f"term must be an integrators.AbstractPartitionedTerm, got {type(term).__name__}")
+    if not isinstance(solver, AbstractPartitionedSolver):
+        raise TypeError(f"solver must be an integrators.AbstractPartitionedSolver (PartitionedCacciolaMuscolino(), "
+                        f"PartitionedETDRK4()), got {type(solver).__name__}")
     if not isinstance(controller, AbstractController):
         raise TypeError(f"controller must be an integrators.AbstractController, got {type(controller).__name__}")
-    if adjoint is not None and not isinstance(adjoint, CheckpointAdjoint):
-        raise NotImplementedError(
-            f"adjoint={type(adjoint).__name__}() is not available for integrate_partitioned: its derivatives are "
-            "the implicit-function correction of each step with autodiff through the scan (CheckpointAdjoint()), "
-            "or none (adjoint=None)")
+    if adjoint is not None and not isinstance(adjoint, (CheckpointAdjoint, DiscreteAdjoint)):
+        raise TypeError(f"adjoint must be None, CheckpointAdjoint() or DiscreteAdjoint(), got {adjoint!r}")
+    if isinstance(adjoint, DiscreteAdjoint) and adjoint.store_substeps:
+        raise ValueError("adjoint=DiscreteAdjoint(store_substeps=True) is not available for integrate_partitioned: "
+                         "its reverse pass re-runs each block of steps from the block's start")
     if not (isinstance(n_steps, int) and n_steps >= 1):
         raise ValueError(f"n_steps must be a positive integer, got {n_steps!r}")
     if not isinstance(dt, Tracer) and not bool(np.all(np.asarray(dt) > 0)):
@@ -336,43 +544,19 @@ def integrate_partitioned(
                              f"got {getattr(state0, name).shape}")
     if state0.x.ndim != 1:
         raise ValueError(f"state0.x must be one-dimensional (m,), got the shape {state0.x.shape}")
-    differentiable = adjoint is not None
     dtype = state0.x.dtype
     dt = jnp.asarray(dt, dtype)
     t0 = jnp.asarray(t0, dtype)
     coeffs = solver.init(term, dt)
-
-    def step(carry, k):
-        start, c_before, stopped, lhs, last_it = carry
-        t = t0 + k * dt
-        controls, c_after = controller(t, dt, start, c_before, args)
-        if l:
-            def fresh():
-                return solver.coupling_matrix(term, coeffs, t, dt, start, controls, args)
-
-            if solver.jacobian_every == 1:
-                lhs = fresh()
-            else:
-                lhs = jax.lax.cond((k % solver.jacobian_every == 0) | (last_it > solver.refresh_iterations),
-                                   fresh, lambda: lhs)
-        end, aux, iterations, converged = solver.step(term, coeffs, t, dt, start, controls, lhs, args,
-                                                      differentiable)
-        c_after, freeze = controller.settle(t + dt, end, aux, c_before, c_after, args)
-        frozen = stopped | freeze
-        kept = jax.tree.map(lambda a, b: jnp.where(frozen, a, b), start, end)
-        c_kept = jax.tree.map(lambda a, b: jnp.where(frozen, a, b), c_before, c_after)
-        if progress:
-            progress_callback(k, n_steps)
-        finite = jnp.all(jnp.isfinite(end.x)) & jnp.all(jnp.isfinite(end.q)) & jnp.all(jnp.isfinite(end.v))
-        out = (term.record(t + dt, kept, aux, controls, args), c_before, iterations, converged, frozen, finite)
-        return (kept, c_kept, frozen, lhs, iterations), out
-
-    if adjoint is not None and adjoint.checkpoint:
-        step = jax.checkpoint(step)
     c0 = controller.init(t0, state0, args)
-    carry0 = (state0, c0, jnp.array(False), jnp.zeros((2 * l, 2 * l), dtype), jnp.array(0, jnp.int32))
-    (end, c_end, _, _, _), (records, c_states, iterations, converged, frozen, finite) = jax.lax.scan(
-        step, carry0, jnp.arange(n_steps))
+    if isinstance(adjoint, DiscreteAdjoint):
+        run = PartitionedRun(solver, term, controller, coeffs, t0, dt, args, n_steps, False, progress)
+        end, c_end, outputs = discrete_partitioned(run, state0, c0)
+    else:
+        run = PartitionedRun(solver, term, controller, coeffs, t0, dt, args, n_steps, adjoint is not None, progress)
+        (end, c_end, _, _), outputs = run.scan(run.initial_carry(state0, c0), jnp.arange(n_steps),
+                                               checkpoint=adjoint is not None and adjoint.checkpoint)
+    records, c_states, iterations, converged, frozen, finite = outputs
     ts = t0 + jnp.arange(n_steps) * dt + dt
     bad = ~converged & ~frozen
     first = jnp.where(jnp.any(bad), jnp.argmax(bad), -1)
@@ -380,4 +564,3 @@ def integrate_partitioned(
     result = where_results(first < 0, RESULTS.successful, kind)
     return PartitionedSolution(ts, records, c_states, iterations, converged | frozen, frozen, end, c_end, result,
                                first)
-

@@ -163,6 +163,19 @@ class FlightSystem(itg.AbstractPartitionedTerm):
                                                 max_iterations=self.max_coupling_iterations,
                                                 jacobian_every=jacobian_every)
 
+    def partitioned_solver(self, solver: "str | itg.AbstractPartitionedSolver" = "cacciola_muscolino",
+                           jacobian_every: int = 1) -> itg.AbstractPartitionedSolver:
+        """The step a flight runs: ``"cacciola_muscolino"`` (:meth:`coupling_solver`), ``"etdrk4"``
+        (:class:`integrators.PartitionedETDRK4`, explicit) or an :class:`integrators.AbstractPartitionedSolver`."""
+        if isinstance(solver, itg.AbstractPartitionedSolver):
+            return solver
+        if solver == "cacciola_muscolino":
+            return self.coupling_solver(jacobian_every)
+        if solver == "etdrk4":
+            return itg.PartitionedETDRK4()
+        raise ValueError(f"solver must be 'cacciola_muscolino', 'etdrk4' or an integrators.AbstractPartitionedSolver, "
+                         f"got {solver!r}")
+
     # -- loads ----------------------------------------------------------------
     def _gust(self, x):
         if self.gust is None:
@@ -705,21 +718,29 @@ class MissionResult(eqx.Module):
 
 
 def fly_mission(sys: FlightSystem, mission: Mission | None = None, autopilot: Autopilot | None = None,
-                dt: float = 0.01, duration: float | None = None) -> MissionResult:
-    """Fly the 9-step mission with the coupled aircraft (jit + lax.scan)."""
+                dt: float = 0.01, duration: float | None = None, *,
+                solver: "str | itg.AbstractPartitionedSolver" = "cacciola_muscolino",
+                adjoint: itg.AbstractAdjoint | None = None) -> MissionResult:
+    """Fly the 9-step mission with the coupled aircraft (jit + lax.scan).
+
+    ``solver``: the step (:meth:`FlightSystem.partitioned_solver`; the chord Newton's Jacobian is refreshed
+    every 25 steps); ``adjoint``: how reverse mode differentiates the flight (:func:`integrators.integrate_partitioned`;
+    None: no derivatives through the coupling solve).
+    """
     mission = Mission() if mission is None else mission
     autopilot = Autopilot() if autopilot is None else autopilot
     if not dt > 0:
         raise ValueError(f"dt must be > 0 s, got {dt}")
     duration = mission.duration_estimate() if duration is None else duration
     n_steps = int(np.ceil(duration / dt))
+    step = sys.partitioned_solver(solver, jacobian_every=25)
     edge = sys.tables.table.edge
     if edge[0] != "error":
-        return _fly(sys, mission, autopilot, jnp.asarray(dt), n_steps)
+        return _fly(sys, mission, autopilot, jnp.asarray(dt), n_steps, step, adjoint)
     # table_q_policy "error": an eqx.error_if inside the compiled scan could only say "outside the range"; fly
     # with the q axis clamped instead and refuse the result, naming where the mission left the range
     flown = eqx.tree_at(lambda s: s.tables, sys, sys.tables.with_edge(("clamp",) + tuple(edge[1:])))
-    res = _fly(flown, mission, autopilot, jnp.asarray(dt), n_steps)
+    res = _fly(flown, mission, autopilot, jnp.asarray(dt), n_steps, step, adjoint)
     _refuse_beyond_table_q(res, sys.tables)
     return res
 
@@ -750,7 +771,7 @@ def _refuse_beyond_table_q(res: MissionResult, tables: AeroTables) -> None:
         "table_q_policy 'clamp' or 'extrapolate' to fly on (the envelope then reports the steps beyond the range)")
 
 
-def _fly_impl(sys, mission, ap, dt, n_steps, jacobian_every=25):
+def _fly_impl(sys, mission, ap, dt, n_steps, solver, adjoint):
     th0 = jnp.radians(mission.takeoff_pitch_deg)
     v0 = mission.catapult_speed_m_s
     # catapult release at the rail height, pitch 7 deg, 4 deg angle of attack (rail set-up)
@@ -759,10 +780,9 @@ def _fly_impl(sys, mission, ap, dt, n_steps, jacobian_every=25):
     # the wing leaves the rail in static equilibrium with its aerodynamic load
     thrust0 = sys.aircraft.thrust_max_n
     start = static_aeroelastic_solution(sys, rb0, 0.0, thrust0)
-    # the Jacobian of the coupling is refreshed every jacobian_every steps (and after a slow step)
-    sol = itg.integrate_partitioned(sys, sys.coupling_solver(jacobian_every),
-                                    state0=flight_start(sys, rb0, start.q, ControlInputs(0.0, thrust0)),
-                                    dt=dt, n_steps=n_steps, controller=MissionController(sys, mission, ap))
+    sol = itg.integrate_partitioned(sys, solver, state0=flight_start(sys, rb0, start.q, ControlInputs(0.0, thrust0)),
+                                    dt=dt, n_steps=n_steps, controller=MissionController(sys, mission, ap),
+                                    adjoint=adjoint)
     rec, ap_end = sol.records, sol.controller_state
     return MissionResult(
         t=sol.ts, rb=rec.rb, airspeed=rec.airspeed, alpha=rec.alpha, load_factor=rec.load_factor,

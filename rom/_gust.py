@@ -117,13 +117,19 @@ def _check_case(case: GustCase):
 
 
 def gust_response(wing: ModalROM | None, case: GustCase, setup: GustSetup | None = None, *, rigid: bool = False,
-                  system: FlightSystem | None = None, differentiable: bool = True):
+                  system: FlightSystem | None = None, differentiable: bool = True,
+                  solver: "str | itg.AbstractPartitionedSolver" = "cacciola_muscolino",
+                  adjoint: itg.AbstractAdjoint | None = None):
     """Time histories of one encounter: dict of arrays (t, tip_z, root_moment, load_factor, ...).
 
     ``differentiable=False`` skips the implicit-function corrections (same
     values within the coupling tolerance, smaller program) when no
-    derivatives are needed.
+    derivatives are needed.  ``solver``: the step (:meth:`FlightSystem.partitioned_solver`, a fresh coupling
+    Jacobian every step); ``adjoint``: how reverse mode differentiates the encounter (default
+    ``CheckpointAdjoint(checkpoint=False)``; ``DiscreteAdjoint()`` keeps O(sqrt(steps)) states).
     """
+    if adjoint is not None and not differentiable:
+        raise ValueError("adjoint= differentiates the encounter: it needs differentiable=True")
     setup = GustSetup() if setup is None else setup
     _check_case(case)
     speed = jnp.asarray(case.speed_m_s, jnp.float64)
@@ -139,10 +145,11 @@ def gust_response(wing: ModalROM | None, case: GustCase, setup: GustSetup | None
     n_steps = int(np.ceil(setup.duration_s / setup.dt))
     # a fresh Jacobian of the coupling every step: a sharp gust can take the wing into stall within a few
     # steps, where the trim Jacobian would stall the chord Newton
+    if differentiable and adjoint is None:
+        adjoint = itg.CheckpointAdjoint(checkpoint=False)
     sol = itg.integrate_partitioned(
-        sys, sys.coupling_solver(jacobian_every=1), state0=flight_start(sys, tr.rb, tr.qw, controls),
-        dt=jnp.asarray(setup.dt), n_steps=n_steps, controller=itg.ConstantController(controls),
-        adjoint=itg.CheckpointAdjoint(checkpoint=False) if differentiable else None)
+        sys, sys.partitioned_solver(solver, jacobian_every=1), state0=flight_start(sys, tr.rb, tr.qw, controls),
+        dt=jnp.asarray(setup.dt), n_steps=n_steps, controller=itg.ConstantController(controls), adjoint=adjoint)
     r = sol.records
     rec = dict(tip_z=r.tip_z, tip_twist=r.tip_twist, root_moment=r.root_moment, load_factor=r.load_factor,
                wing_lift=r.wing_lift, alpha=r.alpha, iterations=sol.iterations, converged=sol.converged, q=r.qw,
@@ -155,7 +162,8 @@ def gust_response(wing: ModalROM | None, case: GustCase, setup: GustSetup | None
 
 
 def gust_peak_outputs(wing: ModalROM | None, case: GustCase, setup: GustSetup | None = None, *, rigid: bool = False,
-                      differentiable: bool = True) -> dict:
+                      differentiable: bool = True, solver: "str | itg.AbstractPartitionedSolver" = "cacciola_muscolino",
+                      adjoint: itg.AbstractAdjoint | None = None) -> dict:
     """Peak outputs of one encounter (scalars; vmap/grad-able over ``wing`` and ``case``).
 
     Keys: ``max_tip_deflection_m`` (peak upward tip displacement), ``tip_increment_m``
@@ -165,8 +173,9 @@ def gust_peak_outputs(wing: ModalROM | None, case: GustCase, setup: GustSetup | 
     ``converged`` (every step and the trim), ``gust_velocity_m_s`` (U_ds * amplitude, TAS); for
     :func:`rom.gust_validity`: ``q_max``/``q_min`` (l,) modal extremes, ``dof_force_max``/``dof_force_min``
     (n_dof,) load extremes at the ROM DOFs and ``dof_force_at_peak`` (the loads at the peak load factor).
+    ``solver``, ``adjoint``: as for :func:`gust_response`.
     """
-    r = gust_response(wing, case, setup, rigid=rigid, differentiable=differentiable)
+    r = gust_response(wing, case, setup, rigid=rigid, differentiable=differentiable, solver=solver, adjoint=adjoint)
     tip = jnp.max(r["tip_z"])
     mom = jnp.max(r["root_moment"])
     return {
@@ -204,14 +213,16 @@ def gust_cases(lengths, amplitudes, speeds) -> GustCase:
 
 
 def gust_sweep(wing: ModalROM | None, lengths, amplitudes, speeds, setup: GustSetup | None = None, *,
-               rigid: bool = False) -> dict:
-    """All cases of the grid in one ``jax.vmap`` (one compiled program); dict of (n_cases,) arrays + the grid."""
+               rigid: bool = False, solver: "str | itg.AbstractPartitionedSolver" = "cacciola_muscolino") -> dict:
+    """All cases of the grid in one ``jax.vmap`` (one compiled program); dict of (n_cases,) arrays + the grid.
+
+    ``solver``: as for :func:`gust_response`."""
     setup = GustSetup() if setup is None else setup
     cases = gust_cases(lengths, amplitudes, speeds)
     setup = dataclasses.replace(
         setup, duration_s=encounter_duration(np.unique(cases.gradient_length_m), np.unique(cases.speed_m_s), setup)
     )
-    out = _sweep(wing, cases, setup, rigid)
+    out = _sweep(wing, cases, setup, rigid, solver)
     out = {k: np.asarray(v) for k, v in out.items()}
     out["gradient_length_m"] = np.asarray(cases.gradient_length_m)
     out["amplitude"] = np.asarray(cases.amplitude)
@@ -220,5 +231,6 @@ def gust_sweep(wing: ModalROM | None, lengths, amplitudes, speeds, setup: GustSe
 
 
 @eqx.filter_jit
-def _sweep(wing, cases, setup, rigid):
-    return jax.vmap(lambda c: gust_peak_outputs(wing, c, setup, rigid=rigid, differentiable=False))(cases)
+def _sweep(wing, cases, setup, rigid, solver):
+    return jax.vmap(lambda c: gust_peak_outputs(wing, c, setup, rigid=rigid, differentiable=False,
+                                                solver=solver))(cases)

@@ -151,8 +151,6 @@ def test_gradient_through_the_steps_matches_central_differences():
     assert abs(fd) > 1e-4
     assert g == pytest.approx(fd, rel=1e-6)
     assert g_remat == pytest.approx(g, rel=1e-12)
-    with pytest.raises(NotImplementedError, match="DiscreteAdjoint"):
-        end_q(b0, itg.DiscreteAdjoint())
 
 
 def test_a_step_that_does_not_converge_is_flagged_not_hidden():
@@ -180,3 +178,90 @@ def test_cases_split_over_devices_equal_the_vmapped_run():
 
     np.testing.assert_array_equal(np.asarray(itg.sharded_vmap(run)(gains, None)),
                                   np.asarray(jax.jit(jax.vmap(lambda g: run(g, None)))(gains)))
+
+
+def test_etdrk4_on_the_two_way_linear_system_converges_at_fourth_order_to_the_matrix_exponential():
+    term = _term()
+    a, b, c, w, z = 1.0, 2.0, 3.0, 5.0, 0.05
+    big = np.array([[-a, b, 0.0], [0.0, 0.0, 1.0], [c, -(w**2), -2 * z * w]])
+    t_end = 2.0
+    exact = scipy.linalg.expm(big * t_end) @ np.array([1.0, 0.0, 0.0])
+    errors = []
+    for n in (25, 50, 100):
+        sol = jax.jit(lambda tm, n=n: _run(tm, t_end / n, n, solver=itg.PartitionedETDRK4()))(term)
+        assert bool(jnp.all(sol.converged)) and sol.result == itg.RESULTS.successful
+        assert not bool(jnp.any(sol.iterations))  # explicit: no iterations
+        end = np.array([float(sol.state.x[0]), float(sol.state.q[0]), float(sol.state.v[0])])
+        errors.append(np.linalg.norm(end - exact) / np.linalg.norm(exact))
+        np.testing.assert_array_equal(np.asarray(sol.records.q[-1]), np.asarray(sol.state.q))
+    orders = np.log2(np.array(errors[:-1]) / np.array(errors[1:]))
+    assert errors[-1] < 3e-8
+    assert np.all((orders > 3.8) & (orders < 4.2)), (errors, orders)
+
+
+class PlusIntegral(itg.AbstractController):
+    """u = -gain x - ki * integral of x (a float controller state); freezes once q reaches ``stop_at``."""
+
+    gain: jax.Array
+    ki: float = 0.1
+    stop_at: float = np.inf
+
+    def init(self, t0, state, args):
+        return jnp.zeros((), state.x.dtype)
+
+    def __call__(self, t, dt, state, integral, args):
+        return -self.gain * state.x - self.ki * integral, integral + dt * state.x[0]
+
+    def settle(self, t1, end, aux, before, after, args):
+        return after, end.q[0] >= self.stop_at
+
+
+SOLVERS = [pytest.param(itg.PartitionedCacciolaMuscolino(), id="cacciola_muscolino"),
+           pytest.param(itg.PartitionedETDRK4(), id="etdrk4")]
+
+
+@pytest.mark.parametrize("solver", SOLVERS)
+def test_discrete_adjoint_matches_central_differences_and_the_checkpoint_adjoint(solver):
+    """Through the controller (its gain, its float state), the term and the start; 149 steps (prime): the reverse
+    pass's 12 blocks of 13 steps end in 7 padded ones."""
+    def objective(params, adjoint):
+        b, gain, x0 = params
+        sol = _run(_term(k3=2e3, b=b), 0.01, 149, x0=x0, controller=PlusIntegral(gain), solver=solver,
+                   adjoint=adjoint)
+        return (sol.state.q[0] + 0.01 * jnp.sum(sol.records.x ** 2) + 0.01 * jnp.sum(sol.records.v)
+                + sol.controller_state + 0.01 * jnp.sum(sol.controller_states))
+
+    p0 = (jnp.asarray(2.0), jnp.asarray(0.7), jnp.asarray(1.0))
+    f = jax.jit(lambda p: objective(p, None))
+    h = 1e-5
+    fd = [(float(f(tuple(x + h * (i == j) for j, x in enumerate(p0)))) -
+           float(f(tuple(x - h * (i == j) for j, x in enumerate(p0))))) / (2 * h) for i in range(3)]
+    g_disc = jax.jit(jax.grad(lambda p: objective(p, itg.DiscreteAdjoint())))(p0)
+    g_ckpt = jax.jit(jax.grad(lambda p: objective(p, itg.CheckpointAdjoint())))(p0)
+    assert min(abs(x) for x in fd) > 1e-3
+    for d, c, fdi in zip(g_disc, g_ckpt, fd):
+        assert float(d) == pytest.approx(fdi, rel=1e-6)
+        assert float(d) == pytest.approx(float(c), rel=1e-9)
+    # the forward values are those of the run without derivatives (up to the sums' rounding)
+    assert float(jax.jit(lambda p: objective(p, itg.DiscreteAdjoint()))(p0)) == pytest.approx(float(f(p0)), rel=1e-14)
+
+
+def test_a_frozen_run_has_the_gradient_of_the_state_it_froze_in():
+    """Frozen at the step where q first reaches the level: the end state is the start of that step, and so are
+    its derivatives by the discrete adjoint (those of the run of exactly that many steps, unfrozen).  120 steps:
+    12 blocks of 10, no padding."""
+    level, n = 0.1, 120
+
+    def end_state(b, n_steps, stop_at, adjoint):
+        sol = _run(_term(k3=2e3, b=b), 0.01, n_steps, controller=PlusIntegral(jnp.asarray(0.3), stop_at=stop_at),
+                   adjoint=adjoint)
+        return sol.state.x[0] + 2.0 * sol.state.q[0] + 0.1 * sol.state.v[0], sol.frozen
+
+    b0 = jnp.asarray(2.0)
+    held, frozen = jax.jit(jax.grad(lambda b: end_state(b, n, level, itg.DiscreteAdjoint()), has_aux=True))(b0)
+    frozen = np.asarray(frozen)
+    fire = int(np.argmax(frozen))
+    assert 10 < fire < n - 10 and frozen[fire:].all() and not frozen[:fire].any()
+    free = jax.jit(jax.grad(lambda b: end_state(b, fire, np.inf, itg.CheckpointAdjoint())[0]))(b0)
+    assert float(held) == pytest.approx(float(free), rel=1e-9)
+    assert abs(float(free)) > 1e-3
