@@ -6,7 +6,7 @@ m first-order states x and l modes q, coupled both ways:
     q'' + 2 zeta omega q' + omega^2 q + gamma(q) = p(t, x, q, q', u)  the term's ``modal_load``
 
 u are controls, held over a step (zero-order hold) and set once per step by a discrete
-controller.  One step t_k -> t_k+1: the unknown is the modal end state s = (q1, q1').  For a guess
+controller.  One step t_k -> t_k+1 of :class:`PartitionedCacciolaMuscolino`: the unknown is the modal end state s = (q1, q1').  For a guess
 s, (1) x is advanced by classical RK4 with the modes linear in time between (q0, q0') and s;
 (2) the modal load p1 follows at the new x and s; (3) the modes advance by the transition-matrix
 (Cacciola-Muscolino) step under loads linear over the step,
@@ -21,6 +21,13 @@ fixed-point iteration diverges where the load damps the modes strongly (p1 depen
 Derivatives never flow through the iterations: with :class:`CheckpointAdjoint` one live Newton
 update at the converged point, with the exact Jacobian there, gives the implicit-function
 derivative; without an adjoint the converged values are used as they are (a smaller program).
+:class:`DiscreteAdjoint` differentiates the same converged steps in a reverse pass of its own
+(:mod:`integrators._partitioned_adjoint`), keeping about sqrt(n_steps) states.
+
+:class:`PartitionedETDRK4` is the explicit alternative, order 4: Cox-Matthews ETDRK4 on [q, q', x]
+with the modes' linear block propagated exactly and x's linear part zero (its stages then are
+classical RK4's); no iterations, but the coupling's own rates (aerodynamic damping of the modes)
+must stay within RK4's stability region.  Each solver states its step (:class:`AbstractPartitionedSolver`).
 
 After each step the controller may freeze the run (an event such as a touchdown): from then on
 every step keeps the state it starts from.  Per step the engine reports the iteration count and

@@ -50,3 +50,28 @@ def test_full_mission_nonlinear_linear_rigid():
     assert nl["max_tip_deflection_mm"] < li["max_tip_deflection_mm"]
     cmp_ = summary["nonlinear_vs_linear"]
     assert cmp_["lift_above_800n"]["mean_tip_difference_mm"] > cmp_["lift_below_800n"]["mean_tip_difference_mm"]
+
+
+@pytest.mark.slow
+def test_quick_mission_flown_with_etdrk4_agrees_with_the_coupled_newton_step():
+    """A consistency check between two of our solvers (no reference solution): the explicit ETDRK4 step and the
+    Cacciola-Muscolino step with its coupling Newton fly the quick mission alike at a step where the explicit
+    one is stable (the wing's aerodynamic damping reaches ~700 1/s at 150 m/s: RK4's region needs dt < ~4 ms)."""
+    mission = rom.Mission(hold_s=25.0, settle_s=12.0)
+    sys_ = rom.flight_system()
+    cm = jax.tree.map(np.asarray, rom.fly_mission(sys_, mission, dt=0.0025))
+    et = jax.tree.map(np.asarray, rom.fly_mission(sys_, mission, dt=0.0025, solver="etdrk4"))
+    _check(cm, mission)
+    _check(et, mission)
+    assert int(np.max(et.iterations)) == 0  # explicit
+    # measured (Dec 2026): the same touchdown step, 3e-5 m, 2e-6 m/s, 2e-5 of the peak tip deflection apart
+    assert abs(float(et.touchdown[0]) - float(cm.touchdown[0])) <= 0.0025
+    alive = cm.t <= min(cm.touchdown[0], et.touchdown[0]) - 1.0
+    assert np.max(np.abs(et.rb[alive, 1] - cm.rb[alive, 1])) < 1e-3  # altitude, m
+    assert np.max(np.abs(et.airspeed[alive] - cm.airspeed[alive])) < 1e-4  # m/s
+    tip = np.max(np.abs(cm.tip_z[alive]))
+    assert np.max(np.abs(et.tip_z[alive] - cm.tip_z[alive])) < 1e-3 * tip
+    # at the mission's usual 25 ms step the explicit step is unstable, and says so
+    bad = jax.tree.map(np.asarray, rom.fly_mission(sys_, rom.Mission(hold_s=25.0, settle_s=12.0), dt=0.025,
+                                                   solver="etdrk4", duration=2.0))
+    assert not bool(np.all(bad.converged))

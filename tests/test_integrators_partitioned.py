@@ -168,6 +168,10 @@ def test_a_step_that_does_not_converge_is_flagged_not_hidden():
     wrong = itg.PartitionedState(jnp.zeros(1), jnp.zeros(2), jnp.zeros(2), jnp.zeros(2))
     with pytest.raises(ValueError, match="state0.q"):
         itg.integrate_partitioned(term, state0=wrong, dt=0.01, n_steps=3, controller=itg.ConstantController(None))
+    with pytest.raises(ValueError, match="store_substeps"):
+        _run(term, 0.01, 5, adjoint=itg.DiscreteAdjoint(store_substeps=True))
+    with pytest.raises(TypeError, match="solver"):
+        _run(term, 0.01, 5, solver=itg.ETDRK4())
 
 
 def test_cases_split_over_devices_equal_the_vmapped_run():
