@@ -27,3 +27,15 @@ rom.configure()
 @pytest.fixture
 def rng():
     return np.random.default_rng(1234)
+
+
+def pytest_collection_modifyitems(config, items):
+    """Under ``pytest -n`` (``--dist loadgroup``, pyproject.toml), the tests of a module that share a module-scoped
+    fixture run on one worker: its setup (often a compile of tens of seconds) is computed once, not once per
+    worker that happens to receive one of them.  The other tests are handed out one by one as before."""
+    for item in items:
+        info = getattr(item, "_fixtureinfo", None)
+        if info is None:
+            continue
+        if any(defs[-1].scope == "module" for defs in info.name2fixturedefs.values() if defs):
+            item.add_marker(pytest.mark.xdist_group(item.module.__name__))

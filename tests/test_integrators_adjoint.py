@@ -45,9 +45,15 @@ def _gear_loss(model, amps, factors, adjoint, rtol=1e-12):
     return jnp.sum(y**2) * 1e6
 
 
-def test_discrete_adjoint_matches_central_differences_for_every_rom_coefficient():
+@pytest.fixture(scope="module")
+def gear_gradient():
+    """The gear-like ROM's loss and its DiscreteAdjoint gradient (one compile of the reverse pass, used twice)."""
     model, amps, factors = _gear_like()
-    grad = jax.jit(jax.grad(lambda m: _gear_loss(m, amps, factors, itg.DiscreteAdjoint())))(model)
+    return model, amps, factors, jax.jit(jax.grad(lambda m: _gear_loss(m, amps, factors, itg.DiscreteAdjoint())))(model)
+
+
+def test_discrete_adjoint_matches_central_differences_for_every_rom_coefficient(gear_gradient):
+    model, amps, factors, grad = gear_gradient
     loss = jax.jit(lambda m: _gear_loss(m, amps, factors, None))
     for name in ("omega", "zeta", "phi", "quadratic", "cubic"):
         base = getattr(model, name)
@@ -82,12 +88,21 @@ def _closure_loss(k, loads, q0, v0, adjoint):
     return jnp.sum(jax.vmap(one, in_axes=(2, 1, 1))(loads, q0, v0))
 
 
-def test_gradients_wrt_closed_over_force_coefficient_loads_and_initial_state():
+_CLOSURE_GRAD = eqx.filter_jit(jax.grad(_closure_loss, argnums=(0, 1, 2, 3)))
+
+
+@pytest.fixture(scope="module")
+def closure_gradient():
+    """Inputs of _closure_loss and their DiscreteAdjoint gradients (one compile, used twice)."""
     tt = jnp.linspace(0.0, 2.0, 41)
     loads = jnp.stack([jnp.sin(2 * tt), jnp.cos(3 * tt), 0.5 * tt], 1)[:, :, None] * jnp.array([1.0, 2.0])
     inputs = (jnp.asarray(2.0), loads, jnp.full((3, 2), 0.1), jnp.zeros((3, 2)))
-    grad = eqx.filter_jit(jax.grad(_closure_loss, argnums=(0, 1, 2, 3)))
-    ours = grad(*inputs, itg.DiscreteAdjoint())
+    return inputs, _CLOSURE_GRAD(*inputs, itg.DiscreteAdjoint())
+
+
+def test_gradients_wrt_closed_over_force_coefficient_loads_and_initial_state(closure_gradient):
+    inputs, ours = closure_gradient
+    grad = _CLOSURE_GRAD
     # the autodiff pass through vmapped Newton solves: this used to fail (tangents of the closed-over k
     # reached the Newton while-loop, which reverse mode rejects); the force is now closure-converted
     ref = grad(*inputs, itg.CheckpointAdjoint())
@@ -136,8 +151,10 @@ def test_gradients_wrt_sample_interval_start_time_and_args():
 def test_discrete_adjoint_rejects_other_solvers_forward_mode_and_bad_adjoints():
     term = itg.ModalTerm(OMEGA, ZETA, lambda t, q, a: -q**3)
     loads = jnp.ones((5, 3))
+    # traced, not run (jax.eval_shape): the check is made while tracing, without compiling ETDRK4's set-up
     with pytest.raises(ValueError, match="AbstractImplicitSolver"):
-        itg.integrate(term, itg.ETDRK4(), loads=loads, dt_save=0.1, adjoint=itg.DiscreteAdjoint())
+        jax.eval_shape(lambda: itg.integrate(term, itg.ETDRK4(), loads=loads, dt_save=0.1,
+                                             adjoint=itg.DiscreteAdjoint()))
     # the library's own check, or (the tests check annotations at run time) the annotation's: both name the argument
     with pytest.raises(TypeError, match="adjoint must be|parameter 'adjoint'"):
         itg.integrate(term, loads=loads, dt_save=0.1, adjoint="discrete")
@@ -166,18 +183,14 @@ def test_rom_force_at_points_equals_one_call_per_point(n_nl):
         assert _rel(term.nonlinear_force_at_points(ts, q_nl, None), ref) < 1e-13
 
 
-def test_stored_substeps_give_the_re_solved_gradients():
+def test_stored_substeps_give_the_re_solved_gradients(gear_gradient, closure_gradient):
     # store_substeps replays each step from its stored implicit solution instead of re-solving Newton: the
     # same discrete derivative, up to the Newton tolerance (the replay evaluates the end-point force exactly)
-    model, amps, factors = _gear_like()
-    grads = [jax.jit(jax.grad(lambda m, a=adj: _gear_loss(m, amps, factors, a)))(model)
-             for adj in (itg.DiscreteAdjoint(), itg.DiscreteAdjoint(store_substeps=True))]
+    model, amps, factors, resolved = gear_gradient
+    stored = jax.jit(jax.grad(lambda m: _gear_loss(m, amps, factors, itg.DiscreteAdjoint(store_substeps=True))))(model)
     for name in ("omega", "zeta", "phi", "quadratic", "cubic"):
-        assert _rel(getattr(grads[1], name), getattr(grads[0], name)) < 1e-9, name
+        assert _rel(getattr(stored, name), getattr(resolved, name)) < 1e-9, name
     # all modes implicit, cases by vmap, derivatives w.r.t. a closed-over coefficient, loads and initial state
-    tt = jnp.linspace(0.0, 2.0, 41)
-    loads = jnp.stack([jnp.sin(2 * tt), jnp.cos(3 * tt), 0.5 * tt], 1)[:, :, None] * jnp.array([1.0, 2.0])
-    inputs = (jnp.asarray(2.0), loads, jnp.full((3, 2), 0.1), jnp.zeros((3, 2)))
-    grad = eqx.filter_jit(jax.grad(_closure_loss, argnums=(0, 1, 2, 3)))
-    for a, b in zip(grad(*inputs, itg.DiscreteAdjoint(store_substeps=True)), grad(*inputs, itg.DiscreteAdjoint())):
+    inputs, resolved = closure_gradient
+    for a, b in zip(_CLOSURE_GRAD(*inputs, itg.DiscreteAdjoint(store_substeps=True)), resolved):
         assert _rel(a, b) < 1e-9

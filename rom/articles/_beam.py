@@ -287,14 +287,18 @@ def solve_static(model: BeamModel, loads: Float[Array, "S n"], substeps: int = 1
 
     def step(u, fs):
         f_prev, f = fs
-        ok = jnp.array(True)
-        its = jnp.zeros(())
-        for k in range(1, substeps):
-            fk = f_prev + (f - f_prev) * k / substeps
+
+        def increment(carry, k):
+            # the increments as a loop, not unrolled: one Newton in the compiled program whatever ``substeps``
+            # (each copy of the FE Newton costs seconds of compilation); the last one is the step's load itself
+            u, ok, its = carry
+            fk = jnp.where(k == substeps, f, f_prev + (f - f_prev) * k / substeps)
             u, it, res = _equilibrium(model, fk, u)
-            ok, its = ok & _converged(fk, res), its + it
-        u, it, res = _equilibrium(model, f, u)
-        return u, (u, ok & _converged(f, res), (its + it).astype(int), res)
+            return (u, ok & _converged(fk, res), its + it), res
+
+        (u, ok, its), res = jax.lax.scan(increment, (u, jnp.array(True), jnp.zeros(())),
+                                         jnp.arange(1, substeps + 1))
+        return u, (u, ok, its.astype(int), res[-1])
 
     _, (u, conv, its, res) = jax.lax.scan(step, jnp.zeros(model.n_free), (prev, loads))
     return StaticSolution(u, conv, its, res)
