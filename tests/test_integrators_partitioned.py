@@ -43,7 +43,8 @@ def _run(term, dt, n_steps, x0=1.0, controller=None, solver=None, adjoint=None):
                                      adjoint=adjoint)
 
 
-def test_linear_two_way_coupling_converges_at_second_order_to_the_matrix_exponential():
+def _observed_orders(solver, steps):
+    """Relative end-state errors of the two-way linear system against its matrix exponential, and the orders."""
     term = _term()
     a, b, c, w, z = 1.0, 2.0, 3.0, 5.0, 0.05
     # y = [x, q, q']: the whole linear system and its exact flow
@@ -51,14 +52,20 @@ def test_linear_two_way_coupling_converges_at_second_order_to_the_matrix_exponen
     t_end = 2.0
     exact = scipy.linalg.expm(big * t_end) @ np.array([1.0, 0.0, 0.0])
     errors = []
-    for n in (100, 200, 400):
-        sol = jax.jit(lambda tm, n=n: _run(tm, t_end / n, n))(term)
+    for n in steps:
+        sol = jax.jit(lambda tm, n=n: _run(tm, t_end / n, n, solver=solver))(term)
         assert bool(jnp.all(sol.converged)) and sol.result == itg.RESULTS.successful
+        if isinstance(solver, itg.PartitionedETDRK4):
+            assert not bool(jnp.any(sol.iterations))  # explicit: no iterations
         end = np.array([float(sol.state.x[0]), float(sol.state.q[0]), float(sol.state.v[0])])
         errors.append(np.linalg.norm(end - exact) / np.linalg.norm(exact))
         # the records are the state after each step, the last one the end state
         np.testing.assert_array_equal(np.asarray(sol.records.q[-1]), np.asarray(sol.state.q))
-    orders = np.log2(np.array(errors[:-1]) / np.array(errors[1:]))
+    return np.array(errors), np.log2(np.array(errors[:-1]) / np.array(errors[1:]))
+
+
+def test_linear_two_way_coupling_converges_at_second_order_to_the_matrix_exponential():
+    errors, orders = _observed_orders(itg.PartitionedCacciolaMuscolino(), (100, 200, 400))
     assert errors[-1] < 1e-3
     assert np.all((orders > 1.9) & (orders < 2.2)), (errors, orders)
 
@@ -185,20 +192,7 @@ def test_cases_split_over_devices_equal_the_vmapped_run():
 
 
 def test_etdrk4_on_the_two_way_linear_system_converges_at_fourth_order_to_the_matrix_exponential():
-    term = _term()
-    a, b, c, w, z = 1.0, 2.0, 3.0, 5.0, 0.05
-    big = np.array([[-a, b, 0.0], [0.0, 0.0, 1.0], [c, -(w**2), -2 * z * w]])
-    t_end = 2.0
-    exact = scipy.linalg.expm(big * t_end) @ np.array([1.0, 0.0, 0.0])
-    errors = []
-    for n in (25, 50, 100):
-        sol = jax.jit(lambda tm, n=n: _run(tm, t_end / n, n, solver=itg.PartitionedETDRK4()))(term)
-        assert bool(jnp.all(sol.converged)) and sol.result == itg.RESULTS.successful
-        assert not bool(jnp.any(sol.iterations))  # explicit: no iterations
-        end = np.array([float(sol.state.x[0]), float(sol.state.q[0]), float(sol.state.v[0])])
-        errors.append(np.linalg.norm(end - exact) / np.linalg.norm(exact))
-        np.testing.assert_array_equal(np.asarray(sol.records.q[-1]), np.asarray(sol.state.q))
-    orders = np.log2(np.array(errors[:-1]) / np.array(errors[1:]))
+    errors, orders = _observed_orders(itg.PartitionedETDRK4(), (25, 50, 100))
     assert errors[-1] < 3e-8
     assert np.all((orders > 3.8) & (orders < 4.2)), (errors, orders)
 
