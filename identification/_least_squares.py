@@ -8,7 +8,8 @@ are written once (:func:`_damped_step`, :func:`_after_trial`) and driven by
 
 - ``loop="while"`` (default): a ``lax.while_loop``, traced, so the whole fit
   jits and vmaps over starting points or problems (lanes that have stopped are
-  frozen).  The diagnosis fits run this way.
+  frozen); one evaluation (residuals and Jacobian at the trial point) per step.
+  The diagnosis fits run this way.
 - ``loop="host"``: a Python loop around one compiled residual-and-Jacobian
   evaluation (compiled once per residual function and shape, and cached).  For
   residuals that are expensive to compile, such as an FE model's eigen-solution
@@ -44,8 +45,7 @@ class LeastSquaresResult(eqx.Module):
     start); ``converged``: a stopping rule held (not ``max_steps``); ``steps``:
     LM iterations (trial evaluations); ``residuals``, ``jacobian`` and ``aux``
     at ``theta`` (``aux``: ``fn``'s auxiliary output with ``has_aux``, else
-    None; ``jacobian`` is the one the last step was computed from in the
-    traced loop, at ``theta`` in the host loop).
+    None), in both loops.
     """
 
     theta: Float[Array, " p"]
@@ -167,36 +167,45 @@ def _initial_damping(damping, J0):
 
 
 def _while_loop(fn, theta0, args, max_steps, damping, scaling, has_aux, rules):
-    # The Jacobian is taken at the current point inside the body and the trial costs one primal evaluation:
-    # under vmap with long residuals (the diagnosis) carrying a trial Jacobian would double the loop's memory.
+    # One pass per LM step: residuals AND Jacobian at the trial point (forward mode: the primal rides along
+    # with the tangents).  An accepted trial's Jacobian is the next step's; after a rejection the step is
+    # solved again from the (r, J) carried at theta.  The iterates are those of "Jacobian at theta, then a
+    # primal trial" at half the passes: where a pass is a whole free-run simulation (the diagnosis) its cost
+    # is the sequential time loop, hardly the tangent count.  The pass at theta0 is the loop's first
+    # iteration (no LM step), so the compiled loop holds one copy of ``fn``.
     theta0 = jnp.asarray(theta0)
+    dtype = theta0.dtype
     patience = rules["patience"]
+    shapes = jax.eval_shape(lambda th: residuals_and_jacobian(fn, th, args, has_aux), theta0)
 
-    def evaluate(th):
-        out = fn(th, args)
-        return out if has_aux else (out, None)
+    def cond(s):
+        return s["first"] | ((s["k"] < max_steps) & (s["calm"] < patience) & jnp.isfinite(s["cost"]))
 
-    def cond(state):
-        k, calm, cost = state[3], state[4], state[1]
-        return (k < max_steps) & (calm < patience) & jnp.isfinite(cost)
-
-    def body(state):
-        th, cost, lam, k, calm, nu = state
-        r, J, _ = residuals_and_jacobian(fn, th, args, has_aux)
+    def body(s):
+        first = s["first"]
+        r_t, J_t, aux_t = residuals_and_jacobian(fn, s["trial"], args, has_aux)
+        cost_t = _sum_squares(r_t)
+        ok, lam, nu, calm = _after_trial(s["theta"], s["cost"], cost_t, s["step"], s["g"], s["predicted"],
+                                         s["lam"], s["nu"], s["calm"], **rules)
+        lam0 = _initial_damping(damping, J_t) if damping[1] else s["lam"]
+        ok = first | ok
+        new, old = (s["trial"], r_t, J_t, aux_t, cost_t), (s["theta"], s["r"], s["J"], s["aux"], s["cost"])
+        theta, r, J, aux, cost = jax.tree.map(lambda a, b: jnp.where(ok, a, b), new, old)
+        lam, nu, calm = (jnp.where(first, a, b) for a, b in ((lam0, lam), (s["nu"], nu), (s["calm"], calm)))
         step, g, predicted = _damped_step(r, J, lam, scaling)
-        cost_new = _sum_squares(evaluate(th + step)[0])
-        ok, lam, nu, calm = _after_trial(th, cost, cost_new, step, g, predicted, lam, nu, calm, **rules)
-        return (jnp.where(ok, th + step, th), jnp.where(ok, cost_new, cost), lam, k + 1, calm, nu)
+        return dict(first=jnp.zeros((), bool), trial=theta + step, theta=theta, r=r, J=J, aux=aux, cost=cost,
+                    cost0=jnp.where(first, cost_t, s["cost0"]), lam=lam, nu=nu, k=s["k"] + jnp.where(first, 0, 1),
+                    calm=calm, step=step, g=g, predicted=predicted)
 
-    if damping[1]:
-        r0, J0, _ = residuals_and_jacobian(fn, theta0, args, has_aux)
-        cost0, lam0 = _sum_squares(r0), _initial_damping(damping, J0)
-    else:
-        cost0, lam0 = _sum_squares(evaluate(theta0)[0]), jnp.asarray(damping[0], theta0.dtype)
-    state = (theta0, cost0, lam0, jnp.asarray(0), jnp.asarray(0), jnp.asarray(2.0, theta0.dtype))
-    th, cost, _, k, calm, _ = jax.lax.while_loop(cond, body, state)
-    r, J, aux = residuals_and_jacobian(fn, th, args, has_aux)
-    return LeastSquaresResult(th, cost, calm >= patience, k, cost0, r, J, aux)
+    r0, J0, aux0 = jax.tree.map(lambda x: jnp.zeros(x.shape, x.dtype), shapes)
+    p = theta0.shape[0]
+    s = dict(first=jnp.ones((), bool), trial=theta0, theta=theta0, r=r0, J=J0, aux=aux0,
+             cost=jnp.asarray(jnp.inf, dtype), cost0=jnp.asarray(jnp.inf, dtype), lam=jnp.asarray(damping[0], dtype),
+             nu=jnp.asarray(2.0, dtype), k=jnp.asarray(0), calm=jnp.asarray(0), step=jnp.zeros(p, dtype),
+             g=jnp.zeros(p, dtype), predicted=jnp.zeros((), dtype))
+    s = jax.lax.while_loop(cond, body, s)
+    return LeastSquaresResult(s["theta"], s["cost"], s["calm"] >= patience, s["k"], s["cost0"], s["r"], s["J"],
+                              s["aux"] if has_aux else None)
 
 
 @functools.lru_cache(maxsize=64)

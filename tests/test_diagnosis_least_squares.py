@@ -83,6 +83,12 @@ def test_host_loop_takes_the_same_steps_as_the_while_loop(update, scaling):
     np.testing.assert_allclose(host.theta, traced.theta, rtol=1e-12)
     np.testing.assert_allclose(host.aux["amplitude_at_1s"], TRUE[0] * np.exp(-TRUE[1]) + TRUE[2], rtol=1e-8)
     np.testing.assert_allclose(host.jacobian, residuals_and_jacobian(decay, host.theta, None)[1], rtol=1e-12)
+    # the traced loop carries (r, J, aux) of the accepted point: they are those at its theta too
+    r_end, J_end, _ = residuals_and_jacobian(decay, traced.theta, None)
+    np.testing.assert_allclose(traced.jacobian, J_end, rtol=1e-12)
+    np.testing.assert_allclose(traced.residuals, r_end, rtol=1e-12, atol=1e-15)
+    np.testing.assert_allclose(traced.aux["amplitude_at_1s"], host.aux["amplitude_at_1s"], rtol=1e-12)
+    assert float(traced.initial_cost) == pytest.approx(float(host.initial_cost), rel=1e-12)
     assert float(host.initial_cost) == pytest.approx(float(jnp.sum(decay(start, None) ** 2)), rel=1e-12)
 
 
@@ -94,3 +100,20 @@ def test_a_start_without_a_finite_cost_is_reported_not_converged(loop):
     fit = levenberg_marquardt(guarded, jnp.array([1.0, -0.5, 0.0]), loop=loop, max_steps=50)
     assert not bool(fit.converged) and int(fit.steps) == 0
     assert not np.isfinite(float(fit.cost))
+
+
+def test_lanes_without_steps_return_their_start_evaluated():
+    # padding lanes of a batched call take max_steps=0: they must end at their start with its residuals,
+    # Jacobian and cost, while the other lanes of the same vmapped loop run on to the optimum
+    starts = jnp.array([[1.0, 0.5, 0.0], [3.0, 2.0, 1.0]])
+    res = jax.jit(jax.vmap(lambda th, ms: levenberg_marquardt(decay, th, max_steps=ms)))(starts, jnp.array([60, 0]))
+    np.testing.assert_allclose(res.theta[0], TRUE, rtol=1e-7)
+    assert int(res.steps[0]) > 0 and bool(res.converged[0])
+    assert int(res.steps[1]) == 0 and not bool(res.converged[1])
+    np.testing.assert_array_equal(res.theta[1], starts[1])
+    r1, J1, _ = residuals_and_jacobian(decay, starts[1], None)
+    np.testing.assert_allclose(res.residuals[1], r1, rtol=1e-13)
+    np.testing.assert_allclose(res.jacobian[1], J1, rtol=1e-13)
+    cost1 = float(jnp.sum(r1**2))
+    assert float(res.cost[1]) == pytest.approx(cost1, rel=1e-13)
+    assert float(res.initial_cost[1]) == pytest.approx(cost1, rel=1e-13)
