@@ -597,8 +597,11 @@ def diagnose(
     # screening frees only the new term (and the linear parameters): its own, cheaper compiled fit
     # every round screens all its lanes (law x DOF x start) in calls of SCREEN_LANES per device: a size that
     # does not depend on the laws, so one compiled screening fit serves every law set of a problem's shapes
-    screen_fitter = cand.BatchFitter(screen_problem, n_lanes=SCREEN_LANES * len(jax.local_devices()),
-                                     n_free=screen_problem.layout().free([0], lin=refit_linear).size)
+    def screening_fitter(sp):  # same shapes for every round's segments: one compiled fit
+        return cand.BatchFitter(sp, n_lanes=SCREEN_LANES * len(jax.local_devices()),
+                                n_free=sp.layout().free([0], lin=refit_linear).size)
+
+    screen_fitter = screening_fitter(screen_problem)
     n_screen = screen_problem.n_train
     excess = base_fit.chi2_train / n_train
     say(f"  baseline: NRMSE train {base_fit.nrmse_train:.4g}, validation {base_fit.nrmse_validation:.4g}; "
@@ -639,6 +642,14 @@ def diagnose(
             break
         slot = free_slots[0]
         assert current.lane is not None  # every fit of this loop comes from candidate_from_lane
+        if round_i > 0 and screen_problem is not problem:
+            # later rounds screen from the model so far: its segments start from ITS states (those of the
+            # linear baseline would leave every law the misfit the chosen terms already removed)
+            states = cand.lane_states(problem, current.theta, current.lane)
+            screen_problem = cand.segment_problem(problem, *([s[i] for s in states] for i in range(3)),
+                                                  budget=screen_samples)
+            assert screen_problem is not None  # the records and the budget are those of the first round
+            screen_fitter = screening_fitter(screen_problem)
         base_lane = cand.transfer(current.lane, problem, screen_problem)
         free_screen = screen_problem.layout().free([slot], lin=refit_linear)
         screened = []
@@ -649,7 +660,12 @@ def diagnose(
         all_lanes = [ln for _, lanes in per_law for ln in lanes]
         if not all_lanes:  # every (law, DOF) pair is in the model already
             break
-        th_all, m_all, _, _ = screen_fitter.fit(all_lanes, free_screen, screen_steps)
+        # a round of few lanes on the whole record (one law, short records) runs through the joint fits'
+        # compiled program (its free-index padding is a dummy entry): two of its calls cost less than
+        # compiling the wide screening fit, some 20-40 s
+        fitter = (joint_fitter if screen_problem is problem and len(all_lanes) <= 2 * joint_fitter.n_lanes
+                  else screen_fitter)
+        th_all, m_all, _, _ = fitter.fit(all_lanes, free_screen, screen_steps)
         t_screen = time.perf_counter() - t0
         at = 0
         for law, lanes in per_law:
@@ -673,7 +689,8 @@ def diagnose(
         t0 = time.perf_counter()
         # the model so far, refitted by as many more steps, is the control every candidate must beat (else
         # the extra steps of a joint fit would pass for evidence of one more law)
-        lanes = [current.lane] + [cand.transfer(ln, screen_problem, problem) for _, ln in screened[:n_refine - 1]]
+        lanes = [current.lane] + [cand.transfer(ln, screen_problem, problem, fill=current.theta)
+                                  for _, ln in screened[:n_refine - 1]]
         lanes += _carried_lanes(problem, previous, lanes, slot, N_CARRIED)
         fits = _joint(problem, joint_fitter, lanes, free_joint, joint_steps)
         control, fits = fits[0], fits[1:]

@@ -378,7 +378,8 @@ def segment_problem(problem: FitProblem, q_base, v_base, out_base, budget: int =
     ``n_segments`` windows spread evenly over the records (so every amplitude
     level of a stepped test is seen), ``budget`` samples in all; the first one
     starts at t = 0 from rest like the record, every later one from the modal
-    state of the baseline free run there (``q_base``/``v_base``: its (T, l)
+    state of the model so far's free run there (the baseline's in the first
+    round, :func:`lane_states` later; ``q_base``/``v_base``: its (T, l)
     modal displacements and velocities per record, ``out_base`` its measured
     quantities) corrected by a least-squares fit of the linear free response to
     the recorded output error over the first two periods of the lowest mode.
@@ -454,10 +455,12 @@ class _Static:
     R: int
     substeps: int
     need_a: bool
+    linear_free: bool = True  # frequencies, damping, input scale among the fitted parameters (refit_linear)
 
 
-def _residual_from_data(data, which: str, st: _Static):
-    """x (n_free), args (theta_base, free_idx, law_idx, rows, scales, eps) -> whitened residuals."""
+def _outputs_from_data(data, which: str, st: _Static):
+    """x (n_free), args (theta_base, free_idx, law_idx, rows, scales, eps) -> (measured quantities (T, n_out)
+    without the output offsets, the offsets' values (n_out,), modal q, v (T, l)) of the free run."""
     from ._augmented import integrate_terms, terms_acceleration
 
     l = st.n_modes
@@ -465,18 +468,20 @@ def _residual_from_data(data, which: str, st: _Static):
     n_dof = data["phi"].shape[0]
     model = rom.ModalROM(data["omega"], data["zeta"], data["phi"], tuple(f"d{i}" for i in range(n_dof)),
                          data["quadratic"], data["cubic"])
-    inv_sigma = 1.0 / data["sigma"]
     phi, sel, dt = data["phi"], data["sel"], data["dt"]
 
-    def residual(x, args):
+    def outputs(x, args):
         base, free_idx, law_idx, rows, scales, eps = args
         theta = base.at[free_idx].set(x)
         th_terms = theta[L.terms].reshape(st.K, P_MAX)
         values = scales * jax.vmap(_transform_switched)(law_idx, th_terms)
-        lin = theta[L.lin]
+        # held linear parameters are read from ``base``, so no tangent runs through the solver's coefficients
+        # (matrix exponentials) or the time loop's linear propagation: a smaller program and a cheaper step
+        lin_src = theta if st.linear_free else base
+        lin = lin_src[L.lin]
         om = data["omega"] * jnp.exp(lin[:l])
         ze = data["zeta"] * jnp.exp(lin[l:])
-        loads = jnp.exp(theta[L.scale]) * data["loads_" + which]
+        loads = jnp.exp(lin_src[L.scale]) * data["loads_" + which]
         if st.n_in:
             loads = loads + (data["in_scale"] * theta[L.in_off]) @ data["phi_in"]
         if which == "train":
@@ -495,11 +500,26 @@ def _residual_from_data(data, which: str, st: _Static):
             parts.append(acc @ phi.T)
         else:
             parts.append(jnp.zeros_like(parts[0]))
-        out = jnp.concatenate(parts, axis=1)[:, sel] + data["sigma"] * theta[L.out_off]
-        r = ((out - data["y_" + which]) * inv_sigma).ravel()
-        return jnp.where(jnp.isfinite(r), r, 1e6)
+        return jnp.concatenate(parts, axis=1)[:, sel], data["sigma"] * theta[L.out_off], q, v
+
+    return outputs
+
+
+def _residual_from_data(data, which: str, st: _Static):
+    """x (n_free), args (theta_base, free_idx, law_idx, rows, scales, eps) -> whitened residuals."""
+    outputs = _outputs_from_data(data, which, st)
+
+    def residual(x, args):
+        out, offsets, _, _ = outputs(x, args)
+        return _whitened(data, which, out, offsets).ravel()
 
     return residual
+
+
+def _whitened(data, which, out, offsets):
+    """(model - recording) / sigma, a non-finite entry (a diverged run) replaced by 1e6."""
+    r = (out + offsets - data["y_" + which]) * (1.0 / data["sigma"])
+    return jnp.where(jnp.isfinite(r), r, 1e6)
 
 
 @functools.partial(jax.jit, static_argnames=("st", "n_dev"))
@@ -528,8 +548,8 @@ def _fit_lanes_local(data, x0, base, free_idx, law_idx, rows, scales, eps, max_s
     fn_v = _residual_from_data(data, "val", st) if has_val else None
     sig = data["sigma"]
 
-    def metrics(x, args):
-        rt = fn_t(x, args).reshape(-1, sig.shape[0])
+    def metrics(x, rt, args):  # rt: the fit's own training residuals at x (no second training run)
+        rt = rt.reshape(-1, sig.shape[0])
         if fn_v is None:
             rv = jnp.full_like(rt[:1], jnp.nan)
         else:
@@ -540,29 +560,42 @@ def _fit_lanes_local(data, x0, base, free_idx, law_idx, rows, scales, eps, max_s
     def one(x, b, li, rw, sc, e, ms):
         args = (b, free_idx, li, rw, sc, e)
         fit = levenberg_marquardt(fn_t, x, args, max_steps=ms)
-        return b.at[free_idx].set(fit.theta), metrics(fit.theta, args), fit.converged, fit.steps
+        return b.at[free_idx].set(fit.theta), metrics(fit.theta, fit.residuals, args), fit.converged, fit.steps
 
     return jax.vmap(one)(x0, base, law_idx, rows, scales, eps, max_steps)
 
 
 def simulate_problem(problem: FitProblem, theta, lane, which="train"):
     """Whitened residuals (T, n_out) of one lane at the full parameter vector ``theta`` (for the views)."""
-    r = _residuals_at(_problem_data(problem), jnp.asarray(theta), jnp.asarray(lane["law_idx"], jnp.int32),
-                      jnp.asarray(lane["rows"]), jnp.asarray(lane["scales"]), jnp.asarray(lane["eps"]),
-                      st=_static(problem), which=which)
-    return np.asarray(r).reshape(-1, problem.n_out)
+    return np.asarray(_run_lane(problem, theta, lane, which)[0]).reshape(-1, problem.n_out)
+
+
+def lane_states(problem: FitProblem, theta, lane):
+    """Per training record: the lane's free run at ``theta`` as (modal q (T, l), v (T, l), measured quantities
+    (T, n_out) without the output offsets) -- the states a later round's screening segments start from."""
+    _, out, q, v = _run_lane(problem, theta, lane, "train")
+    cuts = np.cumsum([y.shape[0] for y in problem.y_train])[:-1]
+    return [tuple(part) for part in zip(*(np.split(np.asarray(x), cuts) for x in (q, v, out)))]
+
+
+def _run_lane(problem, theta, lane, which):
+    return _run_at(_problem_data(problem), jnp.asarray(theta), jnp.asarray(lane["law_idx"], jnp.int32),
+                   jnp.asarray(lane["rows"]), jnp.asarray(lane["scales"]), jnp.asarray(lane["eps"]),
+                   st=_static(problem), which=which)
 
 
 @functools.partial(jax.jit, static_argnames=("st", "which"))
-def _residuals_at(data, theta, law_idx, rows, scales, eps, *, st, which):
-    fn = _residual_from_data(data, which, st)
+def _run_at(data, theta, law_idx, rows, scales, eps, *, st, which):
+    """(whitened residuals, measured quantities without offsets, q, v) of one free run (one compile for both)."""
+    fn = _outputs_from_data(data, which, st)
     free = jnp.full(1, theta.shape[0] - 1, jnp.int32)  # the dummy entry: nothing free
-    return fn(theta[free], (theta, free, law_idx, rows, scales, eps))
+    out, offsets, q, v = fn(theta[free], (theta, free, law_idx, rows, scales, eps))
+    return _whitened(data, which, out, offsets), out, q, v
 
 
 def _static(problem: FitProblem) -> _Static:
     L = problem.layout()
-    return _Static(L.K, L.l, L.n_in, L.n_out, L.R, problem.substeps, problem.need_a)
+    return _Static(L.K, L.l, L.n_in, L.n_out, L.R, problem.substeps, problem.need_a, bool(problem.refit_linear))
 
 
 @dataclass
@@ -680,7 +713,11 @@ class BatchFitter:
         if n == 0:
             return [], np.zeros((0, 2)), [], []
         free_idx = np.asarray(free_idx, np.int32)
-        dummy = self.problem.layout().size - 1
+        L = self.problem.layout()
+        if not self.problem.refit_linear and np.isin(free_idx, np.r_[np.arange(L.lin.start, L.lin.stop), L.scale]).any():
+            raise ValueError("free_idx frees frequencies, damping or the input scale of a problem with "
+                             "refit_linear=False (they are held at the lane's values)")
+        dummy = L.size - 1
         free_idx = np.concatenate([free_idx, np.full(max(0, self.n_free - free_idx.size), dummy, np.int32)])
         padded = lanes + [lanes[-1]] * (-n % self.n_lanes)
         steps = np.where(np.arange(len(padded)) < n, int(max_steps), 0)  # padding lanes take no step
@@ -743,11 +780,14 @@ def lanes_for(problem: FitProblem, law: str, dofs, base_lane: dict, slot: int):
     return out
 
 
-def transfer(lane: dict, src: FitProblem, dst: FitProblem) -> dict:
-    """The lane's terms and linear parameters carried from one problem's layout to another's."""
+def transfer(lane: dict, src: FitProblem, dst: FitProblem, fill=None) -> dict:
+    """The lane's terms and linear parameters carried from one problem's layout to another's.
+
+    Offsets and initial states that ``src`` does not share with ``dst`` (segments against whole records) are
+    taken from ``fill`` (a full parameter vector of ``dst``, the model so far), else zero."""
     a, b = src.layout(), dst.layout()
     out = dict(lane)
-    th = np.zeros(b.size)
+    th = np.zeros(b.size) if fill is None else np.array(fill, float, copy=True)
     th[b.terms] = np.asarray(lane["theta"])[a.terms]
     th[b.lin] = np.asarray(lane["theta"])[a.lin]
     th[b.scale] = np.asarray(lane["theta"])[a.scale]

@@ -119,3 +119,32 @@ def test_previous_round_best_fits_are_refitted_from_their_values():
     for ln in carried:  # in the new slot of the model so far, the held term at its own values
         assert ln["newest"] == 1 and _pairs(ln)[0] == ("coulomb_friction", "b")
         np.testing.assert_array_equal(ln["theta"][:cand.P_MAX], held["theta"][:cand.P_MAX])
+
+
+
+def test_later_rounds_segments_start_from_the_model_so_far():
+    """A later round screens from the model so far: ``lane_states`` (the switched fit's own free run) gives the
+    states of the augmented model (checked against ``simulate_augmented``, a separate integration path), and the
+    screening segments cut from a recording of that model start from its states there."""
+    from identification._augmented import simulate_augmented
+
+    small = _problem()
+    model, dt = small.model, small.dt
+    t = np.arange(1200) * dt
+    force = np.column_stack([np.sin(25 * t) * np.minimum(t / 0.1, 1.0), 0.5 * np.sin(47 * t)])
+    lane = _coulomb_at_b(small)
+    truth = simulate_augmented(_fit(small, lane, 1.0).augmented(model), force, dt)
+    y = np.asarray(truth.y)[:, small.sel]  # the recording: the augmented model's own output
+    problem = cand.FitProblem(model, dt, [model.modal_load(force)], [y], [], [], small.sel, small.sigma,
+                              small.dof_scales, n_slots=2)
+    ((q, v, out),) = cand.lane_states(problem, lane["theta"], lane)
+    for got, ref in ((q, truth.q), (v, truth.v), (out, y)):
+        np.testing.assert_allclose(got, ref, rtol=1e-9, atol=1e-9 * float(np.max(np.abs(ref))))
+    seg = cand.segment_problem(problem, [q], [v], [out], budget=300, n_segments=2)
+    assert seg is not None and len(seg.y_train) == 2 and seg.start_train is not None
+    assert seg.start_train[0] is None  # the first segment starts at t = 0 from rest, like the record
+    s = t.size - seg.y_train[1].shape[0]  # the last one ends with the record
+    np.testing.assert_allclose(seg.y_train[1], y[s:])
+    q0, v0 = seg.start_train[1]  # the model's state there (its output is the recording: no start correction)
+    np.testing.assert_allclose(q0, q[s], rtol=1e-6, atol=1e-9 * float(np.max(np.abs(q))))
+    np.testing.assert_allclose(v0, v[s], rtol=1e-6, atol=1e-9 * float(np.max(np.abs(v))))
