@@ -148,3 +148,45 @@ def test_later_rounds_segments_start_from_the_model_so_far():
     q0, v0 = seg.start_train[1]  # the model's state there (its output is the recording: no start correction)
     np.testing.assert_allclose(q0, q[s], rtol=1e-6, atol=1e-9 * float(np.max(np.abs(q))))
     np.testing.assert_allclose(v0, v[s], rtol=1e-6, atol=1e-9 * float(np.max(np.abs(v))))
+
+
+def test_freeing_a_held_linear_parameter_is_refused():
+    problem = _problem()  # refit_linear=False: frequencies, damping and input scale are held
+    L = problem.layout()
+    fitter = cand.BatchFitter(problem, n_lanes=1, n_free=L.free([0], lin=True).size, n_dev=1)
+    with pytest.raises(ValueError, match="free_idx"):
+        fitter.fit([_coulomb_at_b(problem)], L.free([0], lin=True), 1)
+
+
+@pytest.mark.slow  # two compiles of the switched integrator's Jacobian (12-45 s on 2 cores, load-dependent)
+def test_held_linear_parameters_give_the_same_run_and_term_jacobian():
+    """With ``refit_linear=False`` the frequencies, damping and input scale are read from the lane's values,
+    not from the free vector (no tangents through them): the free run and the Jacobian in the free term
+    parameters are those of the ``refit_linear=True`` residual at the same point."""
+    import dataclasses
+
+    import jax
+    import jax.numpy as jnp
+
+    held = _problem()
+    t = np.arange(held.y_train[0].shape[0]) * held.dt
+    force = np.column_stack([np.sin(25 * t), 0.5 * np.sin(47 * t)])
+    held = dataclasses.replace(held, loads_train=[np.asarray(held.model.modal_load(force))])
+    refit = dataclasses.replace(held, refit_linear=True)
+    lane = _coulomb_at_b(held)
+    L = held.layout()
+    theta = np.array(lane["theta"], float)
+    theta[L.lin] = [0.05, -0.03, 0.2, -0.1]  # log-factors on omega and zeta away from the model's
+    theta[L.scale] = 0.1
+    free = jnp.asarray(L.free([0]))
+    args = (jnp.asarray(theta), free, jnp.asarray(lane["law_idx"], jnp.int32), jnp.asarray(lane["rows"]),
+            jnp.asarray(lane["scales"]), jnp.asarray(lane["eps"]))
+    x = jnp.asarray(theta)[free]
+    out = []
+    for p in (held, refit):
+        fn = cand._residual_from_data(cand._problem_data(p), "train", cand._static(p))
+        out.append(jax.jit(lambda x, a, fn=fn: (fn(x, a), jax.jacfwd(fn)(x, a)))(x, args))
+    (r_h, J_h), (r_r, J_r) = out
+    assert float(jnp.max(jnp.abs(r_r))) > 1.0  # the linear changes move the run away from the recording
+    np.testing.assert_allclose(r_h, r_r, rtol=1e-12, atol=1e-12 * float(jnp.max(jnp.abs(r_r))))
+    np.testing.assert_allclose(J_h, J_r, rtol=1e-10, atol=1e-10 * float(jnp.max(jnp.abs(J_r))))
