@@ -233,12 +233,29 @@ class CoupledCacciolaMuscolino(eqx.Module):
 
 
 class CoupledFlags(eqx.Module):
-    """Per case over a run: the largest Newton count and residual, all steps good, the first bad step (-1)."""
+    """Per case over a run: the largest Newton count and residual, all steps good, the first bad step (-1).
+
+    ``saves``: the same per save block, each field stacked (n_saves, *cases) (a step's number in
+    ``first_failure`` counts from the run's start); None inside the scan.
+    """
 
     max_iterations: Int[Array, " *batch"]
     max_residual: Float[Array, " *batch"]
     ok: Bool[Array, " *batch"]
     first_failure: Int[Array, " *batch"]
+    saves: "CoupledFlags | None" = None
+
+    @staticmethod
+    def fresh(batch, dtype) -> "CoupledFlags":
+        """The flags before any step."""
+        return CoupledFlags(jnp.zeros(batch, jnp.int32), jnp.zeros(batch, dtype), jnp.ones(batch, bool),
+                            jnp.full(batch, -1, jnp.int32))
+
+    def then(self, later: "CoupledFlags") -> "CoupledFlags":
+        """These flags followed by those of ``later`` steps."""
+        return CoupledFlags(jnp.maximum(self.max_iterations, later.max_iterations),
+                            jnp.maximum(self.max_residual, later.max_residual), self.ok & later.ok,
+                            jnp.where(self.first_failure >= 0, self.first_failure, later.first_failure))
 
 
 class CoupledRun(eqx.Module):
@@ -285,18 +302,16 @@ class CoupledRun(eqx.Module):
         return end, self.observe(observed, start, end)
 
     def initial_carry(self, state0: CoupledState, y_prev, observed0):
-        batch = state0.q.shape[1:]
-        flags0 = CoupledFlags(jnp.zeros(batch, jnp.int32), jnp.zeros(batch, state0.q.dtype), jnp.ones(batch, bool),
-                              jnp.full(batch, -1, jnp.int32))
+        flags0 = CoupledFlags.fresh(state0.q.shape[1:], state0.q.dtype)
         return (jnp.array(0, jnp.int32), state0, y_prev, observed0, flags0)
 
     def scan(self, carry0, *, checkpoint: bool = False, keep_blocks: bool = False, keep_unknowns: bool = False):
         """All save blocks: (last carry, records or None, block starts, y per step).
 
-        ``checkpoint``: each step rematerialised in reverse mode except its Newton solution and Jacobian
-        (for autodiff through the scan).  ``keep_blocks``: also each block's starting (state, y_before,
-        observed), stacked; ``keep_unknowns``: also every step's y, (n_saves, save_every, m + l, *cases);
-        None where not kept.
+        The last carry's flags hold the per-block flags in ``saves``.  ``checkpoint``: each step
+        rematerialised in reverse mode except its Newton solution and Jacobian (for autodiff through
+        the scan).  ``keep_blocks``: also each block's starting (state, y_before, observed), stacked;
+        ``keep_unknowns``: also every step's y, (n_saves, save_every, m + l, *cases); None where not kept.
         """
         def step(carry):
             return self.step(carry)
@@ -311,13 +326,21 @@ class CoupledRun(eqx.Module):
 
         def save_block(carry, i):
             block_start = (carry[1], carry[2], carry[3]) if keep_blocks else None
-            carry, ys = jax.lax.scan(one_step, carry, None, length=self.save_every)
+            before = carry[4]
+            # the block's own flags (what a per-save diagnostic reports), merged into the run's after it
+            fresh = CoupledFlags.fresh(before.ok.shape, before.max_residual.dtype)
+            carry, ys = jax.lax.scan(one_step, (*carry[:4], fresh), None, length=self.save_every)
+            block = carry[4]
+            carry = (*carry[:4], before.then(block))
             if self.progress:
                 progress_callback(i, self.n_saves)
             kept = None if self.record is None else self.record(carry[1], carry[3])
-            return carry, (kept, block_start, ys)
+            return carry, (kept, block_start, ys, block)
 
-        carry, (records, starts, ys) = jax.lax.scan(save_block, carry0, jnp.arange(self.n_saves))
+        carry, (records, starts, ys, blocks) = jax.lax.scan(save_block, carry0, jnp.arange(self.n_saves))
+        run_flags = carry[4]
+        carry = (*carry[:4], CoupledFlags(run_flags.max_iterations, run_flags.max_residual, run_flags.ok,
+                                          run_flags.first_failure, blocks))
         return carry, records, starts, ys
 
 

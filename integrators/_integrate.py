@@ -14,6 +14,7 @@ from ._config import is_host_float64, warn_if_float64_disabled, x64_enabled
 from ._results import RESULTS, where_results
 from ._solution import Solution
 from ._solver import AbstractModalSolver, CacciolaMuscolino
+from ._state_coupled import state_term_loop
 from ._term import AbstractModalTerm, AbstractStateTerm
 
 
@@ -120,10 +121,15 @@ def integrate(
     """
     solver = CacciolaMuscolino() if solver is None else solver
     stateful = isinstance(term, AbstractStateTerm)
-    if stateful and not solver.steps_state_terms:
+    # the implicit scheme steps a state term as a coupled term (z the rates of auxiliary coordinates)
+    via_coupled = stateful and isinstance(solver, CacciolaMuscolino)
+    if stateful and not (solver.steps_state_terms or via_coupled):
         raise ValueError(
             f"term is an AbstractStateTerm (forces of q' or internal states), which solver={type(solver).__name__} "
-            f"cannot step; use integrators.ETDRK4(), or state the end-of-step equations as an AbstractCoupledTerm")
+            f"cannot step; use integrators.CacciolaMuscolino() or integrators.ETDRK4()")
+    if via_coupled and restarts is not None:
+        raise ValueError("restarts= is not available for an AbstractStateTerm under CacciolaMuscolino "
+                         "(one record from one start); use integrators.ETDRK4() or separate runs")
     if not stateful and z0 is not None:
         raise ValueError("z0 (internal states) is for an AbstractStateTerm; this term has none")
     if not x64_enabled() and any(is_host_float64(x) for x in (term.omega, loads, q0, v0)):
@@ -169,7 +175,7 @@ def integrate(
     dt_save_arr = jnp.asarray(dt_save, dtype)
     dt = dt_save_arr / substeps
     t0 = jnp.asarray(t0, dtype)
-    coeffs = solver.init(term, dt, len(batch))
+    coeffs = None if via_coupled else solver.init(term, dt, len(batch))
     n_intervals = n_total - 1
     if stateful:
         z_shape = (term.n_internal,) + batch
@@ -188,10 +194,16 @@ def integrate(
         adjoint = CheckpointAdjoint(checkpoint)
     elif not isinstance(adjoint, AbstractAdjoint):
         raise TypeError(f"adjoint must be an AbstractAdjoint (CheckpointAdjoint(), DiscreteAdjoint()), got {adjoint!r}")
-    state0 = z0 if stateful else solver.init_state(term, t0, q0, args)
-    qs, vs, its, conv, res, finite, zs = adjoint.loop(
-        solver, term, coeffs, q0, v0, state0, loads, load_fn=load_fn, args=args, t0=t0, dt_save=dt_save_arr,
-        substeps=substeps, n_intervals=n_intervals, progress=progress, restarts=restarts)
+    if via_coupled:
+        assert isinstance(solver, CacciolaMuscolino) and isinstance(term, AbstractStateTerm)  # (for the checker)
+        qs, vs, its, conv, res, finite, zs = state_term_loop(
+            solver, term, q0, v0, z0, loads, load_fn=load_fn, args=args, t0=t0, dt_save=dt_save_arr,
+            substeps=substeps, n_intervals=n_intervals, progress=progress, adjoint=adjoint)
+    else:
+        state0 = z0 if stateful else solver.init_state(term, t0, q0, args)
+        qs, vs, its, conv, res, finite, zs = adjoint.loop(
+            solver, term, coeffs, q0, v0, state0, loads, load_fn=load_fn, args=args, t0=t0, dt_save=dt_save_arr,
+            substeps=substeps, n_intervals=n_intervals, progress=progress, restarts=restarts)
     if z0 is not None:
         zs = jnp.concatenate([z0[None], zs])
     qs = jnp.concatenate([q0[None], qs])
