@@ -37,7 +37,7 @@ class StateAsCoupledTerm(AbstractCoupledTerm):
     omega: Float[Array, " l *batch"]
     zeta: Float[Array, " l *batch"]
     rhs_fn: Callable
-    loads: Float[Array, "T l *batch"] | None
+    loads: Float[Array, "T l *cases"] | None  # (omega may lack the case axes)
     load_fn: Callable | None
     t0: Float[Array, ""]
     dt_save: Float[Array, ""]

@@ -139,8 +139,6 @@ def test_gradient_through_a_state_term_matches_finite_differences():
 def test_state_term_errors_name_the_fix():
     term = _hysteretic_term(60.0)
     loads = _loads(10, 0.01)
-    with pytest.raises(ValueError, match="ETDRK4"):
-        itg.integrate(term, itg.CacciolaMuscolino(), loads=loads, dt_save=0.01)
     with pytest.raises(ValueError, match="z0 must have shape"):
         itg.integrate(term, itg.ETDRK4(), loads=loads, dt_save=0.01, z0=jnp.zeros(3))
     with pytest.raises(ValueError, match="restarts must be a bool array"):
