@@ -9,7 +9,8 @@ matrix, seed eqs. 25-29), so stiff high modes cost no step-size restriction.
   systems under piecewise-linear loads).
 * :class:`ETDRK4`: fourth-order exponential Runge-Kutta on the same closed forms.
 * :class:`AbstractStateTerm`: forces of q' and internal states z with their own rates
-  (hysteresis, lag states, added mass), stepped by :class:`ETDRK4` through :func:`integrate`.
+  (hysteresis, lag states, added mass), stepped through :func:`integrate` by :class:`ETDRK4` or
+  :class:`CacciolaMuscolino` (the coupled step below, z the rates of auxiliary coordinates).
 * :func:`integrate_partitioned`: first-order states (a rigid body in flight) and modes sharing a
   load (:class:`AbstractPartitionedTerm`) under a discrete controller (:class:`AbstractController`)
   that may freeze the run on an event; :class:`PartitionedCacciolaMuscolino` (RK4 and the

@@ -85,7 +85,7 @@ def integrate(
     throw: bool = True,
     progress: bool = False,
 ) -> Solution:
-    """Integrate q'' + 2 zeta omega q' + omega^2 q = p(t) + term.force(t, q, args).
+    """Integrate q'' + 2 zeta omega q' + omega^2 q = p(t) + term.force(t, q, args) (or a state term's n).
 
     Single case: q0, v0 of shape (l,), loads (T, l).  Batch-native runs put the
     cases on trailing axes everywhere -- q0 (l, *cases), loads (T, l, *cases),
@@ -112,12 +112,16 @@ def integrate(
     reverse mode only, the faster choice for ``jax.grad`` of large batches).
 
     An :class:`AbstractStateTerm` (velocity-dependent forces, internal states z, a mass
-    matrix) needs an explicit solver (:class:`ETDRK4`); ``z0`` (m, *cases) starts its
-    internal states (zeros by default) and ``Solution.z`` returns them.  ``restarts``
-    (T, *cases) bool marks save samples where a new run starts from ``restart_q`` /
-    ``restart_v`` ((T, l, *cases), zeros by default) with the internal states at ``z0``:
-    several records or segments in one scan (the interval leading to a restart is stepped
-    and discarded; :class:`CheckpointAdjoint` only).
+    matrix) is stepped by either solver: :class:`ETDRK4` (explicit) or :class:`CacciolaMuscolino`
+    (implicit, through the coupled step of :func:`integrate_coupled` with z the rates of auxiliary
+    coordinates: the trapezoidal rule for z, Newton on (z'_1, n_1) with the solver's ``rtol``,
+    ``atol`` and ``max_iterations``; both adjoints; per-interval iterations and residuals as for a
+    modal term).  ``z0`` (m, *cases) starts its internal states (zeros by default) and
+    ``Solution.z`` returns them.  ``restarts`` (T, *cases) bool marks save samples where a new run
+    starts from ``restart_q`` / ``restart_v`` ((T, l, *cases), zeros by default) with the internal
+    states at ``z0``: several records or segments in one scan (the interval leading to a restart is
+    stepped and discarded; :class:`CheckpointAdjoint` only, and not for a state term under
+    :class:`CacciolaMuscolino`).
     """
     solver = CacciolaMuscolino() if solver is None else solver
     stateful = isinstance(term, AbstractStateTerm)

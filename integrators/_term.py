@@ -135,9 +135,12 @@ class AbstractStateTerm(eqx.Module):
     holds M^-1 (...) less the linear part, the load p included).  ``rhs`` returns (n, r):
     n is everything beyond the exactly propagated linear part, the known load p included.
 
-    Explicit solvers step these (:class:`integrators.ETDRK4`, z in the same stages); an
-    implicit step needs the end state's equations, which :class:`AbstractCoupledTerm` states.
-    Subclasses provide ``omega``, ``zeta``, ``n_internal`` (the size of z) and ``rhs``.
+    Both solvers step these through :func:`integrators.integrate`: :class:`integrators.ETDRK4`
+    (explicit, z in the same stages, order 4) and :class:`integrators.CacciolaMuscolino` (implicit,
+    order 2: the term as an :class:`integrators.AbstractCoupledTerm` whose rigid coordinates have the
+    rates z, so z takes the trapezoidal rule and Newton solves for (z'_1, n_1) at the end of each step;
+    see ``integrators._state_coupled``).  Subclasses provide ``omega``, ``zeta``, ``n_internal`` (the
+    size of z) and ``rhs``.
     """
 
     omega: eqx.AbstractVar[Float[Array, " l"]]

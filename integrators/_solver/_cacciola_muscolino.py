@@ -44,6 +44,10 @@ class CacciolaMuscolino(AbstractImplicitSolver):
     (-J^-1 dR/dparams, J held fixed), never through the iterations.  The force
     at (t1, q1) follows from the last evaluation (f + J_f dq, exact to the
     square of that small update) and is handed to the next step.
+
+    An :class:`integrators.AbstractStateTerm` is not stepped here: :func:`integrators.integrate`
+    runs it through the coupled form of the same scheme (``integrators._state_coupled``), with
+    this solver's ``rtol``, ``atol`` and ``max_iterations``.
     """
 
     rtol: float = 1e-8
