@@ -98,10 +98,11 @@ def state_term_loop(solver: CacciolaMuscolino, term: AbstractStateTerm, q0, v0, 
     state0 = CoupledState(jnp.zeros_like(z0), z0, jnp.broadcast_to(r0, z0.shape), q0, v0,
                           jnp.broadcast_to(n0, q0.shape))
     coupled = CoupledCacciolaMuscolino(rtol=solver.rtol, max_iterations=solver.max_iterations)
-    _, _, (qs, vs, zs), flags = integrate_coupled(
+    _, _, records, flags = integrate_coupled(
         coupled_term, coupled, state0=state0, dt=dt_save / substeps, n_saves=n_intervals, save_every=substeps,
         t0=t0, args=args, record=_saved, progress=progress, adjoint=adjoint)
     per_save = flags.saves
-    assert per_save is not None  # the scan fills them
+    assert records is not None and per_save is not None  # (kept with a record; the scan fills the flags)
+    qs, vs, zs = records
     finite = jnp.all(jnp.isfinite(qs), axis=1) & jnp.all(jnp.isfinite(vs), axis=1)
     return qs, vs, per_save.max_iterations, per_save.ok, per_save.max_residual, finite, zs
