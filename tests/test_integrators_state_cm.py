@@ -130,8 +130,9 @@ def test_bouc_wen_joint_agrees_with_etdrk4_and_its_error_shrinks_with_dt():
         k = ref.q.shape[0] // every + 1
         errors.append(float(jnp.abs(sol.q[:k] - ref.q[::every]).max()) / scale)
     errors = np.array(errors)
-    assert np.all(errors[1:] < 0.5 * errors[:-1]), errors  # shrinks with dt (|v| makes it not quite smooth)
-    assert errors[-1] < 1e-3, errors  # at dt = 1.25 ms: the two solvers agree to 1e-3 of the response
+    # shrinks as dt^2 (measured orders 1.9-2.2 although |v| makes the law not quite smooth)
+    assert np.all(errors[1:] < 0.3 * errors[:-1]), errors
+    assert errors[-1] < 1e-4, errors  # at dt = 1.25 ms the two solvers agree to 1e-4 of the response (4.3e-5)
 
 
 def _smooth_state_term(k, omega):
