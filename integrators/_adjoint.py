@@ -450,14 +450,16 @@ def _or_zeros(cotangent, like):
 
 @eqx.filter_custom_vjp
 def _discrete_coupled(diff, store):
-    run, state0, y_prev, observed0 = diff
+    # (as in _forward: a value traced from a Python float comes back a Python scalar here, which a
+    # closure-converted function -- a state term's right-hand side -- would take for a static argument)
+    run, state0, y_prev, observed0 = _float_arrays(diff)
     (_, end, _, observed, flags), records, _, _ = run.scan(run.initial_carry(state0, y_prev, observed0))
     return end, observed, records, flags
 
 
 @_discrete_coupled.def_fwd
 def _discrete_coupled_fwd(perturbed, diff, store):
-    run, state0, y_prev, observed0 = diff
+    run, state0, y_prev, observed0 = _float_arrays(diff)
     (_, end, _, observed, flags), records, starts, ys = run.scan(
         run.initial_carry(state0, y_prev, observed0), keep_blocks=True, keep_unknowns=store)
     return (end, observed, records, flags), (starts, ys)
@@ -466,7 +468,7 @@ def _discrete_coupled_fwd(perturbed, diff, store):
 @_discrete_coupled.def_bwd
 def _discrete_coupled_bwd(residuals, grad_obj, perturbed, diff, store):
     starts, ys = residuals
-    run, state0, y_prev, observed0 = diff
+    run, state0, y_prev, observed0 = _float_arrays(diff)
     g_end, g_observed, g_records, _ = grad_obj
     run_dyn, run_static = _inexact(run)
     save_every = run.save_every

@@ -215,3 +215,26 @@ def test_batched_state_term_equals_cases_one_by_one():
 def test_restarts_under_the_implicit_scheme_name_the_fix():
     with pytest.raises(ValueError, match="restarts=.*ETDRK4"):
         itg.integrate(_lag_term(), loads=_loads(10, 0.01), dt_save=0.01, restarts=jnp.zeros(10, bool))
+
+
+def test_discrete_adjoint_of_a_python_float_closed_over_or_in_args():
+    """jax.grad at a Python float: a custom VJP hands it back as a Python scalar; it must stay an input (was 0)."""
+    dt, n = 0.01, 30
+    loads = _loads(n, dt)
+
+    def loss(k, in_args):
+        def rhs(t, q, v, z, p, a):
+            kk = a if in_args else k
+            return p - jnp.zeros_like(q).at[0].set(kk * z[0]), ((q[0] - z[0]) / TAU)[None]
+
+        term = itg.StateTerm(OMEGA, ZETA, rhs, internal=1)
+        sol = itg.integrate(term, loads=loads, dt_save=dt, substeps=2, args=k if in_args else None,
+                            adjoint=itg.DiscreteAdjoint())
+        return jnp.sum(sol.q**2)
+
+    closed = float(jax.grad(lambda k: loss(k, False))(300.0))
+    in_args = float(jax.grad(lambda k: loss(k, True))(300.0))
+    value = jax.jit(lambda k: loss(k, True))
+    fd = (float(value(300.3)) - float(value(299.7))) / 0.6
+    assert closed == pytest.approx(fd, rel=1e-5) and abs(fd) > 1e-4
+    assert in_args == pytest.approx(closed, rel=1e-12)
