@@ -14,6 +14,7 @@ from ._config import is_host_float64, warn_if_float64_disabled, x64_enabled
 from ._results import RESULTS, where_results
 from ._solution import Solution
 from ._solver import AbstractModalSolver, CacciolaMuscolino
+from ._state_coupled import state_term_loop
 from ._term import AbstractModalTerm, AbstractStateTerm
 
 
@@ -84,7 +85,7 @@ def integrate(
     throw: bool = True,
     progress: bool = False,
 ) -> Solution:
-    """Integrate q'' + 2 zeta omega q' + omega^2 q = p(t) + term.force(t, q, args).
+    """Integrate q'' + 2 zeta omega q' + omega^2 q = p(t) + term.force(t, q, args) (or a state term's n).
 
     Single case: q0, v0 of shape (l,), loads (T, l).  Batch-native runs put the
     cases on trailing axes everywhere -- q0 (l, *cases), loads (T, l, *cases),
@@ -111,19 +112,28 @@ def integrate(
     reverse mode only, the faster choice for ``jax.grad`` of large batches).
 
     An :class:`AbstractStateTerm` (velocity-dependent forces, internal states z, a mass
-    matrix) needs an explicit solver (:class:`ETDRK4`); ``z0`` (m, *cases) starts its
-    internal states (zeros by default) and ``Solution.z`` returns them.  ``restarts``
-    (T, *cases) bool marks save samples where a new run starts from ``restart_q`` /
-    ``restart_v`` ((T, l, *cases), zeros by default) with the internal states at ``z0``:
-    several records or segments in one scan (the interval leading to a restart is stepped
-    and discarded; :class:`CheckpointAdjoint` only).
+    matrix) is stepped by either solver: :class:`ETDRK4` (explicit) or :class:`CacciolaMuscolino`
+    (implicit, through the coupled step of :func:`integrate_coupled` with z the rates of auxiliary
+    coordinates: the trapezoidal rule for z, Newton on (z'_1, n_1) with the solver's ``rtol``,
+    ``atol`` and ``max_iterations``; both adjoints; per-interval iterations and residuals as for a
+    modal term).  ``z0`` (m, *cases) starts its internal states (zeros by default) and
+    ``Solution.z`` returns them.  ``restarts`` (T, *cases) bool marks save samples where a new run
+    starts from ``restart_q`` / ``restart_v`` ((T, l, *cases), zeros by default) with the internal
+    states at ``z0``: several records or segments in one scan (the interval leading to a restart is
+    stepped and discarded; :class:`CheckpointAdjoint` only, and not for a state term under
+    :class:`CacciolaMuscolino`).
     """
     solver = CacciolaMuscolino() if solver is None else solver
     stateful = isinstance(term, AbstractStateTerm)
-    if stateful and not solver.steps_state_terms:
+    # the implicit scheme steps a state term as a coupled term (z the rates of auxiliary coordinates)
+    via_coupled = stateful and isinstance(solver, CacciolaMuscolino)
+    if stateful and not (solver.steps_state_terms or via_coupled):
         raise ValueError(
             f"term is an AbstractStateTerm (forces of q' or internal states), which solver={type(solver).__name__} "
-            f"cannot step; use integrators.ETDRK4(), or state the end-of-step equations as an AbstractCoupledTerm")
+            f"cannot step; use integrators.CacciolaMuscolino() or integrators.ETDRK4()")
+    if via_coupled and restarts is not None:
+        raise ValueError("restarts= is not available for an AbstractStateTerm under CacciolaMuscolino "
+                         "(one record from one start); use integrators.ETDRK4() or separate runs")
     if not stateful and z0 is not None:
         raise ValueError("z0 (internal states) is for an AbstractStateTerm; this term has none")
     if not x64_enabled() and any(is_host_float64(x) for x in (term.omega, loads, q0, v0)):
@@ -169,7 +179,7 @@ def integrate(
     dt_save_arr = jnp.asarray(dt_save, dtype)
     dt = dt_save_arr / substeps
     t0 = jnp.asarray(t0, dtype)
-    coeffs = solver.init(term, dt, len(batch))
+    coeffs = None if via_coupled else solver.init(term, dt, len(batch))
     n_intervals = n_total - 1
     if stateful:
         z_shape = (term.n_internal,) + batch
@@ -188,10 +198,16 @@ def integrate(
         adjoint = CheckpointAdjoint(checkpoint)
     elif not isinstance(adjoint, AbstractAdjoint):
         raise TypeError(f"adjoint must be an AbstractAdjoint (CheckpointAdjoint(), DiscreteAdjoint()), got {adjoint!r}")
-    state0 = z0 if stateful else solver.init_state(term, t0, q0, args)
-    qs, vs, its, conv, res, finite, zs = adjoint.loop(
-        solver, term, coeffs, q0, v0, state0, loads, load_fn=load_fn, args=args, t0=t0, dt_save=dt_save_arr,
-        substeps=substeps, n_intervals=n_intervals, progress=progress, restarts=restarts)
+    if via_coupled:
+        assert isinstance(solver, CacciolaMuscolino) and isinstance(term, AbstractStateTerm)  # (for the checker)
+        qs, vs, its, conv, res, finite, zs = state_term_loop(
+            solver, term, q0, v0, z0, loads, load_fn=load_fn, args=args, t0=t0, dt_save=dt_save_arr,
+            substeps=substeps, n_intervals=n_intervals, progress=progress, adjoint=adjoint)
+    else:
+        state0 = z0 if stateful else solver.init_state(term, t0, q0, args)
+        qs, vs, its, conv, res, finite, zs = adjoint.loop(
+            solver, term, coeffs, q0, v0, state0, loads, load_fn=load_fn, args=args, t0=t0, dt_save=dt_save_arr,
+            substeps=substeps, n_intervals=n_intervals, progress=progress, restarts=restarts)
     if z0 is not None:
         zs = jnp.concatenate([z0[None], zs])
     qs = jnp.concatenate([q0[None], qs])
