@@ -90,7 +90,8 @@ class DiscreteAdjoint(AbstractAdjoint):
     Per save interval (last to first) it re-runs the substeps from the stored
     state (the solver also returns its force Jacobian at each converged point),
     runs the adjoint recursion of the step (one small transposed solve per step;
-    see :class:`CacciolaMuscolino` for the step) and forms the cotangents of the
+    see :class:`CacciolaMuscolino` for the step), summing the per-mode step
+    coefficients' cotangents in its carry as it goes, and forms the cotangents of the
     force parameters and of the load (one vector-Jacobian product each per
     interval; see :meth:`AbstractModalTerm.force_at_points`).  Gradients equal those of
     :class:`CheckpointAdjoint` up to the Newton tolerance (the latter holds the
@@ -233,21 +234,6 @@ def _sum_to(x, shape):
     return jnp.sum(x, axis=axes, keepdims=True) if axes else x
 
 
-def _weighted_sums(weight, stacked):
-    """sum over steps of weight[i] * stacked[j, i], for each j, per case: a chain of multiply-adds.
-
-    Per case, and not a reduce: XLA's CPU reduce kernels cost several times these elementwise
-    loops, and the cases are summed once, after the last interval.
-    """
-    out = []
-    for x in stacked:
-        acc = weight[0] * x[0]
-        for i in range(1, weight.shape[0]):
-            acc = acc + weight[i] * x[i]
-        out.append(acc)
-    return tuple(out)
-
-
 def _zeros_like_tree(tree):
     return jax.tree.map(jnp.zeros_like, tree)
 
@@ -333,10 +319,12 @@ def _discrete_bwd(residuals, grad_obj, perturbed, diff, solver, substeps, n_inte
         fp = None if fa is None else jnp.concatenate([fa[None], f1s])
         dts_ddt = k.astype(dtype) + jnp.arange(s + 1).astype(dtype) / s  # d ts / d dt_save
 
-        def step_bwd(c, jac):
-            # Cotangents (lq, lv) of the step's end state and lf of its end-point force (from the next step);
-            # jac: the force Jacobian at the step's end point.
-            lq, lv, lf = c
+        def step_bwd(c, xs):
+            # Cotangents (lq, lv) of the step's end state and lf of its end-point force (from the next step),
+            # and the per-mode coefficients' cotangents summed over the later steps (None when not wanted);
+            # jac: the force Jacobian at the step's end point, x: the step's (q0, v0, n0, m1).
+            lq, lv, lf, sums = c
+            jac, x = xs
             if linear:
                 w = lq
             else:
@@ -353,19 +341,22 @@ def _discrete_bwd(residuals, grad_obj, perturbed, diff, solver, substeps, n_inte
             lv0 = th01 * w + th11 * lv
             lp0 = g0q * w + g0v * lv  # also the cotangent of the start-point force
             lp1 = g1q * w + g1v * lv
-            return (lq0, lv0, None if linear else part(lp0)), (lp0, lp1, w, lv, None if linear else c1)
+            if sums is not None:
+                # theta's (00, 01), g0q, g1q from w and theta's (10, 11), g0v, g1v from lv, per case: a
+                # multiply-add in the carry (no per-step stacks of w and lv), the cases summed once at the end
+                sums = tuple(a_ + b_ * x_ for a_, b_, x_ in zip(sums, (w,) * 4 + (lv,) * 4, x + x))
+            return (lq0, lv0, None if linear else part(lp0), sums), (lp0, lp1, None if linear else c1)
 
-        n0s = pp[:-1] if fp is None else pp[:-1] + fp[:-1]
-        m1s = pp[1:] if fp is None else pp[1:] + fp[1:]
         # the Jacobians of the re-run's last Newton evaluations: at q1 to within the Newton tolerance
-        step_xs = jnp.zeros((s, 0), dtype) if linear else jacs
-        (lq, lv, lf), (lp0s, lp1s, ws, lvs, c1s) = jax.lax.scan(step_bwd, (lq, lv, lf), step_xs, reverse=True)
-        acc = dict(acc)
+        step_jacs = jnp.zeros((s, 0), dtype) if linear else jacs
+        step_x = None
         if want_coeffs:
-            # per-mode coefficients, per case
-            x = (qp[:-1], vp[:-1], n0s, m1s)
-            by_w, by_lv = _weighted_sums(ws, x), _weighted_sums(lvs, x)
-            acc["coeffs"] = tuple(a_ + x_ for a_, x_ in zip(acc["coeffs"], (*by_w, *by_lv)))
+            n0s = pp[:-1] if fp is None else pp[:-1] + fp[:-1]
+            m1s = pp[1:] if fp is None else pp[1:] + fp[1:]
+            step_x = (qp[:-1], vp[:-1], n0s, m1s)
+        (lq, lv, lf, sums), (lp0s, lp1s, c1s) = jax.lax.scan(step_bwd, (lq, lv, lf, acc["coeffs"]),
+                                                             (step_jacs, step_x), reverse=True)
+        acc = dict(acc, coeffs=sums)
         if want_force_params:
             d_term, d_args, d_t = force_vjp(ts[1:], part(q1s, axis=1), c1s, term_dyn, args_dyn)
             acc["term"] = _add_trees(acc["term"], d_term)
