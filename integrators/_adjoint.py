@@ -354,10 +354,14 @@ def _discrete_bwd(residuals, grad_obj, perturbed, diff, solver, substeps, n_inte
             n0s = pp[:-1] if fp is None else pp[:-1] + fp[:-1]
             m1s = pp[1:] if fp is None else pp[1:] + fp[1:]
             step_x = (qp[:-1], vp[:-1], n0s, m1s)
+        # A rolled loop: unrolling it and the re-run's (unroll=True) made the benchmark's non-stiff gradient
+        # (10 substeps) about 2x slower.
         (lq, lv, lf, sums), (lp0s, lp1s, c1s) = jax.lax.scan(step_bwd, (lq, lv, lf, acc["coeffs"]),
                                                              (step_jacs, step_x), reverse=True)
         acc = dict(acc, coeffs=sums)
         if want_force_params:
+            # One product per interval: one per block of ten intervals (their points stacked) was no faster on
+            # either benchmark workload (B = 4096), so its cost is its work, not a fixed cost per call.
             d_term, d_args, d_t = force_vjp(ts[1:], part(q1s, axis=1), c1s, term_dyn, args_dyn)
             acc["term"] = _add_trees(acc["term"], d_term)
             acc["args"] = _add_trees(acc["args"], d_args)
