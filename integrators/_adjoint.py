@@ -127,10 +127,12 @@ class DiscreteAdjoint(AbstractAdjoint):
              n_intervals, progress, restarts=None) -> tuple[Array, Array, Array, Array, Array, Array, Any]:
         if restarts is not None:
             raise ValueError("DiscreteAdjoint runs one record from one start; restarts= needs CheckpointAdjoint")
-        if not isinstance(solver, AbstractImplicitSolver):
-            raise ValueError(f"DiscreteAdjoint differentiates implicit transition-matrix solvers "
-                             f"(integrators.AbstractImplicitSolver, e.g. CacciolaMuscolino) only, got "
-                             f"{type(solver).__name__}; use CheckpointAdjoint for it")
+        if not isinstance(solver, AbstractImplicitSolver):  # an explicit step: a VJP of the step per step
+            from ._explicit_adjoint import explicit_loop  # it imports this module
+
+            return explicit_loop(solver, term, coeffs, q0, v0, state0, loads, load_fn=load_fn, args=args, t0=t0,
+                                 dt_save=dt_save, substeps=substeps, n_intervals=n_intervals, progress=progress,
+                                 store_substeps=self.store_substeps)
         args = _float_arrays(args)
         closed = _closed_term(term, t0, q0, args, points=substeps)
         closed_load = None if load_fn is None else eqx.filter_closure_convert(load_fn, t0, args)

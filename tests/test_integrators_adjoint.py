@@ -133,11 +133,11 @@ def test_gradients_wrt_sample_interval_start_time_and_args():
     assert abs(float(ours[0] / fd) - 1) < 1e-5
 
 
-def test_discrete_adjoint_rejects_other_solvers_forward_mode_and_bad_adjoints():
+def test_discrete_adjoint_rejects_stored_substeps_of_explicit_solvers_forward_mode_and_bad_adjoints():
     term = itg.ModalTerm(OMEGA, ZETA, lambda t, q, a: -q**3)
     loads = jnp.ones((5, 3))
-    with pytest.raises(ValueError, match="AbstractImplicitSolver"):
-        itg.integrate(term, itg.ETDRK4(), loads=loads, dt_save=0.1, adjoint=itg.DiscreteAdjoint())
+    with pytest.raises(ValueError, match="store_substeps"):
+        itg.integrate(term, itg.ETDRK4(), loads=loads, dt_save=0.1, adjoint=itg.DiscreteAdjoint(store_substeps=True))
     # the library's own check, or (the tests check annotations at run time) the annotation's: both name the argument
     with pytest.raises(TypeError, match="adjoint must be|parameter 'adjoint'"):
         itg.integrate(term, loads=loads, dt_save=0.1, adjoint="discrete")

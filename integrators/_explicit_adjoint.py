@@ -1,0 +1,139 @@
+"""The discrete adjoint of :func:`integrators.integrate` for an explicit solver (``ETDRK4``).
+
+A custom VJP over the whole run, for modal terms and :class:`AbstractStateTerm` (with internal
+states z).  The forward pass is the ordinary loop; the carries it keeps are the save-time states
+(q, v and the solver's state, z for a state term), which it returns anyway.  The reverse pass goes
+through the save intervals last to first: it re-runs an interval's substeps from its start (no
+derivatives), then goes back through them, one vector-Jacobian product of the explicit step per
+substep.  Memory besides the outputs: one interval's substep carries, never a step's stage
+residuals for a whole interval (which autodiff through a checkpointed interval holds).
+
+Cotangents reach everything the step reads: the step coefficients (so omega, zeta, dt through
+``solver.init``), the term's parameters and ``args`` (its functions are closure-converted, so
+values they close over too), the load samples or ``load_fn``'s parameters, q0, v0, z0, t0 and
+dt_save.
+"""
+
+from __future__ import annotations
+
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+from jaxtyping import Array
+
+from ._adjoint import _add_trees, _closed_term, _float_arrays, _zeros_like_tree
+from ._loop import load_at, run_intervals
+from ._term import AbstractStateTerm
+
+
+class _ClosedStateTerm(AbstractStateTerm):
+    """A state term whose ``rhs`` closes over nothing (closure-converted): a custom VJP sees all its inputs."""
+
+    omega: Array
+    zeta: Array
+    rhs_fn: eqx.Module
+    internal: int = eqx.field(static=True)
+
+    @property
+    def n_internal(self) -> int:
+        return self.internal
+
+    def rhs(self, t, q, v, z, p, args):
+        return self.rhs_fn(t, q, v, z, p, args)
+
+
+def explicit_loop(solver, term, coeffs, q0, v0, state0, loads, *, load_fn, args, t0, dt_save, substeps,
+                  n_intervals, progress, store_substeps=False):
+    """:meth:`DiscreteAdjoint.loop` for a solver whose step JAX differentiates (no Newton iterations)."""
+    if store_substeps:
+        raise ValueError(f"DiscreteAdjoint(store_substeps=True) stores implicit solutions; an explicit solver "
+                         f"({type(solver).__name__}) has none to store (its re-run is the cheap part): "
+                         f"use DiscreteAdjoint()")
+    args = _float_arrays(args)
+    if isinstance(term, AbstractStateTerm):
+        rhs = eqx.filter_closure_convert(term.rhs, t0, q0, v0, state0, q0, args)
+        closed = _ClosedStateTerm(term.omega, term.zeta, rhs, term.n_internal)
+    else:
+        closed = _closed_term(term, t0, q0, args)
+    closed_load = None if load_fn is None else eqx.filter_closure_convert(load_fn, t0, args)
+    params = (coeffs, closed, closed_load, args, t0, dt_save)
+    q, v, state, *stats = _explicit((params, loads, q0, v0, state0), solver, substeps, n_intervals, progress)
+    return (q, v, *stats, state if isinstance(term, AbstractStateTerm) else None)
+
+
+def _forward(diff, solver, substeps, n_intervals, progress):
+    (coeffs, term, load_fn, args, t0, dt_save), loads, q0, v0, state0 = diff
+    return run_intervals(solver, term, coeffs, q0, v0, state0, loads, load_fn=load_fn, args=args, t0=t0,
+                         dt_save=dt_save, substeps=substeps, n_intervals=n_intervals, progress=progress,
+                         keep_state=True)
+
+
+@eqx.filter_custom_vjp
+def _explicit(diff, solver, substeps, n_intervals, progress):
+    return _forward(diff, solver, substeps, n_intervals, progress)
+
+
+@_explicit.def_fwd
+def _explicit_fwd(perturbed, diff, solver, substeps, n_intervals, progress):
+    out = _forward(diff, solver, substeps, n_intervals, progress)
+    return out, out[:3]  # the save-time carries: every interval's start but the first
+
+
+@_explicit.def_bwd
+def _explicit_bwd(residuals, grad_obj, perturbed, diff, solver, substeps, n_intervals, progress):
+    qs, vs, states = residuals
+    params, loads, q0, v0, state0 = diff
+    p_params = perturbed[0]
+    # only the perturbed parameters get cotangents (the rest are constants of the step's VJP): a time or a
+    # broadcast coefficient that nobody differentiates costs no reduce over the cases per step
+    params_dyn, params_static = eqx.partition(params, p_params)
+    dtype = q0.dtype
+    g_q, g_v, g_state = (jax.tree.map(jnp.zeros_like, x) if g is None else g
+                         for g, x in zip(grad_obj[:3], (qs, vs, states)))
+
+    def step(p_dyn, k, i, carry, pa, pb):
+        # one substep exactly as run_intervals forms it
+        coeffs, term, load_fn, args, t0, dt_save = eqx.combine(p_dyn, params_static)
+        t_start = t0 + k.astype(dtype) * dt_save
+        dt = dt_save / substeps
+        q, v, state = carry
+        q1, v1, _, state1 = solver.step_with_load(
+            term, coeffs, t_start + i.astype(dtype) * dt, dt, q, v,
+            lambda t: load_at(t, t_start, pa, pb, dt_save, load_fn, args), args, state)
+        return q1, v1, state1
+
+    def interval_bwd(carry, xs):
+        l_carry, acc = carry
+        k, start, pa, pb, g_end = xs
+        l_carry = _add_trees(l_carry, g_end)
+
+        def rerun(c, i):
+            return step(params_dyn, k, i, c, pa, pb), c
+
+        _, starts = jax.lax.scan(rerun, start, jnp.arange(substeps))
+
+        def step_bwd(c, xs):
+            l_c, acc, l_pa, l_pb = c
+            i, c_start = xs
+            _, vjp = jax.vjp(lambda d, cs, a, b: step(d, k, i, cs, a, b), params_dyn, c_start, pa, pb)
+            d_p, d_c, d_pa, d_pb = vjp(l_c)
+            return (d_c, _add_trees(acc, d_p), l_pa + d_pa, l_pb + d_pb), None
+
+        c0 = (l_carry, acc, jnp.zeros_like(pa), jnp.zeros_like(pb))
+        (l_carry, acc, l_pa, l_pb), _ = jax.lax.scan(step_bwd, c0, (jnp.arange(substeps), starts), reverse=True)
+        return (l_carry, acc), (l_pa, l_pb)
+
+    def before(x0, xs):  # each interval's start: the first from the inputs, the others the previous end
+        return jax.tree.map(lambda a, b: jnp.concatenate([a[None], b[:-1]]), x0, xs)
+
+    starts = (before(q0, qs), before(v0, vs), before(state0, states))
+    if loads is None:  # a load_fn: its parameters are in params
+        p_a = p_b = jnp.zeros((n_intervals, 0), dtype)
+    else:
+        p_a, p_b = loads[:-1], loads[1:]
+    l_end = jax.tree.map(jnp.zeros_like, (q0, v0, state0))
+    xs = (jnp.arange(n_intervals), starts, p_a, p_b, (g_q, g_v, g_state))
+    (l_start, acc), (l_pas, l_pbs) = jax.lax.scan(interval_bwd, (l_end, _zeros_like_tree(params_dyn)), xs,
+                                                  reverse=True)
+    loads_bar = None if loads is None else jnp.zeros_like(loads).at[:-1].add(l_pas).at[1:].add(l_pbs)
+    return (acc, loads_bar, *l_start)
