@@ -8,7 +8,10 @@
   (implicit function theorem at each converged Newton solve), formed interval by
   interval from the states at the save times.  The per-mode step coefficients
   collect their cotangents per case and are summed over the cases once, at the
-  end, where autodiff of a batch-native run reduces them every step.
+  end, where autodiff of a batch-native run reduces them every step.  For an
+  explicit solver (:class:`ETDRK4`, modal and state terms) it is the reverse pass of
+  :mod:`integrators._explicit_adjoint`: one vector-Jacobian product of the step per
+  substep, the interval's substeps re-run from the stored save-time state.
 
 Both also run :func:`integrators.integrate_coupled` (:meth:`AbstractAdjoint.coupled_loop`):
 :class:`DiscreteAdjoint` then runs a reverse pass over the stored save-block states, each step's
@@ -28,11 +31,13 @@ import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array
 
+from ._explicit_adjoint import explicit_loop
 from ._linalg import solve_small
 from ._loop import interval_substeps, load_at, replay_substeps, run_intervals, substep_times
 from ._solver import AbstractImplicitSolver
 from ._solver._base import implicit_rows, with_implicit_rows
 from ._term import AbstractModalTerm, AbstractStateTerm
+from ._tree import add_trees, any_leaf, float_arrays, inexact, or_zeros, sum_to, zeros_like_tree
 
 if TYPE_CHECKING:  # _coupled imports this module
     from ._coupled import CoupledRun, CoupledState
@@ -97,6 +102,14 @@ class DiscreteAdjoint(AbstractAdjoint):
     Newton matrix at the predictor, this one uses the Jacobian at the solution).
     Forward-mode autodiff (``jax.jvp``, ``jacfwd``) is not available through it.
 
+    With an explicit solver (:class:`ETDRK4`, which also steps an :class:`AbstractStateTerm`)
+    there is no Newton solve: the reverse pass re-runs each save interval's substeps from the
+    stored save-time state (q, v, z) and takes one vector-Jacobian product of the step per
+    substep (the term's ``force`` or ``rhs`` closure-converted, so values it closes over get
+    their cotangents); the gradients equal :class:`CheckpointAdjoint`'s to rounding.  It holds
+    one interval's substep states, where autodiff of a checkpointed interval holds the stages of
+    all its substeps.
+
     ``store_substeps=True`` trades memory for time: the forward run keeps every substep's
     solution on the implicit modes (n_implicit floats per case and substep, where the
     default keeps the save-time states only), and the reverse pass evaluates the force
@@ -115,11 +128,11 @@ class DiscreteAdjoint(AbstractAdjoint):
     store_substeps: bool = False
 
     def coupled_loop(self, run, state0, y_prev, observed0):
-        observed0 = _float_arrays(observed0)
+        observed0 = float_arrays(observed0)
         # the functions' closed-over values become inputs the custom VJP sees
         observe = eqx.filter_closure_convert(run.observe, observed0, state0, state0)
         record = None if run.record is None else eqx.filter_closure_convert(run.record, state0, observed0)
-        run = eqx.tree_at(lambda r: (r.args, r.observe, r.record), run, (_float_arrays(run.args), observe, record),
+        run = eqx.tree_at(lambda r: (r.args, r.observe, r.record), run, (float_arrays(run.args), observe, record),
                           is_leaf=lambda x: x is None)
         return _discrete_coupled((run, state0, y_prev, observed0), self.store_substeps)
 
@@ -128,12 +141,10 @@ class DiscreteAdjoint(AbstractAdjoint):
         if restarts is not None:
             raise ValueError("DiscreteAdjoint runs one record from one start; restarts= needs CheckpointAdjoint")
         if not isinstance(solver, AbstractImplicitSolver):  # an explicit step: a VJP of the step per step
-            from ._explicit_adjoint import explicit_loop  # it imports this module
-
             return explicit_loop(solver, term, coeffs, q0, v0, state0, loads, load_fn=load_fn, args=args, t0=t0,
                                  dt_save=dt_save, substeps=substeps, n_intervals=n_intervals, progress=progress,
                                  store_substeps=self.store_substeps)
-        args = _float_arrays(args)
+        args = float_arrays(args)
         closed = _closed_term(term, t0, q0, args, points=substeps)
         closed_load = None if load_fn is None else eqx.filter_closure_convert(load_fn, t0, args)
         diff = (coeffs, closed, closed_load, loads, args, q0, v0, state0, t0, dt_save)
@@ -190,14 +201,8 @@ def _closed_term(term, t0, q0, args, points=None):
                        eqx.filter_closure_convert(fj, t0, q_ex, args), points_fn, modes)
 
 
-def _float_arrays(tree):
-    # Python floats become arrays: a custom VJP hands a traced float back as a Python scalar,
-    # which a closure-converted function would take for a static argument.
-    return jax.tree.map(lambda x: jnp.asarray(x) if isinstance(x, float) else x, tree)
-
-
 def _forward(diff, solver, substeps, n_intervals, progress, store=False):
-    diff = _float_arrays(diff)
+    diff = float_arrays(diff)
     coeffs, term, load_fn, loads, args, q0, v0, state0, t0, dt_save = diff
     keep = None
     if store and not term.is_linear:
@@ -223,18 +228,6 @@ def _discrete_fwd(perturbed, diff, solver, substeps, n_intervals, progress, stor
     return (q, v, *stats), (q, v, f, implicit)
 
 
-def _any(tree) -> bool:
-    return any(jax.tree.leaves(tree))
-
-
-def _sum_to(x, shape):
-    """Sum the broadcast axes of x away so it has ``shape`` (the cotangent of a broadcast)."""
-    lead = x.ndim - len(shape)
-    x = jnp.sum(x, axis=tuple(range(lead))) if lead else x
-    axes = tuple(i for i, (a, b) in enumerate(zip(x.shape, shape)) if b == 1 and a != 1)
-    return jnp.sum(x, axis=axes, keepdims=True) if axes else x
-
-
 def _weighted_sums(weight, stacked):
     """sum over steps of weight[i] * stacked[j, i], for each j, per case: a chain of multiply-adds.
 
@@ -250,18 +243,10 @@ def _weighted_sums(weight, stacked):
     return tuple(out)
 
 
-def _zeros_like_tree(tree):
-    return jax.tree.map(jnp.zeros_like, tree)
-
-
-def _add_trees(a, b):
-    return jax.tree.map(jnp.add, a, b)
-
-
 @_discrete_loop.def_bwd
 def _discrete_bwd(residuals, grad_obj, perturbed, diff, solver, substeps, n_intervals, progress, store):
     qs, vs, fs, implicit = residuals
-    diff = _float_arrays(diff)
+    diff = float_arrays(diff)
     coeffs, term, load_fn, loads, args, q0, v0, state0, t0, dt_save = diff
     p_coeffs, p_term, p_load, p_loads, p_args, p_q0, p_v0, p_state0, p_t0, p_dt = perturbed
     dtype = q0.dtype
@@ -282,7 +267,7 @@ def _discrete_bwd(residuals, grad_obj, perturbed, diff, solver, substeps, n_inte
     def full(x_sub, into):
         return with_implicit_rows(x_sub, into, modes)
 
-    want_coeffs, want_time = _any(p_coeffs), _any(p_t0) or _any(p_dt)
+    want_coeffs, want_time = any_leaf(p_coeffs), any_leaf(p_t0) or any_leaf(p_dt)
     # Only the force's own parameters get cotangents here, on the copy that ``points_fn`` holds (all
     # copies of a closed-over value are the same input to the caller): the converged steps do not depend
     # on the Jacobian function's (it only steers Newton), and omega, zeta act through ``coeffs``.
@@ -293,8 +278,8 @@ def _discrete_bwd(residuals, grad_obj, perturbed, diff, solver, substeps, n_inte
     term_dyn, term_static = eqx.partition(term, p_force)
     args_dyn, args_static = eqx.partition(args, p_args)
     load_dyn, load_static = eqx.partition(load_fn, p_load)
-    want_force_params = not linear and (_any(p_force) or _any(p_args) or want_time)
-    want_load_params = load_fn is not None and (_any(p_load) or _any(p_args) or want_time)
+    want_force_params = not linear and (any_leaf(p_force) or any_leaf(p_args) or want_time)
+    want_load_params = load_fn is not None and (any_leaf(p_load) or any_leaf(p_args) or want_time)
     eye = jnp.eye(n, dtype=dtype).reshape((n, n) + (1,) * len(batch))
     s = substeps
 
@@ -370,8 +355,8 @@ def _discrete_bwd(residuals, grad_obj, perturbed, diff, solver, substeps, n_inte
             acc["coeffs"] = tuple(a_ + x_ for a_, x_ in zip(acc["coeffs"], (*by_w, *by_lv)))
         if want_force_params:
             d_term, d_args, d_t = force_vjp(ts[1:], part(q1s, axis=1), c1s, term_dyn, args_dyn)
-            acc["term"] = _add_trees(acc["term"], d_term)
-            acc["args"] = _add_trees(acc["args"], d_args)
+            acc["term"] = add_trees(acc["term"], d_term)
+            acc["args"] = add_trees(acc["args"], d_args)
             acc["t"] = acc["t"] + jnp.sum(d_t)
             acc["t_dt"] = acc["t_dt"] + jnp.sum(dts_ddt[1:] * d_t)
 
@@ -389,8 +374,8 @@ def _discrete_bwd(residuals, grad_obj, perturbed, diff, solver, substeps, n_inte
             else:
                 _, vjp = jax.vjp(lambda d, a: loads(d, a, ts), load_dyn, args_dyn)
                 (d_load, d_args), d_t = vjp(lpp), jnp.zeros(s + 1, dtype)
-            acc["load"] = _add_trees(acc["load"], d_load)
-            acc["args"] = _add_trees(acc["args"], d_args)
+            acc["load"] = add_trees(acc["load"], d_load)
+            acc["args"] = add_trees(acc["args"], d_args)
             acc["t"] = acc["t"] + jnp.sum(d_t)
             acc["t_dt"] = acc["t_dt"] + jnp.sum(dts_ddt * d_t)
         if load_fn is None:
@@ -402,9 +387,9 @@ def _discrete_bwd(residuals, grad_obj, perturbed, diff, solver, substeps, n_inte
 
     acc0 = {
         "coeffs": tuple(jnp.zeros_like(q0) for _ in range(8)) if want_coeffs else None,
-        "term": _zeros_like_tree(term_dyn),
-        "args": _zeros_like_tree(args_dyn),
-        "load": _zeros_like_tree(load_dyn),
+        "term": zeros_like_tree(term_dyn),
+        "args": zeros_like_tree(args_dyn),
+        "load": zeros_like_tree(load_dyn),
         "t": jnp.zeros((), dtype),  # d loss / d t summed over the evaluation times, and weighted by d t / d dt_save
         "t_dt": jnp.zeros((), dtype),
     }
@@ -424,10 +409,10 @@ def _discrete_bwd(residuals, grad_obj, perturbed, diff, solver, substeps, n_inte
     if want_coeffs:
         d00, d01, dg0q, dg1q, d10, d11, dg0v, dg1v = acc["coeffs"]
         theta_bar = jnp.stack([jnp.stack([d00, d01], -1), jnp.stack([d10, d11], -1)], -2)
-        coeffs_bar = (_sum_to(theta_bar, theta.shape), _sum_to(jnp.stack([dg0q, dg0v], -1), g0.shape),
-                      _sum_to(jnp.stack([dg1q, dg1v], -1), g1.shape))
+        coeffs_bar = (sum_to(theta_bar, theta.shape), sum_to(jnp.stack([dg0q, dg0v], -1), g0.shape),
+                      sum_to(jnp.stack([dg1q, dg1v], -1), g1.shape))
     loads_bar = None
-    if load_fn is None and _any(p_loads):
+    if load_fn is None and any_leaf(p_loads):
         assert ys is not None  # the scan's per-interval load cotangents
         starts, ends = ys
         loads_bar = jnp.zeros_like(loads).at[:-1].add(starts).at[1:].add(ends)
@@ -437,19 +422,6 @@ def _discrete_bwd(residuals, grad_obj, perturbed, diff, solver, substeps, n_inte
 
 
 # ----------------------------------------------------------------------------- coupled runs
-def _inexact(tree):
-    """(floating-point arrays, the rest) of a pytree: what carries cotangents and what does not."""
-    return eqx.partition(tree, eqx.is_inexact_array)
-
-
-def _or_zeros(cotangent, like):
-    """A cotangent with its symbolic zeros (None) made zero arrays shaped as ``like`` (arrays or shapes)."""
-    zeros = lambda x: jnp.zeros(x.shape, x.dtype)  # noqa: E731
-    if cotangent is None:
-        return jax.tree.map(zeros, like)
-    return jax.tree.map(lambda x, c: zeros(x) if c is None else c, like, cotangent)
-
-
 @eqx.filter_custom_vjp
 def _discrete_coupled(diff, store):
     run, state0, y_prev, observed0 = diff
@@ -470,7 +442,7 @@ def _discrete_coupled_bwd(residuals, grad_obj, perturbed, diff, store):
     starts, ys = residuals
     run, state0, y_prev, observed0 = diff
     g_end, g_observed, g_records, _ = grad_obj
-    run_dyn, run_static = _inexact(run)
+    run_dyn, run_static = inexact(run)
     save_every = run.save_every
 
     def block_bwd(carry, xs):
@@ -491,40 +463,40 @@ def _discrete_coupled_bwd(residuals, grad_obj, perturbed, diff, store):
 
             (end_i, obs_i), per_step = jax.lax.scan(replay, (start, observed), ys_block)
         if run.record is not None:  # the save at the block's end
-            obs_dyn, obs_rest = _inexact(obs_i)
+            obs_dyn, obs_rest = inexact(obs_i)
 
             def record(d, s, o):
-                return _inexact(eqx.combine(d, run_static).record(s, eqx.combine(o, obs_rest)))[0]
+                return inexact(eqx.combine(d, run_static).record(s, eqx.combine(o, obs_rest)))[0]
 
             _, vjp = jax.vjp(record, run_dyn, end_i, obs_dyn)
             d_run, d_end, d_obs = vjp(g_record)
-            acc, l_end, l_obs = _add_trees(acc, d_run), _add_trees(l_end, d_end), _add_trees(l_obs, d_obs)
+            acc, l_end, l_obs = add_trees(acc, d_run), add_trees(l_end, d_end), add_trees(l_obs, d_obs)
 
         def step_bwd(c, xs):
             l_end, l_obs, acc = c
             j, s, o, y = xs
-            o_dyn, o_rest = _inexact(o)
+            o_dyn, o_rest = inexact(o)
 
             def solved(d, s, od):
                 end, obs = eqx.combine(d, run_static).solved_step(k0 + j, s, eqx.combine(od, o_rest), y)
-                return end, _inexact(obs)[0]
+                return end, inexact(obs)[0]
 
             _, vjp = jax.vjp(solved, run_dyn, s, o_dyn)
             d_run, d_start, d_obs = vjp((l_end, l_obs))
-            return (d_start, d_obs, _add_trees(acc, d_run)), None
+            return (d_start, d_obs, add_trees(acc, d_run)), None
 
         (l_end, l_obs, acc), _ = jax.lax.scan(step_bwd, (l_end, l_obs, acc), (jnp.arange(save_every, dtype=jnp.int32), *per_step),
                                               reverse=True)
         return (l_end, l_obs, acc), None
 
     # observed keeps its shapes from step to step (a scan carry), so observed0 shapes its cotangents
-    obs_like = _inexact(observed0)[0]
+    obs_like = inexact(observed0)[0]
     g_rec = None
     if run.record is not None:
-        one = jax.eval_shape(lambda: _inexact(run.record(state0, observed0))[0])
-        g_rec = _or_zeros(g_records, jax.tree.map(
+        one = jax.eval_shape(lambda: inexact(run.record(state0, observed0))[0])
+        g_rec = or_zeros(g_records, jax.tree.map(
             lambda x: jax.ShapeDtypeStruct((run.n_saves,) + x.shape, x.dtype), one))
-    carry0 = (_or_zeros(g_end, state0), _or_zeros(g_observed, obs_like), _zeros_like_tree(run_dyn))
+    carry0 = (or_zeros(g_end, state0), or_zeros(g_observed, obs_like), zeros_like_tree(run_dyn))
     (l_state0, l_obs0, acc), _ = jax.lax.scan(block_bwd, carry0, (jnp.arange(run.n_saves, dtype=jnp.int32), starts, ys, g_rec),
                                               reverse=True)
     return acc, l_state0, None, l_obs0

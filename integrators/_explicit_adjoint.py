@@ -4,14 +4,16 @@ A custom VJP over the whole run, for modal terms and :class:`AbstractStateTerm` 
 states z).  The forward pass is the ordinary loop; the carries it keeps are the save-time states
 (q, v and the solver's state, z for a state term), which it returns anyway.  The reverse pass goes
 through the save intervals last to first: it re-runs an interval's substeps from its start (no
-derivatives), then goes back through them, one vector-Jacobian product of the explicit step per
-substep.  Memory besides the outputs: one interval's substep carries, never a step's stage
-residuals for a whole interval (which autodiff through a checkpointed interval holds).
+derivatives; none with one substep, whose start is stored), then goes back through them, one
+vector-Jacobian product of the explicit step per substep.  Memory besides the outputs: one
+interval's substep carries, never a step's stage values for a whole interval (which autodiff
+through a checkpointed interval holds).  The same scheme as :mod:`integrators._partitioned_adjoint`
+with the save intervals for its blocks (their starts are the outputs here, so nothing else is kept).
 
 Cotangents reach everything the step reads: the step coefficients (so omega, zeta, dt through
 ``solver.init``), the term's parameters and ``args`` (its functions are closure-converted, so
 values they close over too), the load samples or ``load_fn``'s parameters, q0, v0, z0, t0 and
-dt_save.
+dt_save.  Only the perturbed ones are formed.
 """
 
 from __future__ import annotations
@@ -21,9 +23,22 @@ import jax
 import jax.numpy as jnp
 from jaxtyping import Array
 
-from ._adjoint import _add_trees, _closed_term, _float_arrays, _zeros_like_tree
 from ._loop import load_at, run_intervals
-from ._term import AbstractStateTerm
+from ._term import AbstractModalTerm, AbstractStateTerm
+from ._tree import add_trees, float_arrays, or_zeros, zeros_like_tree
+
+
+class _ClosedForceTerm(AbstractModalTerm):
+    """A modal term whose force closes over nothing (closure-converted): a custom VJP sees all its inputs.
+
+    An explicit step evaluates the force only (no Jacobian, no restriction to ``nonlinear_modes``)."""
+
+    omega: Array
+    zeta: Array
+    force_fn: eqx.Module
+
+    def force(self, t, q, args):
+        return self.force_fn(t, q, args)
 
 
 class _ClosedStateTerm(AbstractStateTerm):
@@ -42,6 +57,16 @@ class _ClosedStateTerm(AbstractStateTerm):
         return self.rhs_fn(t, q, v, z, p, args)
 
 
+def closed_explicit_term(term, t0, q0, v0, state0, p_like, args):
+    """The term with its functions closure-converted at example inputs (``p_like``: the load as a step sees it)."""
+    if isinstance(term, AbstractStateTerm):
+        rhs = eqx.filter_closure_convert(term.rhs, t0, q0, v0, state0, p_like, args)
+        return _ClosedStateTerm(term.omega, term.zeta, rhs, term.n_internal)
+    if term.is_linear:  # no force, nothing closed over
+        return term
+    return _ClosedForceTerm(term.omega, term.zeta, eqx.filter_closure_convert(term.force, t0, q0, args))
+
+
 def explicit_loop(solver, term, coeffs, q0, v0, state0, loads, *, load_fn, args, t0, dt_save, substeps,
                   n_intervals, progress, store_substeps=False):
     """:meth:`DiscreteAdjoint.loop` for a solver whose step JAX differentiates (no Newton iterations)."""
@@ -49,12 +74,10 @@ def explicit_loop(solver, term, coeffs, q0, v0, state0, loads, *, load_fn, args,
         raise ValueError(f"DiscreteAdjoint(store_substeps=True) stores implicit solutions; an explicit solver "
                          f"({type(solver).__name__}) has none to store (its re-run is the cheap part): "
                          f"use DiscreteAdjoint()")
-    args = _float_arrays(args)
-    if isinstance(term, AbstractStateTerm):
-        rhs = eqx.filter_closure_convert(term.rhs, t0, q0, v0, state0, q0, args)
-        closed = _ClosedStateTerm(term.omega, term.zeta, rhs, term.n_internal)
-    else:
-        closed = _closed_term(term, t0, q0, args)
+    args = float_arrays(args)
+    # the load exactly as the step receives it (a load_fn's own case axes may be fewer than the run's)
+    p_like = q0 if load_fn is None else jax.eval_shape(lambda: jnp.asarray(load_fn(t0, args), q0.dtype))
+    closed = closed_explicit_term(term, t0, q0, v0, state0, p_like, args)
     closed_load = None if load_fn is None else eqx.filter_closure_convert(load_fn, t0, args)
     params = (coeffs, closed, closed_load, args, t0, dt_save)
     q, v, state, *stats = _explicit((params, loads, q0, v0, state0), solver, substeps, n_intervals, progress)
@@ -76,20 +99,18 @@ def _explicit(diff, solver, substeps, n_intervals, progress):
 @_explicit.def_fwd
 def _explicit_fwd(perturbed, diff, solver, substeps, n_intervals, progress):
     out = _forward(diff, solver, substeps, n_intervals, progress)
-    return out, out[:3]  # the save-time carries: every interval's start but the first
+    return out, out[:3]  # the save-time carries (q, v, solver state): every interval's start but the first
 
 
 @_explicit.def_bwd
 def _explicit_bwd(residuals, grad_obj, perturbed, diff, solver, substeps, n_intervals, progress):
     qs, vs, states = residuals
     params, loads, q0, v0, state0 = diff
-    p_params = perturbed[0]
     # only the perturbed parameters get cotangents (the rest are constants of the step's VJP): a time or a
     # broadcast coefficient that nobody differentiates costs no reduce over the cases per step
-    params_dyn, params_static = eqx.partition(params, p_params)
+    params_dyn, params_static = eqx.partition(params, perturbed[0])
     dtype = q0.dtype
-    g_q, g_v, g_state = (jax.tree.map(jnp.zeros_like, x) if g is None else g
-                         for g, x in zip(grad_obj[:3], (qs, vs, states)))
+    g_ends = or_zeros(tuple(grad_obj[:3]), (qs, vs, states))
 
     def step(p_dyn, k, i, carry, pa, pb):
         # one substep exactly as run_intervals forms it
@@ -105,19 +126,24 @@ def _explicit_bwd(residuals, grad_obj, perturbed, diff, solver, substeps, n_inte
     def interval_bwd(carry, xs):
         l_carry, acc = carry
         k, start, pa, pb, g_end = xs
-        l_carry = _add_trees(l_carry, g_end)
+        l_carry = add_trees(l_carry, g_end)
 
         def rerun(c, i):
             return step(params_dyn, k, i, c, pa, pb), c
 
-        _, starts = jax.lax.scan(rerun, start, jnp.arange(substeps))
+        # the substeps' starts: the interval's start, then the re-run (its last step's end is the next start)
+        if substeps == 1:
+            starts = jax.tree.map(lambda a: a[None], start)
+        else:
+            _, later = jax.lax.scan(rerun, step(params_dyn, k, jnp.array(0), start, pa, pb), jnp.arange(1, substeps))
+            starts = jax.tree.map(lambda a, b: jnp.concatenate([a[None], b]), start, later)
 
         def step_bwd(c, xs):
             l_c, acc, l_pa, l_pb = c
             i, c_start = xs
             _, vjp = jax.vjp(lambda d, cs, a, b: step(d, k, i, cs, a, b), params_dyn, c_start, pa, pb)
             d_p, d_c, d_pa, d_pb = vjp(l_c)
-            return (d_c, _add_trees(acc, d_p), l_pa + d_pa, l_pb + d_pb), None
+            return (d_c, add_trees(acc, d_p), l_pa + d_pa, l_pb + d_pb), None
 
         c0 = (l_carry, acc, jnp.zeros_like(pa), jnp.zeros_like(pb))
         (l_carry, acc, l_pa, l_pb), _ = jax.lax.scan(step_bwd, c0, (jnp.arange(substeps), starts), reverse=True)
@@ -131,9 +157,9 @@ def _explicit_bwd(residuals, grad_obj, perturbed, diff, solver, substeps, n_inte
         p_a = p_b = jnp.zeros((n_intervals, 0), dtype)
     else:
         p_a, p_b = loads[:-1], loads[1:]
-    l_end = jax.tree.map(jnp.zeros_like, (q0, v0, state0))
-    xs = (jnp.arange(n_intervals), starts, p_a, p_b, (g_q, g_v, g_state))
-    (l_start, acc), (l_pas, l_pbs) = jax.lax.scan(interval_bwd, (l_end, _zeros_like_tree(params_dyn)), xs,
+    xs = (jnp.arange(n_intervals), starts, p_a, p_b, g_ends)
+    l_end = zeros_like_tree((q0, v0, state0))
+    (l_start, acc), (l_pas, l_pbs) = jax.lax.scan(interval_bwd, (l_end, zeros_like_tree(params_dyn)), xs,
                                                   reverse=True)
     loads_bar = None if loads is None else jnp.zeros_like(loads).at[:-1].add(l_pas).at[1:].add(l_pbs)
     return (acc, loads_bar, *l_start)

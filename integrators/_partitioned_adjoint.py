@@ -20,7 +20,7 @@ import equinox as eqx
 import jax
 import jax.numpy as jnp
 
-from ._adjoint import _add_trees, _inexact, _or_zeros, _zeros_like_tree
+from ._tree import add_trees, inexact, or_zeros, zeros_like_tree
 
 if TYPE_CHECKING:  # _partitioned imports this module
     from ._partitioned import PartitionedRun, PartitionedState
@@ -95,18 +95,18 @@ def _discrete_bwd(residuals, grad_obj, perturbed, diff):
     run, state0, c0 = diff
     run = dataclasses.replace(run, progress=False)  # the re-run reports nothing
     g_end, g_c_end, g_outputs = grad_obj
-    run_dyn, run_static = _inexact(run)
+    run_dyn, run_static = inexact(run)
     length, n_blocks = block_layout(run.n_steps)
     total = length * n_blocks
 
     # cotangents of the outputs that carry them: the records and the controller states before each step,
     # zero on the padding after the last step
-    one_record = jax.eval_shape(lambda: _inexact(run.step(run.initial_carry(state0, c0), jnp.array(0))[1][0])[0])
+    one_record = jax.eval_shape(lambda: inexact(run.step(run.initial_carry(state0, c0), jnp.array(0))[1][0])[0])
     per_step = jax.tree.map(lambda x: jax.ShapeDtypeStruct((run.n_steps,) + x.shape, x.dtype),
-                            (one_record, _inexact(c0)[0]))
+                            (one_record, inexact(c0)[0]))
     g_records, g_c_states = (None, None) if g_outputs is None else g_outputs[:2]
-    g_steps = _or_zeros((None if g_records is None else _inexact(g_records)[0],
-                         None if g_c_states is None else _inexact(g_c_states)[0]), per_step)
+    g_steps = or_zeros((None if g_records is None else inexact(g_records)[0],
+                         None if g_c_states is None else inexact(g_c_states)[0]), per_step)
     pad = total - run.n_steps
     g_steps, frozen = jax.tree.map(lambda x: jnp.concatenate([x, jnp.zeros((pad,) + x.shape[1:], x.dtype)]),
                                    (g_steps, frozen))
@@ -122,16 +122,16 @@ def _discrete_bwd(residuals, grad_obj, perturbed, diff):
     def step_bwd(c, xs):
         l_state, l_c, acc = c
         k, state, c_before, solution, fr, g_step = xs
-        cb_dyn, cb_rest = _inexact(c_before)
+        cb_dyn, cb_rest = inexact(c_before)
 
         def solved(d, s, cb):
             kept, c_kept, record, c_out = eqx.combine(d, run_static).solved_step(
                 k, s, eqx.combine(cb, cb_rest), solution, fr)
-            return kept, _inexact(c_kept)[0], _inexact(record)[0], _inexact(c_out)[0]
+            return kept, inexact(c_kept)[0], inexact(record)[0], inexact(c_out)[0]
 
         _, vjp = jax.vjp(solved, run_dyn, state, cb_dyn)
         d_run, d_state, d_c = vjp((l_state, l_c, *g_step))
-        return (d_state, d_c, _add_trees(acc, d_run)), None
+        return (d_state, d_c, add_trees(acc, d_run)), None
 
     step_back = _padded(run, step_bwd, lambda c, xs: (c, None), step_of=lambda xs: xs[0])
 
@@ -143,8 +143,8 @@ def _discrete_bwd(residuals, grad_obj, perturbed, diff):
                                 (ks, states, c_befores, solutions, frozen_block, g_block), reverse=True)
         return carry, None
 
-    carry = (_or_zeros(g_end, state0), _or_zeros(None if g_c_end is None else _inexact(g_c_end)[0], _inexact(c0)[0]),
-             _zeros_like_tree(run_dyn))
+    carry = (or_zeros(g_end, state0), or_zeros(None if g_c_end is None else inexact(g_c_end)[0], inexact(c0)[0]),
+             zeros_like_tree(run_dyn))
     blocked = jax.tree.map(lambda x: x.reshape((n_blocks, length) + x.shape[1:]), (g_steps, frozen))
     (l_state0, l_c0, acc), _ = jax.lax.scan(block_bwd, carry, (jnp.arange(n_blocks), starts, *blocked),
                                             reverse=True)
