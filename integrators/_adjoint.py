@@ -74,8 +74,10 @@ class CheckpointAdjoint(AbstractAdjoint):
     def loop(self, solver, term, coeffs, q0, v0, state0, loads, *, load_fn, args, t0, dt_save, substeps,
              n_intervals, progress, restarts=None) -> tuple[Array, Array, Array, Array, Array, Array, Any]:
         stateful = isinstance(term, AbstractStateTerm)
-        # An explicit state term has no Newton loop whose closed-over values would need converting.
-        closed = term if stateful else _closed_term(term, t0, q0, args)
+        # An explicit step has no Newton loop whose closed-over values would need converting (nor a
+        # Jacobian to trace: a batch-native force without one has no autodiff Jacobian of its shape).
+        explicit = not isinstance(solver, AbstractImplicitSolver)
+        closed = term if stateful or explicit else _closed_term(term, t0, q0, args)
         q, v, z, its, ok, res, finite = run_intervals(
             solver, closed, coeffs, q0, v0, state0, loads, load_fn=load_fn, args=args, t0=t0, dt_save=dt_save,
             substeps=substeps, n_intervals=n_intervals, progress=progress, checkpoint=self.checkpoint,
