@@ -125,8 +125,11 @@ def _explicit_bwd(residuals, grad_obj, perturbed, diff, solver, substeps, n_inte
 
     def interval_bwd(carry, xs):
         l_carry, acc = carry
-        k, start, pa, pb, g_end = xs
+        k, pa, pb, g_end = xs
         l_carry = add_trees(l_carry, g_end)
+        # the interval's start: the run's, or the previous interval's end (read in place, not a shifted copy)
+        start = jax.tree.map(lambda x0, xs: jnp.where(k == 0, x0, xs[jnp.maximum(k - 1, 0)]), (q0, v0, state0),
+                             (qs, vs, states))
 
         def rerun(c, i):
             return step(params_dyn, k, i, c, pa, pb), c
@@ -149,15 +152,11 @@ def _explicit_bwd(residuals, grad_obj, perturbed, diff, solver, substeps, n_inte
         (l_carry, acc, l_pa, l_pb), _ = jax.lax.scan(step_bwd, c0, (jnp.arange(substeps), starts), reverse=True)
         return (l_carry, acc), (l_pa, l_pb)
 
-    def before(x0, xs):  # each interval's start: the first from the inputs, the others the previous end
-        return jax.tree.map(lambda a, b: jnp.concatenate([a[None], b[:-1]]), x0, xs)
-
-    starts = (before(q0, qs), before(v0, vs), before(state0, states))
     if loads is None:  # a load_fn: its parameters are in params
         p_a = p_b = jnp.zeros((n_intervals, 0), dtype)
     else:
         p_a, p_b = loads[:-1], loads[1:]
-    xs = (jnp.arange(n_intervals), starts, p_a, p_b, g_ends)
+    xs = (jnp.arange(n_intervals), p_a, p_b, g_ends)
     l_end = zeros_like_tree((q0, v0, state0))
     (l_start, acc), (l_pas, l_pbs) = jax.lax.scan(interval_bwd, (l_end, zeros_like_tree(params_dyn)), xs,
                                                   reverse=True)
