@@ -107,8 +107,9 @@ def integrate(
     through its iterations (the solver's update is differentiated implicitly).
     ``adjoint`` picks how derivatives are formed: autodiff through the loop
     (:class:`CheckpointAdjoint`, the default, built from ``checkpoint``) or the
-    hand-written reverse pass of the papers' scheme (:class:`DiscreteAdjoint`,
-    reverse mode only, the faster choice for ``jax.grad`` of large batches).
+    hand-written reverse pass of the steps (:class:`DiscreteAdjoint`, reverse mode
+    only, the faster choice for ``jax.grad`` of large batches), for both solvers
+    and for state terms too (not with ``restarts``).
 
     An :class:`AbstractStateTerm` (velocity-dependent forces, internal states z, a mass
     matrix) needs an explicit solver (:class:`ETDRK4`); ``z0`` (m, *cases) starts its
