@@ -110,7 +110,7 @@ class DiscreteAdjoint(AbstractAdjoint):
     substep (the term's ``force`` or ``rhs`` closure-converted, so values it closes over get
     their cotangents); the gradients equal :class:`CheckpointAdjoint`'s to rounding.  It holds
     one interval's substep states, where autodiff of a checkpointed interval holds the stages of
-    all its substeps.
+    all its substeps.  It also runs ``restarts`` (several records in one scan) there.
 
     ``store_substeps=True`` trades memory for time: the forward run keeps every substep's
     solution on the implicit modes (n_implicit floats per case and substep, where the
@@ -140,12 +140,13 @@ class DiscreteAdjoint(AbstractAdjoint):
 
     def loop(self, solver, term, coeffs, q0, v0, state0, loads, *, load_fn, args, t0, dt_save, substeps,
              n_intervals, progress, restarts=None) -> tuple[Array, Array, Array, Array, Array, Array, Any]:
-        if restarts is not None:
-            raise ValueError("DiscreteAdjoint runs one record from one start; restarts= needs CheckpointAdjoint")
         if not isinstance(solver, AbstractImplicitSolver):  # an explicit step: a VJP of the step per step
             return explicit_loop(solver, term, coeffs, q0, v0, state0, loads, load_fn=load_fn, args=args, t0=t0,
                                  dt_save=dt_save, substeps=substeps, n_intervals=n_intervals, progress=progress,
-                                 store_substeps=self.store_substeps)
+                                 store_substeps=self.store_substeps, restarts=restarts)
+        if restarts is not None:
+            raise ValueError("DiscreteAdjoint runs one record from one start with an implicit solver; restarts= "
+                             "needs CheckpointAdjoint or an explicit solver (ETDRK4)")
         args = float_arrays(args)
         closed = _closed_term(term, t0, q0, args, points=substeps)
         closed_load = None if load_fn is None else eqx.filter_closure_convert(load_fn, t0, args)

@@ -13,7 +13,8 @@ with the save intervals for its blocks (their starts are the outputs here, so no
 Cotangents reach everything the step reads: the step coefficients (so omega, zeta, dt through
 ``solver.init``), the term's parameters and ``args`` (its functions are closure-converted, so
 values they close over too), the load samples or ``load_fn``'s parameters, q0, v0, z0, t0 and
-dt_save.  Only the perturbed ones are formed.
+dt_save.  Only the perturbed ones are formed.  With ``restarts`` (several records in one scan) a
+restart's state (q, v and z0) takes the cotangent of the stepped end state it replaced.
 """
 
 from __future__ import annotations
@@ -68,27 +69,34 @@ def closed_explicit_term(term, t0, q0, v0, state0, p_like, args):
 
 
 def explicit_loop(solver, term, coeffs, q0, v0, state0, loads, *, load_fn, args, t0, dt_save, substeps,
-                  n_intervals, progress, store_substeps=False):
-    """:meth:`DiscreteAdjoint.loop` for a solver whose step JAX differentiates (no Newton iterations)."""
+                  n_intervals, progress, store_substeps=False, restarts=None):
+    """:meth:`DiscreteAdjoint.loop` for a solver whose step JAX differentiates (no Newton iterations).
+
+    ``restarts`` as in :func:`integrators._loop.run_intervals`: where a run starts again, the stepped end
+    state is replaced by the restart's (q, v, z0), which then takes the end state's cotangent."""
     if store_substeps:
         raise ValueError(f"DiscreteAdjoint(store_substeps=True) stores implicit solutions; an explicit solver "
                          f"({type(solver).__name__}) has none to store (its re-run is the cheap part): "
                          f"use DiscreteAdjoint()")
+    if restarts is not None and not isinstance(term, AbstractStateTerm) and state0 is not None:
+        raise ValueError(f"DiscreteAdjoint with restarts= restarts a state term's z or a solver without a "
+                         f"hand-over; {type(solver).__name__} hands the force over: use CheckpointAdjoint")
     args = float_arrays(args)
     # the load exactly as the step receives it (a load_fn's own case axes may be fewer than the run's)
     p_like = q0 if load_fn is None else jax.eval_shape(lambda: jnp.asarray(load_fn(t0, args), q0.dtype))
     closed = closed_explicit_term(term, t0, q0, v0, state0, p_like, args)
     closed_load = None if load_fn is None else eqx.filter_closure_convert(load_fn, t0, args)
     params = (coeffs, closed, closed_load, args, t0, dt_save)
-    q, v, state, *stats = _explicit((params, loads, q0, v0, state0), solver, substeps, n_intervals, progress)
+    q, v, state, *stats = _explicit((params, loads, q0, v0, state0, restarts), solver, substeps, n_intervals,
+                                    progress)
     return (q, v, *stats, state if isinstance(term, AbstractStateTerm) else None)
 
 
 def _forward(diff, solver, substeps, n_intervals, progress):
-    (coeffs, term, load_fn, args, t0, dt_save), loads, q0, v0, state0 = diff
+    (coeffs, term, load_fn, args, t0, dt_save), loads, q0, v0, state0, restarts = diff
     return run_intervals(solver, term, coeffs, q0, v0, state0, loads, load_fn=load_fn, args=args, t0=t0,
                          dt_save=dt_save, substeps=substeps, n_intervals=n_intervals, progress=progress,
-                         keep_state=True)
+                         keep_state=True, restarts=restarts)
 
 
 @eqx.filter_custom_vjp
@@ -105,7 +113,7 @@ def _explicit_fwd(perturbed, diff, solver, substeps, n_intervals, progress):
 @_explicit.def_bwd
 def _explicit_bwd(residuals, grad_obj, perturbed, diff, solver, substeps, n_intervals, progress):
     qs, vs, states = residuals
-    params, loads, q0, v0, state0 = diff
+    params, loads, q0, v0, state0, restarts = diff
     # only the perturbed parameters get cotangents (the rest are constants of the step's VJP): a time or a
     # broadcast coefficient that nobody differentiates costs no reduce over the cases per step
     params_dyn, params_static = eqx.partition(params, perturbed[0])
@@ -124,9 +132,15 @@ def _explicit_bwd(residuals, grad_obj, perturbed, diff, solver, substeps, n_inte
         return q1, v1, state1
 
     def interval_bwd(carry, xs):
-        l_carry, acc = carry
-        k, pa, pb, g_end = xs
+        l_carry, acc, l_z_new = carry
+        k, pa, pb, g_end, fresh = xs
         l_carry = add_trees(l_carry, g_end)
+        l_new = None
+        if fresh is not None:  # a restart at the interval's end took the stepped state's place
+            l_new = jax.tree.map(lambda lc: jnp.where(fresh, lc, 0.0), l_carry)
+            l_carry = jax.tree.map(lambda lc: jnp.where(fresh, 0.0, lc), l_carry)
+            if l_z_new is not None:
+                l_z_new = l_z_new + l_new[2]
         # the interval's start: the run's, or the previous interval's end (read in place, not a shifted copy)
         start = jax.tree.map(lambda x0, xs: jnp.where(k == 0, x0, xs[jnp.maximum(k - 1, 0)]), (q0, v0, state0),
                              (qs, vs, states))
@@ -150,15 +164,21 @@ def _explicit_bwd(residuals, grad_obj, perturbed, diff, solver, substeps, n_inte
 
         c0 = (l_carry, acc, jnp.zeros_like(pa), jnp.zeros_like(pb))
         (l_carry, acc, l_pa, l_pb), _ = jax.lax.scan(step_bwd, c0, (jnp.arange(substeps), starts), reverse=True)
-        return (l_carry, acc), (l_pa, l_pb)
+        return (l_carry, acc, l_z_new), (l_pa, l_pb, None if l_new is None else l_new[:2])
 
     if loads is None:  # a load_fn: its parameters are in params
         p_a = p_b = jnp.zeros((n_intervals, 0), dtype)
     else:
         p_a, p_b = loads[:-1], loads[1:]
-    xs = (jnp.arange(n_intervals), p_a, p_b, g_ends)
+    fresh = None if restarts is None else restarts[0][1:]
+    xs = (jnp.arange(n_intervals), p_a, p_b, g_ends, fresh)
     l_end = zeros_like_tree((q0, v0, state0))
-    (l_start, acc), (l_pas, l_pbs) = jax.lax.scan(interval_bwd, (l_end, zeros_like_tree(params_dyn)), xs,
-                                                  reverse=True)
+    l_z_new = None if restarts is None or restarts[3] is None else jnp.zeros_like(restarts[3])
+    (l_start, acc, l_z_new), (l_pas, l_pbs, l_news) = jax.lax.scan(
+        interval_bwd, (l_end, zeros_like_tree(params_dyn), l_z_new), xs, reverse=True)
     loads_bar = None if loads is None else jnp.zeros_like(loads).at[:-1].add(l_pas).at[1:].add(l_pbs)
-    return (acc, loads_bar, *l_start)
+    restarts_bar = None
+    if restarts is not None:  # the restart states' cotangents (the flags have none; the first sample starts no run)
+        l_rq, l_rv = (jnp.concatenate([jnp.zeros_like(x[:1]), ln]) for x, ln in zip(restarts[1:3], l_news))
+        restarts_bar = (None, l_rq, l_rv, l_z_new)
+    return (acc, loads_bar, *l_start, restarts_bar)

@@ -109,7 +109,7 @@ def integrate(
     (:class:`CheckpointAdjoint`, the default, built from ``checkpoint``) or the
     hand-written reverse pass of the steps (:class:`DiscreteAdjoint`, reverse mode
     only, the faster choice for ``jax.grad`` of large batches), for both solvers
-    and for state terms too (not with ``restarts``).
+    and for state terms too (``restarts`` with an explicit solver only).
 
     An :class:`AbstractStateTerm` (velocity-dependent forces, internal states z, a mass
     matrix) needs an explicit solver (:class:`ETDRK4`); ``z0`` (m, *cases) starts its
@@ -117,7 +117,7 @@ def integrate(
     (T, *cases) bool marks save samples where a new run starts from ``restart_q`` /
     ``restart_v`` ((T, l, *cases), zeros by default) with the internal states at ``z0``:
     several records or segments in one scan (the interval leading to a restart is stepped
-    and discarded; :class:`CheckpointAdjoint` only).
+    and discarded; not with :class:`DiscreteAdjoint` and an implicit solver).
     """
     solver = CacciolaMuscolino() if solver is None else solver
     stateful = isinstance(term, AbstractStateTerm)

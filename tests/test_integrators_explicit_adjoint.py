@@ -109,6 +109,26 @@ def test_load_fn_gradients_wrt_its_parameters_start_time_and_sample_interval(sta
     _check_gradients(loss, params)
 
 
+def test_restart_gradients_wrt_the_restart_state_internal_state_start_and_a_law_parameter():
+    """Two records in one scan (a restart at sample 25 from a given q, v with z back at z0): the restart's
+    state takes the cotangent of the stepped state it replaces, z0 collects it from both starts."""
+    dt, n, k = 0.004, 50, 25
+
+    def loss(p, adjoint):
+        def rhs(t, q, v, z, load, a):
+            return load + jnp.zeros_like(q).at[0].add(-p["k"] * z[0]), (v[0] - 40.0 * jnp.abs(v[0]) * z[0])[None]
+
+        sol = itg.integrate(itg.StateTerm(OMEGA, ZETA, rhs, internal=1), itg.ETDRK4(), loads=_loads(n, dt),
+                            dt_save=dt, z0=p["z0"], restarts=jnp.zeros(n, bool).at[k].set(True),
+                            restart_q=jnp.zeros((n, 2)).at[k].set(p["rq"]),
+                            restart_v=jnp.zeros((n, 2)).at[k].set(p["rv"]), substeps=2, adjoint=adjoint)
+        return jnp.sum(sol.q[:, 0] ** 2) + jnp.sum(sol.z**2)
+
+    params = {"rq": jnp.array([0.01, -0.002]), "rv": jnp.array([0.1, 0.05]), "z0": jnp.array([0.003]),
+              "k": jnp.asarray(60.0)}
+    _check_gradients(loss, params)
+
+
 def test_discrete_adjoint_holds_less_than_autodiff_through_every_stage():
     """Compiled temporary memory of the gradient, eight substeps per save interval: the reverse pass holds
     the save-time states and one interval's substep starts (one step's stages at a time), autodiff without
