@@ -108,8 +108,9 @@ def integrate(
     through its iterations (the solver's update is differentiated implicitly).
     ``adjoint`` picks how derivatives are formed: autodiff through the loop
     (:class:`CheckpointAdjoint`, the default, built from ``checkpoint``) or the
-    hand-written reverse pass of the papers' scheme (:class:`DiscreteAdjoint`,
-    reverse mode only, the faster choice for ``jax.grad`` of large batches).
+    hand-written reverse pass of the steps (:class:`DiscreteAdjoint`, reverse mode
+    only, the faster choice for ``jax.grad`` of large batches), for both solvers
+    and for state terms too (``restarts`` with an explicit solver only).
 
     An :class:`AbstractStateTerm` (velocity-dependent forces, internal states z, a mass
     matrix) is stepped by either solver: :class:`ETDRK4` (explicit) or :class:`CacciolaMuscolino`
@@ -120,8 +121,8 @@ def integrate(
     ``Solution.z`` returns them.  ``restarts`` (T, *cases) bool marks save samples where a new run
     starts from ``restart_q`` / ``restart_v`` ((T, l, *cases), zeros by default) with the internal
     states at ``z0``: several records or segments in one scan (the interval leading to a restart is
-    stepped and discarded; :class:`CheckpointAdjoint` only, and not for a state term under
-    :class:`CacciolaMuscolino`).
+    stepped and discarded; not with :class:`DiscreteAdjoint` and an implicit solver, and not for a
+    state term under :class:`CacciolaMuscolino`).
     """
     solver = CacciolaMuscolino() if solver is None else solver
     stateful = isinstance(term, AbstractStateTerm)

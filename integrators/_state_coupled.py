@@ -20,10 +20,11 @@ import jax
 import jax.numpy as jnp
 from jaxtyping import Array, Float
 
-from ._adjoint import AbstractAdjoint, _float_arrays
+from ._adjoint import AbstractAdjoint
 from ._coupled import AbstractCoupledTerm, CoupledCacciolaMuscolino, CoupledState, integrate_coupled
 from ._solver import CacciolaMuscolino
 from ._term import AbstractStateTerm
+from ._tree import float_arrays
 
 
 class StateAsCoupledTerm(AbstractCoupledTerm):
@@ -87,7 +88,7 @@ def state_term_loop(solver: CacciolaMuscolino, term: AbstractStateTerm, q0, v0, 
     its ``atol`` as the absolute part of the update test (||dy|| <= atol + rtol ||y||, y = (z', n)).
     """
     dtype = q0.dtype
-    args = _float_arrays(args)  # (a closure-converted function takes a Python float for a static argument)
+    args = float_arrays(args)  # (a closure-converted function takes a Python float for a static argument)
     rhs_fn = eqx.filter_closure_convert(term.rhs, t0, q0, v0, z0, jnp.zeros_like(q0), args)
     closed_load = None if load_fn is None else eqx.filter_closure_convert(load_fn, t0, args)
     rtol = max(solver.rtol, 8 * float(jnp.finfo(dtype).eps))
