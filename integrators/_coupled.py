@@ -186,7 +186,7 @@ class CoupledCacciolaMuscolino(eqx.Module):
         """(end state, y, StepStats): one step to t1 from ``start``; ``y_prev`` is y one step before ``start``."""
         batch = start.q.shape[1:]
         rtol = max(self.rtol, 8 * float(jnp.finfo(start.q.dtype).eps))
-        scale = term.update_scale(args)
+        scale = stop_array_gradients(term.update_scale(args))  # (only the convergence test uses it)
 
         def norm(x):
             return jnp.sqrt(jnp.sum(x * x, axis=0))
@@ -194,22 +194,23 @@ class CoupledCacciolaMuscolino(eqx.Module):
         def small(dy, y):
             return norm(dy) <= rtol * (norm(y) + scale)
 
-        # everything Newton sees is frozen (the time too: a differentiated t0 must not reach the while loop)
-        frozen = stop_array_gradients((term, coeffs, start, y_prev, args, t1))
-        s_term, s_coeffs, s_start, s_y_prev, s_args, s_t1 = frozen
+        # Newton sees everything frozen (solve_with_fast_path; the time too: a differentiated t0 must not reach
+        # the while loop); the last update is differentiated in these by the implicit-function theorem
+        params = (term, coeffs, start, args, t1)
 
-        def linearise(y):
-            return s_term.residual_and_jacobian(s_t1, y, s_start, s_coeffs, s_args)
+        def linearise(y, p):
+            trm, cf, st, a, t = p
+            return trm.residual_and_jacobian(t, y, st, cf, a)
 
-        def implicit_update(y, lin):
-            # at frozen y and J, differentiable in the start, the term and args: -J^-1 dR/dparams
-            r = term.residual(t1, coeffs.predict(start, y), coeffs, args)
+        def implicit_update(y, lin, p):
+            trm, cf, st, a, t = p
+            r = trm.residual(t, cf.predict(st, y), cf, a)
             dy = solve_small(lin[1], r)
             return y - dy, small(dy, y - dy), r
 
-        guess = 2.0 * s_start.unknowns - s_y_prev
+        guess = 2.0 * start.unknowns - y_prev
         y, iterations, converged, r = solve_with_fast_path(
-            linearise, lambda y, lin: solve_small(lin[1], lin[0]), implicit_update, guess, small=small,
+            linearise, lambda y, lin, p: solve_small(lin[1], lin[0]), implicit_update, guess, params, small=small,
             max_iterations=self.max_iterations, batch=batch, fast_iterations=2,
             checkpoint_names=self.checkpoint_names)
         converged = converged & jnp.all(jnp.isfinite(y), axis=0)

@@ -194,3 +194,51 @@ def test_stored_substeps_give_the_re_solved_gradients(gear_gradient, closure_gra
     inputs, resolved = closure_gradient
     for a, b in zip(_CLOSURE_GRAD(*inputs, itg.DiscreteAdjoint(store_substeps=True)), resolved):
         assert _rel(a, b) < 1e-9
+
+
+def _stiff_cubic_losses(params, amps, adjoint, solver):
+    """Per case: a stiff cubic spring (k q^3 >> omega^2 q at the response) stepped at dt = 0.05 s."""
+    k, omega1, q0 = params  # k, q0: per case (2,); omega1 shared
+    tt = jnp.linspace(0.0, 2.0, 41)
+    loads = jnp.stack([jnp.sin(2 * tt), jnp.cos(3 * tt), 0.5 * tt], 1)
+
+    def one(kk, q00, amp):  # the force closes over the traced k
+        term = itg.ModalTerm(OMEGA.at[0].set(omega1), ZETA, lambda t, q, a: -kk * q**3 - 0.3 * kk * q[::-1] ** 2)
+        sol = itg.integrate(term, solver, loads=loads * amp, dt_save=0.05, q0=jnp.zeros(3).at[0].set(q00),
+                            adjoint=adjoint)
+        return jnp.sum(sol.q**2) + jnp.sum(jnp.sin(sol.v)), sol.newton_iterations
+
+    return jax.vmap(one)(k, q0, amps)
+
+
+def test_checkpoint_gradient_takes_the_jacobian_at_the_solution_where_the_predictor_is_poor():
+    """At the default Newton tolerance, CheckpointAdjoint's gradient is the implicit-function theorem's.
+
+    The predictor (the force frozen at the step start) is far off here: one case converges on the fast
+    path at every step, the other (a 10x larger load) needs full Newton at most steps.  Differentiating
+    the last update with the Newton matrix it was made with (the predictor's, or the last iterate's)
+    gave gradients off by 5e-5 to 5e-3 (measured); with the Jacobian at the solution they match finite
+    differences of a tight-tolerance run and DiscreteAdjoint to ~1e-9.
+    """
+    amps = jnp.array([3.0, 30.0])
+    params = (jnp.array([50.0, 50.0]), jnp.asarray(3.0), jnp.array([0.3, 0.3]))
+
+    def total(p, adjoint):
+        return jnp.sum(_stiff_cubic_losses(p, amps, adjoint, itg.CacciolaMuscolino())[0])
+
+    its = _stiff_cubic_losses(params, amps, None, itg.CacciolaMuscolino())[1]
+    assert bool(jnp.all(its[0, 1:] == 1)) and int(jnp.sum(its[1, 1:] >= 2)) > 20  # both Newton paths taken
+    ck = jax.jit(jax.grad(lambda p: total(p, itg.CheckpointAdjoint())))(params)
+    da = jax.jit(jax.grad(lambda p: total(p, itg.DiscreteAdjoint())))(params)
+    tight = jax.jit(lambda p: _stiff_cubic_losses(p, amps, None, itg.CacciolaMuscolino(rtol=1e-14))[0])
+    for i, h in enumerate((5e-3, 3e-5, 1e-5)):  # relative steps 1e-4 and 1e-5: truncation and rounding ~1e-10
+        up = tuple(x + h if j == i else x for j, x in enumerate(params))
+        down = tuple(x - h if j == i else x for j, x in enumerate(params))
+        fd = (tight(up) - tight(down)) / (2 * h)  # per case: the cases are independent
+        fd = jnp.sum(fd) if i == 1 else fd
+        assert _rel(ck[i], fd) < 1e-7, (i, ck[i], fd)
+        assert _rel(ck[i], da[i]) < 1e-7, (i, ck[i], da[i])
+    # forward mode (jax.jvp through the custom JVP of the last update) gives the same derivative
+    direction = (jnp.array([1.0, -2.0]), jnp.asarray(0.5), jnp.array([0.3, 1.0]))
+    jvp = jax.jit(lambda p, d: jax.jvp(lambda pp: total(pp, None), (p,), (d,))[1])(params, direction)
+    assert abs(float(jvp) / float(sum(jnp.sum(g * d) for g, d in zip(ck, direction))) - 1) < 1e-10

@@ -21,7 +21,6 @@ import jax.numpy as jnp
 from .._linalg import materialize, solve_small
 from .._newton import solve_with_fast_path
 from .._transition import forcing_columns, transition_matrix
-from .._tree import stop_array_gradients
 from ._base import AbstractImplicitSolver, StepStats, expand_modes, implicit_rows, with_implicit_rows
 
 
@@ -41,7 +40,8 @@ class CacciolaMuscolino(AbstractImplicitSolver):
     evaluation per step, which is all a smooth response needs.  Cases that
     fail the test continue with full Newton (``max_iterations`` Jacobians at
     most), and only then.  The last update is differentiated implicitly
-    (-J^-1 dR/dparams, J held fixed), never through the iterations.  The force
+    (-J^-1 dR/dparams with J the Jacobian at the step's solution, evaluated only
+    when differentiating), never through the iterations.  The force
     at (t1, q1) follows from the last evaluation (f + J_f dq, exact to the
     square of that small update) and is handed to the next step.
 
@@ -156,27 +156,27 @@ class CacciolaMuscolino(AbstractImplicitSolver):
         def small(dq, q):
             return norm(dq) <= self.atol + rtol * norm(q)
 
-        def implicit_update(q_sub, lin):
-            # Differentiable: derivative -J^-1 dR/dparams at fixed q_sub and J.
+        def implicit_update(q_sub, lin, p):
+            # Differentiable in p = (base_q, g1q, term, t1, args) only (see solve_with_fast_path).
+            bq, gq, trm, t, a = p
             j_force = lin[1]
             if with_jacobian:
-                f, j_here = force_and_jacobian(q_sub, term, t1, args)
+                f, j_here = force_and_jacobian(q_sub, trm, t, a)
             else:
-                f, j_here = force(q_sub, term, t1, args), None
-            dq, r = newton_update(q_sub, base_q, g1q, f, j_force)
+                f, j_here = force(q_sub, trm, t, a), None
+            dq, r = newton_update(q_sub, bq, gq, f, j_force)
             jdq = j_force[:, 0] * dq[0]
             for i in range(1, n):  # a chain, not a reduce: XLA's CPU reduce kernels are slow at this size
                 jdq = jdq + j_force[:, i] * dq[i]
             return q_sub - dq, small(dq, q_sub - dq), r, f - jdq, j_here
 
         # Newton on frozen inputs: no derivative flows through the iterations.
-        s_bq, s_gq = jax.lax.stop_gradient((base_q, g1q))
-        s_t1, s_term, s_args = stop_array_gradients((t1, term, args))
-        guess = part(s_bq + s_gq * jax.lax.stop_gradient(f0))
+        guess = part(jax.lax.stop_gradient(base_q + g1q * f0))
         q1_sub, iterations, converged, r, f1_sub, j1 = solve_with_fast_path(
-            lambda q: force_and_jacobian(q, s_term, s_t1, s_args),
-            lambda q, lin: newton_update(q, s_bq, s_gq, *lin)[0],
-            implicit_update, guess, small=small, max_iterations=self.max_iterations, batch=batch)
+            lambda q, p: force_and_jacobian(q, *p[2:]),
+            lambda q, lin, p: newton_update(q, p[0], p[1], *lin)[0],
+            implicit_update, guess, (base_q, g1q, term, t1, args), small=small, max_iterations=self.max_iterations,
+            batch=batch)
         q1 = with_implicit_rows(q1_sub, base_q, sub)
         f1 = with_implicit_rows(f1_sub, jnp.zeros_like(q0), sub)
         res_norm = norm(jax.lax.stop_gradient(r))
