@@ -146,10 +146,11 @@ def _smooth_state_term(k, omega):
     return itg.StateTerm(omega, ZETA, rhs, internal=1)
 
 
-# Newton to the working precision: at the default tolerance the step's fast path makes its differentiable update
-# with the Jacobian at the predictor, so CheckpointAdjoint's derivative differs from the implicit-function
-# theorem's (DiscreteAdjoint's, which matches finite differences) by 1e-7 here (3e-4 for d/dz0 in one case
-# measured); with full Newton the last update's Jacobian is the solution's and the two agree to ~1e-10.
+# The adjoints at the default Newton tolerance: CheckpointAdjoint differentiates the step's last update with the
+# Jacobian at the solution (as DiscreteAdjoint does), so the two agree to ~the tolerance.  (It used to take the
+# Jacobian at the predictor: 1e-7 apart here, 3e-4 for d/dz0 in one case measured, and this test ran Newton to
+# rtol=1e-14.)  Finite differences of a tight-tolerance forward run: at the default tolerance the value jumps
+# by ~rtol where a step's Newton count changes.
 SOLVER_TIGHT = itg.CacciolaMuscolino(rtol=1e-14)
 
 
@@ -158,20 +159,16 @@ def gradients():
     dt_save, n = 0.01, 81
     loads = _loads(n, dt_save)
 
-    def loss(params, adjoint):
+    def loss(params, adjoint, solver=itg.CacciolaMuscolino()):
         k, omega0, z0 = params
         term = _smooth_state_term(k, OMEGA.at[0].set(omega0))  # k closed over by the term's function
-        sol = itg.integrate(term, SOLVER_TIGHT, loads=loads, dt_save=dt_save, substeps=2, z0=z0[None], adjoint=adjoint)
+        sol = itg.integrate(term, solver, loads=loads, dt_save=dt_save, substeps=2, z0=z0[None], adjoint=adjoint)
         return jnp.sum(sol.q[:, 0] ** 2) + 0.5 * jnp.sum(sol.v[:, 1] ** 2) + 10 * jnp.sum(sol.z**2)
 
     params = (jnp.asarray(K_LAG), OMEGA[0], jnp.asarray(0.02))
-    value_and_grad = jax.jit(jax.value_and_grad(lambda p: loss(p, itg.CheckpointAdjoint())))
-    ck = value_and_grad(params)[1]
+    ck = jax.jit(jax.grad(lambda p: loss(p, itg.CheckpointAdjoint())))(params)
     da = jax.jit(jax.grad(lambda p: loss(p, itg.DiscreteAdjoint())))(params)
-
-    def f(p):  # (the gradient's compiled run gives the value too)
-        return value_and_grad(p)[0]
-
+    f = jax.jit(lambda p: loss(p, None, SOLVER_TIGHT))
     steps = (1e-3 * K_LAG, 1e-5 * float(OMEGA[0]), 1e-5)
     fd = []
     for i, h in enumerate(steps):
@@ -185,7 +182,7 @@ def gradients():
 def test_discrete_and_checkpoint_adjoints_agree_with_finite_differences(gradients, i, name):
     ck, da, fd = gradients
     assert abs(ck[i]) > 1e-6, name  # the loss does depend on it
-    assert da[i] == pytest.approx(ck[i], rel=1e-8), name
+    assert da[i] == pytest.approx(ck[i], rel=1e-10), name  # (measured <= 2e-13; 9e-8 with the predictor's J)
     assert ck[i] == pytest.approx(fd[i], rel=1e-5), name
 
 
