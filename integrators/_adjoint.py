@@ -93,8 +93,8 @@ class DiscreteAdjoint(AbstractAdjoint):
     see :class:`CacciolaMuscolino` for the step) and forms the cotangents of the
     force parameters and of the load (one vector-Jacobian product each per
     interval; see :meth:`AbstractModalTerm.force_at_points`).  Gradients equal those of
-    :class:`CheckpointAdjoint` up to the Newton tolerance (the latter holds the
-    Newton matrix at the predictor, this one uses the Jacobian at the solution).
+    :class:`CheckpointAdjoint` up to the Newton tolerance (both take each step's
+    Jacobian at its solution).
     Forward-mode autodiff (``jax.jvp``, ``jacfwd``) is not available through it.
 
     ``store_substeps=True`` trades memory for time: the forward run keeps every substep's

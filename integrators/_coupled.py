@@ -223,8 +223,8 @@ class CoupledCacciolaMuscolino(eqx.Module):
 
         What a reverse pass needs of the step (:class:`integrators.DiscreteAdjoint`): its derivatives are those
         of the converged solve, dy/dp = -J^-1 dR/dp for p in (start, term, coeffs, args, t1), with J = dR/dy at
-        ``y`` itself (:meth:`step`'s differentiable last update holds the Newton matrix of the last iterate
-        instead); no Newton iteration is differentiated.  Its value is the end state one Newton update past ``y``.
+        ``y`` itself (as :meth:`step`'s differentiable last update, whose tangent is taken at its own output);
+        no Newton iteration is differentiated.  Its value is the end state one Newton update past ``y``.
         """
         y = jax.lax.stop_gradient(y)
         s_term, s_coeffs, s_start, s_args, s_t1 = stop_array_gradients((term, coeffs, start, args, t1))

@@ -73,8 +73,9 @@ def test_discrete_and_checkpoint_adjoints_agree_and_share_the_forward_run():
         out[label] = (value, grad)
     assert float(out["discrete"][0]) == float(out["checkpoint"][0])
     for name in ("omega", "zeta", "phi", "quadratic", "cubic"):
-        # the autodiff pass holds the Newton matrix at the predictor (its own error, ~1e-6 to 5e-5 here)
-        assert _rel(getattr(out["discrete"][1], name), getattr(out["checkpoint"][1], name)) < 2e-4, name
+        # both take each step's Jacobian at its solution (measured <= 6e-12; 3e-5 to 6e-5 when the autodiff
+        # pass held the predictor's)
+        assert _rel(getattr(out["discrete"][1], name), getattr(out["checkpoint"][1], name)) < 1e-9, name
 
 
 def _closure_loss(k, loads, q0, v0, adjoint):
