@@ -235,3 +235,33 @@ def test_discrete_adjoint_of_a_python_float_closed_over_or_in_args():
     fd = (float(value(300.3)) - float(value(299.7))) / 0.6
     assert closed == pytest.approx(fd, rel=1e-5) and abs(fd) > 1e-4
     assert in_args == pytest.approx(closed, rel=1e-12)
+
+
+def test_hysteretic_joint_adjoints_agree_at_the_default_tolerance():
+    """The Bouc-Wen joint at h = 2.5 ms: most steps converge on the coupled step's fast path.
+
+    Its last update used to be differentiated with the Jacobian at the extrapolated predictor: the
+    CheckpointAdjoint gradient was then 2e-6 off DiscreteAdjoint's for the load amplitude (measured; 3e-6 for
+    z0 over 120 steps); with the Jacobian at the solution they agree to rounding, and match central
+    differences of a tight-tolerance forward run to ~1e-9.
+    """
+    dt = 0.0025
+
+    def loss(p, adjoint, solver=itg.CacciolaMuscolino()):
+        amp, z0 = p
+        sol = itg.integrate(_bouc_wen_term(dt), solver, load_fn=lambda t, a: _sine_loads(t, a) * amp, n_save=61,
+                            dt_save=dt, z0=z0[None], adjoint=adjoint)
+        return jnp.sum(sol.q**2) + jnp.sum(sol.z**2), sol.newton_iterations
+
+    params = (jnp.asarray(1.0), jnp.asarray(0.001))
+    its = loss(params, None)[1]
+    assert int(jnp.sum(its[1:] == 2)) > 50  # the fast path (its two updates) on most of the 60 steps
+    ck = jax.jit(jax.grad(lambda p: loss(p, itg.CheckpointAdjoint())[0]))(params)
+    da = jax.jit(jax.grad(lambda p: loss(p, itg.DiscreteAdjoint())[0]))(params)
+    tight = jax.jit(lambda p: loss(p, None, SOLVER_TIGHT)[0])
+    for i, h in enumerate((1e-5, 1e-8)):
+        up = tuple(x + h if j == i else x for j, x in enumerate(params))
+        down = tuple(x - h if j == i else x for j, x in enumerate(params))
+        fd = (float(tight(up)) - float(tight(down))) / (2 * h)
+        assert float(ck[i]) == pytest.approx(float(da[i]), rel=1e-10), i
+        assert float(ck[i]) == pytest.approx(fd, rel=1e-6), i
