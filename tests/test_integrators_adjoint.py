@@ -227,7 +227,10 @@ def test_checkpoint_gradient_takes_the_jacobian_at_the_solution_where_the_predic
     def total(p, adjoint):
         return jnp.sum(_stiff_cubic_losses(p, amps, adjoint, itg.CacciolaMuscolino())[0])
 
-    its = _stiff_cubic_losses(params, amps, None, itg.CacciolaMuscolino())[1]
+    # forward mode (jax.jvp through the custom JVP of the last update), which also gives the run's Newton counts
+    direction = (jnp.array([1.0, -2.0]), jnp.asarray(0.5), jnp.array([0.3, 1.0]))
+    (_, its), (jvp, _) = jax.jit(lambda p, d: jax.jvp(
+        lambda pp: _stiff_cubic_losses(pp, amps, None, itg.CacciolaMuscolino()), (p,), (d,)))(params, direction)
     assert bool(jnp.all(its[0, 1:] == 1)) and int(jnp.sum(its[1, 1:] >= 2)) > 20  # both Newton paths taken
     ck = jax.jit(jax.grad(lambda p: total(p, itg.CheckpointAdjoint())))(params)
     da = jax.jit(jax.grad(lambda p: total(p, itg.DiscreteAdjoint())))(params)
@@ -239,7 +242,4 @@ def test_checkpoint_gradient_takes_the_jacobian_at_the_solution_where_the_predic
         fd = jnp.sum(fd) if i == 1 else fd
         assert _rel(ck[i], fd) < 1e-7, (i, ck[i], fd)
         assert _rel(ck[i], da[i]) < 1e-7, (i, ck[i], da[i])
-    # forward mode (jax.jvp through the custom JVP of the last update) gives the same derivative
-    direction = (jnp.array([1.0, -2.0]), jnp.asarray(0.5), jnp.array([0.3, 1.0]))
-    jvp = jax.jit(lambda p, d: jax.jvp(lambda pp: total(pp, None), (p,), (d,))[1])(params, direction)
-    assert abs(float(jvp) / float(sum(jnp.sum(g * d) for g, d in zip(ck, direction))) - 1) < 1e-10
+    assert abs(float(jnp.sum(jvp)) / float(sum(jnp.sum(g * d) for g, d in zip(ck, direction))) - 1) < 1e-10
