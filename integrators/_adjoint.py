@@ -101,8 +101,8 @@ class DiscreteAdjoint(AbstractAdjoint):
     coefficients' cotangents in its carry as it goes, and forms the cotangents of the
     force parameters and of the load (one vector-Jacobian product each per
     interval; see :meth:`AbstractModalTerm.force_at_points`).  Gradients equal those of
-    :class:`CheckpointAdjoint` up to the Newton tolerance (the latter holds the
-    Newton matrix at the predictor, this one uses the Jacobian at the solution).
+    :class:`CheckpointAdjoint` up to the Newton tolerance (both take each step's
+    Jacobian at its solution).
     Forward-mode autodiff (``jax.jvp``, ``jacfwd``) is not available through it.
 
     With an explicit solver (:class:`ETDRK4`, which also steps an :class:`AbstractStateTerm`)
