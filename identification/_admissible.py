@@ -52,7 +52,15 @@ from rom import _polynomial as poly
 from rom._validity import validity_range
 
 from ._least_squares import residuals_and_jacobian
-from ._static_fit import _oe_data_residual, _OEArgs, _Parameterisation, _parameterisation, _tangent, solve_static
+from ._static_fit import (
+    _filled,
+    _oe_data_residual,
+    _OEArgs,
+    _Parameterisation,
+    _parameterisation,
+    _tangent,
+    solve_static,
+)
 from ._static_test import StaticTest
 
 POSTERIOR_FORMAT = "gaussian-laplace/1"
@@ -232,8 +240,12 @@ def _args(prob: _Problem, test: StaticTest, sigma: float, prior_mean, prior_std,
     # the modes without nonlinear terms respond linearly and uncoupled: their share is taken off the data
     meas = jnp.asarray(test.displacement_matrix() - prob.y_other)
     w = np.full(meas.shape, 1.0 / sigma) if weights is None else np.asarray(weights)
-    oe = _OEArgs(lin.omega[idx], None if prob.par.map_a is None else jnp.asarray(prob.par.map_a),
-                 None if prob.par.map_b is None else jnp.asarray(prob.par.map_b), jnp.asarray(prob.p),
+    # a term set without quadratic (cubic) force terms gets a zero map, not None: the candidate orders of one
+    # size then share the compiled residual (zeros add exact zeros to the force and the tangent)
+    m, k = len(idx), prob.size
+    map_a = np.zeros((m * poly.n_quadratic(m), k)) if prob.par.map_a is None else prob.par.map_a
+    map_b = np.zeros((m * poly.n_cubic(m), k)) if prob.par.map_b is None else prob.par.map_b
+    oe = _OEArgs(lin.omega[idx], jnp.asarray(map_a), jnp.asarray(map_b), jnp.asarray(prob.p),
                  lin.phi[np.ix_(prob.rows, idx)], meas, jnp.asarray(w), jnp.zeros(prob.size))
     prec = np.zeros(prob.size) if prior_std is None else 1.0 / np.asarray(prior_std)
     mean = np.zeros(prob.size) if prior_mean is None else np.asarray(prior_mean)
@@ -289,7 +301,7 @@ def _tangent_ratio_min(model: rom.ModalROM, kept, box, n_per_axis) -> float:
     grid = _grid(np.asarray(box), n_per_axis)
     q = np.zeros((grid.shape[0], model.n_modes))
     q[:, np.array(kept)] = grid
-    return float(_tangent_min_on(model.omega, model.quadratic, model.cubic, jnp.asarray(q)))
+    return float(_tangent_min_on(*_filled(model), jnp.asarray(q)))  # arrays: one compilation per size
 
 
 def count_equilibria(model: rom.ModalROM, forces, box=None, kept=None, n_starts: int = 7) -> np.ndarray:

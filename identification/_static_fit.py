@@ -137,15 +137,57 @@ def _unrolled_solve(omega, a, b, p, iterations):
     return jax.lax.fori_loop(0, iterations, body, p / omega**2)
 
 
+def _filled(model: rom.ModalROM):
+    """(omega, a, b) of ``model`` with a missing quadratic/cubic block as zeros: the jitted solves below take
+    arrays only, so one compilation serves every model of a size (a None block, or the static ``dofs`` /
+    ``meta_json`` of a ModalROM argument, would compile them again per model).  The zeros change nothing:
+    they add exact zeros to the residual and the tangent."""
+    l = model.n_modes
+    dtype = model.omega.dtype
+    a = np.zeros((l, poly.n_quadratic(l)), dtype) if model.quadratic is None else model.quadratic
+    b = np.zeros((l, poly.n_cubic(l)), dtype) if model.cubic is None else model.cubic
+    return model.omega, a, b
+
+
+def _load_bucket(n: int) -> int:
+    """Padded number of loads of one equilibrium solve: the next power of two, at least 64 (few sizes, few
+    compilations; the padded lanes are cheap and independent of the real ones)."""
+    return max(64, 1 << max(int(n) - 1, 0).bit_length())
+
+
+def _traced(*xs) -> bool:
+    return any(isinstance(x, Tracer) for x in jax.tree_util.tree_leaves(xs))
+
+
+def _padded(p):
+    """p (n, l) padded to :func:`_load_bucket` rows by repeating its last row (a load already solved: the
+    padded lanes converge with the real ones and are dropped), in NumPy (a jnp pad or slice would compile
+    per size op by op).  Callers pad only when nothing is traced (solve_static inside a user's jit, vmap or
+    grad: the outer trace compiles once anyway and would pay for the lanes)."""
+    p = np.asarray(p)
+    n = p.shape[0]
+    extra = _load_bucket(n) - n
+    return p if extra == 0 else np.concatenate([p, np.broadcast_to(p[-1:], (extra, p.shape[1]))])
+
+
 @eqx.filter_jit
-def _equilibria(model: rom.ModalROM, modal_loads, implicit=True, unrolled_iterations=30):
-    p = jnp.atleast_2d(modal_loads)
+def _equilibria_arrays(omega, a, b, p, implicit=True, unrolled_iterations=30):
     if implicit:
-        q, its = jax.vmap(_solver(), in_axes=(None, None, None, 0, 0))(model.omega, model.quadratic, model.cubic, p, p)
-    else:
-        q = jax.vmap(lambda pi: _unrolled_solve(model.omega, model.quadratic, model.cubic, pi, unrolled_iterations))(p)
-        its = jnp.full(p.shape[0], unrolled_iterations)
-    return q, its
+        return jax.vmap(_solver(), in_axes=(None, None, None, 0, 0))(omega, a, b, p, p)
+    q = jax.vmap(lambda pi: _unrolled_solve(omega, a, b, pi, unrolled_iterations))(p)
+    return q, jnp.full(p.shape[0], unrolled_iterations)
+
+
+def _equilibria(model: rom.ModalROM, modal_loads, implicit=True, unrolled_iterations=30):
+    """(q, iterations) per row of ``modal_loads``: outside a trace the loads are padded to a bucket size,
+    solved and cut back (NumPy, see :func:`_padded`)."""
+    coefficients = _filled(model)
+    if _traced(coefficients, modal_loads):
+        return _equilibria_arrays(*coefficients, jnp.atleast_2d(modal_loads), implicit, unrolled_iterations)
+    p = np.atleast_2d(np.asarray(modal_loads))
+    q, its = _equilibria_arrays(*coefficients, _padded(p), implicit, unrolled_iterations)
+    n = p.shape[0]
+    return jnp.asarray(np.asarray(q)[:n]), jnp.asarray(np.asarray(its)[:n])
 
 
 def solve_static(model: rom.ModalROM, forces, *, implicit: bool = True, unrolled_iterations: int = 30,
@@ -186,13 +228,22 @@ def solve_static(model: rom.ModalROM, forces, *, implicit: bool = True, unrolled
     return out
 
 
-def _relative_residual(model, q, p):
-    r = jax.vmap(lambda qi, pi: _residual(qi, model.omega, model.quadratic, model.cubic, pi))(q, p)
-    scale = jnp.max(jnp.abs(p), axis=-1) + jnp.max(model.omega**2 * jnp.abs(q), axis=-1) + 1e-300
+def _relative_residual_of(omega, a, b, q, p):
+    r = jax.vmap(lambda qi, pi: _residual(qi, omega, a, b, pi))(q, p)
+    scale = jnp.max(jnp.abs(p), axis=-1) + jnp.max(omega**2 * jnp.abs(q), axis=-1) + 1e-300
     return jnp.max(jnp.abs(r), axis=-1) / scale
 
 
-_relative_residual_jit = eqx.filter_jit(_relative_residual)
+_relative_residual_of_jit = eqx.filter_jit(_relative_residual_of)
+
+
+def _relative_residual_jit(model, q, p):
+    """Largest force residual / force scale per load (jitted on arrays, padded as :func:`_equilibria`)."""
+    coefficients = _filled(model)
+    if _traced(coefficients, q, p):
+        return _relative_residual_of_jit(*coefficients, q, p)
+    n = p.shape[0]
+    return jnp.asarray(np.asarray(_relative_residual_of_jit(*coefficients, _padded(q), _padded(p)))[:n])
 
 
 def static_misfit(model: rom.ModalROM, test: StaticTest, sigma=None):
