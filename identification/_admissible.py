@@ -245,8 +245,10 @@ def _args(prob: _Problem, test: StaticTest, sigma: float, prior_mean, prior_std,
     m, k = len(idx), prob.size
     map_a = np.zeros((m * poly.n_quadratic(m), k)) if prob.par.map_a is None else prob.par.map_a
     map_b = np.zeros((m * poly.n_cubic(m), k)) if prob.par.map_b is None else prob.par.map_b
-    oe = _OEArgs(lin.omega[idx], jnp.asarray(map_a), jnp.asarray(map_b), jnp.asarray(prob.p),
-                 lin.phi[np.ix_(prob.rows, idx)], meas, jnp.asarray(w), jnp.zeros(prob.size))
+    # NumPy indexing (exact) before the transfer: jnp gathers would compile op by op per candidate shape
+    oe = _OEArgs(jnp.asarray(np.asarray(lin.omega)[idx]), jnp.asarray(map_a), jnp.asarray(map_b),
+                 jnp.asarray(prob.p), jnp.asarray(np.asarray(lin.phi)[np.ix_(prob.rows, idx)]), meas, jnp.asarray(w),
+                 jnp.asarray(np.zeros(prob.size)))
     prec = np.zeros(prob.size) if prior_std is None else 1.0 / np.asarray(prior_std)
     mean = np.zeros(prob.size) if prior_mean is None else np.asarray(prior_mean)
     grid = _grid(prob.box, _grid_size(len(prob.kept), fine=False))
