@@ -150,9 +150,10 @@ def _filled(model: rom.ModalROM):
 
 
 def _load_bucket(n: int) -> int:
-    """Padded number of loads of one equilibrium solve: the next power of two, at least 64 (few sizes, few
-    compilations; the padded lanes are cheap and independent of the real ones)."""
-    return max(64, 1 << max(int(n) - 1, 0).bit_length())
+    """Padded number of loads of one equilibrium solve: the next power of two, at least 128 (few sizes, few
+    compilations: the static stage's 10-81-load solves of a model size share one; the padded lanes are cheap
+    and independent of the real ones)."""
+    return max(128, 1 << max(int(n) - 1, 0).bit_length())
 
 
 def _traced(*xs) -> bool:

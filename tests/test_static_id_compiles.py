@@ -27,7 +27,7 @@ def _solver_compiles(fn, caplog):
 def test_padded_solve_matches_the_traced_unpadded_solve():
     # the jitted call traces the loads: no padding there, so this compares against the plain vmapped solve
     model, _ = true_rom()
-    forces = load_cases(n=3)  # 18 loads, padded to 64 outside a trace
+    forces = load_cases(n=3)  # 18 loads, padded to 128 outside a trace
     q, info = identification.solve_static(model, forces, return_info=True)
     q_ref, info_ref = jax.jit(lambda f: identification.solve_static(model, f, throw=False, return_info=True))(forces)
     assert q.shape == (18, 2) and info["converged"].shape == (18,)
