@@ -188,25 +188,22 @@ def _min_tangent(theta, args: _Args):
 
 
 def _residual(theta, args: _Args):
-    data, (_, rel) = _oe_data_residual(theta, args.oe)
-    data = jnp.where(jnp.all(rel <= _EQ_TOL), data, jnp.nan)  # no equilibrium on the test's branch: reject
+    """[data; prior; penalty] and aux (unmasked data, q, relative equilibrium residual, tangent minimum on the
+    grid).  Without converged equilibria on the test's branch the data residual is NaN (the trial is rejected);
+    the NaN is added, not selected, so the data rows of the Jacobian are those of the data residual either way."""
+    data, (q, rel) = _oe_data_residual(theta, args.oe)
+    lam = _min_tangent(theta, args)
+    masked = data + jnp.where(jnp.all(rel <= _EQ_TOL), 0.0, jnp.nan)
     prior = args.prior_precision_sqrt * (theta - args.prior_mean)
-    penalty = args.penalty_weight * jnp.maximum(args.margin - _min_tangent(theta, args), 0.0)
-    return jnp.concatenate([data, prior, penalty])
+    penalty = args.penalty_weight * jnp.maximum(args.margin - lam, 0.0)
+    return jnp.concatenate([masked, prior, penalty]), (data, q, rel, lam)
 
 
 @eqx.filter_jit
 def _residual_and_jacobian(theta, args: _Args):
-    r, J, _ = residuals_and_jacobian(_residual, theta, args)
-    return r, J
-
-
-@eqx.filter_jit
-def _evaluate(theta, args: _Args):
-    """(data residual, q, relative equilibrium residual, data Jacobian, tangent minimum on the grid) at theta."""
-    data, (q, rel) = _oe_data_residual(theta, args.oe)
-    jac = jax.jacfwd(lambda t: _oe_data_residual(t, args.oe)[0])(theta)
-    return data, q, rel, jac, _min_tangent(theta, args)
+    """(residual, Jacobian, aux of :func:`_residual`): one compiled function per candidate size serves the
+    least-squares iterations and the evaluation at the optimum."""
+    return residuals_and_jacobian(_residual, theta, args, has_aux=True)
 
 
 def _fit_one(theta0, args: _Args):
@@ -220,15 +217,16 @@ def _fit_one(theta0, args: _Args):
         key = th.tobytes()
         if key not in cache:
             cache.clear()
-            r, j = _residual_and_jacobian(jnp.asarray(th), args)
-            cache[key] = (np.asarray(r), np.asarray(j))
+            r, j, aux = _residual_and_jacobian(jnp.asarray(th), args)
+            cache[key] = (np.asarray(r), np.asarray(j), aux)
         return cache[key]
 
     # scipy is unannotated: pyright takes jac's type from its default "2-point"
     sol = least_squares(lambda t: both(t)[0], np.asarray(theta0, float),
                         jac=lambda t: both(t)[1],  # pyright: ignore[reportArgumentType]
                         method="trf", xtol=1e-12, ftol=1e-14, gtol=1e-12, max_nfev=400)
-    data, q, rel, jac, lam = _evaluate(jnp.asarray(sol.x), args)
+    _, j, (data, q, rel, lam) = both(np.asarray(sol.x, float))
+    jac = j[: np.asarray(data).size]  # the data rows
     return sol.x, bool(sol.status > 0), int(sol.nfev), np.asarray(data), np.asarray(q), np.asarray(rel), \
         np.asarray(jac), np.asarray(lam)
 
