@@ -292,7 +292,7 @@ def wing_torsion_check(model: rom.ModalROM, article=None, torque_nm: float = 10.
     w2 = np.asarray(model.omega) ** 2
     rom_twist = phi[rows] @ ((phi.T @ f_rom) / w2)
     fe = np.asarray(article.load_vector({d: [t] for d, t in zip(TWIST_DOFS, torque)}))[0]
-    # one compiled evaluation (op by op, the element loop compiled ~80 small XLA programs)
+    # one compiled evaluation: op by op, the element loop compiled ~140 small XLA programs (~8 s on 2 cores)
     k_fe = np.asarray(jax.jit(lambda u: article.tangent_stiffness(u))(np.zeros(article.n_free)))
     art_twist = article.observation_matrix(TWIST_DOFS) @ np.linalg.solve(k_fe, fe)
     rel = np.abs(rom_twist - art_twist) / np.abs(art_twist[-1])
