@@ -52,7 +52,15 @@ from rom import _polynomial as poly
 from rom._validity import validity_range
 
 from ._least_squares import residuals_and_jacobian
-from ._static_fit import _oe_data_residual, _OEArgs, _Parameterisation, _parameterisation, _tangent, solve_static
+from ._static_fit import (
+    _filled,
+    _oe_data_residual,
+    _OEArgs,
+    _Parameterisation,
+    _parameterisation,
+    _tangent,
+    solve_static,
+)
 from ._static_test import StaticTest
 
 POSTERIOR_FORMAT = "gaussian-laplace/1"
@@ -180,25 +188,22 @@ def _min_tangent(theta, args: _Args):
 
 
 def _residual(theta, args: _Args):
-    data, (_, rel) = _oe_data_residual(theta, args.oe)
-    data = jnp.where(jnp.all(rel <= _EQ_TOL), data, jnp.nan)  # no equilibrium on the test's branch: reject
+    """[data; prior; penalty] and aux (unmasked data, q, relative equilibrium residual, tangent minimum on the
+    grid).  Without converged equilibria on the test's branch the data residual is NaN (the trial is rejected);
+    the NaN is added, not selected, so the data rows of the Jacobian are those of the data residual either way."""
+    data, (q, rel) = _oe_data_residual(theta, args.oe)
+    lam = _min_tangent(theta, args)
+    masked = data + jnp.where(jnp.all(rel <= _EQ_TOL), 0.0, jnp.nan)
     prior = args.prior_precision_sqrt * (theta - args.prior_mean)
-    penalty = args.penalty_weight * jnp.maximum(args.margin - _min_tangent(theta, args), 0.0)
-    return jnp.concatenate([data, prior, penalty])
+    penalty = args.penalty_weight * jnp.maximum(args.margin - lam, 0.0)
+    return jnp.concatenate([masked, prior, penalty]), (data, q, rel, lam)
 
 
 @eqx.filter_jit
 def _residual_and_jacobian(theta, args: _Args):
-    r, J, _ = residuals_and_jacobian(_residual, theta, args)
-    return r, J
-
-
-@eqx.filter_jit
-def _evaluate(theta, args: _Args):
-    """(data residual, q, relative equilibrium residual, data Jacobian, tangent minimum on the grid) at theta."""
-    data, (q, rel) = _oe_data_residual(theta, args.oe)
-    jac = jax.jacfwd(lambda t: _oe_data_residual(t, args.oe)[0])(theta)
-    return data, q, rel, jac, _min_tangent(theta, args)
+    """(residual, Jacobian, aux of :func:`_residual`): one compiled function per candidate size serves the
+    least-squares iterations and the evaluation at the optimum."""
+    return residuals_and_jacobian(_residual, theta, args, has_aux=True)
 
 
 def _fit_one(theta0, args: _Args):
@@ -212,15 +217,16 @@ def _fit_one(theta0, args: _Args):
         key = th.tobytes()
         if key not in cache:
             cache.clear()
-            r, j = _residual_and_jacobian(jnp.asarray(th), args)
-            cache[key] = (np.asarray(r), np.asarray(j))
+            r, j, aux = _residual_and_jacobian(jnp.asarray(th), args)
+            cache[key] = (np.asarray(r), np.asarray(j), aux)
         return cache[key]
 
     # scipy is unannotated: pyright takes jac's type from its default "2-point"
     sol = least_squares(lambda t: both(t)[0], np.asarray(theta0, float),
                         jac=lambda t: both(t)[1],  # pyright: ignore[reportArgumentType]
                         method="trf", xtol=1e-12, ftol=1e-14, gtol=1e-12, max_nfev=400)
-    data, q, rel, jac, lam = _evaluate(jnp.asarray(sol.x), args)
+    _, j, (data, q, rel, lam) = both(np.asarray(sol.x, float))
+    jac = j[: np.asarray(data).size]  # the data rows
     return sol.x, bool(sol.status > 0), int(sol.nfev), np.asarray(data), np.asarray(q), np.asarray(rel), \
         np.asarray(jac), np.asarray(lam)
 
@@ -232,9 +238,15 @@ def _args(prob: _Problem, test: StaticTest, sigma: float, prior_mean, prior_std,
     # the modes without nonlinear terms respond linearly and uncoupled: their share is taken off the data
     meas = jnp.asarray(test.displacement_matrix() - prob.y_other)
     w = np.full(meas.shape, 1.0 / sigma) if weights is None else np.asarray(weights)
-    oe = _OEArgs(lin.omega[idx], None if prob.par.map_a is None else jnp.asarray(prob.par.map_a),
-                 None if prob.par.map_b is None else jnp.asarray(prob.par.map_b), jnp.asarray(prob.p),
-                 lin.phi[np.ix_(prob.rows, idx)], meas, jnp.asarray(w), jnp.zeros(prob.size))
+    # a term set without quadratic (cubic) force terms gets a zero map, not None: the candidate orders of one
+    # size then share the compiled residual (zeros add exact zeros to the force and the tangent)
+    m, k = len(idx), prob.size
+    map_a = np.zeros((m * poly.n_quadratic(m), k)) if prob.par.map_a is None else prob.par.map_a
+    map_b = np.zeros((m * poly.n_cubic(m), k)) if prob.par.map_b is None else prob.par.map_b
+    # NumPy indexing (exact) before the transfer: jnp gathers would compile op by op per candidate shape
+    oe = _OEArgs(jnp.asarray(np.asarray(lin.omega)[idx]), jnp.asarray(map_a), jnp.asarray(map_b),
+                 jnp.asarray(prob.p), jnp.asarray(np.asarray(lin.phi)[np.ix_(prob.rows, idx)]), meas, jnp.asarray(w),
+                 jnp.asarray(np.zeros(prob.size)))
     prec = np.zeros(prob.size) if prior_std is None else 1.0 / np.asarray(prior_std)
     mean = np.zeros(prob.size) if prior_mean is None else np.asarray(prior_mean)
     grid = _grid(prob.box, _grid_size(len(prob.kept), fine=False))
@@ -289,7 +301,7 @@ def _tangent_ratio_min(model: rom.ModalROM, kept, box, n_per_axis) -> float:
     grid = _grid(np.asarray(box), n_per_axis)
     q = np.zeros((grid.shape[0], model.n_modes))
     q[:, np.array(kept)] = grid
-    return float(_tangent_min_on(model.omega, model.quadratic, model.cubic, jnp.asarray(q)))
+    return float(_tangent_min_on(*_filled(model), jnp.asarray(q)))  # arrays: one compilation per size
 
 
 def count_equilibria(model: rom.ModalROM, forces, box=None, kept=None, n_starts: int = 7) -> np.ndarray:
