@@ -42,20 +42,24 @@ def test_padded_solve_matches_the_traced_unpadded_solve():
 
 def test_models_differing_in_meta_none_blocks_or_load_count_share_one_compilation(caplog):
     model, (a, b) = true_rom()
-    forces = load_cases(n=3)
+    # every model from host arrays: the compile count must not depend on what earlier tests in this process did to
+    # the (cached) truth model's arrays (device-committed or not, weakly typed or not)
+    a, b = np.asarray(a, np.float64), np.asarray(b, np.float64)
+    model = rom.ModalROM(*(np.asarray(x, np.float64) for x in (model.omega, model.zeta, model.phi)), model.dofs, a, b)
+    forces = np.asarray(load_cases(n=3), np.float64)
     _, n_first = _solver_compiles(lambda: identification.solve_static(model, forces), caplog)
     assert n_first in (0, 2)  # the solve and the residual, unless an earlier test compiled this size
     other_meta = model.with_meta(label="same arrays, other metadata")
     quadratic_only = rom.ModalROM(model.omega, model.zeta, model.phi, model.dofs, np.asarray(a), None)
     cubic_only = rom.ModalROM(model.omega, model.zeta, model.phi, model.dofs, None, 0.5 * np.asarray(b))
 
-    def again():
-        return (identification.solve_static(other_meta, forces[:11]),
-                identification.solve_static(quadratic_only, 0.3 * forces, throw=False),
-                identification.solve_static(cubic_only, 0.3 * forces[5:], throw=False))
-
-    (q_meta, q_a, q_b), n = _solver_compiles(again, caplog)
-    assert n == 0, f"{n} compilations of the solve for models of the same size and load bucket"
+    calls = {"other metadata": lambda: identification.solve_static(other_meta, forces[:11]),
+             "no cubic block": lambda: identification.solve_static(quadratic_only, 0.3 * forces, throw=False),
+             "no quadratic block": lambda: identification.solve_static(cubic_only, 0.3 * forces[5:], throw=False)}
+    counted = {name: _solver_compiles(fn, caplog) for name, fn in calls.items()}
+    recompiled = {name: n for name, (_, n) in counted.items() if n}
+    assert not recompiled, f"compilations of the solve for models of the same size and load bucket: {recompiled}"
+    q_meta, q_a, q_b = (q for q, _ in counted.values())
     q_full = identification.solve_static(model, forces[:11])
     np.testing.assert_array_equal(np.asarray(q_meta), np.asarray(q_full))
     # a None block solves as zeros: each equilibrium holds its load with the model's own force law
