@@ -146,7 +146,10 @@ def _filled(model: rom.ModalROM):
     dtype = model.omega.dtype
     a = np.zeros((l, poly.n_quadratic(l)), dtype) if model.quadratic is None else model.quadratic
     b = np.zeros((l, poly.n_cubic(l)), dtype) if model.cubic is None else model.cubic
-    return model.omega, a, b
+    out = (model.omega, a, b)
+    # untraced, all as host arrays: the jitted solves' cache key must not depend on whether a model holds NumPy or
+    # device arrays (a NumPy zero block beside device arrays compiled the solve again in a full test run)
+    return out if _traced(out) else tuple(np.asarray(x) for x in out)
 
 
 def _load_bucket(n: int) -> int:
