@@ -149,7 +149,7 @@ def _filled(model: rom.ModalROM):
     out = (model.omega, a, b)
     # untraced, all as host arrays: the jitted solves' cache key must not depend on whether a model holds NumPy or
     # device arrays (a NumPy zero block beside device arrays compiled the solve again in a full test run)
-    return out if _traced(out) else tuple(np.asarray(x) for x in out)
+    return out if _traced(out) else (np.asarray(model.omega), np.asarray(a), np.asarray(b))
 
 
 def _load_bucket(n: int) -> int:
