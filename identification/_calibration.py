@@ -15,7 +15,7 @@ compiled; same answer, much longer compile for these FE residuals).
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, fields
 
 import equinox as eqx
 import jax.numpy as jnp
@@ -40,6 +40,21 @@ class CalibrationResult:
     static_converged: bool
     message: str
     solver: str = ""  # which least-squares solver ran (the method's name and where it lives)
+
+    def to_json(self) -> dict:
+        """A JSON-able dict (arrays as lists); :meth:`from_json` gives the same result back, bit for bit."""
+        out = {}
+        for f in fields(self):
+            v = getattr(self, f.name)
+            out[f.name] = v.tolist() if isinstance(v, np.ndarray) else v
+        return out
+
+    @classmethod
+    def from_json(cls, data: dict) -> "CalibrationResult":
+        kw = {f.name: data[f.name] for f in fields(cls)}
+        for name in ("theta", "frequencies_hz", "static_mm", "frequency_error_pct"):
+            kw[name] = np.asarray(kw[name], float)
+        return cls(**kw)
 
 
 def _residuals_with_prediction(theta, problem):

@@ -77,8 +77,10 @@ def _use_compilation_cache(cache: bool | str | os.PathLike) -> None:
                       stacklevel=3)
         return
     jax.config.update("jax_compilation_cache_dir", str(path))
-    # Most of this toolkit's programs compile in 0.2-5 s; JAX's default floor (1 s) would skip half of them.
-    jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.2)
+    # Every program is kept, however quick its compile: JAX's default floor (1 s) skipped half of this
+    # toolkit's programs, and the hundreds below 0.2 s still cost a warm `reproduce --quick` about 9 s of
+    # compiling, where reading them back takes a fraction of that.
+    jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.0)
 
 
 def configure(*, x64: bool = True, cpu_devices: int | Literal["auto"] | None = "auto",

@@ -6,7 +6,12 @@ os.environ.setdefault("MPLBACKEND", "Agg")
 # start (they inherit the environment): many tests compile the same programs.  It lives in the checkout
 # (ignored by git), so a fresh clone starts cold.
 os.environ.setdefault("JAX_COMPILATION_CACHE_DIR", str(Path(__file__).resolve().parents[1] / ".jax-cache"))
-os.environ.setdefault("JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS", "0.2")
+os.environ.setdefault("JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS", "0")
+# Most of the suite's time is XLA compiling programs that then run for milliseconds.  XLA:CPU's older
+# (non-"fusion emitter") code generator compiles them about a quarter faster; what is computed is the same
+# HLO.  Measured on 2 cores, cold cache: 652 s -> 579 s for the whole suite.  A user's own choice wins.
+if "xla_cpu_use_fusion_emitters" not in os.environ.get("XLA_FLAGS", ""):
+    os.environ["XLA_FLAGS"] = (os.environ.get("XLA_FLAGS", "") + " --xla_cpu_use_fusion_emitters=false").strip()
 
 # The engine's shape annotations are checked while the tests run (jaxtyping + beartype at every call of an
 # annotated function or Module constructor in ``integrators``); installed before anything imports it.

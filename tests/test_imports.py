@@ -104,9 +104,7 @@ assert not jax.config.jax_compilation_cache_dir, "configure() alone must not swi
 itg.configure(cpu_devices=None, compilation_cache=True)
 where = jax.config.jax_compilation_cache_dir
 assert where == os.environ["ROM_CACHE_DIR"], where
-assert jax.config.jax_persistent_cache_min_compile_time_secs == 0.2
-# a compiled program lands in the folder (the floor lowered so a quick compile on an idle machine counts too)
-jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.0)
+assert jax.config.jax_persistent_cache_min_compile_time_secs == 0.0  # every program is kept
 f = jax.jit(lambda x: jnp.sin(x @ x.T) + jnp.linalg.solve(x + 3 * jnp.eye(40), x))
 f(jnp.ones((40, 40))).block_until_ready()
 assert os.listdir(where), "nothing was cached"

@@ -281,3 +281,25 @@ def test_gaps_repeats_and_jitter_are_refused_with_the_first_offending_line(tmp_p
         warnings.simplefilter("error")
         with pytest.raises(ValueError, match=match):
             rom.read_recording(tmp_path / "r.csv")
+
+
+def test_a_stage_run_in_the_second_process_gives_what_it_gives_in_one(tmp_path, monkeypatch):
+    """reproduce runs its independent stages (SIDE_STAGES) in a second process beside the others; the
+    merged run must equal a serial one: the same summary numbers, files and report sections, in order."""
+    from rom.cli import reproduce
+
+    monkeypatch.setattr(reproduce, "SIDE_STAGES", ("foundation",))
+    runs = {}
+    for how in ("side", "serial"):
+        out = tmp_path / how
+        argv = ["reproduce", "--quick", "--only", "foundation", "uncertainty", "--out", str(out)]
+        assert main(argv + (["--serial"] if how == "serial" else [])) == 0
+        summary = json.loads((out / "summary.json").read_text())
+        files = sorted(e["path"] for e in json.loads((out / "run_manifest.json").read_text())["files"])
+        sections = [ln for ln in (out / "report.md").read_text().splitlines() if ln.startswith("## ")]
+        runs[how] = summary, files, sections
+    (side, side_files, side_sections), (serial, serial_files, serial_sections) = runs["side"], runs["serial"]
+    assert side["stages"]["foundation"]["process"] == "side" and "process" not in serial["stages"]["foundation"]
+    assert side["foundation"] == serial["foundation"] and side["foundation"]
+    assert side_files == serial_files and side_sections == serial_sections and len(side_sections) >= 2
+    assert [k for k in side if k != "total_seconds"] == [k for k in serial if k != "total_seconds"]

@@ -67,14 +67,18 @@ class CompileProfile:
         return out
 
 
-def print_profile(profile: dict) -> None:
-    """A table of the per-stage profile (and the total)."""
+def print_profile(profile: dict, beside: tuple = ()) -> None:
+    """A table of the per-stage profile (and the total); ``beside``: the stages that ran in a second process."""
     cols = ["seconds", "compile_seconds", "run_seconds", "trace_seconds", "lower_seconds", "backend_compile_seconds",
             "backend_compiles"]
     heads = ["stage", "total s", "compile s", "run s", "trace s", "lower s", "backend s", "compiles"]
     rows = [[name] + [row[c] for c in cols] for name, row in profile.items()]
+    rows = [[f"{r[0]} (beside)" if r[0] in beside else r[0], *r[1:]] for r in rows]
     rows.append(["all"] + [round(sum(r[i] for r in rows), 2) for i in range(1, len(cols) + 1)])
     widths = [max(len(str(x)) for x in col) for col in zip(heads, *rows)]
     print("\nprofile (compile = trace + lower + backend compile or cache load, overlaps counted once):")
     for r in [heads] + rows:
         print("  ".join(str(x).rjust(w) if i else str(x).ljust(w) for i, (x, w) in enumerate(zip(r, widths))))
+    if beside:
+        print(f"({', '.join(beside)}: run in a second process at the same time as the others; 'all' adds up the "
+              "stages, so it is more than the run's wall time)")

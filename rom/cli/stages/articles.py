@@ -16,19 +16,27 @@ TITLE = "Virtual test articles (synthetic stand-ins) calibrated to the published
 _PERTURBATION = (1.03, 0.98, 1.02, 0.97, 1.02, 0.98, 1.01)
 
 
-def _calibrate(key, problem_fn, article_fn, calibrated, n_elements, max_steps, spread):
-    from identification import calibrate_article
+def _calibrate(key, problem_fn, article_fn, calibrated, n_elements, max_steps, spread, cache):
+    from identification import CalibrationResult, calibrate_article
+    from rom._result_cache import load_or_compute
 
     start = {k: v * (1 + spread * (_PERTURBATION[i % len(_PERTURBATION)] - 1))
              for i, (k, v) in enumerate(calibrated.items())}
     problem = problem_fn(n_elements, initial=start)
-    result = calibrate_article(problem, max_steps=max_steps)
+    # A calibration is a pure function of these inputs and the code: stored by content hash (rom._result_cache),
+    # it saves a second run the FE Jacobian's compile (most of this stage).  --no-cache computes it afresh.
+    inputs = {"article": key, "n_elements": n_elements, "start": start, "max_steps": max_steps}
+    result, cached = load_or_compute("article-calibration", inputs,
+                                     lambda: calibrate_article(problem, max_steps=max_steps),
+                                     encode=CalibrationResult.to_json, decode=CalibrationResult.from_json,
+                                     cache=cache)
     message = (f"{key}: calibration {result.message} in {result.steps} steps, cost {result.cost_initial:.3g} -> "
                f"{result.cost:.3g}; frequency errors {np.round(result.frequency_error_pct, 2).tolist()} %, "
-               f"static RMS {result.static_rms_mm:.3f} mm")
+               f"static RMS {result.static_rms_mm:.3f} mm"
+               + (f" (stored result {cached[:12]}, same inputs and code; --no-cache recomputes)" if cached else ""))
     article = article_fn(n_elements, params=result.params)
     article.frequencies_hz(8)  # compiles the article's eigen-solution here, beside the other calibration
-    return problem, result, article, message
+    return problem, result, article, message, cached
 
 
 def run(ctx) -> dict:
@@ -51,14 +59,15 @@ def run(ctx) -> dict:
         # the wing's imposed small-load slope (rom.articles._wing.wing_calibration) makes its problem
         # stiffer: 6 steps leave mode 1 1.2 % off in the quick run, 10 bring it to 0.5 %
         n_steps = max(steps, 10) if key == "composite_wing" else steps
-        return _calibrate(key, problem_fn, article_fn, pmod.CALIBRATED, n_el, n_steps, 0.3 if quick else 1.0)
+        return _calibrate(key, problem_fn, article_fn, pmod.CALIBRATED, n_el, n_steps, 0.3 if quick else 1.0,
+                          getattr(ctx, "cache", True))
 
     # The two calibrations are independent and their time is mostly XLA compiling the FE Jacobians (one
     # core each): run them side by side.  Same computations, same numbers as one after the other.
     with ThreadPoolExecutor(max_workers=2) as pool:
         futures = [pool.submit(calibrate, key, pmod, pfn, afn, n_el) for key, _, pmod, pfn, afn, n_el in articles]
         calibrations = [f.result() for f in futures]
-    for (key, art_key, pmod, _, _, n_el), (problem, result, article, message) in zip(articles, calibrations):
+    for (key, art_key, pmod, _, _, n_el), (problem, result, article, message, cached) in zip(articles, calibrations):
         ctx.log(message)
         ctx.artifacts[art_key] = article
         published = article.published
@@ -74,6 +83,7 @@ def run(ctx) -> dict:
             "static_article_rms_mm": round(result.static_rms_mm, 4),
             "article": {"stand_in": True, "n_elements": n_el, "params": result.params,
                         "calibration_success": result.success, "calibration_steps": result.steps,
+                        "calibration_from_cache": cached is not None,
                         "first8_frequencies_hz": np.round(more, 2).tolist()},
         }
         report_json[key] = {**out[key], "static": {"load_n": loads.tolist(), "published_mm": d_pub.tolist(),
@@ -84,7 +94,7 @@ def run(ctx) -> dict:
                           overwrite=True)
     _plot(ctx, figs)
     g, w = out["landing_gear"], out["composite_wing"]
-    solvers = sorted({result.solver for _, result, _, _ in calibrations})
+    solvers = sorted({result.solver for _, result, _, _, _ in calibrations})
     ctx.report.append(
         "\n## Virtual test articles (synthetic stand-ins)\n\n"
         f"Co-rotational 3-D beam FE models calibrated by {' and '.join(solvers)} to the published "
