@@ -98,6 +98,7 @@ class _SideRun:
         self.log = open(self.folder / "log.txt", "w+")
         self.proc = subprocess.Popen(cmd, stdout=self.log, stderr=subprocess.STDOUT, env=env)
         self.merged = False
+        self.child: dict = {}  # the side run's summary.json, once collected
 
     def __enter__(self) -> "_SideRun":
         return self
@@ -130,8 +131,8 @@ class _SideRun:
             manifest = json.loads((self.out / "run_manifest.json").read_text())
             for entry in manifest["files"]:
                 if entry["path"] not in ("summary.json", "report.md"):
-                    atomic_write_bytes(ctx.out / entry["path"], (self.out / entry["path"]).read_bytes(),
-                                                 overwrite=True)
+                    data = (self.out / entry["path"]).read_bytes()
+                    atomic_write_bytes(ctx.out / entry["path"], data, overwrite=True)
         self.child = child
         return "\n".join(shown).rstrip("\n"), ""
 
