@@ -834,6 +834,8 @@ def mission_envelope(res: MissionResult, mission: Mission, tables: AeroTables | 
         max_speed_m_s = float(seed_data("composite_wing")["aircraft"]["max_speed_km_h"]) / 3.6
     t = np.asarray(res.t)
     alive = t <= (float(np.asarray(res.touchdown)[0]) if bool(np.asarray(res.landed)) else t[-1])
+    # a mission whose coupling failed carries NaN states from there on: the envelope is the part flown
+    alive &= np.isfinite(np.asarray(res.airspeed)) & np.isfinite(np.asarray(res.rb)[:, 1])
     v = np.asarray(res.airspeed)[alive]
     h = np.asarray(res.rb)[alive, 1]
     q_psf = 0.5 * np.asarray(isa_density(h)) * v**2 / PSF_PA

@@ -43,6 +43,18 @@ def test_mission_envelope_flags_legs_above_the_published_speed_and_the_table_ran
         rom.flight_system(table_q_policy="silent")
 
 
+def test_envelope_of_a_mission_whose_coupling_failed_covers_the_part_flown():
+    """After a coupling failure the states are NaN (the mission is flagged, not landed): the envelope's maxima
+    are those of the samples flown before it, finite numbers, not NaN (which crashed the report's format)."""
+    t = np.arange(0.0, 10.0, 0.5)
+    v = np.where(t < 6.0, 150.0, np.nan)  # failed at t = 6 s
+    res = _fake_result(t, v, np.where(t < 6.0, 500.0, np.nan), landed=False)
+    env = rom.mission_envelope(res, rom.Mission(), rom.aero.naca4415_standin_tables(edge=("clamp", "clamp")))
+    q150 = 0.5 * float(rom.isa_density(500.0)) * 150.0**2 / PSF_PA
+    assert env["max_dynamic_pressure_psf"] == pytest.approx(q150, rel=1e-12) and env["max_airspeed_m_s"] == 150.0
+    assert env["steps_beyond_table_q"] == 12 and env["time_above_published_max_speed_s"] == pytest.approx(6.0)
+
+
 def test_table_q_policy_error_names_the_leg_time_and_range():
     """fly_mission under table_q_policy 'error' refuses a mission beyond the q range with a named error (the CLI:
     exit 1, one line), not an opaque runtime error from inside the compiled scan."""

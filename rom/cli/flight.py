@@ -125,7 +125,8 @@ def study(wing=None, quick: bool = False, dt=None, log=print, variants=tuple(VAR
         if env["legs_beyond_published_max_speed"] or env["steps_beyond_table_q"]:
             log(f"{label}: envelope: legs above the published maximum speed {env['published_max_speed_m_s']:.1f} m/s: "
                 f"{[leg['speed_m_s'] for leg in env['legs_beyond_published_max_speed']]}; max dynamic pressure "
-                f"{env['max_dynamic_pressure_psf']:.0f} psf, {env['time_beyond_table_q_s']:.1f} s beyond the tables' "
+                f"{fmt(env['max_dynamic_pressure_psf'], '.0f')} psf, {fmt(env['time_beyond_table_q_s'], '.1f')} s "
+                "beyond the tables' "
                 f"{env['table_q_range_psf'][1]:g} psf (policy {env['table_q_policy']!r})")
         results[label] = res
     both = "nonlinear wing ROM" in results and "linear wing ROM" in results
