@@ -57,14 +57,22 @@ def compilation_cache_dir() -> Path:
     """Where :func:`configure` keeps compiled programs: ``ROM_CACHE_DIR``, else ``$XDG_CACHE_HOME/modal-rom/xla``
     (``~/.cache/modal-rom/xla``)."""
     raw = os.environ.get("ROM_CACHE_DIR")
-    if raw:
-        return Path(raw).expanduser()
+    return Path(raw).expanduser() if raw else user_cache_home() / "xla"
+
+
+def user_cache_home() -> Path:
+    """``$XDG_CACHE_HOME/modal-rom`` (``~/.cache/modal-rom``): the toolkit's caches live below it."""
     base = os.environ.get("XDG_CACHE_HOME") or os.path.join(os.path.expanduser("~"), ".cache")
-    return Path(base) / "modal-rom" / "xla"
+    return Path(base) / "modal-rom"
+
+
+def cache_disabled() -> bool:
+    """``ROM_NO_CACHE`` is set (and not 0): no cache is read or written, whatever a call asks."""
+    return os.environ.get("ROM_NO_CACHE", "").strip() not in ("", "0")
 
 
 def _use_compilation_cache(cache: bool | str | os.PathLike) -> None:
-    if cache is False or os.environ.get("ROM_NO_CACHE", "").strip() not in ("", "0"):
+    if cache is False or cache_disabled():
         jax.config.update("jax_compilation_cache_dir", None)
         return
     if cache is True and getattr(jax.config, "jax_compilation_cache_dir", None):  # (not in the stubs)

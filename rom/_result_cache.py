@@ -21,6 +21,8 @@ from functools import lru_cache
 from pathlib import Path
 from typing import Any, Callable
 
+from integrators._config import cache_disabled, user_cache_home
+
 from ._files import atomic_write_text
 
 FORMAT = "result-cache/1"
@@ -29,14 +31,7 @@ _PACKAGES = ("rom", "identification", "integrators")
 
 def result_cache_dir() -> Path:
     raw = os.environ.get("ROM_CACHE_DIR")
-    if raw:
-        return Path(raw).expanduser() / "results"
-    base = os.environ.get("XDG_CACHE_HOME") or os.path.join(os.path.expanduser("~"), ".cache")
-    return Path(base) / "modal-rom" / "results"
-
-
-def cache_disabled() -> bool:
-    return os.environ.get("ROM_NO_CACHE", "").strip() not in ("", "0")
+    return Path(raw).expanduser() / "results" if raw else user_cache_home() / "results"
 
 
 @lru_cache(maxsize=1)
