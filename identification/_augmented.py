@@ -105,17 +105,22 @@ class NamedLawTerm(itg.AbstractStateTerm):
 
 
 def integrate_augmented(omega, zeta, gamma_fn, laws, values, rows, smoothing, loads, dt_save,
-                        substeps: int = 1, q0=None, v0=None, return_z: bool = False):
+                        substeps: int = 1, q0=None, v0=None, return_z: bool = False, *,
+                        solver: itg.AbstractModalSolver | None = None, adjoint: itg.AbstractAdjoint | None = None):
     """(q, v) at the save times under modal loads (T, l) linear between samples.
 
     The internal states z (E,) of hysteretic laws start at 0; ``return_z`` adds them, (T, E),
     to the result.  A diverging run is not raised here (``simulate_augmented`` checks).
+    ``solver``: :class:`integrators.ETDRK4` (default, explicit) or :class:`integrators.CacciolaMuscolino`
+    (implicit; the laws' internal states by the trapezoidal rule); ``adjoint``: how reverse mode goes
+    through the run (:class:`integrators.CheckpointAdjoint` by default, :class:`integrators.DiscreteAdjoint`
+    for ``jax.grad`` of long records).
     """
     rows = jnp.asarray(rows)
     term = NamedLawTerm(omega, zeta, gamma_fn, tuple(values), rows, jnp.asarray(dt_save / substeps),
                         added_mass_matrix(omega, laws, values, rows), tuple(laws), tuple(smoothing))
-    sol = itg.integrate(term, itg.ETDRK4(), loads=loads, dt_save=dt_save, substeps=substeps, q0=q0, v0=v0,
-                        throw=False)
+    sol = itg.integrate(term, itg.ETDRK4() if solver is None else solver, loads=loads, dt_save=dt_save,
+                        substeps=substeps, q0=q0, v0=v0, throw=False, adjoint=adjoint)
     return (sol.q, sol.v, sol.z) if return_z else (sol.q, sol.v)
 
 
@@ -132,11 +137,13 @@ class AugmentedResponse(eqx.Module):
 
 
 def simulate_augmented(augmented, forces, dt: float, *, substeps: int = 1, q0=None, v0=None,
-                       throw: bool = True) -> AugmentedResponse:
+                       throw: bool = True, solver: itg.AbstractModalSolver | None = None,
+                       adjoint: itg.AbstractAdjoint | None = None) -> AugmentedResponse:
     """Free-run an ``rom.AugmentedROM`` (or a plain ``rom.ModalROM``) from rest.
 
     ``forces`` (T, n_dof) N at ``model.dofs``, linear between samples of step dt.
     A non-finite response raises with ``throw=True`` (else ``finite`` is False).
+    ``solver`` and ``adjoint`` as for :func:`integrate_augmented`.
     """
     if isinstance(augmented, rom.ModalROM):
         augmented = rom.AugmentedROM(augmented)
@@ -156,7 +163,8 @@ def simulate_augmented(augmented, forces, dt: float, *, substeps: int = 1, q0=No
     values = tuple(e.values for e in ef)
     smoothing = tuple(e.smoothing for e in ef)
     q, v, z = _integrate_jit(model.omega, model.zeta, model, laws, values, augmented.phi_rows(), smoothing,
-                             model.modal_load(forces), jnp.asarray(dt, model.omega.dtype), substeps, q0, v0)
+                             model.modal_load(forces), jnp.asarray(dt, model.omega.dtype), substeps, q0, v0,
+                             solver, adjoint)
     y = model.displacement(q)
     n = modal_rhs_fn(model.omega, model.zeta, model.gamma, laws, values, augmented.phi_rows(), smoothing,
                      dt / substeps)
@@ -175,11 +183,11 @@ def simulate_augmented(augmented, forces, dt: float, *, substeps: int = 1, q0=No
 
 
 @eqx.filter_jit
-def _integrate_jit(omega, zeta, model, laws, values, rows, smoothing, loads, dt, substeps, q0, v0):
+def _integrate_jit(omega, zeta, model, laws, values, rows, smoothing, loads, dt, substeps, q0, v0, solver, adjoint):
     # return_z=True: the (q, v, z) branch of integrate_augmented's result
     return cast(tuple[Array, Array, Array | None],
                 integrate_augmented(omega, zeta, model.gamma, laws, values, rows, smoothing, loads, dt,
-                                    substeps, q0, v0, return_z=True))
+                                    substeps, q0, v0, return_z=True, solver=solver, adjoint=adjoint))
 
 
 def integrate_switched(omega, zeta, gamma_fn, law_names, law_index, values, row, eps, loads, dt_save,

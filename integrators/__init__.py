@@ -18,7 +18,8 @@ matrix, seed eqs. 25-29), so stiff high modes cost no step-size restriction.
   (explicit, order 4), differentiated by :class:`CheckpointAdjoint` or :class:`DiscreteAdjoint`.
 * :func:`integrate_coupled`: modes coupled to rigid coordinates (a dropped mass, a strut) through
   shared forces and inertia, any term of :class:`AbstractCoupledTerm`; the same scheme, Newton on
-  the step's accelerations and modal load.
+  the step's accelerations and modal load (:class:`CoupledCacciolaMuscolino`), or explicit, order 4
+  (:class:`CoupledETDRK4`: the term's equations solved at each stage); both adjoints.
 
 Importing changes no setting: call :func:`configure` once, before the first
 computation, for float64 and one CPU device per core.  Float32 arrays give a
@@ -32,13 +33,17 @@ from ._adjoint import DiscreteAdjoint as DiscreteAdjoint
 from ._config import DeviceConfigurationWarning as DeviceConfigurationWarning
 from ._config import Float64DisabledWarning as Float64DisabledWarning
 from ._config import configure as configure
+from ._coupled import AbstractCoupledCoefficients as AbstractCoupledCoefficients
+from ._coupled import AbstractCoupledSolver as AbstractCoupledSolver
 from ._coupled import AbstractCoupledTerm as AbstractCoupledTerm
 from ._coupled import CoupledCacciolaMuscolino as CoupledCacciolaMuscolino
 from ._coupled import CoupledFlags as CoupledFlags
+from ._coupled import CoupledStageCoefficients as CoupledStageCoefficients
 from ._coupled import CoupledState as CoupledState
 from ._coupled import CoupledStepCoefficients as CoupledStepCoefficients
 from ._coupled import consistent_state as consistent_state
 from ._coupled import integrate_coupled as integrate_coupled
+from ._coupled_explicit import CoupledETDRK4 as CoupledETDRK4
 from ._integrate import integrate as integrate
 from ._parallel import shard_cases as shard_cases
 from ._parallel import sharded_vmap as sharded_vmap
@@ -79,6 +84,8 @@ SOLVERS = {CacciolaMuscolino.name: CacciolaMuscolino, ETDRK4.name: ETDRK4}
 __all__ = [
     "AbstractAdjoint",
     "AbstractController",
+    "AbstractCoupledCoefficients",
+    "AbstractCoupledSolver",
     "AbstractCoupledTerm",
     "AbstractImplicitSolver",
     "AbstractModalSolver",
@@ -92,8 +99,10 @@ __all__ = [
     "ConstantController",
     "consistent_state",
     "CoupledCacciolaMuscolino",
+    "CoupledETDRK4",
     "CoupledFlags",
     "CoupledState",
+    "CoupledStageCoefficients",
     "CoupledStepCoefficients",
     "DeviceConfigurationWarning",
     "DiscreteAdjoint",

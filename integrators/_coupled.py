@@ -60,12 +60,53 @@ class CoupledState(eqx.Module):
         return jnp.concatenate([self.zdd, self.n])
 
 
-class CoupledStepCoefficients(eqx.Module):
-    """The step's constant coefficients (per mode; they depend on omega, zeta and dt only).
+class AbstractCoupledCoefficients(eqx.Module):
+    """What a term's equations see of a step: the end state as an affine function of y = (z''_1, N_1).
 
-    The end state is affine in y; the partial derivatives a closed-form Jacobian needs are
-    ``dq_dn`` / ``dv_dn`` (Gamma1 e2), ``dqdd_dn`` (of q'' = N - 2 zeta omega q' - omega^2 q) and
-    ``dz_dzdd`` = dt^2/4, ``dzd_dzdd`` = dt/2.
+    ``predict(start, y)`` is that end state; the partial derivatives a closed-form Jacobian needs
+    are ``dq_dn`` / ``dv_dn`` (of q, q' in N), ``dqdd_dn`` (of q'' = N - 2 zeta omega q' - omega^2 q)
+    and ``dz_dzdd`` / ``dzd_dzdd`` (of z, z' in z'').  ``dt`` is the step (a force law may scale
+    with it, e.g. a regularisation width tied to the step's stability limit).
+    """
+
+    damping: eqx.AbstractVar[Float[Array, " l *batch"]]
+    stiffness: eqx.AbstractVar[Float[Array, " l *batch"]]
+    dt: eqx.AbstractVar[Float[Array, ""]]
+
+    @abc.abstractmethod
+    def predict(self, start: CoupledState, y) -> CoupledState:
+        """The end state from ``start`` and the unknowns y = (z''_1, N_1)."""
+
+    @property
+    @abc.abstractmethod
+    def dq_dn(self) -> Float[Array, " l *batch"]: ...
+
+    @property
+    @abc.abstractmethod
+    def dv_dn(self) -> Float[Array, " l *batch"]: ...
+
+    @property
+    @abc.abstractmethod
+    def dz_dzdd(self) -> Float[Array, ""]: ...
+
+    @property
+    @abc.abstractmethod
+    def dzd_dzdd(self) -> Float[Array, ""]: ...
+
+    @property
+    def dqdd_dn(self):
+        return 1.0 - self.damping * self.dv_dn - self.stiffness * self.dq_dn
+
+    def modal_acceleration(self, state: CoupledState):
+        """q'' = N - 2 zeta omega q' - omega^2 q."""
+        return state.n - self.damping * state.v - self.stiffness * state.q
+
+
+class CoupledStepCoefficients(AbstractCoupledCoefficients):
+    """The Cacciola-Muscolino step's constant coefficients (per mode; they depend on omega, zeta and dt only).
+
+    The end state is affine in y: ``dq_dn`` / ``dv_dn`` are Gamma1 e2, ``dz_dzdd`` = dt^2/4 and
+    ``dzd_dzdd`` = dt/2 (the trapezoidal rule).
     """
 
     theta: Float[Array, "l *batch 2 2"]
@@ -84,10 +125,6 @@ class CoupledStepCoefficients(eqx.Module):
         return self.g1[..., 1]
 
     @property
-    def dqdd_dn(self):
-        return 1.0 - self.damping * self.dv_dn - self.stiffness * self.dq_dn
-
-    @property
     def dz_dzdd(self):
         return 0.25 * self.dt**2
 
@@ -96,7 +133,6 @@ class CoupledStepCoefficients(eqx.Module):
         return 0.5 * self.dt
 
     def predict(self, start: CoupledState, y) -> CoupledState:
-        """The end of the step from its start and the unknowns y = (z''_1, N_1)."""
         th, g0, g1, dt = self.theta, self.g0, self.g1, self.dt
         m = start.z.shape[0]
         zdd1, n1 = y[:m], y[m:]
@@ -106,9 +142,44 @@ class CoupledStepCoefficients(eqx.Module):
         zd1 = start.zd + 0.5 * dt * (start.zdd + zdd1)
         return CoupledState(z1, zd1, zdd1, q1, v1, n1)
 
-    def modal_acceleration(self, state: CoupledState):
-        """q'' = N - 2 zeta omega q' - omega^2 q."""
-        return state.n - self.damping * state.v - self.stiffness * state.q
+
+class CoupledStageCoefficients(AbstractCoupledCoefficients):
+    """An instant, not a step: positions and rates held, the unknowns are the accelerations and N there.
+
+    What an explicit step solves at each of its stages (and :func:`consistent_state` at the start): the
+    term's equations at a given (z, z', q, q') for y = (z'', N).  ``dt`` is the step the stages belong to.
+    """
+
+    damping: Float[Array, " l *batch"]
+    stiffness: Float[Array, " l *batch"]
+    dt: Float[Array, ""]
+
+    @property
+    def dq_dn(self):
+        return jnp.zeros_like(self.damping)
+
+    @property
+    def dv_dn(self):
+        return jnp.zeros_like(self.damping)
+
+    @property
+    def dz_dzdd(self):
+        return jnp.zeros_like(self.dt)
+
+    @property
+    def dzd_dzdd(self):
+        return jnp.zeros_like(self.dt)
+
+    def predict(self, start: CoupledState, y) -> CoupledState:
+        m = start.z.shape[0]
+        return CoupledState(start.z, start.zd, y[:m], start.q, start.v, y[m:])
+
+
+def stage_coefficients(term: "AbstractCoupledTerm", dt, batch_ndim: int) -> CoupledStageCoefficients:
+    """The instantaneous coefficients of ``term`` for a step dt (cases on ``batch_ndim`` trailing axes)."""
+    omega = expand_modes(term.omega, batch_ndim)
+    zeta = expand_modes(term.zeta, batch_ndim)
+    return CoupledStageCoefficients(2.0 * zeta * omega, omega**2, jnp.asarray(dt, omega.dtype))
 
 
 class AbstractCoupledTerm(eqx.Module):
@@ -129,13 +200,13 @@ class AbstractCoupledTerm(eqx.Module):
         """The number m of rigid coordinates."""
 
     @abc.abstractmethod
-    def residual(self, t, end: CoupledState, coeffs: CoupledStepCoefficients, args) -> Float[Array, " ml *batch"]:
+    def residual(self, t, end: CoupledState, coeffs: AbstractCoupledCoefficients, args) -> Float[Array, " ml *batch"]:
         """The m + l equations of motion at time t, zero at the solution (rigid rows first)."""
 
     def update_scale(self, args):
         return 1.0
 
-    def residual_and_jacobian(self, t, y, start: CoupledState, coeffs: CoupledStepCoefficients, args):
+    def residual_and_jacobian(self, t, y, start: CoupledState, coeffs: AbstractCoupledCoefficients, args):
         """(R(y), dR/dy) with the end state predicted from ``start``; dR/dy is (m+l, m+l, *cases)."""
 
         def r_of(yy):
@@ -155,7 +226,99 @@ def jacobian_columns(fn, y):
     return jnp.moveaxis(cols, 0, 1)
 
 
-class CoupledCacciolaMuscolino(eqx.Module):
+def solve_unknowns(term: AbstractCoupledTerm, coeffs: AbstractCoupledCoefficients, t, start: CoupledState, guess,
+                   args, *, rtol: float, max_iterations: int, checkpoint_names: tuple[str, str] | None):
+    """y with R(y) = 0 for the end state ``coeffs.predict(start, y)``, by Newton from ``guess``: (y, StepStats).
+
+    The fast path (one update at the guess's Jacobian, then the test update) and the full iterations
+    of :func:`integrators._newton.solve_with_fast_path`; the convergence test is ||dy|| <= rtol
+    (||y|| + the term's ``update_scale``); y is differentiable by the implicit-function theorem.
+    """
+    batch = start.q.shape[1:]
+    rtol = max(rtol, 8 * float(jnp.finfo(start.q.dtype).eps))
+    scale = stop_array_gradients(term.update_scale(args))  # (only the convergence test uses it)
+
+    def norm(x):
+        return jnp.sqrt(jnp.sum(x * x, axis=0))
+
+    def small(dy, y):
+        return norm(dy) <= rtol * (norm(y) + scale)
+
+    # Newton sees everything frozen (solve_with_fast_path; the time too: a differentiated t0 must not reach
+    # the while loop); the last update is differentiated in these by the implicit-function theorem
+    params = (term, coeffs, start, args, t)
+
+    def linearise(y, p):
+        trm, cf, st, a, tt = p
+        return trm.residual_and_jacobian(tt, y, st, cf, a)
+
+    def implicit_update(y, lin, p):
+        trm, cf, st, a, tt = p
+        r = trm.residual(tt, cf.predict(st, y), cf, a)
+        dy = solve_small(lin[1], r)
+        return y - dy, small(dy, y - dy), r
+
+    y, iterations, converged, r = solve_with_fast_path(
+        linearise, lambda y, lin, p: solve_small(lin[1], lin[0]), implicit_update, jax.lax.stop_gradient(guess),
+        params, small=small, max_iterations=max_iterations, batch=batch, fast_iterations=2,
+        checkpoint_names=checkpoint_names)
+    converged = converged & jnp.all(jnp.isfinite(y), axis=0)
+    return y, StepStats(iterations, converged, norm(jax.lax.stop_gradient(r)))
+
+
+def solved_unknowns(term: AbstractCoupledTerm, coeffs: AbstractCoupledCoefficients, t, start: CoupledState, y,
+                    args):
+    """The converged unknowns ``y`` again, differentiable by the implicit-function theorem, without Newton.
+
+    Its derivatives are those of the converged solve, dy/dp = -J^-1 dR/dp for p in (start, term,
+    coeffs, args, t), with J = dR/dy at ``y`` itself; its value is one Newton update past ``y``.
+    """
+    y = jax.lax.stop_gradient(y)
+    s_term, s_coeffs, s_start, s_args, s_t = stop_array_gradients((term, coeffs, start, args, t))
+    jac = s_term.residual_and_jacobian(s_t, y, s_start, s_coeffs, s_args)[1]
+    r = term.residual(t, coeffs.predict(start, y), coeffs, args)
+    return y - solve_small(jac, r)
+
+
+class AbstractCoupledSolver(eqx.Module):
+    """One step of a coupled term, as :func:`integrate_coupled` and its adjoints use it.
+
+    ``step`` solves it (Newton where it has unknowns) and returns what it solved for, ``y``;
+    ``replayed_step`` is the same step from a stored ``y`` without solving, ``solved_step`` the
+    same again differentiable by the implicit-function theorem at ``y`` (what
+    :class:`integrators.DiscreteAdjoint` differentiates).  ``checkpoint_names`` tag the Newton
+    solution and Jacobian a rematerialising reverse pass keeps.
+    """
+
+    rtol: eqx.AbstractVar[float]
+    max_iterations: eqx.AbstractVar[int]
+    checkpoint_names: eqx.AbstractVar[tuple[str, str]]
+
+    def __check_init__(self):
+        if not (self.max_iterations >= 1):
+            raise ValueError(f"max_iterations must be >= 1, got {self.max_iterations}")
+        if not self.rtol >= 0:
+            raise ValueError(f"rtol must be non-negative, got {self.rtol}")
+
+    @abc.abstractmethod
+    def init(self, term: AbstractCoupledTerm, dt, batch_ndim: int = 0) -> Any:
+        """The step's coefficients for step size dt; they carry ``dt``."""
+
+    @abc.abstractmethod
+    def step(self, term: AbstractCoupledTerm, coeffs, t1, start: CoupledState, y_prev,
+             args) -> tuple[CoupledState, Any, StepStats]:
+        """(end state, y, StepStats): one step to t1 from ``start``; ``y_prev`` is y one step before ``start``."""
+
+    @abc.abstractmethod
+    def replayed_step(self, coeffs, start: CoupledState, y) -> CoupledState:
+        """The end state of the step from ``start`` whose solution is ``y`` (no solve, no derivative rule)."""
+
+    @abc.abstractmethod
+    def solved_step(self, term: AbstractCoupledTerm, coeffs, t1, start: CoupledState, y, args) -> CoupledState:
+        """As :meth:`replayed_step`, differentiable by the implicit-function theorem at each solve of the step."""
+
+
+class CoupledCacciolaMuscolino(AbstractCoupledSolver):
     """The papers' transition-matrix step for a coupled term, Newton on y = (z''_1, N_1).
 
     Newton starts from the linear extrapolation of y over the last two steps with the Jacobian
@@ -167,12 +330,6 @@ class CoupledCacciolaMuscolino(eqx.Module):
     max_iterations: int = 20
     checkpoint_names: tuple[str, str] = ("coupled_newton_jacobian", "coupled_newton_solution")
 
-    def __check_init__(self):
-        if not (self.max_iterations >= 1):
-            raise ValueError(f"max_iterations must be >= 1, got {self.max_iterations}")
-        if not self.rtol >= 0:
-            raise ValueError(f"rtol must be non-negative, got {self.rtol}")
-
     def init(self, term: AbstractCoupledTerm, dt, batch_ndim: int = 0) -> CoupledStepCoefficients:
         omega = expand_modes(term.omega, batch_ndim)
         zeta = expand_modes(term.zeta, batch_ndim)
@@ -183,54 +340,22 @@ class CoupledCacciolaMuscolino(eqx.Module):
 
     def step(self, term: AbstractCoupledTerm, coeffs: CoupledStepCoefficients, t1, start: CoupledState, y_prev,
              args):
-        """(end state, y, StepStats): one step to t1 from ``start``; ``y_prev`` is y one step before ``start``."""
-        batch = start.q.shape[1:]
-        rtol = max(self.rtol, 8 * float(jnp.finfo(start.q.dtype).eps))
-        scale = stop_array_gradients(term.update_scale(args))  # (only the convergence test uses it)
+        y, stats = solve_unknowns(term, coeffs, t1, start, 2.0 * start.unknowns - y_prev, args, rtol=self.rtol,
+                                  max_iterations=self.max_iterations, checkpoint_names=self.checkpoint_names)
+        return coeffs.predict(start, y), y, stats
 
-        def norm(x):
-            return jnp.sqrt(jnp.sum(x * x, axis=0))
-
-        def small(dy, y):
-            return norm(dy) <= rtol * (norm(y) + scale)
-
-        # Newton sees everything frozen (solve_with_fast_path; the time too: a differentiated t0 must not reach
-        # the while loop); the last update is differentiated in these by the implicit-function theorem
-        params = (term, coeffs, start, args, t1)
-
-        def linearise(y, p):
-            trm, cf, st, a, t = p
-            return trm.residual_and_jacobian(t, y, st, cf, a)
-
-        def implicit_update(y, lin, p):
-            trm, cf, st, a, t = p
-            r = trm.residual(t, cf.predict(st, y), cf, a)
-            dy = solve_small(lin[1], r)
-            return y - dy, small(dy, y - dy), r
-
-        guess = 2.0 * start.unknowns - y_prev
-        y, iterations, converged, r = solve_with_fast_path(
-            linearise, lambda y, lin, p: solve_small(lin[1], lin[0]), implicit_update, guess, params, small=small,
-            max_iterations=self.max_iterations, batch=batch, fast_iterations=2,
-            checkpoint_names=self.checkpoint_names)
-        converged = converged & jnp.all(jnp.isfinite(y), axis=0)
-        end = coeffs.predict(start, y)
-        return end, y, StepStats(iterations, converged, norm(jax.lax.stop_gradient(r)))
+    def replayed_step(self, coeffs: CoupledStepCoefficients, start: CoupledState, y) -> CoupledState:
+        return coeffs.predict(start, y)
 
     def solved_step(self, term: AbstractCoupledTerm, coeffs: CoupledStepCoefficients, t1, start: CoupledState, y,
                     args) -> CoupledState:
         """The end state at the step's converged unknowns ``y``, differentiable by the implicit-function theorem.
 
-        What a reverse pass needs of the step (:class:`integrators.DiscreteAdjoint`): its derivatives are those
-        of the converged solve, dy/dp = -J^-1 dR/dp for p in (start, term, coeffs, args, t1), with J = dR/dy at
-        ``y`` itself (as :meth:`step`'s differentiable last update, whose tangent is taken at its own output);
-        no Newton iteration is differentiated.  Its value is the end state one Newton update past ``y``.
+        Its derivatives are those of the converged solve (:func:`solved_unknowns`, J at ``y`` itself, as
+        :meth:`step`'s differentiable last update, whose tangent is taken at its own output); no Newton
+        iteration is differentiated.  Its value is the end state one Newton update past ``y``.
         """
-        y = jax.lax.stop_gradient(y)
-        s_term, s_coeffs, s_start, s_args, s_t1 = stop_array_gradients((term, coeffs, start, args, t1))
-        jac = s_term.residual_and_jacobian(s_t1, y, s_start, s_coeffs, s_args)[1]
-        r = term.residual(t1, coeffs.predict(start, y), coeffs, args)
-        return coeffs.predict(start, y - solve_small(jac, r))
+        return coeffs.predict(start, solved_unknowns(term, coeffs, t1, start, y, args))
 
 
 class CoupledFlags(eqx.Module):
@@ -266,9 +391,9 @@ class CoupledRun(eqx.Module):
     numbered from 0; step k ends at t0 + (k + 1) dt.
     """
 
-    solver: CoupledCacciolaMuscolino = eqx.field(static=True)
+    solver: AbstractCoupledSolver = eqx.field(static=True)
     term: AbstractCoupledTerm
-    coeffs: CoupledStepCoefficients
+    coeffs: Any
     t0: Float[Array, ""]
     args: Any
     observe: Callable
@@ -294,7 +419,7 @@ class CoupledRun(eqx.Module):
 
     def replayed_step(self, start: CoupledState, observed, y):
         """The step from ``start`` whose converged unknowns are ``y`` (no Newton): (end, observed)."""
-        end = self.coeffs.predict(start, y)
+        end = self.solver.replayed_step(self.coeffs, start, y)
         return end, self.observe(observed, start, end)
 
     def solved_step(self, k, start: CoupledState, observed, y):
@@ -347,7 +472,7 @@ class CoupledRun(eqx.Module):
 
 def integrate_coupled(
     term: AbstractCoupledTerm,
-    solver: CoupledCacciolaMuscolino | None = None,
+    solver: AbstractCoupledSolver | None = None,
     *,
     state0: CoupledState,
     dt,
@@ -376,6 +501,9 @@ def integrate_coupled(
     does not converge or turns non-finite carries on and is flagged.
     """
     solver = CoupledCacciolaMuscolino() if solver is None else solver
+    if not isinstance(solver, AbstractCoupledSolver):
+        raise TypeError(f"solver must be an AbstractCoupledSolver (CoupledCacciolaMuscolino(), CoupledETDRK4()), "
+                        f"got {solver!r}")
     if adjoint is None:
         adjoint = CheckpointAdjoint()
     elif not isinstance(adjoint, AbstractAdjoint):
@@ -396,23 +524,24 @@ def _unchanged(observed, start, end):
 
 
 def consistent_state(term: AbstractCoupledTerm, state: CoupledState, *, dt, t=0.0, args: Any = None,
-                     solver: CoupledCacciolaMuscolino | None = None, iterations: int = 4):
+                     iterations: int = 4):
     """``state`` with z'' and N that satisfy the term's equations of motion at its z, z', q, q'.
 
     A run starts from a state whose accelerations follow from the positions and rates (the equations
-    are usually linear in them: one Newton update is exact; ``iterations`` are made).  Returns the
-    state and the residual norm per case after the last update (a caller checks it, as for any solve).
+    are usually linear in them: one Newton update is exact; ``iterations`` are made) -- the solve an
+    explicit step makes at each stage (:class:`CoupledStageCoefficients`; ``dt`` is the run's step).
+    Returns the state and the residual norm per case after the last update (a caller checks it, as
+    for any solve).
     """
-    solver = CoupledCacciolaMuscolino() if solver is None else solver
-    coeffs = solver.init(term, jnp.asarray(dt, state.q.dtype), state.q.ndim - 1)
-    m = state.z.shape[0]
+    coeffs = stage_coefficients(term, jnp.asarray(dt, state.q.dtype), state.q.ndim - 1)
 
     def residual(y):
-        trial = CoupledState(state.z, state.zd, y[:m], state.q, state.v, y[m:])
-        return term.residual(t, trial, coeffs, args)
+        return term.residual(t, coeffs.predict(state, y), coeffs, args)
 
+    # (forward-mode columns of the residual, not a closed-form Jacobian: these updates are differentiated,
+    # and a closed form's partials may have no derivative where a contact just begins)
     y = state.unknowns
     for _ in range(iterations):
         y = y - solve_small(jacobian_columns(residual, y), residual(y))
     r = residual(y)
-    return CoupledState(state.z, state.zd, y[:m], state.q, state.v, y[m:]), jnp.sqrt(jnp.sum(r * r, axis=0))
+    return coeffs.predict(state, y), jnp.sqrt(jnp.sum(r * r, axis=0))

@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from typing import Any
+from typing import Any, cast
 
 import jax
 import jax.numpy as jnp
@@ -127,7 +127,7 @@ def integrate(
     solver = CacciolaMuscolino() if solver is None else solver
     stateful = isinstance(term, AbstractStateTerm)
     # the implicit scheme steps a state term as a coupled term (z the rates of auxiliary coordinates)
-    via_coupled = stateful and isinstance(solver, CacciolaMuscolino)
+    via_coupled = stateful and solver.state_terms_as_coupled
     if stateful and not (solver.steps_state_terms or via_coupled):
         raise ValueError(
             f"term is an AbstractStateTerm (forces of q' or internal states), which solver={type(solver).__name__} "
@@ -200,9 +200,9 @@ def integrate(
     elif not isinstance(adjoint, AbstractAdjoint):
         raise TypeError(f"adjoint must be an AbstractAdjoint (CheckpointAdjoint(), DiscreteAdjoint()), got {adjoint!r}")
     if via_coupled:
-        assert isinstance(solver, CacciolaMuscolino) and isinstance(term, AbstractStateTerm)  # (for the checker)
+        assert isinstance(term, AbstractStateTerm)  # (for the checker)
         qs, vs, its, conv, res, finite, zs = state_term_loop(
-            solver, term, q0, v0, z0, loads, load_fn=load_fn, args=args, t0=t0, dt_save=dt_save_arr,
+            cast(CacciolaMuscolino, solver), term, q0, v0, z0, loads, load_fn=load_fn, args=args, t0=t0, dt_save=dt_save_arr,
             substeps=substeps, n_intervals=n_intervals, progress=progress, adjoint=adjoint)
     else:
         state0 = z0 if stateful else solver.init_state(term, t0, q0, args)

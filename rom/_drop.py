@@ -478,6 +478,12 @@ class DropRig(eqx.Module):
         return a + sum(inertia[k] * _outer(rs[k], rs[k]) for k in range(3))
 
 
+DROP_SOLVERS = {"cacciola-muscolino": itg.CoupledCacciolaMuscolino, "etdrk4": itg.CoupledETDRK4}
+"""The drop's time steppers by name (``DropSettings.solver``): the coupled step of each engine solver."""
+DROP_ADJOINTS = {"checkpoint": itg.CheckpointAdjoint, "discrete": itg.DiscreteAdjoint}
+"""How ``jax.grad`` goes through a drop (``DropSettings.adjoint``)."""
+
+
 class DropSettings(eqx.Module):
     """Numerical settings (static: changing them recompiles).
 
@@ -485,6 +491,13 @@ class DropSettings(eqx.Module):
     steps; rtol, max_iterations: the coupled Newton; temperature: relative
     smooth-max temperature (times M g for forces, g for accelerations, 0.01 m
     for displacements); g: gravity (m/s^2); effective_mass_rule: CS-23.725(b).
+    solver: ``"cacciola-muscolino"`` (the papers' transition-matrix step with the
+    trapezoidal rule for the mass, implicit, order 2) or ``"etdrk4"`` (explicit,
+    order 4: the rig's equations solved at each stage; stable while the tire's
+    rate on the mass keeps dt inside RK4's region); adjoint: how ``jax.grad``
+    goes through the run, ``"checkpoint"`` (autodiff, each step rematerialised)
+    or ``"discrete"`` (the hand-written reverse pass of the steps, reverse mode
+    only).
     """
 
     duration: float = eqx.field(static=True, default=0.5)
@@ -495,10 +508,16 @@ class DropSettings(eqx.Module):
     temperature: float = eqx.field(static=True, default=1e-3)
     g: float = eqx.field(static=True, default=G_STANDARD)
     effective_mass_rule: bool = eqx.field(static=True, default=False)
+    solver: str = eqx.field(static=True, default="cacciola-muscolino")
+    adjoint: str = eqx.field(static=True, default="checkpoint")
 
     def __check_init__(self):
         if not (self.dt > 0 and self.duration > 0 and self.duration >= self.dt):
             raise ValueError(f"DropSettings needs duration >= dt > 0, got duration={self.duration}, dt={self.dt}")
+        if self.solver not in DROP_SOLVERS:
+            raise ValueError(f"DropSettings solver must be one of {sorted(DROP_SOLVERS)}, got {self.solver!r}")
+        if self.adjoint not in DROP_ADJOINTS:
+            raise ValueError(f"DropSettings adjoint must be one of {sorted(DROP_ADJOINTS)}, got {self.adjoint!r}")
         if not (isinstance(self.save_every, int) and self.save_every >= 1):
             raise ValueError(f"save_every must be a positive int, got {self.save_every!r}")
 
@@ -889,11 +908,12 @@ def _scan_steps(rig: DropRig, case: DropCase, settings: DropSettings, record: bo
     observed0 = (forces0, (zero, zero, zero, zero, zero),
                  {"tire_force": forces0[1], "acceleration": state0.zdd[0], "deflection": zero, "stroke": zero},
                  {k: (neg, zero) for k in ("tire_force", "acceleration", "deflection")})
-    solver = itg.CoupledCacciolaMuscolino(rtol=settings.rtol, max_iterations=settings.max_iterations,
-                                          checkpoint_names=("drop_newton_jacobian", "drop_newton_solution"))
+    solver = DROP_SOLVERS[settings.solver](rtol=settings.rtol, max_iterations=settings.max_iterations,
+                                           checkpoint_names=("drop_newton_jacobian", "drop_newton_solution"))
     end, observed, hist, flags = itg.integrate_coupled(
         term, solver, state0=state0, dt=dt, n_saves=settings.n_saves, save_every=settings.save_every,
-        observe=observe, observed0=observed0, record=keep if record else None)
+        observe=observe, observed0=observed0, record=keep if record else None,
+        adjoint=DROP_ADJOINTS[settings.adjoint]())
     kin0, pot0, strain0 = energies(state0, observed0[1])
     info: dict[str, Any] = dict(m_total=m_total, v0=v0, e0=kin0 + pot0 + strain0, temps=temps, tire_k=rig.tire.vertical_stiffness,
                 initial=(state0, forces0), energies=energies, batch=batch)

@@ -190,3 +190,42 @@ def test_no_false_hysteresis_on_friction():
     assert [c.name for c in diag.missing_physics] == ["coulomb_friction"]
     assert diag.missing_physics[0].dof == case["dof"]
     assert diag.explained
+
+
+def test_augmented_run_by_both_solvers_and_both_adjoints():
+    """integrate_augmented's ``solver=`` and ``adjoint=``: the Bouc-Wen oscillator under CacciolaMuscolino
+    converges to the ETDRK4 run (consistency check between our two solvers, at order 2); the gradient of a
+    response loss in (k, alpha, beta) by DiscreteAdjoint equals CheckpointAdjoint's and central differences."""
+    import jax
+
+    import integrators as itg
+    from identification._augmented import integrate_augmented
+
+    m, _ = _oscillator()
+    dt, n = 1 / 300, 600
+    _, f = _force(dt, n)
+    loads = jnp.asarray(f) @ jnp.asarray(m.phi)
+
+    def response(values, solver=None, adjoint=None, substeps=1):
+        q, _ = integrate_augmented(m.omega, m.zeta, m.gamma, ("bouc_wen",), (values,), jnp.ones((1, 1)), (0.0,),
+                                   loads, dt, substeps, solver=solver, adjoint=adjoint)
+        return q[:, 0]
+
+    p0 = jnp.array([K, ALPHA, BETA, GAMMA])
+    ref = np.asarray(response(p0, substeps=4))
+    errs = [float(np.abs(np.asarray(response(p0, itg.CacciolaMuscolino(), substeps=s)) - ref).max()) for s in (2, 4)]
+    assert errs[1] < 0.4 * errs[0] and errs[1] < 1e-3 * np.abs(ref).max()
+
+    def loss(k_alpha_beta, adjoint=None):
+        return jnp.sum(response(jnp.concatenate([k_alpha_beta, p0[3:]]), adjoint=adjoint) ** 2)
+
+    x0 = p0[:3]
+    g_d = np.asarray(jax.jit(jax.grad(lambda x: loss(x, itg.DiscreteAdjoint())))(x0))
+    g_c = np.asarray(jax.jit(jax.grad(loss))(x0))
+    loss_j = jax.jit(loss)
+    steps = np.asarray(x0) * 1e-5
+    fd = np.array([(float(loss_j(x0.at[i].add(h))) - float(loss_j(x0.at[i].add(-h)))) / (2 * h)
+                   for i, h in enumerate(steps)])
+    assert np.all(np.abs(fd) > 0)
+    np.testing.assert_allclose(g_d, g_c, rtol=1e-9)
+    np.testing.assert_allclose(g_d, fd, rtol=1e-5)

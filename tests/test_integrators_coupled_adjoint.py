@@ -26,7 +26,7 @@ def gear():
     return rom.synthetic_gear_rom()
 
 
-def drop_loss(params, model, adjoint):
+def drop_loss(params, model, adjoint, solver=None):
     """Tire stiffness, mass and height -> a loss over the records, the observed work and the end state."""
     stiffness, mass, height = params
     rig = eqx.tree_at(lambda r: r.tire.vertical_stiffness, rom.DropRig.from_model(model), stiffness)
@@ -42,7 +42,8 @@ def drop_loss(params, model, adjoint):
     def record(s, obs):
         return {"tire": term.contact(s.z[0], s.zd[0], s.q, s.v)[1], "steps": obs["steps"]}
 
-    solver = itg.CoupledCacciolaMuscolino(rtol=SETTINGS.rtol, max_iterations=SETTINGS.max_iterations)
+    if solver is None:
+        solver = itg.CoupledCacciolaMuscolino(rtol=SETTINGS.rtol, max_iterations=SETTINGS.max_iterations)
     end, obs, rec, flags = itg.integrate_coupled(
         term, solver, state0=start, dt=SETTINGS.dt, n_saves=SETTINGS.n_saves, save_every=SETTINGS.save_every,
         observe=observe, observed0={"work": jnp.zeros(()), "steps": jnp.array(0)}, record=record, adjoint=adjoint)
@@ -84,6 +85,17 @@ def test_discrete_adjoint_of_the_drop_rig_matches_finite_differences_and_autodif
     np.testing.assert_allclose(grads["discrete"], grads["checkpoint"], rtol=5e-8)
     # stored unknowns replay the same steps: the same reverse pass
     np.testing.assert_allclose(grads["stored"], grads["discrete"], rtol=1e-12)
+
+
+@pytest.mark.slow  # two drop programs to compile (~60 s); the default suite checks CoupledETDRK4's adjoints on an
+# oscillator (tests/test_integrators_coupled_explicit.py)
+def test_discrete_adjoint_of_the_explicit_drop_matches_finite_differences(gear):
+    solver = itg.CoupledETDRK4(rtol=SETTINGS.rtol, max_iterations=SETTINGS.max_iterations)
+    grad = np.array(jax.jit(jax.grad(lambda p: drop_loss(p, gear, itg.DiscreteAdjoint(), solver)[0]))(P0))
+    loss = jax.jit(lambda p: drop_loss(p, gear, itg.CheckpointAdjoint(), solver)[0])
+    fd = central_differences(loss, P0, STEPS)
+    assert np.all(np.abs(fd) > 0)
+    np.testing.assert_allclose(grad, fd, rtol=2e-8)
 
 
 def test_discrete_adjoint_leaves_the_forward_run_unchanged(gear):

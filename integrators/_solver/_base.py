@@ -66,6 +66,10 @@ class AbstractModalSolver(eqx.Module):
     name: ClassVar[str]
     steps_state_terms: ClassVar[bool] = False
     """Whether the solver steps an :class:`AbstractStateTerm` (its ``state`` is then the term's z)."""
+    state_terms_as_coupled: ClassVar[bool] = False
+    """Whether :func:`integrators.integrate` runs an :class:`AbstractStateTerm` under this solver through the
+    coupled step (its ``rtol``, ``atol`` and ``max_iterations`` set the Newton there), z as the rates of
+    auxiliary coordinates."""
 
     @abc.abstractmethod
     def init(self, term: AbstractModalTerm | AbstractStateTerm, dt, batch_ndim: int = 0) -> Any:

@@ -56,6 +56,7 @@ class CacciolaMuscolino(AbstractImplicitSolver):
 
     order: ClassVar[int] = 2
     name: ClassVar[str] = "cacciola-muscolino"
+    state_terms_as_coupled: ClassVar[bool] = True
 
     def __check_init__(self):
         if not (self.max_iterations >= 1):

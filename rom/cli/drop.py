@@ -24,10 +24,20 @@ def add_arguments(p):
     p.add_argument("--out", required=True, help="output folder (drop_results.json and figures)")
     p.add_argument("--duration", type=float, default=0.5, help="simulated time from touchdown, s (default 0.5)")
     p.add_argument("--dt", type=float, default=5e-5, help="time step, s (default 5e-5)")
+    p.add_argument("--solver", default="cacciola-muscolino", choices=["cacciola-muscolino", "etdrk4"],
+                   help="time stepper: the papers' implicit transition-matrix step (order 2, default) or the "
+                        "explicit ETDRK4 (order 4; needs dt inside RK4's region for the tire, about 1e-4 s)")
     p.add_argument("--effective-mass-rule", action="store_true",
                    help="CS-23.725(b) effective mass with the case's lift factor (off by default, like the paper)")
     p.add_argument("--no-figures", action="store_true", help="skip the figures")
     p.add_argument("--overwrite", action="store_true", help="replace existing outputs in --out")
+
+
+DROP_SCHEMES = {
+    "cacciola-muscolino": "transition-matrix (Cacciola-Muscolino) for the ROM + trapezoidal rigid mass, coupled "
+                          "implicitly by Newton; order 2",
+    "etdrk4": "exponential RK4 (Cox-Matthews) for the ROM + classical RK4 for the rigid mass, the rig's equations "
+              "solved for the accelerations at each stage; explicit, order 4"}
 
 
 def run(args) -> int:
@@ -68,7 +78,7 @@ def run(args) -> int:
         raise ValueError(f"need 0 < --dt < --duration (s), got dt={args.dt}, duration={args.duration}")
     settings = rom.DropSettings(duration=args.duration, dt=args.dt,
                                 save_every=max(1, int(round(5e-4 / args.dt))),
-                                effective_mass_rule=args.effective_mass_rule)
+                                effective_mass_rule=args.effective_mass_rule, solver=args.solver)
     with outs, warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
         res = rom.drop_test(augmented if augmented.extra_forces else model, cases, settings=settings)
@@ -83,9 +93,8 @@ def run(args) -> int:
             else "--model",
             "model_meta_stand_in": model.meta.get("stand_in"),
             "extra_forces": [f.to_dict() for f in augmented.extra_forces],
-            "settings": {"duration_s": settings.duration, "dt_s": settings.dt, "scheme":
-                         "transition-matrix (Cacciola-Muscolino) for the ROM + trapezoidal rigid mass, coupled "
-                         "implicitly by Newton; order 2", "effective_mass_rule": settings.effective_mass_rule},
+            "settings": {"duration_s": settings.duration, "dt_s": settings.dt, "solver": settings.solver,
+                         "scheme": DROP_SCHEMES[settings.solver], "effective_mass_rule": settings.effective_mass_rule},
             "tire": "Table 3 of seed 000",
             "warnings": notes,
             "cases": {n: drop_summary(r, c, histories=True) for (n, r), c in zip(results.items(), cases)},

@@ -1,0 +1,117 @@
+"""CoupledETDRK4, the explicit step of integrate_coupled: against the closed form, its order, both adjoints
+against central differences, a step outside RK4's region flagged, and the drop rig run by both coupled solvers.
+
+The closed form: a rigid mass on a spring to one mode (q'' + 2 zeta omega q' + omega^2 q = k (z - q)), a linear
+first-order system whose exact solution is the matrix exponential (scipy.linalg.expm).
+"""
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+import scipy.linalg
+from test_integrators_coupled_adjoint import Q0, LoadedOscillator, central_differences
+
+import integrators as itg
+import rom
+
+MASS, K_LINK, OMEGA, ZETA = 2.0, 400.0, 30.0, 0.02
+
+
+class MassOnMode(itg.AbstractCoupledTerm):
+    """A mass on a linear spring to one mode; the spring's force is N (rigid row divided by the mass)."""
+
+    omega: jax.Array
+    zeta: jax.Array
+    n_rigid = property(lambda self: 1)
+
+    def residual(self, t, end, coeffs, args):
+        link = K_LINK * (end.z[0] - end.q[0])
+        return jnp.stack([end.zdd[0] + link / MASS, end.n[0] - link])
+
+
+def run_linear(solver, dt, duration=0.2):
+    term = MassOnMode(jnp.array([OMEGA]), jnp.array([ZETA]))
+    zero = jnp.zeros(1)
+    start, _ = itg.consistent_state(term, itg.CoupledState(jnp.array([0.01]), jnp.array([0.3]), zero, zero, zero,
+                                                           zero), dt=dt)
+    n = int(round(duration / dt))
+    end, _, _, flags = itg.integrate_coupled(term, solver, state0=start, dt=dt, n_saves=n, save_every=1)
+    assert bool(flags.ok)
+    return np.array([end.z[0], end.zd[0], end.q[0], end.v[0]])
+
+
+def exact_linear(duration=0.2):
+    # x = (z, z', q, q'): z'' = -k (z - q) / M, q'' = -2 zeta omega q' - omega^2 q + k (z - q)
+    a = np.array([[0, 1, 0, 0], [-K_LINK / MASS, 0, K_LINK / MASS, 0], [0, 0, 0, 1],
+                  [K_LINK, 0, -OMEGA**2 - K_LINK, -2 * ZETA * OMEGA]])
+    return scipy.linalg.expm(a * duration) @ np.array([0.01, 0.3, 0.0, 0.0])
+
+
+def test_explicit_coupled_step_converges_at_order_four_to_the_matrix_exponential():
+    exact = exact_linear()
+    errors = {name: [np.max(np.abs(run_linear(solver, dt) - exact)) for dt in (4e-3, 2e-3, 1e-3)]
+              for name, solver in (("etdrk4", itg.CoupledETDRK4(rtol=1e-13)),
+                                   ("cm", itg.CoupledCacciolaMuscolino(rtol=1e-13)))}
+    orders = {k: np.log2(np.array(e[:-1]) / np.array(e[1:])) for k, e in errors.items()}
+    np.testing.assert_allclose(orders["etdrk4"], 4.0, atol=0.15)
+    np.testing.assert_allclose(orders["cm"], 2.0, atol=0.1)
+    assert errors["etdrk4"][-1] < 1e-3 * errors["cm"][-1]
+
+
+def oscillator_loss(params, adjoint):
+    """The nonlinear oscillator of the adjoint tests (cubic link, a load in ``args``, a start time) under ETDRK4."""
+    amplitude, frequency, t0, k_link, omega = params
+    term = LoadedOscillator(omega[None], jnp.array([0.02]), jnp.array(2.0), k_link)
+    zero = jnp.zeros((1,))
+    args = {"amplitude": amplitude, "frequency": frequency}
+    start, _ = itg.consistent_state(term, itg.CoupledState(jnp.array([0.01]), zero, zero, zero, zero, zero),
+                                    dt=1e-3, t=t0, args=args)
+    _, _, rec, flags = itg.integrate_coupled(
+        term, itg.CoupledETDRK4(rtol=1e-12), state0=start, dt=1e-3, n_saves=40, save_every=5, t0=t0, args=args,
+        record=lambda s, o: s.z[0] - s.q[0], adjoint=adjoint)
+    return jnp.mean(rec**2), flags
+
+
+def test_both_adjoints_of_the_explicit_coupled_step_match_central_differences():
+    # (DiscreteAdjoint re-running each block's steps instead of replaying the stored solves is the solver's own
+    # ``step`` and ``solved_step`` again, as here; its drop run is checked in the slow tests)
+    adjoints = {"checkpoint": itg.CheckpointAdjoint(), "stored": itg.DiscreteAdjoint(store_substeps=True)}
+    grads = {name: np.array(jax.jit(jax.grad(lambda p, a=a: oscillator_loss(p, a)[0]))(Q0))
+             for name, a in adjoints.items()}
+    loss_and_ok = jax.jit(lambda p: jax.tree.map(lambda x: x, oscillator_loss(p, None)))
+    assert bool(loss_and_ok(Q0)[1].ok)
+    fd = central_differences(lambda p: loss_and_ok(p)[0], Q0, (1e-4, 1e-5, 1e-6, 1e-3, 1e-5))
+    assert np.all(np.abs(fd) > 0)
+    for name in adjoints:
+        np.testing.assert_allclose(grads[name], fd, rtol=1e-6, err_msg=name)
+    np.testing.assert_allclose(grads["stored"], grads["checkpoint"], rtol=1e-9)
+
+
+def test_a_step_outside_the_explicit_region_is_flagged_not_nan():
+    term = MassOnMode(jnp.array([OMEGA]), jnp.array([ZETA]))  # the link's rate sqrt(k/M) ~ 14 rad/s ... and
+    zero = jnp.zeros(1)
+    start, _ = itg.consistent_state(term, itg.CoupledState(jnp.array([0.01]), zero, zero, zero, zero, zero), dt=0.5)
+    # ... the mode's stiffened rate sqrt(omega^2 + k) ~ 36 rad/s: dt = 0.5 s is far outside RK4's region
+    _, _, _, flags = itg.integrate_coupled(term, itg.CoupledETDRK4(), state0=start, dt=0.5, n_saves=400, save_every=1)
+    assert not bool(flags.ok)
+    assert int(flags.first_failure) > 0
+    with pytest.raises(TypeError, match="AbstractCoupledSolver"):
+        itg.integrate_coupled(term, itg.ETDRK4(), state0=start, dt=1e-3, n_saves=2, save_every=1)
+
+
+def test_the_drop_rig_by_both_coupled_solvers():
+    """Consistency check between our two solvers (not a validation): the synthetic gear ROM dropped in case B."""
+    gear = rom.synthetic_gear_rom()
+    case = rom.PAPER_DROP_CASES["B"]
+    peaks = {}
+    for solver, dt in (("cacciola-muscolino", 5e-5), ("etdrk4", 2e-4)):
+        res = rom.drop_test(gear, [case], settings=rom.DropSettings(duration=0.12, dt=dt, save_every=10,
+                                                                    solver=solver))
+        assert bool(np.all(np.asarray(res.succeeded)))
+        peaks[solver] = np.array([float(np.ravel(res.peaks[k])[0]) for k in ("tire_force", "deflection")])
+    # measured against ETDRK4 at 2.5e-5 s: CM's error at 5e-5 s is 1.3e-7 / 1.9e-7 (order 2), ETDRK4's at
+    # 2e-4 s 1.4e-8 / 1.3e-8 (tire force / deflection)
+    np.testing.assert_allclose(peaks["etdrk4"], peaks["cacciola-muscolino"], rtol=5e-7)
+    with pytest.raises(ValueError, match="solver must be one of"):
+        rom.DropSettings(solver="rk45")
