@@ -196,8 +196,8 @@ def test_scheme_is_second_order_from_touchdown(model):
     rig = rom.DropRig.from_model(model)
     case = rom.DropCase(136.0, 0.46, 12.0, name="C")  # Table 4 case C with the whole mass on the leg
 
-    def peak(dt):
-        s = rom.DropSettings(duration=0.1, dt=dt, save_every=1, rtol=1e-12)
+    def peak(dt, solver="cacciola-muscolino"):
+        s = rom.DropSettings(duration=0.1, dt=dt, save_every=1, rtol=1e-12, solver=solver)
         return float(jax.jit(lambda r, c: rom.drop_peak_outputs(r, c, s))(rig, case)["peak_tire_force_n"])
 
     # Each dt is a compile (settings are static, ~7 s each, the runs take milliseconds), so the order comes from
@@ -206,6 +206,10 @@ def test_scheme_is_second_order_from_touchdown(model):
     p1, p2, p3 = (peak(dt) for dt in (8e-4, 4e-4, 2e-4))
     order = np.log2(abs(p1 - p2) / abs(p2 - p3))
     assert order > 1.7, ((p1, p2, p3), order)
+    # The explicit coupled step (order 4) at the same 2e-4 s lands on this run's Richardson limit: measured
+    # 1.5e-4 N from it (2e-8 relative; CM's own error there is 3.0e-3 N); a consistency check between our solvers
+    extrapolated = p3 + (p3 - p2) / (2.0**2 - 1.0)
+    assert abs(peak(2e-4, "etdrk4") - extrapolated) < 0.05 * abs(p2 - p3)
 
 
 def test_extra_force_laws_enter_the_drop(model, batch):

@@ -1,5 +1,6 @@
 """CoupledETDRK4, the explicit step of integrate_coupled: against the closed form, its order, both adjoints
-against central differences, a step outside RK4's region flagged, and the drop rig run by both coupled solvers.
+against central differences, a step outside RK4's region flagged (the drop rig under both coupled solvers:
+tests/test_drop_physics.py::test_scheme_is_second_order_from_touchdown).
 
 The closed form: a rigid mass on a spring to one mode (q'' + 2 zeta omega q' + omega^2 q = k (z - q)), a linear
 first-order system whose exact solution is the matrix exponential (scipy.linalg.expm).
@@ -98,20 +99,5 @@ def test_a_step_outside_the_explicit_region_is_flagged_not_nan():
     assert int(flags.first_failure) > 0
     with pytest.raises(TypeError, match="AbstractCoupledSolver"):
         itg.integrate_coupled(term, itg.ETDRK4(), state0=start, dt=1e-3, n_saves=2, save_every=1)
-
-
-def test_the_drop_rig_by_both_coupled_solvers():
-    """Consistency check between our two solvers (not a validation): the synthetic gear ROM dropped in case B."""
-    gear = rom.synthetic_gear_rom()
-    case = rom.PAPER_DROP_CASES["B"]
-    peaks = {}
-    for solver, dt in (("cacciola-muscolino", 5e-5), ("etdrk4", 2e-4)):
-        res = rom.drop_test(gear, [case], settings=rom.DropSettings(duration=0.12, dt=dt, save_every=10,
-                                                                    solver=solver))
-        assert bool(np.all(np.asarray(res.succeeded)))
-        peaks[solver] = np.array([float(np.ravel(res.peaks[k])[0]) for k in ("tire_force", "deflection")])
-    # measured against ETDRK4 at 2.5e-5 s: CM's error at 5e-5 s is 1.3e-7 / 1.9e-7 (order 2), ETDRK4's at
-    # 2e-4 s 1.4e-8 / 1.3e-8 (tire force / deflection)
-    np.testing.assert_allclose(peaks["etdrk4"], peaks["cacciola-muscolino"], rtol=5e-7)
     with pytest.raises(ValueError, match="solver must be one of"):
         rom.DropSettings(solver="rk45")
