@@ -73,18 +73,18 @@ class CoupledETDRK4(AbstractCoupledSolver):
         def rhs_of(y, zz):  # (N; the rates of (z, z'); what the next stage starts its solve from)
             return y[m:], jnp.concatenate([zz[m:], y[:m]])
 
-        def rhs(t, q, v, zz, previous):
-            i, y_before, _ = previous
-            y, stats = unknowns_at(i, t, instant(q, v, zz, y_before), y_before)
-            return (*rhs_of(y, zz), (i + 1, y, stats))
+        def rhs(stage, t, q, v, zz, previous):  # stages 1-3 solve; the first is the start's own y
+            y_before = previous[0]
+            y, stats = unknowns_at(stage - 1, t, instant(q, v, zz, y_before), y_before)
+            return (*rhs_of(y, zz), (y, stats))
 
         zz0 = jnp.concatenate([start.z, start.zd])
         y0 = start.unknowns
-        first = (*rhs_of(y0, zz0), (0, y0, None))
+        first = (*rhs_of(y0, zz0), (y0, None))
         q1, v1, zz1, (_, a, b, c) = cox_matthews_step(coeffs.modal, t0, dt, start.q, start.v, zz0, rhs, first)
-        y_end, s_end = unknowns_at(3, t1, instant(q1, v1, zz1, c[1]), c[1])
+        y_end, s_end = unknowns_at(3, t1, instant(q1, v1, zz1, c[0]), c[0])
         end = instant(q1, v1, zz1, y_end)
-        return end, jnp.stack([a[1], b[1], c[1], y_end]), (a[2], b[2], c[2], s_end)
+        return end, jnp.stack([a[0], b[0], c[0], y_end]), (a[1], b[1], c[1], s_end)
 
     def step(self, term: AbstractCoupledTerm, coeffs: CoupledETDRK4Coefficients, t1, start: CoupledState, y_prev,
              args):

@@ -41,8 +41,11 @@ class ETDRK4(AbstractModalSolver):
         if state is None:  # no internal states handed over: a state term starts them at zero
             state = jnp.zeros(((term.n_internal if stateful else 0),) + q0.shape[1:], q0.dtype)
 
-        def stage_rhs(t, q, v, z, _previous):
-            n, r = rhs(t, q, v, z, load_fn(t), args)
+        loads = (load_fn(t0), load_fn(t0 + 0.5 * dt))  # (each stage time's load once: a load_fn may be costly)
+        loads = (*loads, loads[1], load_fn(t0 + dt))
+
+        def stage_rhs(stage, t, q, v, z, _previous):
+            n, r = rhs(t, q, v, z, loads[stage], args)
             return n, r, None
 
         q1, v1, z1, _ = cox_matthews_step(coeffs, t0, dt, q0, v0, state, stage_rhs)
@@ -54,9 +57,9 @@ class ETDRK4(AbstractModalSolver):
 def cox_matthews_step(coeffs, t0, dt, q0, v0, z0, rhs, first=None):
     """The Cox-Matthews stages of one step from (q0, v0, z0): (q1, v1, z1, extras of the four stages).
 
-    ``rhs(t, q, v, z, previous) -> (n, r, extra)`` gives the modal right-hand side n and the rates r
-    of the first-order states z at a stage; ``previous`` is the extra of the stage before (None at
-    the first), e.g. a guess for a solve the stage makes.  ``first``: the first stage's (n, r, extra)
+    ``rhs(stage, t, q, v, z, previous) -> (n, r, extra)`` gives the modal right-hand side n and the
+    rates r of the first-order states z at stage 0..3 (at t0, t0 + dt/2 twice, t0 + dt); ``previous``
+    is the extra of the stage before (None at the first), e.g. a guess for a solve the stage makes.  ``first``: the first stage's (n, r, extra)
     when it is known already (the end of the step before).  z has no linear part: its coefficients
     are the e2 column's limit for omega, zeta -> 0 (dt/2; dt/6, dt/3, dt/6), with which the stages
     are the classical RK4 stages.
@@ -68,16 +71,16 @@ def cox_matthews_step(coeffs, t0, dt, q0, v0, z0, rhs, first=None):
     def prop(mat, q, v):
         return mat[..., 0, 0] * q + mat[..., 0, 1] * v, mat[..., 1, 0] * q + mat[..., 1, 1] * v
 
-    n_u, r_u, e_u = rhs(t0, q0, v0, z0, None) if first is None else first
+    n_u, r_u, e_u = rhs(0, t0, q0, v0, z0, None) if first is None else first
     hq, hv = prop(half, q0, v0)
     aq, av, az = hq + c_half[..., 0] * n_u, hv + c_half[..., 1] * n_u, z0 + zc * r_u
-    n_a, r_a, e_a = rhs(t_mid, aq, av, az, e_u)
+    n_a, r_a, e_a = rhs(1, t_mid, aq, av, az, e_u)
     bq, bv, bz = hq + c_half[..., 0] * n_a, hv + c_half[..., 1] * n_a, z0 + zc * r_a
-    n_b, r_b, e_b = rhs(t_mid, bq, bv, bz, e_a)
+    n_b, r_b, e_b = rhs(2, t_mid, bq, bv, bz, e_a)
     haq, hav = prop(half, aq, av)
     w = 2.0 * n_b - n_u
     cq, cv, cz = haq + c_half[..., 0] * w, hav + c_half[..., 1] * w, az + zc * (2.0 * r_b - r_u)
-    n_c, r_c, e_c = rhs(t0 + dt, cq, cv, cz, e_b)
+    n_c, r_c, e_c = rhs(3, t0 + dt, cq, cv, cz, e_b)
     fq, fv = prop(full, q0, v0)
     n_ab = n_a + n_b
     q1 = fq + b1[..., 0] * n_u + b2[..., 0] * n_ab + b4[..., 0] * n_c
