@@ -497,7 +497,8 @@ class DropSettings(eqx.Module):
     rate on the mass keeps dt inside RK4's region); adjoint: how ``jax.grad``
     goes through the run, ``"checkpoint"`` (autodiff, each step rematerialised)
     or ``"discrete"`` (the hand-written reverse pass of the steps, reverse mode
-    only).
+    only); progress: a progress bar over the save blocks (one per run, all cases
+    of a batched run together).
     """
 
     duration: float = eqx.field(static=True, default=0.5)
@@ -510,6 +511,7 @@ class DropSettings(eqx.Module):
     effective_mass_rule: bool = eqx.field(static=True, default=False)
     solver: str = eqx.field(static=True, default="cacciola-muscolino")
     adjoint: str = eqx.field(static=True, default="checkpoint")
+    progress: bool = eqx.field(static=True, default=False)
 
     def __check_init__(self):
         if not (self.dt > 0 and self.duration > 0 and self.duration >= self.dt):
@@ -913,7 +915,7 @@ def _scan_steps(rig: DropRig, case: DropCase, settings: DropSettings, record: bo
     end, observed, hist, flags = itg.integrate_coupled(
         term, solver, state0=state0, dt=dt, n_saves=settings.n_saves, save_every=settings.save_every,
         observe=observe, observed0=observed0, record=keep if record else None,
-        adjoint=DROP_ADJOINTS[settings.adjoint]())
+        adjoint=DROP_ADJOINTS[settings.adjoint](), progress=settings.progress)
     kin0, pot0, strain0 = energies(state0, observed0[1])
     info: dict[str, Any] = dict(m_total=m_total, v0=v0, e0=kin0 + pot0 + strain0, temps=temps, tire_k=rig.tire.vertical_stiffness,
                 initial=(state0, forces0), energies=energies, batch=batch)

@@ -190,6 +190,15 @@ def test_batch_native_run_equals_single_cases(model):
     # already makes (one drop compile fewer here)
 
 
+def test_drop_progress_bar_reports_the_save_blocks(model, capfd):
+    res = rom.drop_test(rom.DropRig.from_model(model), [rom.PAPER_DROP_CASES["B"]],
+                        settings=rom.DropSettings(duration=0.01, dt=1e-4, save_every=5, progress=True))
+    jax.effects_barrier()
+    err = capfd.readouterr().err
+    assert "20/20" in err and "sample" in err, err[-500:]
+    assert bool(np.all(np.asarray(res.succeeded))) and float(np.max(res.tire_normal_force)) > 0
+
+
 def test_scheme_is_second_order_from_touchdown(model):
     """The tire's damper acts from the instant of touchdown (right-limit force): the coupled scheme
     keeps its second order (starting from F_n(0) = 0 made the peaks first order in dt)."""

@@ -59,10 +59,10 @@ def cox_matthews_step(coeffs, t0, dt, q0, v0, z0, rhs, first=None):
 
     ``rhs(stage, t, q, v, z, previous) -> (n, r, extra)`` gives the modal right-hand side n and the
     rates r of the first-order states z at stage 0..3 (at t0, t0 + dt/2 twice, t0 + dt); ``previous``
-    is the extra of the stage before (None at the first), e.g. a guess for a solve the stage makes.  ``first``: the first stage's (n, r, extra)
-    when it is known already (the end of the step before).  z has no linear part: its coefficients
-    are the e2 column's limit for omega, zeta -> 0 (dt/2; dt/6, dt/3, dt/6), with which the stages
-    are the classical RK4 stages.
+    is the extra of the stage before (None at the first), e.g. a guess for a solve the stage makes.
+    ``first``: the first stage's (n, r, extra) when it is known already (the end of the step before).
+    z has no linear part: its coefficients are the e2 column's limit for omega, zeta -> 0 (dt/2;
+    dt/6, dt/3, dt/6), with which the stages are the classical RK4 stages.
     """
     full, half, c_half, b1, b2, b4 = coeffs
     t_mid = t0 + 0.5 * dt
