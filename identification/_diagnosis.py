@@ -566,11 +566,12 @@ def diagnose(
     free_joint = L.free(range(L.K), lin=refit_linear, scale=refit_linear, offsets=True, init=True)
     n_refine = 6 if n_refine is None else max(2, int(n_refine))  # the control lane + candidates
     # the baseline and every joint fit share one compiled fit (all slots free), wide enough for a round's
-    # joint fits (the control, the n_refine - 1 screened pairs, the carried ones) in ONE call: on the full
-    # record a fit's cost is the sequential time loop, hardly its width (60 000 samples, 2 cores: one LM step
-    # of 8 lanes took 9.0 s, of 2 lanes 8.3 s), so one wide call replaces four narrow ones; a call of few
-    # lanes (the baseline, the parsimony and backward refits) pays the width's small extra (padding lanes
-    # take no step, a device whose lanes are all padding does nothing)
+    # joint fits (the control, the n_refine - 1 screened pairs, the carried ones) in ONE call.  On the whole
+    # record a pass costs in proportion to the lanes per device, padding lanes included (60 000 samples,
+    # 2 cores, 20 free parameters, 2026-12-25: 8 lanes 3.3 s, 2 lanes 0.86 s), so a call of few lanes (the
+    # baseline, the parsimony and backward refits) pays for the width; a second, narrow compiled fit for
+    # those saved 9.5 s of a warm 121 s diagnosis but cost 27 s of compiling in a cold one, so there is one
+    # (a device whose lanes are all padding still stops after its first pass)
     joint_fitter = cand.BatchFitter(problem, n_lanes=n_refine + N_CARRIED, n_free=free_joint.size)
 
     t0 = time.perf_counter()

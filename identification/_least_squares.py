@@ -170,9 +170,10 @@ def _while_loop(fn, theta0, args, max_steps, damping, scaling, has_aux, rules):
     # One pass per LM step: residuals AND Jacobian at the trial point (forward mode: the primal rides along
     # with the tangents).  An accepted trial's Jacobian is the next step's; after a rejection the step is
     # solved again from the (r, J) carried at theta.  The iterates are those of "Jacobian at theta, then a
-    # primal trial" at half the passes: where a pass is a whole free-run simulation (the diagnosis) its cost
-    # is the sequential time loop, hardly the tangent count.  The pass at theta0 is the loop's first
-    # iteration (no LM step), so the compiled loop holds one copy of ``fn``.
+    # primal trial" in one pass per step instead of two; a rejected trial's Jacobian is the price (in the
+    # diagnosis' whole-record fits a Jacobian pass costs about 8x a primal one: 20 tangents, 2026-12-25;
+    # under vmap a primal-only trial would not save it, as every lane computes both branches).  The pass at
+    # theta0 is the loop's first iteration (no LM step), so the compiled loop holds one copy of ``fn``.
     theta0 = jnp.asarray(theta0)
     dtype = theta0.dtype
     patience = rules["patience"]
