@@ -77,7 +77,11 @@ def scipy_case(rig, case, duration, rtol, method, t_eval, g=9.80665):
     ws, rs = np.asarray(rig.wheel_shapes), np.asarray(rig.rotation_shapes)
     a_mat = np.eye(l) + m_w * ws.T @ ws + (rs.T * np.array([tire.inertia_xx, tire.inertia_xx, tire.inertia_zz])) @ rs
     cpl = gam_z + m_w * w_z
-    m_tot = float(case.mass) + float(rig.gear_mass) + m_w
+    # the modelled leg carries mass_share of the case's mass (Table 4's cases: half, two wheels); lift and
+    # forward speed are not in these equations
+    if float(np.max(np.abs(case.lift_factor))) > 0 or float(np.max(np.abs(case.forward_speed))) > 0:
+        raise ValueError("scipy_case: the peer models a vertical drop without lift (lift_factor = 0, forward_speed = 0)")
+    m_tot = float(case.mass) * float(case.mass_share) + float(rig.gear_mass) + m_w
     big = np.block([[np.array([[m_tot]]), cpl[None]], [cpl[:, None], a_mat]])
     inv = np.linalg.inv(big)
     omega, zeta = np.asarray(rig.omega), np.asarray(rig.zeta)
