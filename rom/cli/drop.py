@@ -24,7 +24,7 @@ def add_arguments(p):
     p.add_argument("--out", required=True, help="output folder (drop_results.json and figures)")
     p.add_argument("--duration", type=float, default=0.5, help="simulated time from touchdown, s (default 0.5)")
     p.add_argument("--dt", type=float, default=5e-5, help="time step, s (default 5e-5)")
-    p.add_argument("--solver", default="cacciola-muscolino", choices=["cacciola-muscolino", "etdrk4"],
+    p.add_argument("--solver", default="cacciola-muscolino", choices=list(DROP_SCHEMES),
                    help="time stepper: the papers' implicit transition-matrix step (order 2, default) or the "
                         "explicit ETDRK4 (order 4; needs dt inside RK4's region for the tire, about 1e-4 s)")
     p.add_argument("--effective-mass-rule", action="store_true",
